@@ -1,0 +1,7 @@
+//! Python bindings (module `skillplan._native`).
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _native(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+    Ok(())
+}
