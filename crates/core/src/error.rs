@@ -55,7 +55,9 @@ pub enum Error {
         reason: String,
     },
     /// A covariance matrix could not be factorised even after the floor and re-seeding.
-    #[error("covariance of component {component} is not positive definite even with reg_covar {reg_covar:e}; scale the data or raise reg_covar")]
+    #[error(
+        "covariance of component {component} is not positive definite even with reg_covar {reg_covar:e}; scale the data or raise reg_covar"
+    )]
     NotPositiveDefinite {
         /// Component index.
         component: usize,
@@ -77,7 +79,9 @@ pub enum Error {
         rejected: BTreeMap<String, usize>,
     },
     /// Every accepted sample had zero likelihood (log-weight minus infinity).
-    #[error("iteration {iteration}: every accepted sample has log-weight -inf; the skill gives no likelihood to any sample")]
+    #[error(
+        "iteration {iteration}: every accepted sample has log-weight -inf; the skill gives no likelihood to any sample"
+    )]
     ZeroLikelihood {
         /// Iteration index.
         iteration: usize,

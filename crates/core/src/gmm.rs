@@ -36,7 +36,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::linalg::{Prepared, logsumexp, with_scratch};
+use crate::linalg::{Prepared, center, gemm, logsumexp, with_scratch};
 use crate::rng;
 
 /// Rows per parallel work item. Fixed, so that sums are formed in the same order on any
@@ -246,7 +246,10 @@ impl GmmConfig {
             return Err(Error::config("n_init", "must be at least 1"));
         }
         if !(self.tol >= 0.0 && self.tol.is_finite()) {
-            return Err(Error::config("tol", format!("must be finite and >= 0, got {}", self.tol)));
+            return Err(Error::config(
+                "tol",
+                format!("must be finite and >= 0, got {}", self.tol),
+            ));
         }
         if !(self.reg_covar >= 0.0 && self.reg_covar.is_finite()) {
             return Err(Error::config(
@@ -297,7 +300,12 @@ impl GmmConfig {
         Ok(best.expect("at least one restart"))
     }
 
-    fn run_em(&self, x: &Rows<'_>, sw: Option<&[f64]>, mut resp: Vec<f64>) -> Result<GaussianMixture> {
+    fn run_em(
+        &self,
+        x: &Rows<'_>,
+        sw: Option<&[f64]>,
+        mut resp: Vec<f64>,
+    ) -> Result<GaussianMixture> {
         let mut reseeded = 0;
         let mut params = m_step(x, sw, &resp, self.n_components, self.reg_covar);
         let mut prepared = prepare_or_reseed(x, &mut params, self.reg_covar, &mut reseeded)?;
@@ -382,13 +390,18 @@ fn responsibilities_from(r: &DMatrix<f64>, n: usize, k: usize) -> Result<Vec<f64
 }
 
 /// Greedy k-means++ seeding, then a one-hot assignment to the nearest seed.
-fn kmeans_pp_resp(x: &Rows<'_>, sw: Option<&[f64]>, k: usize, rng: &mut rng::StreamRng) -> Vec<f64> {
+fn kmeans_pp_resp(
+    x: &Rows<'_>,
+    sw: Option<&[f64]>,
+    k: usize,
+    rng: &mut rng::StreamRng,
+) -> Vec<f64> {
     let n = x.n_rows();
     let w = |i: usize| sw.map_or(1.0, |s| s[i]);
     let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>();
     // Sample an index with probability proportional to p (falls back to uniform when p is 0).
     let pick = |p: &dyn Fn(usize) -> f64, total: f64, rng: &mut rng::StreamRng| -> usize {
-        if !(total > 0.0) {
+        if total.is_nan() || total <= 0.0 {
             return rng.random_range(0..n);
         }
         let mut u = rng.random::<f64>() * total;
@@ -487,32 +500,32 @@ fn m_step(x: &Rows<'_>, sw: Option<&[f64]>, resp: &[f64], k: usize, reg: f64) ->
     let means: Vec<Vec<f64>> = (0..k)
         .map(|c| sx[c * d..(c + 1) * d].iter().map(|s| s / nk[c]).collect())
         .collect();
-    // Pass 2: covariances centred on the new means (full d x d rows: they vectorise).
+    // Pass 2: covariances centred on the new means, one GEMM per chunk and component:
+    // acc_c += (X - mu_c)^T diag(r_c) (X - mu_c).
     let partial: Vec<Vec<f64>> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
         .map(|ch| {
+            let xs = chunk_rows(x, ch);
+            let nb = xs.len() / d;
             let mut acc = vec![0.0; k * d * d];
-            with_scratch(d, |diff| {
-                for i in ch * CHUNK..((ch + 1) * CHUNK).min(n) {
-                    let xi = x.row(i);
-                    for c in 0..k {
-                        let r = resp[i * k + c] * w(i);
-                        if r == 0.0 {
-                            continue;
-                        }
-                        for (t, (&v, &m)) in diff.iter_mut().zip(xi.iter().zip(&means[c])) {
-                            *t = v - m;
-                        }
-                        let a = &mut acc[c * d * d..(c + 1) * d * d];
-                        for p in 0..d {
-                            let rp = r * diff[p];
-                            for (s, &q) in a[p * d..(p + 1) * d].iter_mut().zip(diff.iter()) {
-                                *s += rp * q;
-                            }
-                        }
+            let mut diff = vec![0.0; nb * d];
+            let mut rdiff = vec![0.0; nb * d];
+            for c in 0..k {
+                center(xs, &means[c], &mut diff);
+                for (j, (rd, df)) in rdiff
+                    .chunks_exact_mut(d)
+                    .zip(diff.chunks_exact(d))
+                    .enumerate()
+                {
+                    let i = ch * CHUNK + j;
+                    let r = resp[i * k + c] * w(i);
+                    for (a, b) in rd.iter_mut().zip(df) {
+                        *a = r * b;
                     }
                 }
-            });
+                let a = &mut acc[c * d * d..(c + 1) * d * d];
+                gemm(d, nb, d, &diff, (1, d), &rdiff, (d, 1), 1.0, a, (d, 1));
+            }
             acc
         })
         .collect();
@@ -537,6 +550,27 @@ fn m_step(x: &Rows<'_>, sw: Option<&[f64]>, resp: &[f64], k: usize, reg: f64) ->
     }
 }
 
+/// The rows of chunk `ch`, row-major.
+fn chunk_rows<'x>(x: &'x Rows<'_>, ch: usize) -> &'x [f64] {
+    let d = x.n_cols();
+    let s = x.as_slice();
+    &s[ch * CHUNK * d..((ch + 1) * CHUNK * d).min(s.len())]
+}
+
+/// `log w_c + log N(x_j; c)` for a block of rows, component-major (`k x nb`).
+fn component_log_pdfs(xs: &[f64], d: usize, log_w: &[f64], comps: &[Prepared]) -> Vec<f64> {
+    let nb = xs.len() / d;
+    let mut lp = vec![0.0; comps.len() * nb];
+    let mut diff = vec![0.0; nb * d];
+    let mut z = vec![0.0; nb * d];
+    for (c, comp) in comps.iter().enumerate() {
+        let out = &mut lp[c * nb..(c + 1) * nb];
+        comp.log_pdf_block(xs, out, &mut diff, &mut z);
+        out.iter_mut().for_each(|v| *v += log_w[c]);
+    }
+    lp
+}
+
 fn add_into(acc: &mut [f64], v: &[f64]) {
     for (a, b) in acc.iter_mut().zip(v) {
         *a += b;
@@ -557,29 +591,21 @@ fn e_step(
         .par_chunks_mut(CHUNK * k)
         .enumerate()
         .map(|(ch, rch)| {
+            let xs = chunk_rows(x, ch);
+            let nb = xs.len() / d;
+            let lp = component_log_pdfs(xs, d, log_w, comps);
             let mut ll = 0.0;
-            with_scratch(d, |z| {
-                let mut lp = [0.0; 64];
-                let mut lp_heap = Vec::new();
-                let lp: &mut [f64] = if k <= 64 {
-                    &mut lp[..k]
-                } else {
-                    lp_heap.resize(k, 0.0);
-                    &mut lp_heap
-                };
-                for (j, r) in rch.chunks_exact_mut(k).enumerate() {
-                    let i = ch * CHUNK + j;
-                    let xi = x.row(i);
-                    for c in 0..k {
-                        lp[c] = log_w[c] + comps[c].log_pdf(xi, z);
-                    }
-                    let lse = logsumexp(lp);
-                    for c in 0..k {
-                        r[c] = (lp[c] - lse).exp();
-                    }
-                    ll += sw.map_or(1.0, |s| s[i]) * lse;
+            let mut v = vec![0.0; k];
+            for (j, r) in rch.chunks_exact_mut(k).enumerate() {
+                for c in 0..k {
+                    v[c] = lp[c * nb + j];
                 }
-            });
+                let lse = logsumexp(&v);
+                for c in 0..k {
+                    r[c] = (v[c] - lse).exp();
+                }
+                ll += sw.map_or(1.0, |s| s[ch * CHUNK + j]) * lse;
+            }
             ll
         })
         .collect();
@@ -621,7 +647,12 @@ fn prepare_or_reseed(
         .map(|j| (0..n).map(|i| x.row(i)[j]).sum::<f64>() / n as f64)
         .collect();
     let var_all: Vec<f64> = (0..d)
-        .map(|j| (0..n).map(|i| (x.row(i)[j] - mean_all[j]).powi(2)).sum::<f64>() / n as f64)
+        .map(|j| {
+            (0..n)
+                .map(|i| (x.row(i)[j] - mean_all[j]).powi(2))
+                .sum::<f64>()
+                / n as f64
+        })
         .collect();
     for c in 0..k {
         if prepared[c].is_some() {
@@ -637,13 +668,14 @@ fn prepare_or_reseed(
             })
             .expect("n >= 1");
         params.means[c] = x.row(far).to_vec();
-        params.covs[c] = DMatrix::from_diagonal(&DVector::from_iterator(
-            d,
-            var_all.iter().map(|v| v + reg),
-        ));
+        params.covs[c] =
+            DMatrix::from_diagonal(&DVector::from_iterator(d, var_all.iter().map(|v| v + reg)));
         params.weights[c] = 1.0 / k as f64;
-        let p = Prepared::new(&params.means[c], &params.covs[c])
-            .ok_or(Error::NotPositiveDefinite { component: c, reg_covar: reg })?;
+        let p =
+            Prepared::new(&params.means[c], &params.covs[c]).ok_or(Error::NotPositiveDefinite {
+                component: c,
+                reg_covar: reg,
+            })?;
         prepared[c] = Some(p);
     }
     let s: f64 = params.weights.iter().sum();
@@ -654,7 +686,12 @@ fn prepare_or_reseed(
 fn nearest(p: &[f64], which: &[usize], means: &[Vec<f64>]) -> f64 {
     which
         .iter()
-        .map(|&c| p.iter().zip(&means[c]).map(|(a, b)| (a - b) * (a - b)).sum::<f64>())
+        .map(|&c| {
+            p.iter()
+                .zip(&means[c])
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+        })
         .fold(f64::INFINITY, f64::min)
 }
 
@@ -739,7 +776,11 @@ impl From<GaussianMixture> for GmmDocument {
         let d = g.n_features();
         GmmDocument {
             weights: g.weights,
-            means: g.means.iter().map(|m| m.iter().copied().collect()).collect(),
+            means: g
+                .means
+                .iter()
+                .map(|m| m.iter().copied().collect())
+                .collect(),
             covariances: g
                 .covariances
                 .iter()
@@ -762,7 +803,9 @@ impl GaussianMixture {
     ) -> Result<Self> {
         let k = weights.len();
         if k == 0 {
-            return Err(Error::Empty { what: "mixture weights" });
+            return Err(Error::Empty {
+                what: "mixture weights",
+            });
         }
         for (what, got) in [("means", means.len()), ("covariances", covariances.len())] {
             if got != k {
@@ -775,14 +818,22 @@ impl GaussianMixture {
         }
         let d = means[0].len();
         if d == 0 {
-            return Err(Error::Empty { what: "mixture mean" });
+            return Err(Error::Empty {
+                what: "mixture mean",
+            });
         }
         if let Some(i) = weights.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
-            return Err(Error::config("weights", format!("weight {i} is {}", weights[i])));
+            return Err(Error::config(
+                "weights",
+                format!("weight {i} is {}", weights[i]),
+            ));
         }
         let s: f64 = weights.iter().sum();
         if (s - 1.0).abs() > 1e-9 {
-            return Err(Error::config("weights", format!("weights sum to {s}, not 1")));
+            return Err(Error::config(
+                "weights",
+                format!("weights sum to {s}, not 1"),
+            ));
         }
         for c in 0..k {
             if means[c].len() != d {
@@ -799,21 +850,35 @@ impl GaussianMixture {
                     got: covariances[c].nrows(),
                 });
             }
-            if means[c].iter().chain(covariances[c].iter()).any(|v| !v.is_finite()) {
-                return Err(Error::config("parameters", format!("component {c} has a non-finite value")));
+            if means[c]
+                .iter()
+                .chain(covariances[c].iter())
+                .any(|v| !v.is_finite())
+            {
+                return Err(Error::config(
+                    "parameters",
+                    format!("component {c} has a non-finite value"),
+                ));
             }
             let cv = &covariances[c];
             let asym = (0..d)
                 .flat_map(|i| (0..d).map(move |j| (i, j)))
                 .any(|(i, j)| (cv[(i, j)] - cv[(j, i)]).abs() > 1e-12 * (1.0 + cv[(i, j)].abs()));
             if asym {
-                return Err(Error::config("covariances", format!("covariances[{c}] is not symmetric")));
+                return Err(Error::config(
+                    "covariances",
+                    format!("covariances[{c}] is not symmetric"),
+                ));
             }
         }
         let comps = (0..k)
             .map(|c| {
-                Prepared::new(means[c].as_slice(), &covariances[c])
-                    .ok_or(Error::NotPositiveDefinite { component: c, reg_covar: 0.0 })
+                Prepared::new(means[c].as_slice(), &covariances[c]).ok_or(
+                    Error::NotPositiveDefinite {
+                        component: c,
+                        reg_covar: 0.0,
+                    },
+                )
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Self {
@@ -882,7 +947,12 @@ impl GaussianMixture {
     pub fn log_pdf(&self, x: &[f64]) -> Result<f64> {
         self.check_dim(x.len())?;
         if let Some(j) = x.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite { what: "point", row: 0, col: j, value: x[j] });
+            return Err(Error::NonFinite {
+                what: "point",
+                row: 0,
+                col: j,
+                value: x[j],
+            });
         }
         Ok(self.log_pdf_unchecked(x))
     }
@@ -917,17 +987,24 @@ impl GaussianMixture {
         self.check_dim(x.n_cols())?;
         x.check_finite("data")?;
         let n = x.n_rows();
+        let k = self.n_components();
+        let d = self.n_features();
         let mut out = vec![0.0; n];
-        if n < PAR_MIN_ROWS {
-            for (i, o) in out.iter_mut().enumerate() {
-                *o = self.log_pdf_unchecked(x.row(i));
-            }
-        } else {
-            out.par_chunks_mut(CHUNK).enumerate().for_each(|(ch, o)| {
-                for (j, v) in o.iter_mut().enumerate() {
-                    *v = self.log_pdf_unchecked(x.row(ch * CHUNK + j));
+        let block = |(ch, o): (usize, &mut [f64])| {
+            let lp = component_log_pdfs(chunk_rows(x, ch), d, &self.log_weights, &self.comps);
+            let nb = o.len();
+            let mut v = vec![0.0; k];
+            for (j, oj) in o.iter_mut().enumerate() {
+                for c in 0..k {
+                    v[c] = lp[c * nb + j];
                 }
-            });
+                *oj = logsumexp(&v);
+            }
+        };
+        if n < PAR_MIN_ROWS {
+            out.chunks_mut(CHUNK).enumerate().for_each(block);
+        } else {
+            out.par_chunks_mut(CHUNK).enumerate().for_each(block);
         }
         Ok(out)
     }
@@ -945,18 +1022,24 @@ impl GaussianMixture {
         let k = self.n_components();
         let n = x.n_rows();
         let mut out = vec![0.0; n * k];
-        out.par_chunks_mut(CHUNK * k).enumerate().for_each(|(ch, o)| {
-            with_scratch(self.n_features(), |z| {
+        out.par_chunks_mut(CHUNK * k)
+            .enumerate()
+            .for_each(|(ch, o)| {
+                let lp = component_log_pdfs(
+                    chunk_rows(x, ch),
+                    self.n_features(),
+                    &self.log_weights,
+                    &self.comps,
+                );
+                let nb = o.len() / k;
                 for (j, r) in o.chunks_exact_mut(k).enumerate() {
-                    let xi = x.row(ch * CHUNK + j);
                     for c in 0..k {
-                        r[c] = self.log_weights[c] + self.comps[c].log_pdf(xi, z);
+                        r[c] = lp[c * nb + j];
                     }
                     let lse = logsumexp(r);
                     r.iter_mut().for_each(|v| *v = (*v - lse).exp());
                 }
-            })
-        });
+            });
         Rows::from_vec(out, k)
     }
 
@@ -966,7 +1049,9 @@ impl GaussianMixture {
         Ok((0..p.n_rows())
             .map(|i| {
                 let r = p.row(i);
-                (0..r.len()).max_by(|&a, &b| r[a].total_cmp(&r[b])).unwrap_or(0)
+                (0..r.len())
+                    .max_by(|&a, &b| r[a].total_cmp(&r[b]))
+                    .unwrap_or(0)
             })
             .collect())
     }
@@ -979,7 +1064,12 @@ impl GaussianMixture {
         let chols: Vec<DMatrix<f64>> = self
             .covariances
             .iter()
-            .map(|c| c.clone().cholesky().map(|ch| ch.l()).expect("checked positive definite"))
+            .map(|c| {
+                c.clone()
+                    .cholesky()
+                    .map(|ch| ch.l())
+                    .expect("checked positive definite")
+            })
             .collect();
         let mut data = Vec::with_capacity(n * d);
         let mut labels = Vec::with_capacity(n);

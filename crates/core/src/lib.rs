@@ -25,8 +25,12 @@ pub use error::{Error, Result};
 
 /// The items most programs need.
 pub mod prelude {
-    
+
+    pub use crate::cem::{
+        CemConfig, CemResult, Objective, Problem, Rejection, Surrogate, Weighting,
+    };
     pub use crate::error::{Error, Result};
-    pub use crate::gmm::{GaussianMixture, GmmConfig};
-    
+    pub use crate::gmm::{GaussianMixture, GmmConfig, Rows};
+    pub use crate::skill::{SkillLibrary, SkillModel};
+    pub use crate::task::{ActionProblem, ChainConfig, run_chain};
 }

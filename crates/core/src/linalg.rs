@@ -85,3 +85,92 @@ pub(crate) fn with_scratch<R>(d: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
         f(&mut buf)
     }
 }
+
+impl Prepared {
+    /// Log-densities of a block of `nb` points (row-major `nb x d` in `x`) into `out`.
+    /// `diff` and `z` are scratch of at least `nb * d`. One GEMM `Z = (X - mu) P^T` does the
+    /// work, which is several times faster than point-by-point triangular products.
+    pub(crate) fn log_pdf_block(
+        &self,
+        x: &[f64],
+        out: &mut [f64],
+        diff: &mut [f64],
+        z: &mut [f64],
+    ) {
+        let d = self.mean.len();
+        let nb = out.len();
+        center(x, &self.mean, &mut diff[..nb * d]);
+        // P^T as row-major is P column-major: `prec` as stored.
+        gemm(
+            nb,
+            d,
+            d,
+            &diff[..nb * d],
+            (d, 1),
+            &self.prec,
+            (d, 1),
+            0.0,
+            &mut z[..nb * d],
+            (d, 1),
+        );
+        for (o, zj) in out.iter_mut().zip(z.chunks_exact(d)) {
+            *o = self.log_norm - 0.5 * zj.iter().map(|v| v * v).sum::<f64>();
+        }
+    }
+}
+
+/// `diff[j] = x[j] - mean` for every row `j`.
+#[inline]
+pub(crate) fn center(x: &[f64], mean: &[f64], diff: &mut [f64]) {
+    for (dj, xj) in diff
+        .chunks_exact_mut(mean.len())
+        .zip(x.chunks_exact(mean.len()))
+    {
+        for ((t, &v), &m) in dj.iter_mut().zip(xj).zip(mean) {
+            *t = v - m;
+        }
+    }
+}
+
+/// `C = A B + beta C` for an `m x k` A, `k x n` B and `m x n` C, each given with its
+/// (row, column) strides.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f64],
+    (rsa, csa): (usize, usize),
+    b: &[f64],
+    (rsb, csb): (usize, usize),
+    beta: f64,
+    c: &mut [f64],
+    (rsc, csc): (usize, usize),
+) {
+    let last = |r: usize, c: usize, rs: usize, cs: usize| (r - 1) * rs + (c - 1) * cs;
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(k == 0 || (last(m, k, rsa, csa) < a.len() && last(k, n, rsb, csb) < b.len()));
+    assert!(last(m, n, rsc, csc) < c.len());
+    // SAFETY: the asserts above keep every index matrixmultiply forms inside the slices;
+    // `c` is borrowed mutably and so does not alias `a` or `b`.
+    unsafe {
+        matrixmultiply::dgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            rsa as isize,
+            csa as isize,
+            b.as_ptr(),
+            rsb as isize,
+            csb as isize,
+            beta,
+            c.as_mut_ptr(),
+            rsc as isize,
+            csc as isize,
+        );
+    }
+}

@@ -42,7 +42,12 @@ mod tests {
     #[test]
     fn streams_differ_by_every_word() {
         let base: u64 = stream(1, 2, 3, 4).random();
-        for s in [stream(0, 2, 3, 4), stream(1, 0, 3, 4), stream(1, 2, 0, 4), stream(1, 2, 3, 0)] {
+        for s in [
+            stream(0, 2, 3, 4),
+            stream(1, 0, 3, 4),
+            stream(1, 2, 0, 4),
+            stream(1, 2, 3, 0),
+        ] {
             let mut s = s;
             assert_ne!(base, s.random::<u64>());
         }
