@@ -154,9 +154,13 @@ impl<'a> Rows<'a> {
 #[derive(Clone, Debug, Default, PartialEq)]
 #[non_exhaustive]
 pub enum Init {
-    /// k-means++ seeding (greedy, `2 + ln k` candidates per centre, as scikit-learn), then
-    /// each sample assigned wholly to its nearest seed.
+    /// k-means++ seeding refined by Lloyd's k-means iterations (until no assignment changes,
+    /// at most 100), then each sample assigned wholly to its cluster: scikit-learn's
+    /// default `"kmeans"`. Robust to clusters that k-means++ alone splits wrongly.
     #[default]
+    KMeans,
+    /// k-means++ seeding (greedy, `2 + ln k` candidates per centre, as scikit-learn), then
+    /// each sample assigned wholly to its nearest seed: scikit-learn's `"k-means++"`.
     KMeansPlusPlus,
     /// Given responsibilities, `(n_samples, n_components)`, rows summing to one.
     Responsibilities(DMatrix<f64>),
@@ -188,8 +192,8 @@ impl Default for GmmConfig {
 }
 
 impl GmmConfig {
-    /// scikit-learn's defaults (`max_iter` 100, `tol` 1e-3, `reg_covar` 1e-6, one restart) with
-    /// k-means++ initialisation and seed 0.
+    /// scikit-learn's defaults (`max_iter` 100, `tol` 1e-3, `reg_covar` 1e-6, one restart,
+    /// k-means initialisation) and seed 0.
     pub fn new(n_components: usize) -> Self {
         Self {
             n_components,
@@ -198,7 +202,7 @@ impl GmmConfig {
             reg_covar: 1e-6,
             n_init: 1,
             seed: 0,
-            init: Init::KMeansPlusPlus,
+            init: Init::KMeans,
         }
     }
 
@@ -279,14 +283,24 @@ impl GmmConfig {
         let mut best: Option<GaussianMixture> = None;
         let restarts = match self.init {
             Init::Responsibilities(_) => 1,
-            Init::KMeansPlusPlus => self.n_init,
+            Init::KMeans | Init::KMeansPlusPlus => self.n_init,
         };
         for restart in 0..restarts {
             let resp = match &self.init {
                 Init::Responsibilities(r) => responsibilities_from(r, n, k)?,
-                Init::KMeansPlusPlus => {
+                Init::KMeans | Init::KMeansPlusPlus => {
                     let mut rng = rng::stream(self.seed, rng::domain::GMM_INIT, restart as u64, 0);
-                    kmeans_pp_resp(x, sw.as_deref(), k, &mut rng)
+                    let centres = kmeans_pp(x, sw.as_deref(), k, &mut rng);
+                    let mut centres: Vec<Vec<f64>> =
+                        centres.iter().map(|&i| x.row(i).to_vec()).collect();
+                    if matches!(self.init, Init::KMeans) {
+                        lloyd(x, sw.as_deref(), &mut centres, 100);
+                    }
+                    let mut resp = vec![0.0; n * k];
+                    for (i, c) in assign(x, &centres).into_iter().enumerate() {
+                        resp[i * k + c] = 1.0;
+                    }
+                    resp
                 }
             };
             let fitted = self.run_em(x, sw.as_deref(), resp)?;
@@ -389,16 +403,10 @@ fn responsibilities_from(r: &DMatrix<f64>, n: usize, k: usize) -> Result<Vec<f64
     Ok(out)
 }
 
-/// Greedy k-means++ seeding, then a one-hot assignment to the nearest seed.
-fn kmeans_pp_resp(
-    x: &Rows<'_>,
-    sw: Option<&[f64]>,
-    k: usize,
-    rng: &mut rng::StreamRng,
-) -> Vec<f64> {
+/// Greedy k-means++ seeding: the indices of `k` samples.
+fn kmeans_pp(x: &Rows<'_>, sw: Option<&[f64]>, k: usize, rng: &mut rng::StreamRng) -> Vec<usize> {
     let n = x.n_rows();
     let w = |i: usize| sw.map_or(1.0, |s| s[i]);
-    let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>();
     // Sample an index with probability proportional to p (falls back to uniform when p is 0).
     let pick = |p: &dyn Fn(usize) -> f64, total: f64, rng: &mut rng::StreamRng| -> usize {
         if total.is_nan() || total <= 0.0 {
@@ -435,16 +443,55 @@ fn kmeans_pp_resp(
         centres.push(cand);
         closest = new;
     }
-    let mut resp = vec![0.0; n * k];
-    for i in 0..n {
-        let c = (0..k)
-            .min_by(|&a, &b| {
-                dist2(x.row(i), x.row(centres[a])).total_cmp(&dist2(x.row(i), x.row(centres[b])))
-            })
-            .expect("k >= 1");
-        resp[i * k + c] = 1.0;
+    centres
+}
+
+fn dist2(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum()
+}
+
+/// The nearest centre of every sample (ties to the lowest index).
+fn assign(x: &Rows<'_>, centres: &[Vec<f64>]) -> Vec<usize> {
+    (0..x.n_rows())
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(|i| {
+            let p = x.row(i);
+            (0..centres.len())
+                .min_by(|&a, &b| dist2(p, &centres[a]).total_cmp(&dist2(p, &centres[b])))
+                .expect("k >= 1")
+        })
+        .collect()
+}
+
+/// Lloyd's iterations from `centres` until no assignment changes or `max_iter`; a centre
+/// left without samples stays where it was.
+fn lloyd(x: &Rows<'_>, sw: Option<&[f64]>, centres: &mut [Vec<f64>], max_iter: usize) {
+    let (k, d) = (centres.len(), x.n_cols());
+    let mut labels = assign(x, centres);
+    for _ in 0..max_iter {
+        let mut sum = vec![0.0; k * d];
+        let mut mass = vec![0.0; k];
+        for (i, &c) in labels.iter().enumerate() {
+            let w = sw.map_or(1.0, |s| s[i]);
+            mass[c] += w;
+            for (s, v) in sum[c * d..(c + 1) * d].iter_mut().zip(x.row(i)) {
+                *s += w * v;
+            }
+        }
+        for c in 0..k {
+            if mass[c] > 0.0 {
+                for j in 0..d {
+                    centres[c][j] = sum[c * d + j] / mass[c];
+                }
+            }
+        }
+        let new = assign(x, centres);
+        if new == labels {
+            break;
+        }
+        labels = new;
     }
-    resp
 }
 
 /// Mixture parameters in the layout the loops use: means `k x d`, covariances `k` of `d x d`.
