@@ -58,7 +58,10 @@ fn bezier(a: P2, c: P2, b: P2, n: usize) -> Vec<P2> {
         .map(|i| {
             let t = i as f64 / n as f64;
             let (u, v, w) = ((1.0 - t) * (1.0 - t), 2.0 * t * (1.0 - t), t * t);
-            [u * a[0] + v * c[0] + w * b[0], u * a[1] + v * c[1] + w * b[1]]
+            [
+                u * a[0] + v * c[0] + w * b[0],
+                u * a[1] + v * c[1] + w * b[1],
+            ]
         })
         .collect()
 }
@@ -67,8 +70,14 @@ fn bezier(a: P2, c: P2, b: P2, n: usize) -> Vec<P2> {
 /// it. Returns every visited point, starting at the start.
 fn demonstrate(scene: &Scene, rng: &mut impl Rng) -> Vec<P2> {
     let noise = Normal::new(0.0, 0.03).unwrap();
-    let over = [scene.obstacle[0], scene.obstacle[1] + 2.0 * scene.radius + 0.6];
-    let pre = [scene.object[0] - 0.6, scene.object[1] + rng.random_range(-0.1..0.1)];
+    let over = [
+        scene.obstacle[0],
+        scene.obstacle[1] + 2.0 * scene.radius + 0.6,
+    ];
+    let pre = [
+        scene.object[0] - 0.6,
+        scene.object[1] + rng.random_range(-0.1..0.1),
+    ];
     let mut path = vec![scene.start];
     let steps = rng.random_range(26..34);
     path.extend(bezier(scene.start, over, pre, steps));
@@ -82,11 +91,17 @@ fn demonstrate(scene: &Scene, rng: &mut impl Rng) -> Vec<P2> {
 }
 
 fn random_scene(rng: &mut impl Rng, shift: f64) -> Scene {
-    let object = [rng.random_range(6.0..8.0) + shift, rng.random_range(-1.0..1.0) + shift];
+    let object = [
+        rng.random_range(6.0..8.0) + shift,
+        rng.random_range(-1.0..1.0) + shift,
+    ];
     Scene {
         start: [rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)],
         object,
-        obstacle: [object[0] / 2.0, object[1] / 2.0 + rng.random_range(-0.3..0.3)],
+        obstacle: [
+            object[0] / 2.0,
+            object[1] / 2.0 + rng.random_range(-0.3..0.3),
+        ],
         radius: rng.random_range(0.8..1.2),
     }
 }
@@ -105,7 +120,10 @@ fn learn(n: usize, seed: u64) -> SkillLibrary {
         let scene = random_scene(&mut r, 0.0);
         let path = demonstrate(&scene, &mut r);
         let near: Vec<bool> = path.iter().map(|&p| dist(p, scene.object) < NEAR).collect();
-        for s in seg.segment(&PredicateTable::from_rows(1, &near).unwrap()).unwrap() {
+        for s in seg
+            .segment(&PredicateTable::from_rows(1, &near).unwrap())
+            .unwrap()
+        {
             let buf = &mut data.iter_mut().find(|(a, _)| *a == s.label).unwrap().1;
             // Steps 1.. of a segment are scored, as in planning (the start is given).
             let len = (s.end - s.start - 1) as f64;
@@ -116,7 +134,11 @@ fn learn(n: usize, seed: u64) -> SkillLibrary {
         }
     }
     let names = |a: &str| -> Vec<String> {
-        let last = if a == "APPROACH" { "clearance" } else { "speed" };
+        let last = if a == "APPROACH" {
+            "clearance"
+        } else {
+            "speed"
+        };
         ["progress", "dx", "dy", last].map(str::to_string).to_vec()
     };
     let mut lib = SkillLibrary::new();
@@ -124,7 +146,8 @@ fn learn(n: usize, seed: u64) -> SkillLibrary {
         let x = Rows::from_vec(v, 4).unwrap();
         println!("{a}: {} demonstration steps", x.n_rows());
         let cfg = GmmConfig::new(3).n_init(3).seed(seed);
-        lib.insert(SkillModel::fit_by_bic(a, names(a), &x, 1..=3, &cfg).unwrap()).unwrap();
+        lib.insert(SkillModel::fit_by_bic(a, names(a), &x, 1..=3, &cfg).unwrap())
+            .unwrap();
     }
     lib
 }
@@ -162,7 +185,8 @@ impl Problem for Plan {
     fn step_features(&self, path: &Vec<P2>, out: &mut Vec<f64>) {
         let n = path.len() - 1;
         for i in 1..=n {
-            self.scene.features(&self.action, i as f64 / n as f64, path[i], path[i - 1], out);
+            self.scene
+                .features(&self.action, i as f64 / n as f64, path[i], path[i - 1], out);
         }
     }
     fn goal_features(&self, path: &Vec<P2>, out: &mut Vec<f64>) {
@@ -177,7 +201,10 @@ impl ActionProblem for Plan {
     fn initial_surrogate(&self) -> Surrogate {
         let d = self.dim();
         let mean = if self.action == "APPROACH" {
-            let to = [self.scene.object[0] - self.from[0], self.scene.object[1] - self.from[1]];
+            let to = [
+                self.scene.object[0] - self.from[0],
+                self.scene.object[1] - self.from[1],
+            ];
             DVector::from_vec(vec![to[0] / 2.0, to[1] / 2.0, to[0], to[1]])
         } else {
             DVector::zeros(2)
@@ -199,18 +226,36 @@ fn main() {
         scene.object[0], scene.object[1], scene.obstacle[0], scene.obstacle[1], scene.radius
     );
     let cfg = ChainConfig {
-        cem: CemConfig { n_iter: 15, seed: 3, ..CemConfig::default() },
+        cem: CemConfig {
+            n_iter: 15,
+            seed: 3,
+            ..CemConfig::default()
+        },
         ..ChainConfig::default()
     };
-    let res = run_chain(&lib, &["APPROACH", "PLACE"], None, scene.start, &cfg, |_, a, _, s| {
-        Ok(Plan { scene, action: a.to_string(), from: *s })
-    })
+    let res = run_chain(
+        &lib,
+        &["APPROACH", "PLACE"],
+        None,
+        scene.start,
+        &cfg,
+        |_, a, _, s| {
+            Ok(Plan {
+                scene,
+                action: a.to_string(),
+                from: *s,
+            })
+        },
+    )
     .unwrap();
     for a in &res.actions {
         let costs: Vec<String> = a.cem.costs().iter().map(|c| format!("{c:.2}")).collect();
         let rejected: usize = a.cem.rejected.values().sum();
         println!("{:>8} cost per iteration: {}", a.action, costs.join(" "));
-        println!("{:>8} rejected samples: {rejected}; ends at ({:.2}, {:.2})", "", a.end_state[0], a.end_state[1]);
+        println!(
+            "{:>8} rejected samples: {rejected}; ends at ({:.2}, {:.2})",
+            "", a.end_state[0], a.end_state[1]
+        );
     }
     match &res.failure {
         None => {

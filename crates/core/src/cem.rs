@@ -588,133 +588,41 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
         });
     }
     config.validate(d)?;
-    let m = config.n_samples;
     let mut surrogate = init;
     let mut trace = Vec::with_capacity(config.n_iter);
-    let mut rejected_total: BTreeMap<String, usize> = BTreeMap::new();
-    let mut n_rejected = 0usize;
+    let mut draws = Draws::new(config, d);
     let mut best: Option<(f64, Vec<f64>, Score)> = None;
     let mut best_cost = f64::INFINITY;
     let mut stall = 0;
-    // Acceptance over the action so far, to size the next batch of draws.
-    let (mut n_taken, mut n_taken_ok) = (0usize, 0usize);
-    let mut evals = Vec::new();
     for t in 0..config.n_iter {
-        let sampler = surrogate.sampler()?;
-        let mut xs: Vec<f64> = Vec::with_capacity(m * d);
-        let mut scores: Vec<Score> = Vec::with_capacity(m);
-        let mut rejected: BTreeMap<String, usize> = BTreeMap::new();
-        let mut records = config.record_samples.then(Vec::new);
-        let mut next = 0u64;
-        while scores.len() < m {
-            // Draw enough for the expected acceptance rate; which samples count does not
-            // depend on this guess, only how many rollouts are wasted.
-            let need = m - scores.len();
-            let rate = if n_taken == 0 {
-                1.0
-            } else {
-                n_taken_ok as f64 / n_taken as f64
-            };
-            let batch = ((need as f64 / rate.max(0.05)).ceil() as usize).clamp(need, 20 * m);
-            let mut batch_x = vec![0.0; batch * d];
-            for (b, row) in batch_x.chunks_exact_mut(d).enumerate() {
-                let s = rng::stream(config.seed, config.action_index, t as u64, next + b as u64);
-                sampler.draw(s, row);
-            }
-            next += batch as u64;
-            let rows = Rows::new(&batch_x, d)?;
-            evals.clear();
-            evaluator.evaluate(&rows, &mut evals)?;
-            if evals.len() != batch {
-                return Err(Error::Problem(format!(
-                    "evaluator returned {} results for {batch} samples",
-                    evals.len()
-                )));
-            }
-            for (b, e) in evals.drain(..).enumerate() {
-                if scores.len() == m {
-                    break;
-                }
-                n_taken += 1;
-                let xi = rows.row(b);
-                match e {
-                    Ok(s) => {
-                        let lw = s.log_weight(config.weighting, config.beta);
-                        if lw.is_nan() || lw == f64::INFINITY {
-                            return Err(Error::BadScore {
-                                iteration: t,
-                                sample: (next as usize - batch) + b,
-                                value: lw,
-                            });
-                        }
-                        if let Some(r) = records.as_mut() {
-                            r.push(SampleRecord {
-                                xi: xi.to_vec(),
-                                log_weight: Some(lw),
-                                rejection: None,
-                            });
-                        }
-                        xs.extend_from_slice(xi);
-                        scores.push(s);
-                        n_taken_ok += 1;
-                    }
-                    Err(rej) => {
-                        if let Some(r) = records.as_mut() {
-                            r.push(SampleRecord {
-                                xi: xi.to_vec(),
-                                log_weight: None,
-                                rejection: Some(rej.reason.to_string()),
-                            });
-                        }
-                        *rejected.entry(rej.reason.to_string()).or_default() += 1;
-                        *rejected_total.entry(rej.reason.into_owned()).or_default() += 1;
-                        n_rejected += 1;
-                        if n_rejected >= config.max_rejections {
-                            return Err(Error::Infeasible {
-                                action: config.action_index as usize,
-                                iteration: t,
-                                accepted: scores.len(),
-                                budget: config.max_rejections,
-                                rejected: rejected_total,
-                            });
-                        }
-                    }
-                }
-            }
-        }
-        let lw: Vec<f64> = scores
-            .iter()
-            .map(|s| s.log_weight(config.weighting, config.beta))
-            .collect();
-        let cost = -lw.iter().sum::<f64>() / m as f64;
-        let (it_best, it_best_lw) = lw
+        let it = draws.accepted_samples(evaluator, &surrogate.sampler()?, t)?;
+        let m = it.scores.len();
+        let cost = -it.log_weights.iter().sum::<f64>() / m as f64;
+        let (j, best_lw) = it
+            .log_weights
             .iter()
             .copied()
             .enumerate()
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .expect("m >= 2");
-        if it_best_lw == f64::NEG_INFINITY {
+        if best_lw == f64::NEG_INFINITY {
             return Err(Error::ZeroLikelihood { iteration: t });
         }
-        if best.as_ref().is_none_or(|b| it_best_lw > b.0) {
-            best = Some((
-                it_best_lw,
-                xs[it_best * d..(it_best + 1) * d].to_vec(),
-                scores[it_best],
-            ));
+        if best.as_ref().is_none_or(|b| best_lw > b.0) {
+            best = Some((best_lw, it.xs[j * d..(j + 1) * d].to_vec(), it.scores[j]));
         }
-        let weights = normalised_weights(&lw, config.elite_fraction);
+        let weights = normalised_weights(&it.log_weights, config.elite_fraction);
         let lambda = config.diag_initial * config.diag_decay.powi(t as i32);
-        surrogate = update(&surrogate, &Rows::new(&xs, d)?, &weights, config, lambda)?;
+        surrogate = update(&surrogate, &Rows::new(&it.xs, d)?, &weights, config, lambda)?;
         trace.push(IterationTrace {
             iteration: t,
             cost,
             accepted: m,
-            rejected,
-            best_log_weight: it_best_lw,
+            rejected: it.rejected,
+            best_log_weight: best_lw,
             mean: surrogate.mean().iter().copied().collect(),
             lambda,
-            samples: records,
+            samples: it.records,
         });
         if let Some(tol) = config.tol {
             if cost < best_cost - tol {
@@ -729,7 +637,7 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
         }
     }
     let mean: Vec<f64> = surrogate.mean().iter().copied().collect();
-    evals.clear();
+    let mut evals = Vec::with_capacity(1);
     evaluator.evaluate(&Rows::new(&mean, d)?, &mut evals)?;
     let mean_score = evals
         .pop()
@@ -743,8 +651,148 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
         mean,
         mean_score,
         trace,
-        rejected: rejected_total,
+        rejected: draws.rejected_total,
     })
+}
+
+/// The accepted samples of one iteration.
+struct Iteration {
+    /// Row-major `M x d`.
+    xs: Vec<f64>,
+    scores: Vec<Score>,
+    log_weights: Vec<f64>,
+    rejected: BTreeMap<String, usize>,
+    records: Option<Vec<SampleRecord>>,
+}
+
+/// Draw-reject-redraw bookkeeping over one action.
+struct Draws<'c> {
+    config: &'c CemConfig,
+    d: usize,
+    rejected_total: BTreeMap<String, usize>,
+    n_rejected: usize,
+    /// Samples looked at and accepted so far, to size the next batch of draws.
+    n_taken: usize,
+    n_taken_ok: usize,
+}
+
+impl<'c> Draws<'c> {
+    fn new(config: &'c CemConfig, d: usize) -> Self {
+        Self {
+            config,
+            d,
+            rejected_total: BTreeMap::new(),
+            n_rejected: 0,
+            n_taken: 0,
+            n_taken_ok: 0,
+        }
+    }
+
+    /// Draws samples `0, 1, 2, ...` of iteration `t` from their own streams and takes them
+    /// in index order until `M` are accepted. Batches are sized by the acceptance rate seen
+    /// so far; which samples count does not depend on that guess, only how many rollouts
+    /// are wasted past the `M`-th acceptance.
+    fn accepted_samples<E: Evaluator + ?Sized>(
+        &mut self,
+        evaluator: &mut E,
+        sampler: &Sampler,
+        t: usize,
+    ) -> Result<Iteration> {
+        let (cfg, d, m) = (self.config, self.d, self.config.n_samples);
+        let mut it = Iteration {
+            xs: Vec::with_capacity(m * d),
+            scores: Vec::with_capacity(m),
+            log_weights: Vec::with_capacity(m),
+            rejected: BTreeMap::new(),
+            records: cfg.record_samples.then(Vec::new),
+        };
+        let mut evals = Vec::new();
+        let mut next = 0usize;
+        while it.scores.len() < m {
+            let need = m - it.scores.len();
+            let rate = if self.n_taken == 0 {
+                1.0
+            } else {
+                self.n_taken_ok as f64 / self.n_taken as f64
+            };
+            let batch = ((need as f64 / rate.max(0.05)).ceil() as usize).clamp(need, 20 * m);
+            let mut batch_x = vec![0.0; batch * d];
+            for (b, row) in batch_x.chunks_exact_mut(d).enumerate() {
+                let s = rng::stream(cfg.seed, cfg.action_index, t as u64, (next + b) as u64);
+                sampler.draw(s, row);
+            }
+            let rows = Rows::new(&batch_x, d)?;
+            evals.clear();
+            evaluator.evaluate(&rows, &mut evals)?;
+            if evals.len() != batch {
+                return Err(Error::Problem(format!(
+                    "evaluator returned {} results for {batch} samples",
+                    evals.len()
+                )));
+            }
+            for (b, e) in evals.drain(..).enumerate() {
+                if it.scores.len() == m {
+                    break;
+                }
+                self.take(&mut it, rows.row(b), e, t, next + b)?;
+            }
+            next += batch;
+        }
+        Ok(it)
+    }
+
+    fn take(
+        &mut self,
+        it: &mut Iteration,
+        xi: &[f64],
+        e: std::result::Result<Score, Rejection>,
+        t: usize,
+        sample: usize,
+    ) -> Result<()> {
+        let cfg = self.config;
+        self.n_taken += 1;
+        let (log_weight, rejection) = match e {
+            Ok(s) => {
+                let lw = s.log_weight(cfg.weighting, cfg.beta);
+                if lw.is_nan() || lw == f64::INFINITY {
+                    return Err(Error::BadScore {
+                        iteration: t,
+                        sample,
+                        value: lw,
+                    });
+                }
+                self.n_taken_ok += 1;
+                it.xs.extend_from_slice(xi);
+                it.scores.push(s);
+                it.log_weights.push(lw);
+                (Some(lw), None)
+            }
+            Err(rej) => {
+                let reason = rej.reason.into_owned();
+                *it.rejected.entry(reason.clone()).or_default() += 1;
+                *self.rejected_total.entry(reason.clone()).or_default() += 1;
+                self.n_rejected += 1;
+                (None, Some(reason))
+            }
+        };
+        if let Some(r) = it.records.as_mut() {
+            r.push(SampleRecord {
+                xi: xi.to_vec(),
+                log_weight,
+                rejection,
+            });
+        }
+        if self.n_rejected >= cfg.max_rejections {
+            return Err(Error::Infeasible {
+                action: cfg.action_index as usize,
+                iteration: t,
+                accepted: it.scores.len(),
+                budget: cfg.max_rejections,
+                rejected: std::mem::take(&mut self.rejected_total),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// `w_j = exp(l_j - logsumexp(l))` over all samples, or over the best `ceil(rho M)`.
