@@ -273,3 +273,30 @@ fn samples_have_the_model_moments() {
     assert!((&emp_cov - &cov).amax() < 0.04);
     assert_eq!(g.sample(10, 1), g.sample(10, 1));
 }
+
+#[test]
+fn a_component_without_mass_is_reseeded_and_the_fit_recovers() {
+    // Two clusters, but the initial responsibilities give everything to component 0 and
+    // nothing to component 1: its mean is undefined, so EM re-seeds it on the sample
+    // farthest from component 0 and then separates the clusters.
+    let v: Vec<f64> = normal_rows(400, 2, 6)
+        .into_vec()
+        .chunks_exact(2)
+        .enumerate()
+        .flat_map(|(i, r)| [if i % 2 == 0 { -6.0 } else { 6.0 } + 0.5 * r[0], 0.5 * r[1]])
+        .collect();
+    let x = Rows::from_vec(v, 2).unwrap();
+    let r = DMatrix::from_fn(400, 2, |_, c| if c == 0 { 1.0 } else { 0.0 });
+    let fit = GmmConfig::new(2)
+        .init(Init::Responsibilities(r))
+        .fit(&x, None)
+        .unwrap();
+    assert!(fit.fit_info().reseeded >= 1);
+    let mut m: Vec<f64> = fit.means().iter().map(|m| m[0]).collect();
+    m.sort_by(f64::total_cmp);
+    assert!(
+        (m[0] + 6.0).abs() < 0.1 && (m[1] - 6.0).abs() < 0.1,
+        "{m:?}"
+    );
+    assert!(fit.weights().iter().all(|w| (w - 0.5).abs() < 0.01));
+}

@@ -293,7 +293,7 @@ impl Sampler {
 /// Settings of the planner. The defaults are the 2016 prototype's: 100 accepted samples,
 /// 10 iterations, alpha 0.75, beta 1, all samples weighted, `lambda_t = 10^(-t/2)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CemConfig {
     /// Accepted samples per iteration `M`.
     pub n_samples: usize,
