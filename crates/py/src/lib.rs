@@ -1,7 +1,35 @@
-//! Python bindings (module `skillplan._native`).
+//! Python bindings of skillplan: the module `skillplan._native`.
+//!
+//! Thin wrappers only: every method converts numpy arrays to the core's types, calls the
+//! core with the GIL released for anything that loops over samples, and converts the answer
+//! back. The Pythonic API (scikit-learn vocabulary, argument checking, docstrings) lives in
+//! the pure-Python package `skillplan`.
+//!
+//! Arrays arrive as C-contiguous `float64` (the Python layer calls
+//! `numpy.asarray(x, dtype=float64, order="C")`); a non-contiguous array is refused with a
+//! `ValueError` rather than copied silently. While the GIL is released the input arrays are
+//! read without a copy, so another Python thread must not write to them meanwhile (the same
+//! contract as numpy's own GIL-free loops).
+//!
+//! Errors: every core [`Error`](skillplan_core::Error) becomes a Python exception (see
+//! [`errors`]); a Rust panic, which would be a bug, is caught and raised as `RuntimeError`
+//! so that no `PanicException` reaches Python.
+
 use pyo3::prelude::*;
 
+mod arrays;
+mod errors;
+mod gmm;
+mod skill;
+
+/// The extension module.
 #[pymodule]
-fn _native(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<gmm::PyGaussianMixture>()?;
+    m.add_class::<skill::PySkillModel>()?;
+    m.add_class::<skill::PySkillLibrary>()?;
+    m.add("LIBRARY_FORMAT", skillplan_core::skill::LIBRARY_FORMAT)?;
+    m.add("LIBRARY_VERSION", skillplan_core::skill::LIBRARY_VERSION)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

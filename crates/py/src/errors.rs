@@ -1,0 +1,78 @@
+//! Core errors to Python exceptions, and the GIL-free call that never lets a panic through.
+//!
+//! | core error | Python exception |
+//! | --- | --- |
+//! | `Io` | `OSError` built from `(errno, message, filename)`, so Python picks the subclass (`FileNotFoundError`, `PermissionError`, ...); `FileNotFoundError` whenever the kind is `NotFound` |
+//! | `Problem` (a failure raised by user code) | `RuntimeError` |
+//! | everything else (empty, non-finite, dimension, too few samples, config, not positive definite, infeasible, zero likelihood, bad score, not found, parse, format) | `ValueError` |
+//!
+//! The message is always the core error's `Display`.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use skillplan_core::Error;
+
+/// Converts a core error to the Python exception of the table above.
+pub(crate) fn to_py(e: Error) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        Error::Io { path, source } => {
+            if source.kind() == std::io::ErrorKind::NotFound {
+                PyFileNotFoundError::new_err((
+                    source.raw_os_error().unwrap_or(2),
+                    msg,
+                    path.display().to_string(),
+                ))
+            } else if let Some(errno) = source.raw_os_error() {
+                PyOSError::new_err((errno, msg, path.display().to_string()))
+            } else {
+                PyOSError::new_err(msg)
+            }
+        }
+        Error::Problem(_) => PyRuntimeError::new_err(msg),
+        _ => PyValueError::new_err(msg),
+    }
+}
+
+/// Extension for core results.
+pub(crate) trait IntoPy<T> {
+    /// The result with the error converted by [`to_py`].
+    fn py_err(self) -> PyResult<T>;
+}
+
+impl<T> IntoPy<T> for skillplan_core::Result<T> {
+    fn py_err(self) -> PyResult<T> {
+        self.map_err(to_py)
+    }
+}
+
+/// Runs `f` with the GIL released; a panic (a bug) becomes `RuntimeError`.
+pub(crate) fn detached<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    F: FnOnce() -> skillplan_core::Result<T> + Send,
+    T: Send,
+{
+    py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+        .map_err(panic_to_py)?
+        .py_err()
+}
+
+/// Runs `f` holding the GIL; a panic (a bug) becomes `RuntimeError`.
+pub(crate) fn guarded<T>(f: impl FnOnce() -> skillplan_core::Result<T>) -> PyResult<T> {
+    catch_unwind(AssertUnwindSafe(f))
+        .map_err(panic_to_py)?
+        .py_err()
+}
+
+fn panic_to_py(payload: Box<dyn std::any::Any + Send>) -> PyErr {
+    let what = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    PyRuntimeError::new_err(format!(
+        "internal error in skillplan (please report it): {what}"
+    ))
+}

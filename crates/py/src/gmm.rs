@@ -1,0 +1,240 @@
+//! `NativeGaussianMixture`: a fitted core [`GaussianMixture`].
+
+use std::path::PathBuf;
+
+use numpy::IntoPyArray;
+use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use pyo3::prelude::*;
+use skillplan_core::Error;
+use skillplan_core::gmm::{GaussianMixture, GmmConfig, Init};
+
+use crate::arrays;
+use crate::errors::{detached, guarded};
+
+/// A fitted full-covariance Gaussian mixture (immutable).
+#[pyclass(module = "skillplan._native", name = "NativeGaussianMixture", frozen)]
+#[derive(Debug, Clone)]
+pub(crate) struct PyGaussianMixture {
+    pub(crate) inner: GaussianMixture,
+}
+
+/// The core error for a JSON document that `serde_json` refused, under `path`.
+pub(crate) fn parse_error(e: serde_json::Error, path: Option<PathBuf>) -> Error {
+    Error::Parse {
+        path: path.unwrap_or_else(|| PathBuf::from("<string>")),
+        line: e.line(),
+        column: e.column(),
+        message: e.to_string(),
+    }
+}
+
+/// Samples `(n, d)` and the component of each `(n,)`.
+type Draws<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<i64>>);
+
+/// The core's initialisation named as scikit-learn's `init_params`.
+pub(crate) fn init_method(name: &str) -> PyResult<Init> {
+    match name {
+        "kmeans" => Ok(Init::KMeans),
+        "k-means++" => Ok(Init::KMeansPlusPlus),
+        other => Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "init_params must be 'kmeans' or 'k-means++', got {other:?}"
+        ))),
+    }
+}
+
+#[pymethods]
+impl PyGaussianMixture {
+    /// A mixture from its parameters: weights `(k,)`, means `(k, d)`, covariances `(k, d, d)`.
+    #[new]
+    fn new(
+        weights: PyReadonlyArray1<'_, f64>,
+        means: PyReadonlyArray2<'_, f64>,
+        covariances: PyReadonlyArray3<'_, f64>,
+    ) -> PyResult<Self> {
+        let w = arrays::slice1(&weights, "weights")?.to_vec();
+        let m = arrays::vectors(&means);
+        let c = arrays::matrices(&covariances);
+        guarded(|| GaussianMixture::new(w, m, c)).map(|inner| Self { inner })
+    }
+
+    /// Fits by EM (GIL released). `init` is `"kmeans"` or `"k-means++"`; `resp_init`
+    /// `(n, k)` replaces it.
+    #[staticmethod]
+    #[pyo3(signature = (x, n_components, *, max_iter, tol, reg_covar, n_init, seed, init, sample_weight=None, resp_init=None))]
+    fn fit(
+        py: Python<'_>,
+        x: PyReadonlyArray2<'_, f64>,
+        n_components: usize,
+        max_iter: usize,
+        tol: f64,
+        reg_covar: f64,
+        n_init: usize,
+        seed: u64,
+        init: &str,
+        sample_weight: Option<PyReadonlyArray1<'_, f64>>,
+        resp_init: Option<PyReadonlyArray2<'_, f64>>,
+    ) -> PyResult<Self> {
+        let rows = arrays::rows(&x, "X")?;
+        let sw = match &sample_weight {
+            Some(a) => Some(arrays::slice1(a, "sample_weight")?),
+            None => None,
+        };
+        let init = match &resp_init {
+            Some(r) => Init::Responsibilities(arrays::matrix(r)),
+            None => init_method(init)?,
+        };
+        let cfg = GmmConfig::new(n_components)
+            .max_iter(max_iter)
+            .tol(tol)
+            .reg_covar(reg_covar)
+            .n_init(n_init)
+            .seed(seed)
+            .init(init);
+        detached(py, || cfg.fit(&rows, sw)).map(|inner| Self { inner })
+    }
+
+    /// Number of components `k`.
+    #[getter]
+    fn n_components(&self) -> usize {
+        self.inner.n_components()
+    }
+
+    /// Number of features `d`.
+    #[getter]
+    fn n_features(&self) -> usize {
+        self.inner.n_features()
+    }
+
+    /// Weights, shape `(k,)`.
+    #[getter]
+    fn weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.weights().to_vec().into_pyarray(py)
+    }
+
+    /// Means, shape `(k, d)`.
+    #[getter]
+    fn means<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        arrays::vectors_to_py(py, self.inner.means(), self.inner.n_features())
+    }
+
+    /// Covariances, shape `(k, d, d)`.
+    #[getter]
+    fn covariances<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        arrays::matrices_to_py(py, self.inner.covariances(), self.inner.n_features())
+    }
+
+    /// EM iterations of the kept restart (0 for a model built from parameters).
+    #[getter]
+    fn n_iter(&self) -> usize {
+        self.inner.fit_info().n_iter
+    }
+
+    /// Whether the kept restart met `tol`.
+    #[getter]
+    fn converged(&self) -> bool {
+        self.inner.fit_info().converged
+    }
+
+    /// Final lower bound (mean log-likelihood).
+    #[getter]
+    fn lower_bound(&self) -> f64 {
+        self.inner.fit_info().lower_bound
+    }
+
+    /// Lower bound of every iteration.
+    #[getter]
+    fn lower_bounds(&self) -> Vec<f64> {
+        self.inner.fit_info().lower_bounds.clone()
+    }
+
+    /// Components re-seeded during the fit.
+    #[getter]
+    fn reseeded(&self) -> usize {
+        self.inner.fit_info().reseeded
+    }
+
+    /// Number of free parameters.
+    #[getter]
+    fn n_parameters(&self) -> usize {
+        self.inner.n_parameters()
+    }
+
+    /// Log-density of each row of `x` `(n, d)`, shape `(n,)` (GIL released).
+    fn score_samples<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let rows = arrays::rows(&x, "X")?;
+        let g = &self.inner;
+        Ok(detached(py, || g.score_samples(&rows))?.into_pyarray(py))
+    }
+
+    /// Mean log-density of the rows of `x` (GIL released).
+    fn score(&self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>) -> PyResult<f64> {
+        let rows = arrays::rows(&x, "X")?;
+        let g = &self.inner;
+        detached(py, || g.score(&rows))
+    }
+
+    /// Posterior of each component, shape `(n, k)` (GIL released).
+    fn predict_proba<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let rows = arrays::rows(&x, "X")?;
+        let g = &self.inner;
+        let p = detached(py, || g.predict_proba(&rows))?;
+        arrays::rows_to_py(py, p)
+    }
+
+    /// Most probable component of each row, shape `(n,)` (GIL released).
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let rows = arrays::rows(&x, "X")?;
+        let g = &self.inner;
+        let l = detached(py, || g.predict(&rows))?;
+        Ok(arrays::labels_to_py(py, l))
+    }
+
+    /// `n` draws `(n, d)` and their components `(n,)`, from the stream `seed` (GIL released).
+    fn sample<'py>(&self, py: Python<'py>, n: usize, seed: u64) -> PyResult<Draws<'py>> {
+        let g = &self.inner;
+        let (x, l) = detached(py, || Ok(g.sample(n, seed)))?;
+        Ok((arrays::rows_to_py(py, x)?, arrays::labels_to_py(py, l)))
+    }
+
+    /// Bayesian information criterion on `x` (GIL released).
+    fn bic(&self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>) -> PyResult<f64> {
+        let rows = arrays::rows(&x, "X")?;
+        let g = &self.inner;
+        detached(py, || g.bic(&rows))
+    }
+
+    /// The core's JSON document of the mixture.
+    fn to_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.inner).map_err(|e| {
+            pyo3::exceptions::PyValueError::new_err(format!("cannot serialise the mixture: {e}"))
+        })
+    }
+
+    /// Parses the core's JSON document; errors name `path` (default `<string>`), line and column.
+    #[staticmethod]
+    #[pyo3(signature = (s, path=None))]
+    fn from_json(s: &str, path: Option<PathBuf>) -> PyResult<Self> {
+        guarded(|| serde_json::from_str::<GaussianMixture>(s).map_err(|e| parse_error(e, path)))
+            .map(|inner| Self { inner })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "NativeGaussianMixture(n_components={}, n_features={})",
+            self.inner.n_components(),
+            self.inner.n_features()
+        )
+    }
+}
