@@ -1,0 +1,40 @@
+"""skillplan: learning-from-demonstration planning with skill models.
+
+Demonstrations are cut into segments, one per action; each action's features are modelled
+by a :class:`SkillModel` (a standardiser and a full-covariance :class:`GaussianMixture`),
+and a cross-entropy planner samples trajectory parameters whose rollouts look like the
+expert's. The numerics run in Rust (module ``skillplan._native``) with the GIL released.
+
+Notation
+--------
+``x``
+    features of one step, shape ``(n_features,)``; data sets are arrays of shape
+    ``(n_samples, n_features)``, one sample per row.
+``z``
+    standardised features ``z = (x - mean) / scale``.
+``k``, ``d``, ``n``
+    number of mixture components, of features, of samples.
+``w_c``, ``mu_c``, ``Sigma_c``
+    weight, mean and covariance of component ``c``:
+    ``p(x) = sum_c w_c N(x; mu_c, Sigma_c)``.
+``xi``
+    trajectory parameters of the planner; ``pi(xi | v)`` its sampling distribution;
+    ``l_j`` the log-weight of sample ``j``; ``alpha`` the step size; ``beta`` the goal weight.
+
+Randomness: every random choice takes an int seed (``random_state``), ``None`` meaning 0;
+the same seed gives the same bits on any number of threads.
+"""
+
+from ._checks import NotFittedError
+from ._gmm import GaussianMixture
+from ._skill import SkillLibrary, SkillModel, Standardizer
+from ._native import __version__
+
+__all__ = [
+    "GaussianMixture",
+    "NotFittedError",
+    "SkillLibrary",
+    "SkillModel",
+    "Standardizer",
+    "__version__",
+]

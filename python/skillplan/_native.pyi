@@ -1,0 +1,155 @@
+"""Type stubs of the Rust extension ``skillplan._native``.
+
+Thin wrappers of the core crate: arrays must be C-contiguous float64 of the stated number
+of dimensions (the ``skillplan`` package converts user input before calling these). Core
+errors are raised as ``ValueError``; file errors as ``OSError`` (``FileNotFoundError`` for a
+missing file); a failure inside user code as ``RuntimeError``.
+"""
+
+from os import PathLike
+from typing import List, Optional, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+_F64 = npt.NDArray[np.float64]
+_I64 = npt.NDArray[np.int64]
+_Path = Union[str, PathLike[str]]
+
+__version__: str
+LIBRARY_FORMAT: str
+LIBRARY_VERSION: int
+
+class NativeGaussianMixture:
+    """A fitted full-covariance Gaussian mixture (immutable)."""
+
+    def __init__(self, weights: _F64, means: _F64, covariances: _F64) -> None:
+        """From weights ``(k,)``, means ``(k, d)``, covariances ``(k, d, d)``."""
+    @staticmethod
+    def fit(
+        x: _F64,
+        n_components: int,
+        *,
+        max_iter: int,
+        tol: float,
+        reg_covar: float,
+        n_init: int,
+        seed: int,
+        init: str,
+        sample_weight: Optional[_F64] = None,
+        resp_init: Optional[_F64] = None,
+    ) -> "NativeGaussianMixture":
+        """EM on ``x`` ``(n, d)``; ``sample_weight`` ``(n,)``; ``resp_init`` ``(n, k)``."""
+    @property
+    def n_components(self) -> int: ...
+    @property
+    def n_features(self) -> int: ...
+    @property
+    def weights(self) -> _F64:
+        """Shape ``(k,)``."""
+    @property
+    def means(self) -> _F64:
+        """Shape ``(k, d)``."""
+    @property
+    def covariances(self) -> _F64:
+        """Shape ``(k, d, d)``."""
+    @property
+    def n_iter(self) -> int: ...
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def lower_bound(self) -> float: ...
+    @property
+    def lower_bounds(self) -> List[float]: ...
+    @property
+    def reseeded(self) -> int: ...
+    @property
+    def n_parameters(self) -> int: ...
+    def score_samples(self, x: _F64) -> _F64:
+        """``(n, d)`` -> ``(n,)``."""
+    def score(self, x: _F64) -> float: ...
+    def predict_proba(self, x: _F64) -> _F64:
+        """``(n, d)`` -> ``(n, k)``."""
+    def predict(self, x: _F64) -> _I64:
+        """``(n, d)`` -> ``(n,)``."""
+    def sample(self, n: int, seed: int) -> Tuple[_F64, _I64]:
+        """Draws ``(n, d)`` and their components ``(n,)``."""
+    def bic(self, x: _F64) -> float: ...
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(s: str, path: Optional[_Path] = None) -> "NativeGaussianMixture": ...
+
+class NativeSkillModel:
+    """A skill: action, feature names, standardiser, mixture (immutable)."""
+
+    def __init__(
+        self,
+        action: str,
+        feature_names: List[str],
+        mean: _F64,
+        scale: _F64,
+        gmm: NativeGaussianMixture,
+    ) -> None: ...
+    @staticmethod
+    def fit(
+        action: str,
+        feature_names: List[str],
+        x: _F64,
+        n_components: int,
+        *,
+        max_iter: int,
+        tol: float,
+        reg_covar: float,
+        n_init: int,
+        seed: int,
+        init: str,
+    ) -> "NativeSkillModel": ...
+    @staticmethod
+    def fit_by_bic(
+        action: str,
+        feature_names: List[str],
+        x: _F64,
+        ks: List[int],
+        *,
+        max_iter: int,
+        tol: float,
+        reg_covar: float,
+        n_init: int,
+        seed: int,
+        init: str,
+    ) -> "NativeSkillModel": ...
+    @property
+    def action(self) -> str: ...
+    @property
+    def feature_names(self) -> List[str]: ...
+    @property
+    def n_features(self) -> int: ...
+    @property
+    def mean(self) -> _F64: ...
+    @property
+    def scale(self) -> _F64: ...
+    @property
+    def gmm(self) -> NativeGaussianMixture: ...
+    def log_pdf(self, x: _F64) -> float:
+        """``(d,)`` -> log-density."""
+    def score_samples(self, x: _F64) -> _F64:
+        """``(n, d)`` -> ``(n,)``."""
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(s: str, path: Optional[_Path] = None) -> "NativeSkillModel": ...
+
+class NativeSkillLibrary:
+    """A named set of skills."""
+
+    def __init__(self) -> None: ...
+    def insert(self, model: NativeSkillModel) -> None: ...
+    def get(self, action: str) -> NativeSkillModel: ...
+    def contains(self, action: str) -> bool: ...
+    def actions(self) -> List[str]: ...
+    def __len__(self) -> int: ...
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(s: str) -> "NativeSkillLibrary": ...
+    def save(self, path: _Path) -> None: ...
+    @staticmethod
+    def load(path: _Path) -> "NativeSkillLibrary": ...
