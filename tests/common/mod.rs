@@ -46,3 +46,28 @@ pub fn normal_rows(n: usize, d: usize, seed: u64) -> Rows<'static> {
     )
     .unwrap()
 }
+
+/// The shared Needle Master data folder: `$SKILLPLAN_DATA/needle-master/human-2015-10-19`,
+/// `SKILLPLAN_DATA` defaulting to `../shared/data` beside the repository. When it is absent
+/// (and `SKILLPLAN_DATA` is not set), prints a visible skip line and returns `None`; when
+/// `SKILLPLAN_DATA` is set, its absence is a failure.
+pub fn needle_data() -> Option<std::path::PathBuf> {
+    let root = std::env::var_os("SKILLPLAN_DATA").map(std::path::PathBuf::from);
+    let explicit = root.is_some();
+    let root = root
+        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let dir = root.join("needle-master/human-2015-10-19");
+    if dir.is_dir() {
+        return Some(dir);
+    }
+    assert!(
+        !explicit,
+        "SKILLPLAN_DATA is set but {} does not exist",
+        dir.display()
+    );
+    eprintln!(
+        "SKIPPED: shared Needle Master data not found at {} (set SKILLPLAN_DATA)",
+        dir.display()
+    );
+    None
+}

@@ -1,6 +1,11 @@
 //! The worlds of skillplan: the Needle Master game and arm workcells.
 //!
-//! Each world implements [`skillplan_core::cem::Problem`] for its actions. The Needle Master
-//! game and the arm workcell arrive in their own modules.
+//! Each world implements [`skillplan_core::cem::Problem`] for its actions.
+//!
+//! - [`needle`]: the Needle Master game, faithful enough to replay recorded human trials.
 
+pub mod error;
+pub mod needle;
+
+pub use error::{Error, Result};
 pub use skillplan_core as core;

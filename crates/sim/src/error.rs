@@ -1,0 +1,42 @@
+//! The crate's one error type.
+
+use std::path::PathBuf;
+
+/// Result with the crate's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Everything that can go wrong in `skillplan-sim`; each variant names the file and line
+/// (or the field) at fault.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A file could not be read or written.
+    #[error("{}: {source}", .path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A line of a file is malformed.
+    #[error("{}:{line}: {message}", .path.display())]
+    Parse {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// 1-based line number (0 when the file as a whole is at fault).
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value given in code is out of its range.
+    #[error("invalid {field}: {reason}")]
+    Invalid {
+        /// The field.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// An error of the core library.
+    #[error(transparent)]
+    Core(#[from] skillplan_core::Error),
+}

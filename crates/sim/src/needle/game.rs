@@ -1,0 +1,344 @@
+//! The game's physics tick, gate status, tissue damage, end of level and score.
+//!
+//! One tick (20 ms), as the game does it:
+//! 1. the surface the tip is in: the *pre-move* tip truncated to integer pixels, tested
+//!    against every surface polygon; the last one in the level's list that contains it wins;
+//! 2. commands adjusted: outside tissue |movement| is clipped to 75 px; in normal tissue the
+//!    rotation is halved, and if |rotation / 2| > 0.01 the surface takes
+//!    `100 (|rotation / 2| - 0.01)` damage and the rotation becomes `0.02 sign(rotation)`; in
+//!    deep tissue nothing moves and the level fails;
+//! 3. `w += rotation`, then the tip moves `movement (cos w, sin w)` along the *new*
+//!    heading, then `w` is wrapped into `[0, 2 pi]`;
+//! 4. every gate's status is updated with the new tip position.
+
+use std::f64::consts::PI;
+
+use serde::{Deserialize, Serialize};
+
+use super::level::{Level, P2};
+
+/// Clip of |movement| outside tissue, pixels per tick.
+pub const MAX_MOVEMENT: f64 = 75.0;
+/// Milliseconds per tick.
+pub const TICK_MS: f64 = 20.0;
+/// The game's time limit, milliseconds.
+pub const TIME_LIMIT_MS: f64 = 10_000.0;
+
+/// The needle: tip position (screen pixels, y down) and heading `w`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Needle {
+    /// Tip x.
+    pub x: f64,
+    /// Tip y (down).
+    pub y: f64,
+    /// Heading `w`.
+    pub w: f64,
+}
+
+/// A gate's progress.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GateStatus {
+    /// Not touched yet.
+    #[default]
+    Untouched,
+    /// The tip is, or was, inside it while it was next.
+    Entered,
+    /// Entered and left without touching a bar: cleared.
+    Passed,
+    /// A bar was touched before it was passed: broken.
+    Failed,
+}
+
+/// Which kind of surface the tip is in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Medium {
+    /// No tissue.
+    Air,
+    /// Normal tissue, with the surface's index.
+    Tissue(usize),
+    /// Deep tissue, with the surface's index.
+    Deep(usize),
+}
+
+/// The outcome of an attempt, as the CLI's JSON reports it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    /// Gates the tip entered while they were next.
+    pub gates_entered: usize,
+    /// Gates passed.
+    pub gates_cleared: usize,
+    /// Gates broken (a bar touched).
+    pub gates_broken: usize,
+    /// Whether the tip left the screen on the right.
+    pub finished: bool,
+    /// Whether the tip touched deep tissue.
+    pub deep_tissue: bool,
+    /// Total tissue damage.
+    pub damage: f64,
+    /// The game's score.
+    pub score: f64,
+}
+
+/// Even-odd point-in-polygon test.
+pub fn point_in_polygon(p: P2, poly: &[P2]) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    let mut j = n - 1;
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[j]);
+        if (a[1] > p[1]) != (b[1] > p[1])
+            && p[0] < (b[0] - a[0]) * (p[1] - a[1]) / (b[1] - a[1]) + a[0]
+        {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+/// A level prepared for fast ticks: polygons in screen space.
+#[derive(Clone, Debug)]
+pub struct World {
+    /// The level.
+    pub level: Level,
+    surfaces: Vec<(bool, Vec<P2>)>,
+}
+
+impl World {
+    /// Prepares `level`.
+    pub fn new(level: Level) -> Self {
+        let surfaces = level
+            .surfaces
+            .iter()
+            .map(|s| (s.deep, s.screen_polygon(level.height)))
+            .collect();
+        Self { level, surfaces }
+    }
+
+    /// The medium at the tip, tested as the game does: truncated to integer pixels, the
+    /// last containing surface winning.
+    pub fn medium(&self, x: f64, y: f64) -> Medium {
+        let p = [x.trunc(), y.trunc()];
+        for (i, (deep, poly)) in self.surfaces.iter().enumerate().rev() {
+            if point_in_polygon(p, poly) {
+                return if *deep {
+                    Medium::Deep(i)
+                } else {
+                    Medium::Tissue(i)
+                };
+            }
+        }
+        Medium::Air
+    }
+
+    /// Whether `p` lies in deep tissue (exact point, no truncation).
+    pub fn in_deep_tissue(&self, p: P2) -> bool {
+        self.surfaces
+            .iter()
+            .rev()
+            .find(|(_, poly)| point_in_polygon(p, poly))
+            .is_some_and(|s| s.0)
+    }
+}
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tick {
+    /// The medium at the pre-move tip.
+    pub medium: Medium,
+    /// Movement after adjustment.
+    pub movement: f64,
+    /// Rotation after adjustment.
+    pub rotation: f64,
+    /// Damage taken this tick.
+    pub damage: f64,
+}
+
+/// Moves `n` by one tick of the commands, as the game does (steps 1-3 of the module docs).
+pub fn step(world: &World, n: &mut Needle, movement: f64, rotation: f64) -> Tick {
+    let medium = world.medium(n.x, n.y);
+    let (mut mv, mut rot, mut damage) = (movement, rotation, 0.0);
+    match medium {
+        Medium::Air => mv = mv.clamp(-MAX_MOVEMENT, MAX_MOVEMENT),
+        Medium::Tissue(_) => {
+            rot /= 2.0;
+            if rot.abs() > 0.01 {
+                damage = 100.0 * (rot.abs() - 0.01);
+                rot = 0.02 * rot.signum();
+            }
+        }
+        Medium::Deep(_) => {
+            mv = 0.0;
+            rot = 0.0;
+        }
+    }
+    n.w += rot;
+    n.x += mv * n.w.cos();
+    n.y += mv * n.w.sin();
+    if n.w > 2.0 * PI {
+        n.w -= 2.0 * PI;
+    } else if n.w < 0.0 {
+        n.w += 2.0 * PI;
+    }
+    Tick {
+        medium,
+        movement: mv,
+        rotation: rot,
+        damage,
+    }
+}
+
+/// Whether `p` is inside the rectangle given by 4 corners in order.
+pub fn in_quad(p: P2, q: &[P2; 4]) -> bool {
+    // Inside iff on the same side of all four edges.
+    let mut sign = 0.0;
+    for i in 0..4 {
+        let (a, b) = (q[i], q[(i + 1) % 4]);
+        let c = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+        if c == 0.0 {
+            continue;
+        }
+        if sign == 0.0 {
+            sign = c.signum();
+        } else if c.signum() != sign {
+            return false;
+        }
+    }
+    true
+}
+
+/// A game in progress: the needle, gate statuses, damage, path length and time.
+#[derive(Clone, Debug)]
+pub struct Game<'w> {
+    world: &'w World,
+    /// The needle.
+    pub needle: Needle,
+    /// Status of each gate.
+    pub gates: Vec<GateStatus>,
+    /// Whether each gate was ever entered while it was next (a gate broken on the way out
+    /// was entered too).
+    pub entered: Vec<bool>,
+    /// Damage per surface.
+    pub damage: Vec<f64>,
+    /// Whether deep tissue was touched.
+    pub deep_tissue: bool,
+    /// Tip path length in screen fractions (x/W, y/H).
+    pub path_length: f64,
+    /// Ticks played.
+    pub ticks: usize,
+}
+
+impl<'w> Game<'w> {
+    /// A new game with the needle at `needle`.
+    pub fn new(world: &'w World, needle: Needle) -> Self {
+        Self {
+            world,
+            needle,
+            gates: vec![GateStatus::Untouched; world.level.gates.len()],
+            entered: vec![false; world.level.gates.len()],
+            damage: vec![0.0; world.level.surfaces.len()],
+            deep_tissue: false,
+            path_length: 0.0,
+            ticks: 0,
+        }
+    }
+
+    /// The world played in.
+    pub fn world(&self) -> &'w World {
+        self.world
+    }
+
+    /// Index of the first gate neither passed nor failed.
+    pub fn next_gate(&self) -> Option<usize> {
+        self.gates
+            .iter()
+            .position(|s| !matches!(s, GateStatus::Passed | GateStatus::Failed))
+    }
+
+    /// Whether the level is over: finished (off the right edge), deep tissue, or a surface
+    /// with damage 100.
+    pub fn is_over(&self) -> bool {
+        self.finished() || self.failed()
+    }
+
+    /// Whether the tip left the screen on the right.
+    pub fn finished(&self) -> bool {
+        self.needle.x > self.world.level.width
+    }
+
+    /// Whether the level failed.
+    pub fn failed(&self) -> bool {
+        self.deep_tissue || self.damage.iter().any(|&d| d >= 100.0)
+    }
+
+    /// Plays one tick of raw commands.
+    pub fn tick(&mut self, movement: f64, rotation: f64) -> Tick {
+        let before = [self.needle.x, self.needle.y];
+        let t = step(self.world, &mut self.needle, movement, rotation);
+        match t.medium {
+            Medium::Tissue(i) => self.damage[i] += t.damage,
+            Medium::Deep(_) => self.deep_tissue = true,
+            Medium::Air => {}
+        }
+        let (w, h) = (self.world.level.width, self.world.level.height);
+        self.path_length +=
+            ((self.needle.x - before[0]) / w).hypot((self.needle.y - before[1]) / h);
+        self.ticks += 1;
+        self.update_gates();
+        t
+    }
+
+    /// Updates every gate with the tip where it is now.
+    pub fn update_gates(&mut self) {
+        let p = [self.needle.x, self.needle.y];
+        let next = self.next_gate();
+        for (i, g) in self.world.level.gates.iter().enumerate() {
+            let s = &mut self.gates[i];
+            if *s != GateStatus::Passed && (in_quad(p, &g.top) || in_quad(p, &g.bottom)) {
+                *s = GateStatus::Failed;
+            } else if in_quad(p, &g.corners) {
+                if next == Some(i) && *s == GateStatus::Untouched {
+                    *s = GateStatus::Entered;
+                    self.entered[i] = true;
+                }
+            } else if *s == GateStatus::Entered {
+                *s = GateStatus::Passed;
+            }
+        }
+    }
+
+    /// The outcome so far, with the game's score for `elapsed_ms` of play.
+    pub fn outcome(&self, elapsed_ms: f64) -> Outcome {
+        let n = self.gates.len();
+        let count = |f: &dyn Fn(&GateStatus) -> bool| self.gates.iter().filter(|s| f(s)).count();
+        let passed = count(&|s| *s == GateStatus::Passed);
+        let failed = count(&|s| *s == GateStatus::Failed);
+        let entered = self.entered.iter().filter(|&&e| e).count();
+        // `+ 0.0` turns the empty sum -0.0 into 0.0.
+        let damage: f64 = self.damage.iter().sum::<f64>() + 0.0;
+        let gate_score = if n == 0 {
+            1000.0
+        } else {
+            1000.0 * passed as f64 / n as f64
+        };
+        let remaining = (TIME_LIMIT_MS - elapsed_ms).max(0.0);
+        let time_score = if remaining > 5000.0 {
+            1000.0
+        } else {
+            1000.0 * remaining / 5000.0
+        };
+        let score = gate_score - 50.0 * self.path_length - 4.0 * damage + time_score
+            - if self.deep_tissue { 1000.0 } else { 0.0 };
+        Outcome {
+            gates_entered: entered,
+            gates_cleared: passed,
+            gates_broken: failed,
+            finished: self.finished(),
+            deep_tissue: self.deep_tissue,
+            damage,
+            score,
+        }
+    }
+}
