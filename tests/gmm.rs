@@ -300,3 +300,27 @@ fn a_component_without_mass_is_reseeded_and_the_fit_recovers() {
     );
     assert!(fit.weights().iter().all(|w| (w - 0.5).abs() < 0.01));
 }
+
+#[test]
+fn responsibilities_must_be_rows_of_probabilities_and_unrun_fits_still_save() {
+    let x = normal_rows(50, 2, 1);
+    let r = DMatrix::from_element(50, 2, 0.7);
+    let e = GmmConfig::new(2)
+        .init(Init::Responsibilities(r))
+        .fit(&x, None)
+        .unwrap_err();
+    assert!(e.to_string().contains("row 0 sums to 1.4"), "{e}");
+    // No iteration run: the lower bound is -inf, written as null, read back as -inf.
+    let r = DMatrix::from_fn(50, 2, |i, c| f64::from(u8::from(i % 2 == c)));
+    let g = GmmConfig::new(2)
+        .init(Init::Responsibilities(r))
+        .max_iter(0)
+        .fit(&x, None)
+        .unwrap();
+    assert_eq!(g.fit_info().lower_bound, f64::NEG_INFINITY);
+    let s = serde_json::to_string(&g).unwrap();
+    assert!(s.contains("\"lower_bound\":null"), "{s}");
+    let back: GaussianMixture = serde_json::from_str(&s).unwrap();
+    assert_eq!(back.fit_info().lower_bound, f64::NEG_INFINITY);
+    assert_eq!(g, back);
+}

@@ -25,16 +25,19 @@ Randomness: every random choice takes an int seed (``random_state``), ``None`` m
 the same seed gives the same bits on any number of threads.
 """
 
+from . import cem
 from ._checks import NotFittedError
 from ._gmm import GaussianMixture
 from ._skill import SkillLibrary, SkillModel, Standardizer
-from ._native import __version__
+from ._native import InfeasibleError, __version__
 
 __all__ = [
     "GaussianMixture",
+    "InfeasibleError",
     "NotFittedError",
     "SkillLibrary",
     "SkillModel",
     "Standardizer",
     "__version__",
+    "cem",
 ]

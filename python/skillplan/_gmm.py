@@ -61,7 +61,7 @@ class GaussianMixture:
         Seed of the k-means++ initialisation and of :meth:`sample`. ``None`` means seed 0,
         so that an unseeded fit is still reproducible; an int must be in ``[0, 2**64)``.
         numpy ``RandomState``/``Generator`` objects are not accepted.
-    init_params : {"k-means++", "kmeans"}, default="k-means++"
+    init_params : {"k-means++", "kmeans"}, default="kmeans"
         How each restart starts. Both seed ``k`` centres by greedy k-means++ (``2 + ln k``
         candidates per centre, as scikit-learn). ``"k-means++"`` then assigns every sample
         wholly to its nearest seed; ``"kmeans"`` (scikit-learn's default) first refines the
@@ -113,7 +113,7 @@ class GaussianMixture:
         max_iter: int = 100,
         n_init: int = 1,
         random_state: Optional[int] = None,
-        init_params: str = "k-means++",
+        init_params: str = "kmeans",
     ) -> None:
         self.n_components = n_components
         self.tol = tol

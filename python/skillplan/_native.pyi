@@ -7,7 +7,7 @@ missing file); a failure inside user code as ``RuntimeError``.
 """
 
 from os import PathLike
-from typing import List, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -153,3 +153,17 @@ class NativeSkillLibrary:
     def save(self, path: _Path) -> None: ...
     @staticmethod
     def load(path: _Path) -> "NativeSkillLibrary": ...
+
+class InfeasibleError(ValueError):
+    """The planner's rejection budget ran out."""
+
+def cem_optimize(
+    evaluate: Callable[[_F64], Tuple[_F64, _F64, _F64, List[Optional[str]]]],
+    dim: int,
+    config: str,
+    *,
+    mean: Optional[_F64] = None,
+    cov: Optional[_F64] = None,
+    mixture: Optional[NativeGaussianMixture] = None,
+) -> Dict[str, Any]:
+    """Runs the planner with a canonical batch evaluator; ``config`` is CemConfig JSON."""

@@ -399,6 +399,13 @@ fn responsibilities_from(r: &DMatrix<f64>, n: usize, k: usize) -> Result<Vec<f64
             }
             out[i * k + c] = v;
         }
+        let s: f64 = out[i * k..(i + 1) * k].iter().sum();
+        if (s - 1.0).abs() > 1e-6 {
+            return Err(Error::config(
+                "initial responsibilities",
+                format!("row {i} sums to {s}, not 1"),
+            ));
+        }
     }
     Ok(out)
 }
@@ -586,7 +593,8 @@ fn m_step(x: &Rows<'_>, sw: Option<&[f64]>, resp: &[f64], k: usize, reg: f64) ->
             for i in 0..d {
                 m[(i, i)] += reg;
             }
-            m
+            // Exact symmetry, so that a saved model always loads (rounding leaves ulps).
+            (&m + m.transpose()) * 0.5
         })
         .collect();
     Params {
@@ -647,11 +655,15 @@ fn e_step(
                 for c in 0..k {
                     v[c] = lp[c * nb + j];
                 }
-                let lse = logsumexp(&v);
+                // One exp per component: r_c = exp(v_c - max) / sum.
+                let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let mut sum = 0.0;
                 for c in 0..k {
-                    r[c] = (v[c] - lse).exp();
+                    r[c] = (v[c] - m).exp();
+                    sum += r[c];
                 }
-                ll += sw.map_or(1.0, |s| s[ch * CHUNK + j]) * lse;
+                r.iter_mut().for_each(|x| *x /= sum);
+                ll += sw.map_or(1.0, |s| s[ch * CHUNK + j]) * (m + sum.ln());
             }
             ll
         })
@@ -749,12 +761,31 @@ pub struct FitInfo {
     pub n_iter: usize,
     /// Whether the kept restart met `tol` before `max_iter`.
     pub converged: bool,
-    /// Final lower bound (mean log-likelihood at the start of the last iteration).
+    /// Final lower bound (mean log-likelihood at the start of the last iteration); minus
+    /// infinity when no iteration ran (saved as `null`).
+    #[serde(with = "neg_inf_as_null")]
     pub lower_bound: f64,
     /// Lower bound of every iteration of the kept restart.
     pub lower_bounds: Vec<f64>,
     /// Components re-seeded during the fit.
     pub reseeded: usize,
+}
+
+/// JSON has no infinities: minus infinity is written as `null`.
+mod neg_inf_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub(super) fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
+    }
 }
 
 /// A fitted Gaussian mixture: `p(x) = sum_c w_c N(x; mu_c, Sigma_c)`.

@@ -4,6 +4,7 @@
 //! | --- | --- |
 //! | `Io` | `OSError` built from `(errno, message, filename)`, so Python picks the subclass (`FileNotFoundError`, `PermissionError`, ...); `FileNotFoundError` whenever the kind is `NotFound` |
 //! | `Problem` (a failure raised by user code) | `RuntimeError` |
+//! | `Infeasible` (the planner's rejection budget ran out) | `InfeasibleError`, a `ValueError` |
 //! | everything else (empty, non-finite, dimension, too few samples, config, not positive definite, infeasible, zero likelihood, bad score, not found, parse, format) | `ValueError` |
 //!
 //! The message is always the core error's `Display`.
@@ -13,6 +14,13 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use skillplan_core::Error;
+
+pyo3::create_exception!(
+    _native,
+    InfeasibleError,
+    PyValueError,
+    "The planner's rejection budget ran out: too few samples were feasible."
+);
 
 /// Converts a core error to the Python exception of the table above.
 pub(crate) fn to_py(e: Error) -> PyErr {
@@ -32,6 +40,7 @@ pub(crate) fn to_py(e: Error) -> PyErr {
             }
         }
         Error::Problem(_) => PyRuntimeError::new_err(msg),
+        Error::Infeasible { .. } => InfeasibleError::new_err(msg),
         _ => PyValueError::new_err(msg),
     }
 }

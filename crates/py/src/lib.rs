@@ -18,6 +18,7 @@
 use pyo3::prelude::*;
 
 mod arrays;
+mod cem;
 mod errors;
 mod gmm;
 mod skill;
@@ -28,6 +29,11 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<gmm::PyGaussianMixture>()?;
     m.add_class::<skill::PySkillModel>()?;
     m.add_class::<skill::PySkillLibrary>()?;
+    m.add_function(wrap_pyfunction!(cem::cem_optimize, m)?)?;
+    m.add(
+        "InfeasibleError",
+        m.py().get_type::<errors::InfeasibleError>(),
+    )?;
     m.add("LIBRARY_FORMAT", skillplan_core::skill::LIBRARY_FORMAT)?;
     m.add("LIBRARY_VERSION", skillplan_core::skill::LIBRARY_VERSION)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -42,19 +42,18 @@ impl Gate {
     pub fn new(pos: P2, angle: f64, scale: f64, width: f64, height: f64) -> Self {
         let c = [pos[0] * width, (1.0 - pos[1]) * height];
         let e = [angle.cos(), angle.sin()];
-        let n = [-e[1], e[0]];
+        // The corner order of the game's files: the first corner at +n of the first end.
+        let n = [e[1], -e[0]];
         let a = 0.05 * height * scale;
         let b = 0.03 * height * scale;
         let bar = (height / 100.0).floor() * scale;
-        let rect = |from: f64, to: f64| -> [P2; 4] {
-            let p = |t: f64, s: f64| [c[0] + t * e[0] + s * n[0], c[1] + t * e[1] + s * n[1]];
-            [p(to, b), p(from, b), p(from, -b), p(to, -b)]
-        };
+        let p = |t: f64, s: f64| [c[0] + t * e[0] + s * n[0], c[1] + t * e[1] + s * n[1]];
+        let rect = |t0: f64, t1: f64| -> [P2; 4] { [p(t0, b), p(t1, b), p(t1, -b), p(t0, -b)] };
         Gate {
             pos,
             angle,
-            corners: rect(-a, a),
-            top: rect(a - bar, a),
+            corners: rect(a, -a),
+            top: rect(a, a - bar),
             bottom: rect(-a, -a + bar),
         }
     }
