@@ -20,9 +20,7 @@ def gaussian_log_lik(X, mean, var):
 
 
 def reach(X):
-    feasible = np.where(inside(X), "obstacle", True).tolist()
-    feasible = [True if f == "True" else f for f in feasible]
-    return gaussian_log_lik(X, TARGET, 0.25), feasible
+    return gaussian_log_lik(X, TARGET, 0.25), ["obstacle" if h else True for h in inside(X)]
 
 
 def test_converges_past_an_obstacle_and_never_accepts_inside_it():
