@@ -276,6 +276,10 @@ def optimize(
         For bad settings, shapes, or values returned by ``rollout``. An exception raised
         by ``rollout`` itself propagates unchanged.
     """
+    if weighting not in ("mean_log_likelihood", "sum_likelihood"):
+        raise ValueError(
+            f"weighting must be 'mean_log_likelihood' or 'sum_likelihood', got {weighting!r}"
+        )
     if skill is not None and not isinstance(skill, SkillModel):
         raise ValueError("skill must be a skillplan.SkillModel")
     if goal is not None and not isinstance(goal, SkillModel):

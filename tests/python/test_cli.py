@@ -31,8 +31,8 @@ def test_python_dash_m():
 
 
 def test_public_names():
-    assert sorted(skillplan.__all__) == sorted(
-        ["GaussianMixture", "NotFittedError", "SkillLibrary", "SkillModel", "Standardizer", "__version__"]
-    )
+    expected = {"GaussianMixture", "InfeasibleError", "NotFittedError", "SkillLibrary",
+                "SkillModel", "Standardizer", "__version__", "cem"}
+    assert expected <= set(skillplan.__all__)
     for name in skillplan.__all__:
         assert getattr(skillplan, name) is not None

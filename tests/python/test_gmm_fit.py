@@ -183,7 +183,7 @@ def test_params_protocol():
         max_iter=100,
         n_init=1,
         random_state=5,
-        init_params="k-means++",
+        init_params="kmeans",
     )
     assert GaussianMixture(**p).get_params() == p
     assert gm.set_params(n_components=2) is gm and gm.n_components == 2
