@@ -8,6 +8,11 @@
 //! | everything else (empty, non-finite, dimension, too few samples, config, not positive definite, infeasible, zero likelihood, bad score, not found, parse, format) | `ValueError` |
 //!
 //! The message is always the core error's `Display`.
+//!
+//! Simulator errors ([`skillplan_sim::Error`], see [`sim_to_py`]): `Io` becomes `OSError`
+//! exactly as the core's (`FileNotFoundError` for a missing file); `Core` is mapped as the
+//! core error it wraps; everything else (`Parse`, naming file and line; `Invalid`) is
+//! `ValueError`. The message is the simulator error's `Display`.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
@@ -26,21 +31,33 @@ pyo3::create_exception!(
 pub(crate) fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
     match e {
-        Error::Io { path, source } => {
-            if source.kind() == std::io::ErrorKind::NotFound {
-                PyFileNotFoundError::new_err((
-                    source.raw_os_error().unwrap_or(2),
-                    msg,
-                    path.display().to_string(),
-                ))
-            } else if let Some(errno) = source.raw_os_error() {
-                PyOSError::new_err((errno, msg, path.display().to_string()))
-            } else {
-                PyOSError::new_err(msg)
-            }
-        }
+        Error::Io { path, source } => io_to_py(&path, &source, msg),
         Error::Problem(_) => PyRuntimeError::new_err(msg),
         Error::Infeasible { .. } => InfeasibleError::new_err(msg),
+        _ => PyValueError::new_err(msg),
+    }
+}
+
+fn io_to_py(path: &std::path::Path, source: &std::io::Error, msg: String) -> PyErr {
+    if source.kind() == std::io::ErrorKind::NotFound {
+        PyFileNotFoundError::new_err((
+            source.raw_os_error().unwrap_or(2),
+            msg,
+            path.display().to_string(),
+        ))
+    } else if let Some(errno) = source.raw_os_error() {
+        PyOSError::new_err((errno, msg, path.display().to_string()))
+    } else {
+        PyOSError::new_err(msg)
+    }
+}
+
+/// Converts a simulator error to a Python exception (see the module docs).
+pub(crate) fn sim_to_py(e: skillplan_sim::Error) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        skillplan_sim::Error::Io { path, source } => io_to_py(&path, &source, msg),
+        skillplan_sim::Error::Core(core) => to_py(core),
         _ => PyValueError::new_err(msg),
     }
 }
@@ -66,6 +83,18 @@ where
     py.detach(|| catch_unwind(AssertUnwindSafe(f)))
         .map_err(panic_to_py)?
         .py_err()
+}
+
+/// Runs `f` (a simulator call) with the GIL released; a panic (a bug) becomes
+/// `RuntimeError`.
+pub(crate) fn detached_sim<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    F: FnOnce() -> skillplan_sim::Result<T> + Send,
+    T: Send,
+{
+    py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+        .map_err(panic_to_py)?
+        .map_err(sim_to_py)
 }
 
 /// Runs `f` holding the GIL; a panic (a bug) becomes `RuntimeError`.

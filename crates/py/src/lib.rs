@@ -21,6 +21,7 @@ mod arrays;
 mod cem;
 mod errors;
 mod gmm;
+mod needle;
 mod skill;
 
 /// The extension module.
@@ -30,6 +31,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<skill::PySkillModel>()?;
     m.add_class::<skill::PySkillLibrary>()?;
     m.add_function(wrap_pyfunction!(cem::cem_optimize, m)?)?;
+    needle::register(m)?;
     m.add(
         "InfeasibleError",
         m.py().get_type::<errors::InfeasibleError>(),
