@@ -351,6 +351,19 @@ impl GmmConfig {
     }
 }
 
+/// Fails on a NaN or infinite entry of one point, naming `what` and the column.
+pub(crate) fn check_finite_point(what: &'static str, x: &[f64]) -> Result<()> {
+    match x.iter().position(|v| !v.is_finite()) {
+        Some(j) => Err(Error::NonFinite {
+            what,
+            row: 0,
+            col: j,
+            value: x[j],
+        }),
+        None => Ok(()),
+    }
+}
+
 fn check_weights(w: Option<&[f64]>, n: usize) -> Result<Option<Vec<f64>>> {
     let Some(w) = w else { return Ok(None) };
     if w.len() != n {
@@ -1024,14 +1037,7 @@ impl GaussianMixture {
     /// Log-density of one point, checked.
     pub fn log_pdf(&self, x: &[f64]) -> Result<f64> {
         self.check_dim(x.len())?;
-        if let Some(j) = x.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                what: "point",
-                row: 0,
-                col: j,
-                value: x[j],
-            });
-        }
+        check_finite_point("point", x)?;
         Ok(self.log_pdf_unchecked(x))
     }
 

@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::gmm::{GaussianMixture, GmmConfig, Rows};
+use crate::gmm::{GaussianMixture, GmmConfig, Rows, check_finite_point};
 use crate::linalg::with_scratch;
 
 /// Per-feature affine standardisation `z = (x - mean) / scale`.
@@ -275,14 +275,7 @@ impl SkillModel {
                 got: x.len(),
             });
         }
-        if let Some(j) = x.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                what: "features",
-                row: 0,
-                col: j,
-                value: x[j],
-            });
-        }
+        check_finite_point("features", x)?;
         Ok(self.log_pdf_unchecked(x))
     }
 

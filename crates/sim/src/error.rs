@@ -40,3 +40,19 @@ pub enum Error {
     #[error(transparent)]
     Core(#[from] skillplan_core::Error),
 }
+
+/// Reads a whole file, naming it on failure.
+pub(crate) fn read_text(path: &std::path::Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes a whole file, naming it on failure.
+pub(crate) fn write_text(path: &std::path::Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}

@@ -12,11 +12,11 @@
 
 use std::f64::consts::PI;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, read_text, write_text};
 
 /// A point in screen pixels (y down) or, where said, another convention.
 pub type P2 = [f64; 2];
@@ -339,11 +339,7 @@ impl Level {
     /// Reads `environment_<L>.txt`.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse(&text, path)
+        Self::parse(&read_text(path)?, path)
     }
 
     /// The level file's text.
@@ -380,11 +376,7 @@ impl Level {
 
     /// Writes the level file.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
-        std::fs::write(path, self.to_text()).map_err(|source| Error::Io {
-            path: PathBuf::from(path),
-            source,
-        })
+        write_text(path.as_ref(), &self.to_text())
     }
 
     /// The needle's start: pixel `(0.05 W, 0.1 H)` (fractions (0.05, 0.90), y up), heading

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, read_text, write_text};
 
 /// One recorded tick.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -93,11 +93,7 @@ impl Trial {
     /// Reads a trial file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse(&text, path)
+        Self::parse(&read_text(path)?, path)
     }
 
     /// The file's text (floats in shortest round-trip form, so reading it back gives the
@@ -116,11 +112,7 @@ impl Trial {
 
     /// Writes the trial file.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
-        std::fs::write(path, self.to_text()).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })
+        write_text(path.as_ref(), &self.to_text())
     }
 
     /// The level number in a file name `trial_<L>_<ms>.csv`, if it has that form.
