@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -60,3 +62,34 @@ def overlapping() -> Mixture:
     means = rng.normal(0.0, 1.2, (3, d))
     covs = np.stack([random_spd(rng, d, 0.3, 1.5) for _ in range(3)])
     return draw_mixture(11, 1000, np.array([0.5, 0.3, 0.2]), means, covs)
+
+
+# --- Shared real data (Needle Master human trials) -------------------------------------
+
+_REPO = Path(__file__).resolve().parents[2]
+NEEDLE_HUMAN = "needle-master/human-2015-10-19"
+
+
+def needle_data_dir() -> Path:
+    """The folder of the 13 levels and 40 human trials of ``../shared/data``.
+
+    ``SKILLPLAN_DATA`` names the data root (default ``<repo>/../shared/data``). When the
+    folder is absent the calling test is skipped with a visible reason, unless
+    ``SKILLPLAN_DATA`` was set: then a missing folder is a failure.
+    """
+    root = os.environ.get("SKILLPLAN_DATA")
+    base = Path(root) if root else _REPO.parent / "shared" / "data"
+    d = base / NEEDLE_HUMAN
+    if not d.is_dir():
+        if root:
+            pytest.fail(f"SKILLPLAN_DATA={root} is set but {d} does not exist")
+        pytest.skip(
+            f"shared Needle Master data not found at {d} (set SKILLPLAN_DATA to its root)"
+        )
+    return d
+
+
+@pytest.fixture(scope="session")
+def needle_data() -> Path:
+    """The shared human-trial folder (see :func:`needle_data_dir`)."""
+    return needle_data_dir()
