@@ -3,7 +3,9 @@
 //! Everything here follows the game's own conventions (screen pixels, y down, heading `w`);
 //! [`level::to_paper`] and [`level::from_paper`] convert to the paper's y-up convention.
 
+pub mod demo;
 pub mod game;
+pub mod generate;
 pub mod level;
 pub mod replay;
 pub mod trial;
