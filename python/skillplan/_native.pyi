@@ -167,3 +167,71 @@ def cem_optimize(
     mixture: Optional[NativeGaussianMixture] = None,
 ) -> Dict[str, Any]:
     """Runs the planner with a canonical batch evaluator; ``config`` is CemConfig JSON."""
+
+# --- Needle Master (screen pixels, y down; trials are (n, 6) float64 rows
+#     [t_ms, x, y, w, movement, rotation]; file errors name the file and line) ----------
+
+class NativeLevel:
+    """A level of the game (immutable)."""
+
+    @staticmethod
+    def load(path: _Path) -> "NativeLevel": ...
+    @staticmethod
+    def parse(text: str, path: _Path = "<string>") -> "NativeLevel": ...
+    @property
+    def width(self) -> float: ...
+    @property
+    def height(self) -> float: ...
+    @property
+    def n_gates(self) -> int: ...
+    @property
+    def gate_pos(self) -> _F64:
+        """``(n, 2)`` centres as fractions of the screen, y up."""
+    @property
+    def gate_centres(self) -> _F64:
+        """``(n, 2)`` centres, pixels."""
+    @property
+    def gate_angles(self) -> _F64:
+        """``(n,)``."""
+    @property
+    def gate_scales(self) -> _F64:
+        """``(n,)``."""
+    @property
+    def gate_corners(self) -> _F64:
+        """``(n, 4, 2)``."""
+    @property
+    def gate_tops(self) -> _F64:
+        """``(n, 4, 2)``."""
+    @property
+    def gate_bottoms(self) -> _F64:
+        """``(n, 4, 2)``."""
+    @property
+    def surfaces(self) -> List[Tuple[bool, _F64]]:
+        """``(deep, polygon (k, 2))`` per surface."""
+    @property
+    def start(self) -> Tuple[float, float, float]: ...
+    def to_text(self) -> str: ...
+    def save(self, path: _Path) -> None: ...
+    def __eq__(self, other: object) -> bool: ...
+
+def load_trial(path: _Path) -> _F64: ...
+def parse_trial(text: str, path: _Path = "<string>") -> _F64: ...
+def save_trial(path: _Path, rows: _F64) -> None: ...
+def trial_to_text(rows: _F64) -> str: ...
+def trial_level_of(path: _Path) -> Optional[int]: ...
+def replay(level: NativeLevel, rows: _F64) -> Dict[str, Any]:
+    """``steps``, ``max_deviation_px``, ``max_drift_px``, ``gates_entered``,
+    ``gates_cleared``, ``gates_broken``, ``finished``, ``deep_tissue``, ``damage``,
+    ``score``."""
+def random_level(
+    seed: int,
+    n_gates: int = 2,
+    n_obstacles: int = 0,
+    width: float = 1920.0,
+    height: float = 1080.0,
+    max_attempts: int = 100,
+) -> NativeLevel: ...
+def random_start(width: float = 1920.0, height: float = 1080.0) -> Tuple[float, float, float]: ...
+def demonstrate(
+    level: NativeLevel, seed: int, start: Optional[Tuple[float, float, float]] = None
+) -> _F64: ...

@@ -34,6 +34,7 @@ __all__ = [
     "load_trial",
     "parse_trial",
     "random_level",
+    "random_start",
     "render",
     "replay",
     "save_trial",
@@ -282,18 +283,33 @@ def random_level(
     n_obstacles: int = 0,
     width: float = 1920.0,
     height: float = 1080.0,
+    *,
+    max_attempts: int = 100,
 ) -> Level:
     """A random level of the paper's test distribution: ``n_gates`` gates and
     ``n_obstacles`` deep-tissue blobs alternating left to right on a ``width x height``
-    screen. The same seed gives the same level."""
+    screen, redrawn until the scripted demonstrator solves it from :func:`random_start`.
+    The same seed gives the same level; ``ValueError`` after ``max_attempts`` draws."""
     seed = check_int(seed, "seed", 0)
     n_gates = check_int(n_gates, "n_gates", 0)
     n_obstacles = check_int(n_obstacles, "n_obstacles", 0)
+    max_attempts = check_int(max_attempts, "max_attempts", 1)
     return Level(
         _native.random_level(
-            seed, n_gates=n_gates, n_obstacles=n_obstacles, width=float(width), height=float(height)
+            seed,
+            n_gates=n_gates,
+            n_obstacles=n_obstacles,
+            width=float(width),
+            height=float(height),
+            max_attempts=max_attempts,
         )
     )
+
+
+def random_start(width: float = 1920.0, height: float = 1080.0) -> Tuple[float, float, float]:
+    """The paper's start state for random levels, ``(x, y, w)`` in screen pixels (y down):
+    ``(150, 950, -0.06)`` in the paper's y-up convention, scaled from 1920x1080."""
+    return _native.random_start(float(width), float(height))
 
 
 def demonstrate(
@@ -304,7 +320,10 @@ def demonstrate(
     """A scripted, human-like demonstration of ``level`` as ``(n, 6)`` trial rows.
 
     ``start`` is the needle's ``(x, y, w)`` (screen pixels, y down); ``None`` is the
-    level's own start (:attr:`Level.start`). The same seed gives the same trial.
+    level's own start, the game's (:attr:`Level.start`); random levels are checked
+    solvable from :func:`random_start`, so pass that for them. The same seed gives the
+    same trial. The demonstrator stops when the tip leaves the right edge, the level
+    fails, or after its step budget.
     """
     lv = _as_level(level)
     seed = check_int(seed, "seed", 0)

@@ -32,7 +32,7 @@ def test_python_dash_m():
 
 def test_public_names():
     expected = {"GaussianMixture", "InfeasibleError", "NotFittedError", "SkillLibrary",
-                "SkillModel", "Standardizer", "__version__", "cem"}
+                "SkillModel", "Standardizer", "__version__", "cem", "needle"}
     assert expected <= set(skillplan.__all__)
     for name in skillplan.__all__:
         assert getattr(skillplan, name) is not None

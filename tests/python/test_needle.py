@@ -388,3 +388,65 @@ def test_render_refuses_bad_arguments(own_level, tmp_path):
         needle.render(own_level, [np.zeros((4, 3))])
     with pytest.raises(ValueError, match="out.jpg"):
         needle.render(own_level, [t], path=tmp_path / "out.jpg")
+
+
+# --- Random levels and the scripted demonstrator ---------------------------------------------
+
+
+def test_random_level_is_deterministic_and_well_formed(tmp_path):
+    a = needle.random_level(7, n_gates=2, n_obstacles=2)
+    assert a == needle.random_level(7, n_gates=2, n_obstacles=2)
+    assert a != needle.random_level(8, n_gates=2, n_obstacles=2)
+    assert (a.width, a.height) == (1920.0, 1080.0)
+    assert len(a.gates) == 2 and len(a.surfaces) == 2
+    assert all(s.deep for s in a.surfaces)
+    xs = [g.centre[0] for g in a.gates]
+    assert xs == sorted(xs)
+    p = tmp_path / "environment_r.txt"
+    a.save(p)
+    _assert_same_level(a, needle.load_level(p))
+    b = needle.random_level(1, n_gates=1, width=1280, height=720)
+    assert (b.width, b.height, len(b.gates), len(b.surfaces)) == (1280.0, 720.0, 1, 0)
+
+
+def test_random_level_refuses_bad_arguments():
+    with pytest.raises(ValueError, match="seed"):
+        needle.random_level(-1)
+    with pytest.raises(ValueError, match="n_gates"):
+        needle.random_level(0, n_gates=1.5)
+    with pytest.raises(ValueError):
+        needle.random_level(0, width=-5.0)
+
+
+def test_demonstration_solves_random_levels():
+    start = needle.random_start()
+    assert start == pytest.approx((150.0, 130.0, math.pi + 0.06))
+    for seed in range(4):
+        lv = needle.random_level(seed, n_obstacles=2)
+        rows = needle.demonstrate(lv, seed, start=start)
+        assert rows.shape[1] == 6 and len(rows) > 10
+        np.testing.assert_allclose(rows[0, 1:4], start)
+        assert np.all(np.diff(rows[:, 0]) == 20.0)
+        assert np.abs(rows[:, 5]).max() <= 1 / 15 + 1e-12
+        assert np.array_equal(rows, needle.demonstrate(lv, seed, start=start))
+        r = needle.replay(lv, rows)
+        assert r["max_deviation_px"] == 0.0
+        assert (r["gates_cleared"], r["finished"], r["deep_tissue"]) == (2, True, False)
+
+
+def test_demonstration_of_a_human_level(needle_data, tmp_path):
+    lv = needle.load_level(needle_data / "environment_5.txt")
+    rows = needle.demonstrate(lv, 3)
+    np.testing.assert_allclose(rows[0, 1:4], lv.start)
+    p = tmp_path / "trial_5_1.csv"
+    needle.save_trial(p, rows)
+    assert needle.load_trial(p).tobytes() == rows.tobytes()
+    r = needle.replay(lv, p)
+    assert r["max_deviation_px"] == 0.0 and r["steps"] == len(rows)
+
+
+def test_demonstrate_refuses_bad_start(own_level):
+    with pytest.raises(ValueError, match="start"):
+        needle.demonstrate(own_level, 0, start=(1.0, 2.0))
+    with pytest.raises(ValueError, match="start"):
+        needle.demonstrate(own_level, 0, start=(1.0, float("nan"), 0.0))

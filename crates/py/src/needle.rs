@@ -15,8 +15,10 @@ use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
+use skillplan_sim::needle::demo::{DemoConfig, demonstrate as sim_demonstrate};
+use skillplan_sim::needle::generate::{RandomLevelConfig, random_level as sim_random_level};
 use skillplan_sim::needle::replay::replay as sim_replay;
-use skillplan_sim::needle::{Level, Trial, TrialRow, World};
+use skillplan_sim::needle::{Level, Needle, Trial, TrialRow, World};
 
 use crate::errors::{detached_sim, sim_to_py};
 
@@ -301,6 +303,67 @@ pub(crate) fn replay<'py>(
     Ok(d)
 }
 
+/// A random level of the paper's test distribution that the scripted demonstrator solves
+/// (GIL released); `ValueError` after `max_attempts` rejected draws.
+#[pyfunction]
+#[pyo3(signature = (seed, n_gates=2, n_obstacles=0, width=1920.0, height=1080.0, max_attempts=100))]
+pub(crate) fn random_level(
+    py: Python<'_>,
+    seed: u64,
+    n_gates: usize,
+    n_obstacles: usize,
+    width: f64,
+    height: f64,
+    max_attempts: usize,
+) -> PyResult<PyLevel> {
+    let cfg = RandomLevelConfig {
+        width,
+        height,
+        n_gates,
+        n_obstacles,
+        max_attempts,
+    };
+    detached_sim(py, || sim_random_level(&cfg, seed)).map(|inner| PyLevel { inner })
+}
+
+/// The paper's start state `(x, y, w)` on a `width x height` screen (screen pixels, y
+/// down), the start random levels are checked from.
+#[pyfunction]
+#[pyo3(signature = (width=1920.0, height=1080.0))]
+pub(crate) fn random_start(width: f64, height: f64) -> (f64, f64, f64) {
+    let n = skillplan_sim::needle::generate::random_start(width, height);
+    (n.x, n.y, n.w)
+}
+
+/// A scripted human-like demonstration of `level` from `start` (`(x, y, w)`, default the
+/// level's own start) with the default demonstrator settings, as `(n, 6)` trial rows (GIL
+/// released).
+#[pyfunction]
+#[pyo3(signature = (level, seed, start=None))]
+pub(crate) fn demonstrate<'py>(
+    py: Python<'py>,
+    level: &PyLevel,
+    seed: u64,
+    start: Option<(f64, f64, f64)>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (x, y, w) = start.unwrap_or_else(|| level.inner.start());
+    if ![x, y, w].iter().all(|v| v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "start must be finite, found ({x}, {y}, {w})"
+        )));
+    }
+    let lv = &level.inner;
+    let t = detached_sim(py, || {
+        Ok(sim_demonstrate(
+            lv,
+            Needle { x, y, w },
+            &DemoConfig::default(),
+            seed,
+        ))
+    })?;
+    trial_to_py(py, &t)
+}
+
 /// Registers this module's classes and functions.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLevel>()?;
@@ -310,5 +373,8 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(trial_to_text, m)?)?;
     m.add_function(wrap_pyfunction!(trial_level_of, m)?)?;
     m.add_function(wrap_pyfunction!(replay, m)?)?;
+    m.add_function(wrap_pyfunction!(random_level, m)?)?;
+    m.add_function(wrap_pyfunction!(random_start, m)?)?;
+    m.add_function(wrap_pyfunction!(demonstrate, m)?)?;
     Ok(())
 }
