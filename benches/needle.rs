@@ -1,0 +1,146 @@
+//! Needle Master benchmarks: simulator ticks per second, replay of the shared trials, the
+//! demonstrator and the random level generator.
+//!
+//! `cargo bench --bench needle`; the tick rate is printed by criterion as a throughput
+//! (elements = ticks). The replay benchmark prints a skip line when the shared data is
+//! absent.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use skillplan::sim::needle::demo::{DemoConfig, demonstrate};
+use skillplan::sim::needle::generate::{RANDOM_START, RandomLevelConfig, random_level};
+use skillplan::sim::needle::replay::replay;
+use skillplan::sim::needle::{Game, Gate, Level, Needle, Surface, Trial, World};
+
+const ROLLOUT_TICKS: u64 = 3000;
+
+/// A 1920x1080 level with a band of normal tissue, a deep-tissue blob and 2 gates.
+fn tissue_level() -> Level {
+    let (w, h) = (1920.0, 1080.0);
+    let mut l = Level::empty(w, h);
+    l.gates.push(Gate::new(
+        [0.35, 0.5],
+        std::f64::consts::FRAC_PI_2,
+        2.0,
+        w,
+        h,
+    ));
+    l.gates.push(Gate::new([0.7, 0.45], 1.6, 2.0, w, h));
+    l.surfaces.push(Surface {
+        deep: false,
+        vertices_up: vec![
+            [480.0, 0.0],
+            [480.0, 1080.0],
+            [1100.0, 1080.0],
+            [1100.0, 0.0],
+        ],
+    });
+    l.surfaces.push(Surface {
+        deep: true,
+        vertices_up: vec![
+            [1500.0, 900.0],
+            [1560.0, 960.0],
+            [1500.0, 1020.0],
+            [1440.0, 960.0],
+        ],
+    });
+    l
+}
+
+fn ticks(c: &mut Criterion) {
+    let world = World::new(tissue_level());
+    let start = Needle {
+        x: 960.0,
+        y: 700.0,
+        w: std::f64::consts::PI,
+    };
+    let mut g = c.benchmark_group("needle_tick");
+    g.throughput(Throughput::Elements(ROLLOUT_TICKS));
+    g.bench_function("rollout_3000_ticks", |b| {
+        b.iter(|| {
+            let mut game = Game::new(black_box(&world), start);
+            for k in 0..ROLLOUT_TICKS {
+                let rot = 0.03 * ((k as f64) * 0.01).sin();
+                game.tick(black_box(-6.0), black_box(rot));
+            }
+            black_box(game.outcome(ROLLOUT_TICKS as f64 * 20.0))
+        })
+    });
+    g.finish();
+}
+
+fn shared_data() -> Option<PathBuf> {
+    let root = std::env::var_os("SKILLPLAN_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let dir = root.join("needle-master/human-2015-10-19");
+    dir.is_dir().then_some(dir)
+}
+
+fn replay_shared(c: &mut Criterion) {
+    let Some(dir) = shared_data() else {
+        println!(
+            "SKIPPED: replay_40_trials: shared Needle Master data not found (set SKILLPLAN_DATA)"
+        );
+        return;
+    };
+    let mut paths: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "csv"))
+        .collect();
+    paths.sort();
+    let cases: Vec<(World, Trial)> = paths
+        .iter()
+        .map(|p| {
+            let l = Trial::level_of(p).unwrap();
+            let level = Level::load(dir.join(format!("environment_{l}.txt"))).unwrap();
+            (World::new(level), Trial::load(p).unwrap())
+        })
+        .collect();
+    let rows: usize = cases.iter().map(|(_, t)| t.rows.len()).sum();
+    println!("replay: {} trials, {rows} rows", cases.len());
+    let mut g = c.benchmark_group("needle_replay");
+    g.throughput(Throughput::Elements(cases.len() as u64));
+    g.bench_function(format!("all_{}_trials", cases.len()), |b| {
+        b.iter(|| {
+            for (w, t) in &cases {
+                black_box(replay(w, t));
+            }
+        })
+    });
+    g.finish();
+}
+
+fn demo_and_generate(c: &mut Criterion) {
+    let level = random_level(
+        &RandomLevelConfig {
+            n_obstacles: 2,
+            ..Default::default()
+        },
+        1,
+    )
+    .unwrap();
+    let mut g = c.benchmark_group("needle_demo");
+    g.sample_size(20);
+    g.bench_function("demonstrate_random_level", |b| {
+        b.iter(|| demonstrate(black_box(&level), RANDOM_START, &DemoConfig::default(), 3))
+    });
+    g.bench_function("random_level_2_gates_2_blobs", |b| {
+        let cfg = RandomLevelConfig {
+            n_obstacles: 2,
+            ..Default::default()
+        };
+        let mut seed = 0;
+        b.iter(|| {
+            seed += 1;
+            random_level(&cfg, seed).unwrap()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, ticks, replay_shared, demo_and_generate);
+criterion_main!(benches);
