@@ -98,18 +98,20 @@ enum Mode {
 #[derive(Clone, Debug)]
 struct Pilot {
     lookahead: f64,
-    approach: f64,
     tissue_rotation: f64,
     /// The gate being steered for and the mode for it.
     target: Option<(usize, Mode)>,
     /// Crossing directions, one per gate (screen, unit).
     normals: Vec<P2>,
+    /// Approach distances, one per gate: `approach_px`, or more so that the approach point
+    /// lies outside normal tissue (where the needle turns slowly).
+    approaches: Vec<f64>,
 }
 
 impl Pilot {
     fn new(level: &Level, start: Needle, lookahead: f64, approach: f64, tissue: f64) -> Self {
         let mut from = [start.x, start.y];
-        let normals = level
+        let normals: Vec<P2> = level
             .gates
             .iter()
             .map(|g| {
@@ -126,12 +128,33 @@ impl Pilot {
                 n
             })
             .collect();
+        let world = World::new(level.clone());
+        let approaches = level
+            .gates
+            .iter()
+            .zip(&normals)
+            .map(|(g, n)| {
+                let c = g.centre();
+                let at = |t: f64| world.medium(c[0] - t * n[0], c[1] - t * n[1]);
+                let mut t = approach;
+                while matches!(at(t), Medium::Tissue(_)) && t < 3.0 * approach {
+                    t += 10.0;
+                }
+                if matches!(at(t), Medium::Tissue(_)) {
+                    approach
+                } else if t > approach {
+                    t + 40.0
+                } else {
+                    t
+                }
+            })
+            .collect();
         Self {
             lookahead,
-            approach,
             tissue_rotation: tissue,
             target: None,
             normals,
+            approaches,
         }
     }
 
@@ -160,12 +183,18 @@ impl Pilot {
                 let b = 0.5 * g.width();
                 let aligned = phi.cos() * n[0] + phi.sin() * n[1];
                 let status = game.gates[i];
-                let lined_up = s <= -(e.abs() + b) && aligned > 0.0;
+                let approach = self.approaches[i];
+                let k = match game.world().medium(p[0], p[1]) {
+                    Medium::Tissue(_) => 3.0,
+                    _ => 1.0,
+                };
+                let lined_up = s <= -(k * e.abs() + b) && aligned > 0.0;
                 let mode = match self.target {
                     Some((j, mode)) if j == i => match mode {
                         Mode::Approach => {
-                            let a = [c[0] - self.approach * n[0], c[1] - self.approach * n[1]];
-                            let near = (p[0] - a[0]).hypot(p[1] - a[1]) < 0.3 * self.approach;
+                            let a = [c[0] - approach * n[0], c[1] - approach * n[1]];
+                            let near =
+                                (p[0] - a[0]).hypot(p[1] - a[1]) < 0.3 * approach && aligned > 0.5;
                             if lined_up || near {
                                 Mode::Line
                             } else {
@@ -182,7 +211,7 @@ impl Pilot {
                 };
                 self.target = Some((i, mode));
                 match mode {
-                    Mode::Approach => [c[0] - self.approach * n[0], c[1] - self.approach * n[1]],
+                    Mode::Approach => [c[0] - approach * n[0], c[1] - approach * n[1]],
                     Mode::Line => {
                         let l = self.lookahead.min((e.abs() + 0.5 * s.abs()).max(90.0));
                         let sc = s + l;
@@ -283,8 +312,8 @@ pub fn demonstrate(level: &Level, start: Needle, cfg: &DemoConfig, seed: u64) ->
         let lim = pilot.limit(medium);
         let mut probe = pilot.clone();
         let want = probe.desired(&game, v);
-        let sharp = (want.abs() / MAX_FINGER_ROTATION).min(1.0);
-        v *= 1.0 - 0.3 * sharp;
+        let sharp = (want.abs() / lim).min(1.0);
+        v *= 1.0 - 0.35 * sharp;
         v = v.clamp(cfg.speed_limits.0, cfg.speed_limits.1);
         let want = pilot.desired(&game, v);
         let safe = horizon(&game, &pilot, v, None, cfg.safety_ticks) == cfg.safety_ticks;
