@@ -96,7 +96,7 @@ def test_bad_trial_exits_2(own_files, tmp_path, capsys):
     empty = tmp_path / "trial_0_2.csv"
     empty.write_text("")
     assert main(["needle", "show", str(lv), str(empty), "-o", str(tmp_path / "x.png")]) == 2
-    assert capsys.readouterr().err.startswith(f"skillplan: {empty}:0: ")
+    assert capsys.readouterr().err.startswith(f"skillplan: {empty}: the trial has no rows")
     assert not (tmp_path / "x.png").exists()
 
 

@@ -320,9 +320,11 @@ def test_malformed_trial_names_file_and_line(tmp_path, name):
     with pytest.raises(ValueError) as e:
         needle.load_trial(p)
     msg = str(e.value)
-    assert msg.startswith(f"{p}:{line}:"), msg
+    # Line 0 means the file as a whole: no line number is printed.
+    where = f":{line}:" if line else ":"
+    assert msg.startswith(f"{p}{where}"), msg
     assert words in msg
-    with pytest.raises(ValueError, match=re.escape(f"<string>:{line}:")):
+    with pytest.raises(ValueError, match=re.escape(f"<string>{where}")):
         needle.parse_trial(text)
 
 

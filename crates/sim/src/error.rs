@@ -18,8 +18,8 @@ pub enum Error {
         /// The cause.
         source: std::io::Error,
     },
-    /// A line of a file is malformed.
-    #[error("{}:{line}: {message}", .path.display())]
+    /// A line of a file is malformed (line 0: the file as a whole).
+    #[error("{}{}: {message}", .path.display(), if *.line == 0 { String::new() } else { format!(":{}", .line) })]
     Parse {
         /// The file (or `<string>`).
         path: PathBuf,

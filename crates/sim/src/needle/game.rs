@@ -85,6 +85,9 @@ pub struct Outcome {
 pub fn point_in_polygon(p: P2, poly: &[P2]) -> bool {
     let mut inside = false;
     let n = poly.len();
+    if n < 3 {
+        return false;
+    }
     let mut j = n - 1;
     for i in 0..n {
         let (a, b) = (poly[i], poly[j]);

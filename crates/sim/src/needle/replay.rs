@@ -21,9 +21,19 @@ pub struct ReplayReport {
 }
 
 /// Replays `trial` in `world`: once from its first row with the recorded commands, and
-/// independently one step at a time from each recorded state.
+/// independently one step at a time from each recorded state. A trial without rows plays
+/// nothing: 0 steps, and the outcome of a needle left at the level's start.
 pub fn replay(world: &World, trial: &Trial) -> ReplayReport {
     let rows = &trial.rows;
+    if rows.is_empty() {
+        let (x, y, w) = world.level.start();
+        return ReplayReport {
+            steps: 0,
+            max_deviation_px: 0.0,
+            max_drift_px: 0.0,
+            outcome: Game::new(world, Needle { x, y, w }).outcome(0.0),
+        };
+    }
     let needle = |k: usize| Needle {
         x: rows[k].x,
         y: rows[k].y,
