@@ -23,6 +23,10 @@ pub mod domain {
     pub const GMM_INIT: u64 = 1 << 63;
     /// Mixture sampling.
     pub const GMM_SAMPLE: u64 = (1 << 63) + 1;
+    /// Needle Master random levels; third word: attempt index.
+    pub const NEEDLE_LEVEL: u64 = (1 << 63) + 0x4e4c;
+    /// Needle Master scripted demonstrator.
+    pub const NEEDLE_DEMO: u64 = (1 << 63) + 0x4e44;
 }
 
 /// The random stream named `(seed, a, b, c)`.
