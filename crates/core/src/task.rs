@@ -22,6 +22,12 @@ pub trait ActionProblem: Problem {
 
     /// The state at the end of a rollout.
     fn end_state(&self, rollout: &Self::Rollout) -> Self::State;
+
+    /// Per-parameter scale of the planner's diagonal term for this action (overrides the
+    /// chain's `param_scale`, whose length fits only one parameter dimension).
+    fn param_scale(&self) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 /// Which trajectory of an action is executed.
@@ -122,6 +128,7 @@ where
         }
         let cem_cfg = CemConfig {
             action_index: k as u64,
+            param_scale: problem.param_scale().or_else(|| config.cem.param_scale.clone()),
             ..config.cem.clone()
         };
         let cem = match optimize(&problem, &objective, problem.initial_surrogate(), &cem_cfg) {

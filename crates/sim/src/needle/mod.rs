@@ -7,7 +7,9 @@ pub mod demo;
 pub mod game;
 pub mod generate;
 pub mod level;
+pub mod plan;
 pub mod replay;
+pub mod skills;
 pub mod trial;
 
 pub use game::{Game, GateStatus, Medium, Needle, Outcome, World};

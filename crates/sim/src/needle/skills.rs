@@ -1,0 +1,452 @@
+//! Needle Master skills: predicates, segmentation into actions, feature maps, learning.
+//!
+//! Predicates per step (from the game's own gate bookkeeping while a trial is replayed):
+//! the tip is in a gate; some gate is behind (the next gate's index is above 0); gates
+//! remain; the tip is past the right edge. They split a trial into the five actions:
+//! DONE (past the edge), PASS (in a gate), APPROACH (no gate behind, gates remaining),
+//! CONNECT (gates behind and remaining), EXIT (no gate remaining).
+//!
+//! Features of a step (its pre-move state and the commands of that tick), in the paper's
+//! y-up convention: time in the action (ms), in-tissue flag, speed `|v|`, turn `|u|`; for
+//! the action's next and previous gate: offsets along the gate's crossing direction (the
+//! gate normal pointing right) and along the gate, divided by the gate's length `h`, the
+//! distance over `h`, and the wrapped heading difference to the crossing direction; for the
+//! exit: `W - x` and the wrapped heading. Which groups an action uses is fixed by
+//! [`Action::feature_names`]; the names travel with the learned models.
+
+use std::f64::consts::PI;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use skillplan_core::gmm::{GmmConfig, Rows};
+use skillplan_core::skill::{SkillLibrary, SkillModel};
+
+use super::game::{Game, Medium, Needle, World};
+use super::level::{Gate, Level, wrap_pi};
+use super::trial::Trial;
+use crate::error::{Error, Result};
+
+/// The five actions of a Needle Master task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "SCREAMING_SNAKE_CASE")]
+pub enum Action {
+    /// From the start to the first gate.
+    Approach,
+    /// Through a gate.
+    Pass,
+    /// From one gate to the next.
+    Connect,
+    /// From the last gate to the right edge.
+    Exit,
+    /// Past the right edge (the terminal model).
+    Done,
+}
+
+impl Action {
+    /// All actions.
+    pub const ALL: [Action; 5] = [
+        Action::Approach,
+        Action::Pass,
+        Action::Connect,
+        Action::Exit,
+        Action::Done,
+    ];
+
+    /// The name used in skill libraries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Action::Approach => "APPROACH",
+            Action::Pass => "PASS",
+            Action::Connect => "CONNECT",
+            Action::Exit => "EXIT",
+            Action::Done => "DONE",
+        }
+    }
+
+    /// The action named `s`.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|a| a.name() == s)
+    }
+
+    /// Whether the features include the next gate's group.
+    pub fn uses_next_gate(self) -> bool {
+        matches!(self, Action::Approach | Action::Pass | Action::Connect)
+    }
+
+    /// Whether the features include the previous gate's group.
+    pub fn uses_prev_gate(self) -> bool {
+        matches!(self, Action::Connect | Action::Exit)
+    }
+
+    /// Whether the features include the exit group.
+    pub fn uses_exit(self) -> bool {
+        matches!(self, Action::Exit | Action::Done)
+    }
+
+    /// Feature names, in column order.
+    pub fn feature_names(self) -> Vec<String> {
+        let mut v: Vec<String> = ["time_ms", "in_tissue", "speed", "turn"].map(String::from).to_vec();
+        let gate = |p: &str| ["dx", "dy", "dist", "dtheta"].map(|f| format!("{p}_{f}"));
+        if self.uses_next_gate() {
+            v.extend(gate("next"));
+        }
+        if self.uses_prev_gate() {
+            v.extend(gate("prev"));
+        }
+        if self.uses_exit() {
+            v.extend(["exit_dx".to_string(), "exit_theta".to_string()]);
+        }
+        v
+    }
+
+    /// Number of features.
+    pub fn n_features(self) -> usize {
+        4 + 4 * usize::from(self.uses_next_gate())
+            + 4 * usize::from(self.uses_prev_gate())
+            + 2 * usize::from(self.uses_exit())
+    }
+}
+
+/// The chain for a level with `n_gates` gates: APPROACH, PASS, (CONNECT, PASS)*, EXIT,
+/// each with the gate it heads for (`next`) and the one behind it (`prev`).
+pub fn chain(n_gates: usize) -> Vec<Step> {
+    if n_gates == 0 {
+        return vec![Step { action: Action::Exit, next: None, prev: None }];
+    }
+    let mut v = vec![Step { action: Action::Approach, next: Some(0), prev: None }];
+    for g in 0..n_gates {
+        if g > 0 {
+            v.push(Step { action: Action::Connect, next: Some(g), prev: Some(g - 1) });
+        }
+        v.push(Step { action: Action::Pass, next: Some(g), prev: g.checked_sub(1) });
+    }
+    v.push(Step { action: Action::Exit, next: None, prev: Some(n_gates - 1) });
+    v
+}
+
+/// One action of a chain with the gates it is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Step {
+    /// The action.
+    pub action: Action,
+    /// The gate it heads for or passes.
+    pub next: Option<usize>,
+    /// The gate behind it.
+    pub prev: Option<usize>,
+}
+
+/// A gate's crossing frame: centre (y-up pixels), crossing direction (the gate normal
+/// pointing right), its angle, and the gate length `h`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GateFrame {
+    centre: [f64; 2],
+    normal: [f64; 2],
+    normal_angle: f64,
+    length: f64,
+}
+
+impl GateFrame {
+    /// The frame of `gate` on a screen of height `height`.
+    pub fn new(gate: &Gate, height: f64) -> Self {
+        let c = gate.centre();
+        // The long axis in y-up coordinates: screen (cos w, sin w) flips its y.
+        let e = [gate.angle.cos(), -gate.angle.sin()];
+        let mut n = [-e[1], e[0]];
+        if n[0] < 0.0 || (n[0] == 0.0 && n[1] < 0.0) {
+            n = [-n[0], -n[1]];
+        }
+        Self {
+            centre: [c[0], height - c[1]],
+            normal: n,
+            normal_angle: n[1].atan2(n[0]),
+            length: gate.length(),
+        }
+    }
+
+    /// `(dx, dy, dist, dtheta)` of a y-up pose relative to the gate.
+    pub fn features(&self, x: f64, y: f64, theta: f64) -> [f64; 4] {
+        let (px, py) = (x - self.centre[0], y - self.centre[1]);
+        let n = self.normal;
+        let along = px * n[0] + py * n[1];
+        let across = -px * n[1] + py * n[0];
+        let h = self.length;
+        [along / h, across / h, px.hypot(py) / h, wrap_pi(theta - self.normal_angle)]
+    }
+}
+
+/// Computes features for one action on one level.
+#[derive(Clone, Debug)]
+pub struct FeatureMap {
+    action: Action,
+    width: f64,
+    height: f64,
+    next: Option<GateFrame>,
+    prev: Option<GateFrame>,
+}
+
+impl FeatureMap {
+    /// The map of `action` about gates `next` and `prev` of `level`. Fails when the action
+    /// needs a gate that is not given.
+    pub fn new(level: &Level, action: Action, next: Option<usize>, prev: Option<usize>) -> Result<Self> {
+        let frame = |g: Option<usize>, needed: bool, what: &'static str| -> Result<Option<GateFrame>> {
+            if !needed {
+                return Ok(None);
+            }
+            let g = g.ok_or(Error::Invalid { field: what, reason: format!("{} needs a {what}", action.name()) })?;
+            let gate = level.gates.get(g).ok_or(Error::Invalid {
+                field: what,
+                reason: format!("gate {g} does not exist (the level has {})", level.gates.len()),
+            })?;
+            Ok(Some(GateFrame::new(gate, level.height)))
+        };
+        Ok(Self {
+            action,
+            width: level.width,
+            height: level.height,
+            next: frame(next, action.uses_next_gate(), "next gate")?,
+            prev: frame(prev, action.uses_prev_gate(), "previous gate")?,
+        })
+    }
+
+    /// The action.
+    pub fn action(&self) -> Action {
+        self.action
+    }
+
+    /// Appends the features of a step: its pre-move needle, the medium it is in, the raw
+    /// commands, and the time since the action began.
+    pub fn push(&self, n: &Needle, in_tissue: bool, movement: f64, rotation: f64, time_ms: f64, out: &mut Vec<f64>) {
+        let (x, y, theta) = (n.x, self.height - n.y, wrap_pi(PI - n.w));
+        out.extend([time_ms, f64::from(u8::from(in_tissue)), movement.abs(), rotation.abs()]);
+        if let Some(g) = &self.next {
+            out.extend(g.features(x, y, theta));
+        }
+        if let Some(g) = &self.prev {
+            out.extend(g.features(x, y, theta));
+        }
+        if self.action.uses_exit() {
+            out.extend([self.width - x, theta]);
+        }
+    }
+}
+
+/// Predicates of one step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Predicates {
+    /// The tip is inside some gate.
+    pub in_gate: bool,
+    /// The next gate's index is above 0 (a gate is behind).
+    pub has_prev: bool,
+    /// Some gate is neither passed nor failed.
+    pub remaining: bool,
+    /// The tip is past the right edge.
+    pub past_edge: bool,
+}
+
+impl Predicates {
+    /// The action these predicates select.
+    pub fn action(self) -> Action {
+        if self.past_edge {
+            Action::Done
+        } else if self.in_gate {
+            Action::Pass
+        } else if !self.remaining {
+            Action::Exit
+        } else if self.has_prev {
+            Action::Connect
+        } else {
+            Action::Approach
+        }
+    }
+
+    /// The predicates of a game's current state.
+    pub fn of(game: &Game<'_>) -> Self {
+        let p = [game.needle.x, game.needle.y];
+        let next = game.next_gate();
+        Self {
+            in_gate: game.world().level.gates.iter().any(|g| super::game::in_quad(p, &g.corners)),
+            has_prev: next.is_none_or(|i| i > 0) && !game.gates.is_empty(),
+            remaining: next.is_some(),
+            past_edge: game.finished(),
+        }
+    }
+}
+
+/// A replayed step of a demonstration.
+#[derive(Clone, Copy, Debug)]
+pub struct DemoStep {
+    /// Pre-move needle.
+    pub needle: Needle,
+    /// Raw commands of the tick.
+    pub movement: f64,
+    /// Raw rotation of the tick.
+    pub rotation: f64,
+    /// Whether the tip was in normal tissue.
+    pub in_tissue: bool,
+    /// Predicates of the pre-move state.
+    pub predicates: Predicates,
+    /// Index of the next gate, before the move.
+    pub next_gate: Option<usize>,
+}
+
+/// Replays a trial in the simulator and records every step, plus the final state past the
+/// last move (its commands repeated, as the finger was still moving).
+pub fn demo_steps(world: &World, trial: &Trial) -> Vec<DemoStep> {
+    let Some(first) = trial.rows.first() else { return Vec::new() };
+    let mut game = Game::new(world, Needle { x: first.x, y: first.y, w: first.w });
+    game.update_gates();
+    let mut out = Vec::with_capacity(trial.rows.len() + 1);
+    let record = |g: &Game<'_>, movement: f64, rotation: f64| DemoStep {
+        needle: g.needle,
+        movement,
+        rotation,
+        in_tissue: matches!(world.medium(g.needle.x, g.needle.y), Medium::Tissue(_)),
+        predicates: Predicates::of(g),
+        next_gate: g.next_gate(),
+    };
+    for r in &trial.rows {
+        out.push(record(&game, r.movement, r.rotation));
+        game.tick(r.movement, r.rotation);
+    }
+    let last = trial.rows[trial.rows.len() - 1];
+    out.push(record(&game, last.movement, last.rotation));
+    out
+}
+
+/// A labelled run of demonstration steps.
+#[derive(Clone, Debug)]
+pub struct DemoSegment {
+    /// The action.
+    pub action: Action,
+    /// The gate it heads for (the next gate at its first step).
+    pub next: Option<usize>,
+    /// The gate behind (the one before `next`, or the last gate for EXIT).
+    pub prev: Option<usize>,
+    /// Its steps.
+    pub steps: Vec<DemoStep>,
+}
+
+/// Splits replayed steps into action segments; runs shorter than `min_len` are dropped,
+/// except DONE, which a recording only reaches at its very end.
+pub fn segment(steps: &[DemoStep], n_gates: usize, min_len: usize) -> Vec<DemoSegment> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..=steps.len() {
+        let a = steps[start].predicates.action();
+        if i < steps.len() && steps[i].predicates.action() == a {
+            continue;
+        }
+        if i - start >= min_len || a == Action::Done {
+            let next = steps[start].next_gate;
+            let prev = match a {
+                Action::Exit | Action::Done => n_gates.checked_sub(1),
+                _ => next.and_then(|g| g.checked_sub(1)),
+            };
+            out.push(DemoSegment { action: a, next, prev, steps: steps[start..i].to_vec() });
+        }
+        start = i;
+    }
+    out
+}
+
+/// The features of every step of a segment.
+pub fn segment_features(level: &Level, seg: &DemoSegment) -> Result<Vec<f64>> {
+    let map = FeatureMap::new(level, seg.action, seg.next, seg.prev)?;
+    let mut out = Vec::with_capacity(seg.steps.len() * seg.action.n_features());
+    for (i, s) in seg.steps.iter().enumerate() {
+        map.push(&s.needle, s.in_tissue, s.movement, s.rotation, i as f64 * super::game::TICK_MS, &mut out);
+    }
+    Ok(out)
+}
+
+/// Options of [`learn`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnConfig {
+    /// Components per skill; `None` picks k in 1..=3 by BIC.
+    pub n_components: Option<usize>,
+    /// Restarts of EM.
+    pub n_init: usize,
+    /// Covariance floor in standardised units.
+    pub reg_covar: f64,
+    /// Minimum segment length (DONE excepted).
+    pub min_len: usize,
+    /// Seed of EM's initialisation.
+    pub seed: u64,
+}
+
+impl Default for LearnConfig {
+    fn default() -> Self {
+        Self { n_components: Some(3), n_init: 3, reg_covar: 1e-5, min_len: 2, seed: 0 }
+    }
+}
+
+/// Learns one skill per action from `(level, trial)` demonstrations.
+///
+/// A segment that lacks an object its action's features are about (EXIT on a level with
+/// no gate has no previous gate) is left out of that action's data. Fails when an action
+/// has no training step, naming it.
+pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibrary> {
+    let mut data: Vec<Vec<f64>> = vec![Vec::new(); Action::ALL.len()];
+    for (level, trial) in demos {
+        let world = World::new((*level).clone());
+        let steps = demo_steps(&world, trial);
+        for seg in segment(&steps, level.gates.len(), cfg.min_len) {
+            let a = seg.action;
+            if (a.uses_next_gate() && seg.next.is_none()) || (a.uses_prev_gate() && seg.prev.is_none()) {
+                continue;
+            }
+            let f = segment_features(level, &seg)?;
+            data[seg.action as usize].extend(f);
+        }
+    }
+    let mut lib = SkillLibrary::new();
+    for a in Action::ALL {
+        let v = std::mem::take(&mut data[a as usize]);
+        if v.is_empty() {
+            return Err(Error::Invalid {
+                field: "demonstrations",
+                reason: format!("no step of action {} in the demonstrations", a.name()),
+            });
+        }
+        let x = Rows::from_vec(v, a.n_features())?;
+        let gmm = GmmConfig::new(cfg.n_components.unwrap_or(1))
+            .n_init(cfg.n_init)
+            .reg_covar(cfg.reg_covar)
+            .seed(cfg.seed);
+        let model = match cfg.n_components {
+            Some(k) => SkillModel::fit(a.name(), a.feature_names(), &x, &GmmConfig { n_components: k.min(x.n_rows()), ..gmm })?,
+            None => SkillModel::fit_by_bic(a.name(), a.feature_names(), &x, 1..=3, &gmm)?,
+        };
+        lib.insert(model)?;
+    }
+    Ok(lib)
+}
+
+/// Reads the level and trial files of a data folder (`environment_<L>.txt`,
+/// `trial_<L>_<ms>.csv`) for the levels `keep` accepts.
+pub fn load_demonstrations(dir: &Path, keep: impl Fn(usize) -> bool) -> Result<Vec<(Level, Vec<Trial>)>> {
+    let entries = std::fs::read_dir(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
+    let mut by_level: std::collections::BTreeMap<usize, Vec<std::path::PathBuf>> = Default::default();
+    for e in entries {
+        let p = e.map_err(|source| Error::Io { path: dir.to_path_buf(), source })?.path();
+        if let Some(l) = Trial::level_of(&p)
+            && keep(l)
+        {
+            by_level.entry(l).or_default().push(p);
+        }
+    }
+    let mut out = Vec::new();
+    for (l, mut paths) in by_level {
+        paths.sort();
+        let level = Level::load(dir.join(format!("environment_{l}.txt")))?;
+        let trials = paths.iter().map(Trial::load).collect::<Result<Vec<_>>>()?;
+        out.push((level, trials));
+    }
+    if out.is_empty() {
+        return Err(Error::Invalid {
+            field: "data folder",
+            reason: format!("{} holds no trial_<L>_<ms>.csv files for the levels asked", dir.display()),
+        });
+    }
+    Ok(out)
+}
