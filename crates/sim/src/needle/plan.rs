@@ -18,7 +18,7 @@ use skillplan_core::task::{ActionProblem, ChainConfig, run_chain};
 
 use nalgebra::{DMatrix, DVector};
 
-use super::game::{Game, Medium, Needle, Outcome, TICK_MS, World, step};
+use super::game::{Game, GateStatus, Medium, Needle, Outcome, TICK_MS, World, step};
 use super::skills::{Action, FeatureMap, Predicates, Step, chain};
 use super::trial::{Trial, TrialRow};
 use crate::error::{Error, Result};
@@ -64,18 +64,28 @@ pub struct PlanConfig {
     pub seed: u64,
     /// Tick budget of the naive baseline.
     pub naive_max_ticks: usize,
+    /// Reject samples whose tip touches a gate's bar (a collision with the gate), as
+    /// samples entering deep tissue are.
+    pub reject_bar_contact: bool,
 }
 
 impl Default for PlanConfig {
     fn default() -> Self {
         Self {
             method: Method::Full,
-            cem: CemConfig { n_samples: 100, n_iter: 12, alpha: 0.75, max_rejections: 20_000, ..CemConfig::default() },
+            cem: CemConfig {
+                n_samples: 100,
+                n_iter: 12,
+                alpha: 0.75,
+                max_rejections: 20_000,
+                ..CemConfig::default()
+            },
             arcs: 4,
             pass_arcs: 1,
             max_arc_ticks: 150.0,
             seed: 0,
             naive_max_ticks: 1500,
+            reject_bar_contact: true,
         }
     }
 }
@@ -127,6 +137,7 @@ pub struct ArcProblem<'w> {
     goal: Option<FeatureMap>,
     arcs: usize,
     max_arc_ticks: f64,
+    reject_bar_contact: bool,
     init: Surrogate,
 }
 
@@ -135,8 +146,14 @@ impl<'w> ArcProblem<'w> {
     pub fn new(start: Game<'w>, step: Step, goal: Option<Step>, cfg: &PlanConfig) -> Result<Self> {
         let level = &start.world().level;
         let map = FeatureMap::new(level, step.action, step.next, step.prev)?;
-        let goal = goal.map(|g| FeatureMap::new(level, g.action, g.next, g.prev)).transpose()?;
-        let arcs = if step.action == Action::Pass { cfg.pass_arcs } else { cfg.arcs };
+        let goal = goal
+            .map(|g| FeatureMap::new(level, g.action, g.next, g.prev))
+            .transpose()?;
+        let arcs = if step.action == Action::Pass {
+            cfg.pass_arcs
+        } else {
+            cfg.arcs
+        };
         // Start the search at human-like speed, straight, for about the distance to cover.
         let n = &start.needle;
         let target = match step.next {
@@ -151,15 +168,23 @@ impl<'w> ArcProblem<'w> {
         };
         let per = (total / arcs as f64).max(1.0);
         let mean: Vec<f64> = (0..arcs).flat_map(|_| [0.0, speed, per]).collect();
-        let sd: Vec<f64> = (0..arcs).flat_map(|_| [0.03, 2.0, 0.5 * per + 2.0]).collect();
+        let sd: Vec<f64> = (0..arcs)
+            .flat_map(|_| [0.03, 2.0, 0.5 * per + 2.0])
+            .collect();
         let init = Surrogate::gaussian(
             DVector::from_vec(mean),
             DMatrix::from_diagonal(&DVector::from_iterator(3 * arcs, sd.iter().map(|s| s * s))),
         )?;
-        Ok(Self { start, map, goal, arcs, max_arc_ticks: cfg.max_arc_ticks, init })
+        Ok(Self {
+            start,
+            map,
+            goal,
+            arcs,
+            max_arc_ticks: cfg.max_arc_ticks,
+            reject_bar_contact: cfg.reject_bar_contact,
+            init,
+        })
     }
-
-
 }
 
 impl<'w> Problem for ArcProblem<'w> {
@@ -191,6 +216,17 @@ impl<'w> Problem for ArcProblem<'w> {
                 if game.failed() {
                     return Err(Rejection::new("tissue_damage"));
                 }
+                if self.reject_bar_contact
+                    && game
+                        .gates
+                        .iter()
+                        .zip(&self.start.gates)
+                        .any(|(now, before)| {
+                            *now == GateStatus::Failed && *before != GateStatus::Failed
+                        })
+                {
+                    return Err(Rejection::new("gate_bar"));
+                }
             }
         }
         Ok(ArcRollout { game, steps })
@@ -198,7 +234,8 @@ impl<'w> Problem for ArcProblem<'w> {
 
     fn step_features(&self, r: &ArcRollout<'w>, out: &mut Vec<f64>) {
         for (i, (n, tissue, mv, rot)) in r.steps.iter().enumerate() {
-            self.map.push(n, *tissue, *mv, *rot, i as f64 * TICK_MS, out);
+            self.map
+                .push(n, *tissue, *mv, *rot, i as f64 * TICK_MS, out);
         }
     }
 
@@ -251,7 +288,12 @@ pub fn check_library(library: &SkillLibrary, n_gates: usize) -> Result<()> {
 }
 
 /// Plans `world`'s level from `start` with `library` and plays the plan.
-pub fn plan(world: &World, start: Needle, library: &SkillLibrary, cfg: &PlanConfig) -> Result<PlanResult> {
+pub fn plan(
+    world: &World,
+    start: Needle,
+    library: &SkillLibrary,
+    cfg: &PlanConfig,
+) -> Result<PlanResult> {
     let n_gates = world.level.gates.len();
     check_library(library, n_gates)?;
     let mut game = Game::new(world, start);
@@ -263,18 +305,33 @@ pub fn plan(world: &World, start: Needle, library: &SkillLibrary, cfg: &PlanConf
     let names: Vec<&str> = steps.iter().map(|s| s.action.name()).collect();
     let chain_cfg = ChainConfig {
         cem: CemConfig {
-            beta: if cfg.method == Method::NoGoals { 0.0 } else { cfg.cem.beta },
+            beta: if cfg.method == Method::NoGoals {
+                0.0
+            } else {
+                cfg.cem.beta
+            },
             seed: cfg.seed,
             ..cfg.cem.clone()
         },
         ..ChainConfig::default()
     };
-    let done = Step { action: Action::Done, next: None, prev: n_gates.checked_sub(1) };
-    let res = run_chain(library, &names, Some(Action::Done.name()), game.clone(), &chain_cfg, |k, _, _, state: &Game<'_>| {
-        let goal = steps.get(k + 1).copied().or(Some(done));
-        ArcProblem::new(state.clone(), steps[k], goal, cfg)
-            .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
-    });
+    let done = Step {
+        action: Action::Done,
+        next: None,
+        prev: n_gates.checked_sub(1),
+    };
+    let res = run_chain(
+        library,
+        &names,
+        Some(Action::Done.name()),
+        game.clone(),
+        &chain_cfg,
+        |k, _, _, state: &Game<'_>| {
+            let goal = steps.get(k + 1).copied().or(Some(done));
+            ArcProblem::new(state.clone(), steps[k], goal, cfg)
+                .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
+        },
+    );
     let res = res?;
     let mut rows = Vec::new();
     let mut labels = Vec::new();
@@ -282,7 +339,14 @@ pub fn plan(world: &World, start: Needle, library: &SkillLibrary, cfg: &PlanConf
     for a in &res.actions {
         let start_tick = rows.len();
         for (n, _, mv, rot) in &a.rollout.steps {
-            rows.push(TrialRow { t_ms: (rows.len() as f64 * TICK_MS) as i64, x: n.x, y: n.y, w: n.w, movement: *mv, rotation: *rot });
+            rows.push(TrialRow {
+                t_ms: (rows.len() as f64 * TICK_MS) as i64,
+                x: n.x,
+                y: n.y,
+                w: n.w,
+                movement: *mv,
+                rotation: *rot,
+            });
             labels.push(a.action.clone());
         }
         actions.push(PlannedAction {
@@ -294,7 +358,10 @@ pub fn plan(world: &World, start: Needle, library: &SkillLibrary, cfg: &PlanConf
         });
         game = a.end_state.clone();
     }
-    let failure = res.failure.as_ref().map(|f| format!("{}: {}", f.action, f.error));
+    let failure = res
+        .failure
+        .as_ref()
+        .map(|f| format!("{}: {}", f.action, f.error));
     Ok(PlanResult {
         outcome: game.outcome(rows.len() as f64 * TICK_MS),
         trial: Trial { rows },
@@ -325,7 +392,13 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
         if current != Some((a, next)) {
             current = Some((a, next));
             since = 0;
-            actions.push(PlannedAction { action: a.name().into(), start_tick: rows.len(), ticks: 0, costs: vec![], rejected: Default::default() });
+            actions.push(PlannedAction {
+                action: a.name().into(),
+                start_tick: rows.len(),
+                ticks: 0,
+                costs: vec![],
+                rejected: Default::default(),
+            });
         }
         let prev = match a {
             Action::Exit | Action::Done => n_gates.checked_sub(1),
@@ -342,7 +415,14 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
                     continue;
                 }
                 buf.clear();
-                map.push(&n, matches!(t.medium, Medium::Tissue(_)), -speed, rot, (since + 1) as f64 * TICK_MS, &mut buf);
+                map.push(
+                    &n,
+                    matches!(t.medium, Medium::Tissue(_)),
+                    -speed,
+                    rot,
+                    (since + 1) as f64 * TICK_MS,
+                    &mut buf,
+                );
                 let ll = skill.log_pdf_unchecked(&buf);
                 if ll > best.0 {
                     best = (ll, rot, speed);
@@ -351,7 +431,14 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
         }
         let pre = game.needle;
         game.tick(-best.2, best.1);
-        rows.push(TrialRow { t_ms: (rows.len() as f64 * TICK_MS) as i64, x: pre.x, y: pre.y, w: pre.w, movement: -best.2, rotation: best.1 });
+        rows.push(TrialRow {
+            t_ms: (rows.len() as f64 * TICK_MS) as i64,
+            x: pre.x,
+            y: pre.y,
+            w: pre.w,
+            movement: -best.2,
+            rotation: best.1,
+        });
         labels.push(a.name().to_string());
         if let Some(last) = actions.last_mut() {
             last.ticks += 1;

@@ -85,7 +85,9 @@ impl Action {
 
     /// Feature names, in column order.
     pub fn feature_names(self) -> Vec<String> {
-        let mut v: Vec<String> = ["time_ms", "in_tissue", "speed", "turn"].map(String::from).to_vec();
+        let mut v: Vec<String> = ["time_ms", "in_tissue", "speed", "turn"]
+            .map(String::from)
+            .to_vec();
         let gate = |p: &str| ["dx", "dy", "dist", "dtheta"].map(|f| format!("{p}_{f}"));
         if self.uses_next_gate() {
             v.extend(gate("next"));
@@ -111,16 +113,36 @@ impl Action {
 /// each with the gate it heads for (`next`) and the one behind it (`prev`).
 pub fn chain(n_gates: usize) -> Vec<Step> {
     if n_gates == 0 {
-        return vec![Step { action: Action::Exit, next: None, prev: None }];
+        return vec![Step {
+            action: Action::Exit,
+            next: None,
+            prev: None,
+        }];
     }
-    let mut v = vec![Step { action: Action::Approach, next: Some(0), prev: None }];
+    let mut v = vec![Step {
+        action: Action::Approach,
+        next: Some(0),
+        prev: None,
+    }];
     for g in 0..n_gates {
         if g > 0 {
-            v.push(Step { action: Action::Connect, next: Some(g), prev: Some(g - 1) });
+            v.push(Step {
+                action: Action::Connect,
+                next: Some(g),
+                prev: Some(g - 1),
+            });
         }
-        v.push(Step { action: Action::Pass, next: Some(g), prev: g.checked_sub(1) });
+        v.push(Step {
+            action: Action::Pass,
+            next: Some(g),
+            prev: g.checked_sub(1),
+        });
     }
-    v.push(Step { action: Action::Exit, next: None, prev: Some(n_gates - 1) });
+    v.push(Step {
+        action: Action::Exit,
+        next: None,
+        prev: Some(n_gates - 1),
+    });
     v
 }
 
@@ -135,8 +157,12 @@ pub struct Step {
     pub prev: Option<usize>,
 }
 
-/// A gate's crossing frame: centre (y-up pixels), crossing direction (the gate normal
-/// pointing right), its angle, and the gate length `h`.
+/// A gate's crossing frame: centre (y-up pixels), crossing direction, its angle, and the
+/// gate length `h`.
+///
+/// The crossing direction is the gate normal pointing right for an upright slot (normal
+/// within 60 degrees of the x axis), as on every random level; for a slot lying nearly flat
+/// (real levels 8 and 11) it is the normal pointing away from where the needle comes from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GateFrame {
     centre: [f64; 2],
@@ -146,13 +172,20 @@ pub struct GateFrame {
 }
 
 impl GateFrame {
-    /// The frame of `gate` on a screen of height `height`.
-    pub fn new(gate: &Gate, height: f64) -> Self {
+    /// The frame of `gate` on a screen of height `height`, approached from the screen
+    /// point `from`.
+    pub fn new(gate: &Gate, height: f64, from: [f64; 2]) -> Self {
         let c = gate.centre();
         // The long axis in y-up coordinates: screen (cos w, sin w) flips its y.
         let e = [gate.angle.cos(), -gate.angle.sin()];
         let mut n = [-e[1], e[0]];
-        if n[0] < 0.0 || (n[0] == 0.0 && n[1] < 0.0) {
+        let flip = if n[0].abs() >= 0.5 {
+            n[0] < 0.0
+        } else {
+            let to = [c[0] - from[0], (height - c[1]) - (height - from[1])];
+            n[0] * to[0] + n[1] * to[1] < 0.0
+        };
+        if flip {
             n = [-n[0], -n[1]];
         }
         Self {
@@ -170,7 +203,12 @@ impl GateFrame {
         let along = px * n[0] + py * n[1];
         let across = -px * n[1] + py * n[0];
         let h = self.length;
-        [along / h, across / h, px.hypot(py) / h, wrap_pi(theta - self.normal_angle)]
+        [
+            along / h,
+            across / h,
+            px.hypot(py) / h,
+            wrap_pi(theta - self.normal_angle),
+        ]
     }
 }
 
@@ -187,18 +225,37 @@ pub struct FeatureMap {
 impl FeatureMap {
     /// The map of `action` about gates `next` and `prev` of `level`. Fails when the action
     /// needs a gate that is not given.
-    pub fn new(level: &Level, action: Action, next: Option<usize>, prev: Option<usize>) -> Result<Self> {
-        let frame = |g: Option<usize>, needed: bool, what: &'static str| -> Result<Option<GateFrame>> {
-            if !needed {
-                return Ok(None);
-            }
-            let g = g.ok_or(Error::Invalid { field: what, reason: format!("{} needs a {what}", action.name()) })?;
-            let gate = level.gates.get(g).ok_or(Error::Invalid {
-                field: what,
-                reason: format!("gate {g} does not exist (the level has {})", level.gates.len()),
-            })?;
-            Ok(Some(GateFrame::new(gate, level.height)))
-        };
+    pub fn new(
+        level: &Level,
+        action: Action,
+        next: Option<usize>,
+        prev: Option<usize>,
+    ) -> Result<Self> {
+        let frame =
+            |g: Option<usize>, needed: bool, what: &'static str| -> Result<Option<GateFrame>> {
+                if !needed {
+                    return Ok(None);
+                }
+                let g = g.ok_or(Error::Invalid {
+                    field: what,
+                    reason: format!("{} needs a {what}", action.name()),
+                })?;
+                let gate = level.gates.get(g).ok_or(Error::Invalid {
+                    field: what,
+                    reason: format!(
+                        "gate {g} does not exist (the level has {})",
+                        level.gates.len()
+                    ),
+                })?;
+                let from = match g.checked_sub(1) {
+                    Some(p) => level.gates[p].centre(),
+                    None => {
+                        let (x, y, _) = level.start();
+                        [x, y]
+                    }
+                };
+                Ok(Some(GateFrame::new(gate, level.height, from)))
+            };
         Ok(Self {
             action,
             width: level.width,
@@ -215,9 +272,22 @@ impl FeatureMap {
 
     /// Appends the features of a step: its pre-move needle, the medium it is in, the raw
     /// commands, and the time since the action began.
-    pub fn push(&self, n: &Needle, in_tissue: bool, movement: f64, rotation: f64, time_ms: f64, out: &mut Vec<f64>) {
+    pub fn push(
+        &self,
+        n: &Needle,
+        in_tissue: bool,
+        movement: f64,
+        rotation: f64,
+        time_ms: f64,
+        out: &mut Vec<f64>,
+    ) {
         let (x, y, theta) = (n.x, self.height - n.y, wrap_pi(PI - n.w));
-        out.extend([time_ms, f64::from(u8::from(in_tissue)), movement.abs(), rotation.abs()]);
+        out.extend([
+            time_ms,
+            f64::from(u8::from(in_tissue)),
+            movement.abs(),
+            rotation.abs(),
+        ]);
         if let Some(g) = &self.next {
             out.extend(g.features(x, y, theta));
         }
@@ -264,7 +334,12 @@ impl Predicates {
         let p = [game.needle.x, game.needle.y];
         let next = game.next_gate();
         Self {
-            in_gate: game.world().level.gates.iter().any(|g| super::game::in_quad(p, &g.corners)),
+            in_gate: game
+                .world()
+                .level
+                .gates
+                .iter()
+                .any(|g| super::game::in_quad(p, &g.corners)),
             has_prev: next.is_none_or(|i| i > 0) && !game.gates.is_empty(),
             remaining: next.is_some(),
             past_edge: game.finished(),
@@ -292,8 +367,17 @@ pub struct DemoStep {
 /// Replays a trial in the simulator and records every step, plus the final state past the
 /// last move (its commands repeated, as the finger was still moving).
 pub fn demo_steps(world: &World, trial: &Trial) -> Vec<DemoStep> {
-    let Some(first) = trial.rows.first() else { return Vec::new() };
-    let mut game = Game::new(world, Needle { x: first.x, y: first.y, w: first.w });
+    let Some(first) = trial.rows.first() else {
+        return Vec::new();
+    };
+    let mut game = Game::new(
+        world,
+        Needle {
+            x: first.x,
+            y: first.y,
+            w: first.w,
+        },
+    );
     game.update_gates();
     let mut out = Vec::with_capacity(trial.rows.len() + 1);
     let record = |g: &Game<'_>, movement: f64, rotation: f64| DemoStep {
@@ -342,7 +426,12 @@ pub fn segment(steps: &[DemoStep], n_gates: usize, min_len: usize) -> Vec<DemoSe
                 Action::Exit | Action::Done => n_gates.checked_sub(1),
                 _ => next.and_then(|g| g.checked_sub(1)),
             };
-            out.push(DemoSegment { action: a, next, prev, steps: steps[start..i].to_vec() });
+            out.push(DemoSegment {
+                action: a,
+                next,
+                prev,
+                steps: steps[start..i].to_vec(),
+            });
         }
         start = i;
     }
@@ -354,7 +443,14 @@ pub fn segment_features(level: &Level, seg: &DemoSegment) -> Result<Vec<f64>> {
     let map = FeatureMap::new(level, seg.action, seg.next, seg.prev)?;
     let mut out = Vec::with_capacity(seg.steps.len() * seg.action.n_features());
     for (i, s) in seg.steps.iter().enumerate() {
-        map.push(&s.needle, s.in_tissue, s.movement, s.rotation, i as f64 * super::game::TICK_MS, &mut out);
+        map.push(
+            &s.needle,
+            s.in_tissue,
+            s.movement,
+            s.rotation,
+            i as f64 * super::game::TICK_MS,
+            &mut out,
+        );
     }
     Ok(out)
 }
@@ -376,7 +472,13 @@ pub struct LearnConfig {
 
 impl Default for LearnConfig {
     fn default() -> Self {
-        Self { n_components: Some(3), n_init: 3, reg_covar: 1e-5, min_len: 2, seed: 0 }
+        Self {
+            n_components: Some(3),
+            n_init: 3,
+            reg_covar: 1e-5,
+            min_len: 2,
+            seed: 0,
+        }
     }
 }
 
@@ -392,7 +494,9 @@ pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibra
         let steps = demo_steps(&world, trial);
         for seg in segment(&steps, level.gates.len(), cfg.min_len) {
             let a = seg.action;
-            if (a.uses_next_gate() && seg.next.is_none()) || (a.uses_prev_gate() && seg.prev.is_none()) {
+            if (a.uses_next_gate() && seg.next.is_none())
+                || (a.uses_prev_gate() && seg.prev.is_none())
+            {
                 continue;
             }
             let f = segment_features(level, &seg)?;
@@ -414,7 +518,15 @@ pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibra
             .reg_covar(cfg.reg_covar)
             .seed(cfg.seed);
         let model = match cfg.n_components {
-            Some(k) => SkillModel::fit(a.name(), a.feature_names(), &x, &GmmConfig { n_components: k.min(x.n_rows()), ..gmm })?,
+            Some(k) => SkillModel::fit(
+                a.name(),
+                a.feature_names(),
+                &x,
+                &GmmConfig {
+                    n_components: k.min(x.n_rows()),
+                    ..gmm
+                },
+            )?,
             None => SkillModel::fit_by_bic(a.name(), a.feature_names(), &x, 1..=3, &gmm)?,
         };
         lib.insert(model)?;
@@ -424,11 +536,23 @@ pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibra
 
 /// Reads the level and trial files of a data folder (`environment_<L>.txt`,
 /// `trial_<L>_<ms>.csv`) for the levels `keep` accepts.
-pub fn load_demonstrations(dir: &Path, keep: impl Fn(usize) -> bool) -> Result<Vec<(Level, Vec<Trial>)>> {
-    let entries = std::fs::read_dir(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
-    let mut by_level: std::collections::BTreeMap<usize, Vec<std::path::PathBuf>> = Default::default();
+pub fn load_demonstrations(
+    dir: &Path,
+    keep: impl Fn(usize) -> bool,
+) -> Result<Vec<(Level, Vec<Trial>)>> {
+    let entries = std::fs::read_dir(dir).map_err(|source| Error::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let mut by_level: std::collections::BTreeMap<usize, Vec<std::path::PathBuf>> =
+        Default::default();
     for e in entries {
-        let p = e.map_err(|source| Error::Io { path: dir.to_path_buf(), source })?.path();
+        let p = e
+            .map_err(|source| Error::Io {
+                path: dir.to_path_buf(),
+                source,
+            })?
+            .path();
         if let Some(l) = Trial::level_of(&p)
             && keep(l)
         {
@@ -445,7 +569,10 @@ pub fn load_demonstrations(dir: &Path, keep: impl Fn(usize) -> bool) -> Result<V
     if out.is_empty() {
         return Err(Error::Invalid {
             field: "data folder",
-            reason: format!("{} holds no trial_<L>_<ms>.csv files for the levels asked", dir.display()),
+            reason: format!(
+                "{} holds no trial_<L>_<ms>.csv files for the levels asked",
+                dir.display()
+            ),
         });
     }
     Ok(out)
