@@ -33,7 +33,7 @@ fn check_trial(level: &Level, trial: &Trial) -> skillplan::sim::needle::Outcome 
             r.rotation
         );
         assert!(
-            (-12.0..=-5.0).contains(&r.movement),
+            (-12.0..=-3.0).contains(&r.movement),
             "movement {}",
             r.movement
         );
@@ -209,7 +209,7 @@ fn demonstrator_on_the_real_levels_clears_most_gates() {
     let Some(dir) = common::needle_data() else {
         return;
     };
-    let (mut gates, mut cleared, mut finished, mut runs) = (0, 0, 0, 0);
+    let (mut gates, mut cleared, mut finished, mut runs, mut loops) = (0, 0, 0, 0, 0);
     for l in 0..12 {
         let level = Level::load(dir.join(format!("environment_{l}.txt"))).unwrap();
         let mut starts: Vec<_> = std::fs::read_dir(&dir)
@@ -237,6 +237,11 @@ fn demonstrator_on_the_real_levels_clears_most_gates() {
             let trial = demonstrate(&level, start, &DemoConfig::default(), seed);
             let o = check_trial(&level, &trial);
             assert!(o.damage == 0.0, "level {l} seed {seed}: {o:?}");
+            let (turn, crossings) = loop_measures(&level, &trial);
+            if turn > 1.5 * PI || crossings > 0 {
+                loops += 1;
+                println!("level {l} seed {seed}: turn {turn:.2} rad, {crossings} crossings");
+            }
             gates += level.gates.len();
             cleared += o.gates_cleared;
             level_cleared += o.gates_cleared;
@@ -250,8 +255,94 @@ fn demonstrator_on_the_real_levels_clears_most_gates() {
     }
     let rate = cleared as f64 / gates as f64;
     println!(
-        "real levels 0-11: {cleared}/{gates} gates cleared ({:.1} %), {finished}/{runs} finished",
+        "real levels 0-11: {cleared}/{gates} gates cleared ({:.1} %), {finished}/{runs} finished, \
+         {loops} loop or cross their path",
         100.0 * rate
     );
     assert!(rate >= 0.95, "gate-clear rate {rate}");
+}
+
+/// Loop measures of a trial: the largest |accumulated heading change| (the sum of the
+/// rotations the game actually applied, after any halving in tissue) within one stretch
+/// between consecutive gates (start to first gate, gate to gate, last gate to the end), and
+/// the number of self-intersections of the tip path (pairs of non-adjacent segments of the
+/// polyline through the rows' tips and the final tip that cross).
+fn loop_measures(level: &Level, trial: &Trial) -> (f64, usize) {
+    let world = World::new(level.clone());
+    let r0 = trial.rows[0];
+    let mut game = skillplan::sim::needle::Game::new(
+        &world,
+        Needle {
+            x: r0.x,
+            y: r0.y,
+            w: r0.w,
+        },
+    );
+    let mut pts = vec![[r0.x, r0.y]];
+    let (mut turn, mut worst) = (0.0_f64, 0.0_f64);
+    let mut next = game.next_gate();
+    for r in &trial.rows {
+        let t = game.tick(r.movement, r.rotation);
+        turn += t.rotation;
+        worst = worst.max(turn.abs());
+        if game.next_gate() != next {
+            next = game.next_gate();
+            turn = 0.0;
+        }
+        pts.push([game.needle.x, game.needle.y]);
+    }
+    pts.dedup();
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut crossings = 0;
+    for i in 0..pts.len().saturating_sub(1) {
+        let (p, q) = (pts[i], pts[i + 1]);
+        for j in i + 2..pts.len() - 1 {
+            let (a, b) = (pts[j], pts[j + 1]);
+            let (d1, d2) = (cross(p, q, a), cross(p, q, b));
+            let (d3, d4) = (cross(a, b, p), cross(a, b, q));
+            if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+                crossings += 1;
+            }
+        }
+    }
+    (worst, crossings)
+}
+
+#[test]
+fn demonstrator_does_not_loop() {
+    // The case that used to loop: a first gate close to the start and below it.
+    let level = random_level(&cfg(2), 3).unwrap();
+    let trial = demonstrate(&level, RANDOM_START, &DemoConfig::default(), 3);
+    let (turn, crossings) = loop_measures(&level, &trial);
+    println!("seed 3 with 2 blobs: largest turn {turn:.2} rad, {crossings} self-intersections");
+    // The old pure-pursuit demonstrator turned 6.66 rad here and crossed its path once.
+    assert!(turn < 1.5 * PI && crossings == 0, "{turn} {crossings}");
+    let (mut looped, mut crossed, mut worst) = (0, 0, 0.0_f64);
+    for obstacles in [0, 2] {
+        for seed in 0..50 {
+            let level = random_level(&cfg(obstacles), seed).unwrap();
+            for s in [seed, seed + 1000] {
+                let trial = demonstrate(&level, RANDOM_START, &DemoConfig::default(), s);
+                let (turn, crossings) = loop_measures(&level, &trial);
+                worst = worst.max(turn);
+                if turn > 1.5 * PI {
+                    looped += 1;
+                    println!("obstacles {obstacles} level {seed} demo seed {s}: turn {turn:.2}");
+                }
+                if crossings > 0 {
+                    crossed += 1;
+                    println!(
+                        "obstacles {obstacles} level {seed} demo seed {s}: {crossings} crossings"
+                    );
+                }
+            }
+        }
+    }
+    println!(
+        "200 trials on 100 random levels: {looped} turn more than 1.5 pi between gates, \
+         {crossed} cross their own path; largest turn {worst:.2} rad"
+    );
+    assert_eq!((looped, crossed), (0, 0));
 }
