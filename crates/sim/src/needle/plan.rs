@@ -67,6 +67,9 @@ pub struct PlanConfig {
     /// Reject samples whose tip touches a gate's bar (a collision with the gate), as
     /// samples entering deep tissue are.
     pub reject_bar_contact: bool,
+    /// When an action cannot be planned from where the previous one ended, plan the whole
+    /// level again with fresh random streams, up to this many more times.
+    pub retries: usize,
 }
 
 impl Default for PlanConfig {
@@ -86,6 +89,7 @@ impl Default for PlanConfig {
             seed: 0,
             naive_max_ticks: 1500,
             reject_bar_contact: true,
+            retries: 2,
         }
     }
 }
@@ -118,6 +122,8 @@ pub struct PlanResult {
     pub actions: Vec<PlannedAction>,
     /// Why planning stopped early, if it did.
     pub failure: Option<String>,
+    /// Plans tried (1 + retries used).
+    pub attempts: usize,
 }
 
 /// Everything the arcs of one action played.
@@ -301,6 +307,31 @@ pub fn plan(
     if cfg.method == Method::Naive {
         return naive(game, library, cfg);
     }
+    let mut result = plan_chain(game.clone(), library, cfg, cfg.seed)?;
+    for attempt in 1..=cfg.retries {
+        if result.failure.is_none() {
+            break;
+        }
+        // Fresh streams for the retry: the plan seed's own stream, drawn `attempt` words in.
+        let seed = skillplan_core::rng::stream(cfg.seed, RETRY_STREAM, attempt as u64, 0);
+        let seed = rand::Rng::random::<u64>(&mut { seed });
+        result = plan_chain(game.clone(), library, cfg, seed)?;
+        result.attempts = attempt + 1;
+    }
+    Ok(result)
+}
+
+/// Second word of the streams that seed retries.
+const RETRY_STREAM: u64 = skillplan_core::rng::domain::NEEDLE_LEVEL + 0x200;
+
+/// One pass of the CEM chain with streams from `seed`.
+fn plan_chain<'w>(
+    mut game: Game<'w>,
+    library: &SkillLibrary,
+    cfg: &PlanConfig,
+    seed: u64,
+) -> Result<PlanResult> {
+    let n_gates = game.world().level.gates.len();
     let steps = chain(n_gates);
     let names: Vec<&str> = steps.iter().map(|s| s.action.name()).collect();
     let chain_cfg = ChainConfig {
@@ -310,7 +341,7 @@ pub fn plan(
             } else {
                 cfg.cem.beta
             },
-            seed: cfg.seed,
+            seed,
             ..cfg.cem.clone()
         },
         ..ChainConfig::default()
@@ -331,8 +362,7 @@ pub fn plan(
             ArcProblem::new(state.clone(), steps[k], goal, cfg)
                 .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
         },
-    );
-    let res = res?;
+    )?;
     let mut rows = Vec::new();
     let mut labels = Vec::new();
     let mut actions = Vec::new();
@@ -368,6 +398,7 @@ pub fn plan(
         labels,
         actions,
         failure,
+        attempts: 1,
     })
 }
 
@@ -451,5 +482,6 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
         labels,
         actions,
         failure: None,
+        attempts: 1,
     })
 }

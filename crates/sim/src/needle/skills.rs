@@ -577,3 +577,42 @@ pub fn load_demonstrations(
     }
     Ok(out)
 }
+
+/// Second word of the streams that pick the built-in training levels.
+const TRAINING_STREAM: u64 = skillplan_core::rng::domain::NEEDLE_LEVEL + 0x100;
+
+/// Built-in demonstrations: the scripted demonstrator's trials on `n_levels` random
+/// training levels (1 to 3 gates, 0 to 2 deep-tissue blobs), `per_level` trials each, all
+/// from the seed `seed`. No shared data is needed.
+pub fn builtin_demonstrations(
+    n_levels: usize,
+    per_level: usize,
+    seed: u64,
+) -> Result<Vec<(Level, Vec<Trial>)>> {
+    use super::demo::{DemoConfig, demonstrate};
+    use super::generate::{RandomLevelConfig, random_level, random_start};
+    let mut out = Vec::with_capacity(n_levels);
+    for i in 0..n_levels {
+        // Cycle through gate and blob counts so that every action has data.
+        let cfg = RandomLevelConfig {
+            n_gates: 1 + i % 3,
+            n_obstacles: (i / 3) % 3,
+            ..RandomLevelConfig::default()
+        };
+        let level_seed = skillplan_core::rng::stream(seed, TRAINING_STREAM, i as u64, 0);
+        let level = random_level(&cfg, rand::Rng::random::<u64>(&mut { level_seed }))?;
+        let start = random_start(level.width, level.height);
+        let trials = (0..per_level)
+            .map(|j| {
+                demonstrate(
+                    &level,
+                    start,
+                    &DemoConfig::default(),
+                    seed ^ ((i * per_level + j) as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+                )
+            })
+            .collect();
+        out.push((level, trials));
+    }
+    Ok(out)
+}
