@@ -301,6 +301,12 @@ pub fn plan(
     cfg: &PlanConfig,
 ) -> Result<PlanResult> {
     let n_gates = world.level.gates.len();
+    if n_gates == 0 {
+        return Err(Error::Invalid {
+            field: "level",
+            reason: "it has no gates; the skills' chain (APPROACH, PASS, ..., EXIT) needs at least one, and EXIT's features are about the last gate".into(),
+        });
+    }
     check_library(library, n_gates)?;
     let mut game = Game::new(world, start);
     game.update_gates();
@@ -417,9 +423,14 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
     let mut since = 0usize;
     let mut buf = Vec::new();
     while !game.is_over() && rows.len() < cfg.naive_max_ticks {
-        let p = Predicates::of(&game);
-        let a = p.action();
         let next = game.next_gate();
+        // The predicates' action, unless it lacks its object (in a gate after the last one
+        // was passed: that is the exit).
+        let a = match Predicates::of(&game).action() {
+            Action::Pass | Action::Approach | Action::Connect if next.is_none() => Action::Exit,
+            Action::Done => Action::Exit,
+            a => a,
+        };
         if current != Some((a, next)) {
             current = Some((a, next));
             since = 0;

@@ -1,0 +1,216 @@
+//! Needle Master planning against the paper's Table I.
+
+mod common;
+
+use skillplan::core::skill::SkillLibrary;
+use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_start};
+use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
+use skillplan::sim::needle::replay::replay;
+use skillplan::sim::needle::skills::{
+    Action, GateFrame, LearnConfig, builtin_demonstrations, chain, demo_steps, learn,
+    load_demonstrations, segment,
+};
+use skillplan::sim::needle::{Gate, Level, Outcome, Trial, World};
+
+#[derive(Debug, Default, PartialEq)]
+struct Totals {
+    entered: usize,
+    cleared: usize,
+    broken: usize,
+    finished: usize,
+    deep: usize,
+}
+
+fn run(
+    lib: &SkillLibrary,
+    method: Method,
+    obstacles: usize,
+    seeds: std::ops::Range<u64>,
+) -> Totals {
+    let mut t = Totals::default();
+    for seed in seeds {
+        let cfg = RandomLevelConfig {
+            n_obstacles: obstacles,
+            ..RandomLevelConfig::default()
+        };
+        let world = World::new(random_level(&cfg, seed).unwrap());
+        let r = plan(
+            &world,
+            random_start(1920.0, 1080.0),
+            lib,
+            &PlanConfig {
+                method,
+                seed,
+                ..PlanConfig::default()
+            },
+        )
+        .unwrap();
+        // The written trial, replayed, scores exactly what the plan reported.
+        let back = Trial::parse(&r.trial.to_text(), "plan.csv").unwrap();
+        assert_eq!(
+            replay_outcome(&world, &back, &r.trial),
+            r.outcome,
+            "seed {seed} {method:?}"
+        );
+        let o = &r.outcome;
+        t.entered += o.gates_entered;
+        t.cleared += o.gates_cleared;
+        t.broken += o.gates_broken;
+        t.finished += usize::from(o.finished);
+        t.deep += usize::from(o.deep_tissue);
+    }
+    println!("{method:?}, {obstacles} obstacles, seeds 0..10: {t:?}");
+    t
+}
+
+/// The outcome of replaying a planned trial: its rows' commands played from its first row,
+/// with the plan's own clock.
+fn replay_outcome(world: &World, trial: &Trial, original: &Trial) -> Outcome {
+    assert_eq!(trial, original);
+    replay(world, trial).outcome
+}
+
+/// Full clears at least 19 of 20 gates, breaks at most 1, finishes every level and never
+/// touches deep tissue, with and without obstacles; it beats naive on gates cleared, and
+/// no-goals on gates cleared (`strict`) or at least on levels finished.
+fn check_table(lib: &SkillLibrary, what: &str, strict: bool) {
+    for obstacles in [0, 2] {
+        let full = run(lib, Method::Full, obstacles, 0..10);
+        let no_goals = run(lib, Method::NoGoals, obstacles, 0..10);
+        let naive = run(lib, Method::Naive, obstacles, 0..10);
+        let ctx = format!(
+            "{what}, {obstacles} obstacles: full {full:?}, no-goals {no_goals:?}, naive {naive:?}"
+        );
+        assert!(full.cleared >= 19 && full.broken <= 1, "{ctx}");
+        assert_eq!((full.finished, full.deep), (10, 0), "{ctx}");
+        assert!(full.cleared > naive.cleared, "{ctx}");
+        if strict {
+            assert!(full.cleared > no_goals.cleared, "{ctx}");
+        } else {
+            assert!(
+                full.cleared >= no_goals.cleared && full.finished > no_goals.finished,
+                "{ctx}"
+            );
+        }
+    }
+}
+
+#[test]
+fn skills_from_human_trials_beat_table_one() {
+    let Some(dir) = common::needle_data() else {
+        return;
+    };
+    let data = load_demonstrations(&dir, |l| l <= 11).unwrap();
+    let demos: Vec<(&Level, &Trial)> = data
+        .iter()
+        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
+        .collect();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    check_table(&lib, "human skills", true);
+}
+
+#[test]
+fn skills_from_the_scripted_demonstrator_beat_table_one() {
+    let data = builtin_demonstrations(12, 3, 1).unwrap();
+    let demos: Vec<(&Level, &Trial)> = data
+        .iter()
+        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
+        .collect();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    // The scripted demonstrator is far more regular than people: without the goal term its
+    // skills still reach the gates, but stop short of the right edge.
+    check_table(&lib, "demonstrator skills", false);
+}
+
+#[test]
+fn human_trials_segment_into_the_chain_of_their_level() {
+    let Some(dir) = common::needle_data() else {
+        return;
+    };
+    for (level, trials) in load_demonstrations(&dir, |_| true).unwrap() {
+        let world = World::new(level.clone());
+        for t in &trials {
+            let out = replay(&world, t).outcome;
+            let segs = segment(&demo_steps(&world, t), level.gates.len(), 2);
+            let actions: Vec<Action> = segs.iter().map(|s| s.action).collect();
+            // Only DONE may be shorter than the minimum length; a finished trial ends in DONE.
+            assert!(
+                segs.iter()
+                    .all(|s| s.steps.len() >= 2 || s.action == Action::Done)
+            );
+            assert_eq!(
+                actions.last() == Some(&Action::Done),
+                out.finished,
+                "{actions:?}"
+            );
+            // A trial that passed every gate in order shows the level's chain.
+            if out.gates_cleared == level.gates.len() && out.finished && out.gates_broken == 0 {
+                let want: Vec<Action> = chain(level.gates.len())
+                    .iter()
+                    .map(|s| s.action)
+                    .chain([Action::Done])
+                    .collect();
+                assert_eq!(actions, want, "level with {} gates", level.gates.len());
+            }
+        }
+    }
+}
+
+#[test]
+fn gate_features_are_offsets_in_the_crossing_frame() {
+    // An upright slot (game angle pi/2) centred at screen (576, 540), length 432.
+    let gate = Gate::new([0.3, 0.5], std::f64::consts::FRAC_PI_2, 4.0, 1920.0, 1080.0);
+    let f = GateFrame::new(&gate, 1080.0, [96.0, 108.0]);
+    // At the centre heading right (y-up convention, theta = 0): all zero.
+    let z = f.features(576.0, 540.0, 0.0);
+    assert!(z.iter().all(|v| v.abs() < 1e-12), "{z:?}");
+    // 43.2 px before the gate and 86.4 px above its centre (y up), heading 30 degrees up.
+    let v = f.features(576.0 - 43.2, 540.0 + 86.4, 0.5236);
+    let want = [-0.1, 0.2, (0.01f64 + 0.04).sqrt(), 0.5236];
+    for (a, b) in v.iter().zip(want) {
+        assert!((a - b).abs() < 1e-9, "{v:?} vs {want:?}");
+    }
+    // A flat slot (angle 0.3 rad off horizontal) is crossed away from where the needle comes.
+    let flat = Gate::new([0.5, 0.5], 0.3, 2.0, 1920.0, 1080.0);
+    let from_above =
+        GateFrame::new(&flat, 1080.0, [960.0, 100.0]).features(960.0, 540.0 + 50.0, 0.0);
+    let from_below =
+        GateFrame::new(&flat, 1080.0, [960.0, 1000.0]).features(960.0, 540.0 + 50.0, 0.0);
+    assert!(
+        from_above[0] < 0.0 && from_below[0] > 0.0,
+        "{from_above:?} {from_below:?}"
+    );
+}
+
+#[test]
+fn a_library_without_an_action_and_a_level_without_gates_are_clear_errors() {
+    let data = builtin_demonstrations(6, 2, 3).unwrap();
+    let demos: Vec<(&Level, &Trial)> = data
+        .iter()
+        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
+        .collect();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    let mut partial = SkillLibrary::new();
+    for s in lib.skills().iter().filter(|s| s.action() != "CONNECT") {
+        partial.insert(s.clone()).unwrap();
+    }
+    let world = World::new(random_level(&RandomLevelConfig::default(), 1).unwrap());
+    let e = plan(
+        &world,
+        random_start(1920.0, 1080.0),
+        &partial,
+        &PlanConfig::default(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("CONNECT"), "{e}");
+    // No gates: nothing of the chain applies, and the error says so.
+    let empty = World::new(Level::empty(1920.0, 1080.0));
+    let e = plan(
+        &empty,
+        random_start(1920.0, 1080.0),
+        &lib,
+        &PlanConfig::default(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("no gates"), "{e}");
+}
