@@ -8,6 +8,9 @@ A trial is a float64 array of shape ``(n, 6)``, one row per 20 ms tick, with the
 :data:`TRIAL_COLUMNS` = ``(t_ms, x, y, w, movement, rotation)``: the pre-move tip and
 heading and the raw commands, as the game's ``trial_<L>_<ms>.csv`` files store them.
 
+Skills and planning (:func:`segment`, :func:`features`, :func:`learn`, :func:`plan`,
+:func:`table`) live in ``skillplan._needle_plan`` and are re-exported here.
+
 Errors: a malformed file raises ``ValueError`` whose message names the file and the line
 (``path:line: what is wrong``); a missing file raises ``FileNotFoundError``.
 """
@@ -24,20 +27,35 @@ from . import _native
 from ._checks import check_int
 
 __all__ = [
+    "ACTIONS",
+    "FEATURE_NAMES",
+    "METHODS",
     "OUTCOME_FIELDS",
+    "TABLE_FIELDS",
     "TRIAL_COLUMNS",
     "Gate",
     "Level",
     "Surface",
+    "builtin_demonstrations",
+    "chain",
+    "check_skills",
     "demonstrate",
+    "features",
+    "learn",
+    "load_demonstrations",
     "load_level",
     "load_trial",
     "parse_trial",
+    "plan",
+    "plot_costs",
     "random_level",
     "random_start",
     "render",
     "replay",
     "save_trial",
+    "segment",
+    "table",
+    "training_steps",
     "trial_level_of",
     "trial_to_text",
 ]
@@ -454,3 +472,23 @@ def render(
     if path is not None:
         fig.savefig(os.fspath(path), format=fmt)
     return fig
+
+
+# Skills and planning (they use the names above, so they come last).
+from ._needle_plan import (  # noqa: E402
+    ACTIONS,
+    FEATURE_NAMES,
+    METHODS,
+    TABLE_FIELDS,
+    builtin_demonstrations,
+    chain,
+    check_skills,
+    features,
+    learn,
+    load_demonstrations,
+    plan,
+    plot_costs,
+    segment,
+    table,
+    training_steps,
+)

@@ -22,6 +22,7 @@ mod cem;
 mod errors;
 mod gmm;
 mod needle;
+mod plan;
 mod skill;
 
 /// The extension module.
@@ -32,6 +33,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<skill::PySkillLibrary>()?;
     m.add_function(wrap_pyfunction!(cem::cem_optimize, m)?)?;
     needle::register(m)?;
+    plan::register(m)?;
     m.add(
         "InfeasibleError",
         m.py().get_type::<errors::InfeasibleError>(),

@@ -183,7 +183,7 @@ impl PyLevel {
 }
 
 /// A trial as an `(n, 6)` array.
-fn trial_to_py<'py>(py: Python<'py>, t: &Trial) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub(crate) fn trial_to_py<'py>(py: Python<'py>, t: &Trial) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let flat: Vec<f64> = t
         .rows
         .iter()
@@ -195,7 +195,7 @@ fn trial_to_py<'py>(py: Python<'py>, t: &Trial) -> PyResult<Bound<'py, PyArray2<
 }
 
 /// An `(n, 6)` array as a trial; `t_ms` must be whole, every value finite, `n >= 1`.
-fn trial_from_py(rows: &PyReadonlyArray2<'_, f64>) -> PyResult<Trial> {
+pub(crate) fn trial_from_py(rows: &PyReadonlyArray2<'_, f64>) -> PyResult<Trial> {
     let a = rows.as_array();
     if a.ncols() != 6 {
         return Err(PyValueError::new_err(format!(

@@ -188,7 +188,7 @@ impl PySkillModel {
 #[pyclass(module = "skillplan._native", name = "NativeSkillLibrary")]
 #[derive(Debug, Clone, Default)]
 pub(crate) struct PySkillLibrary {
-    inner: SkillLibrary,
+    pub(crate) inner: SkillLibrary,
 }
 
 #[pymethods]

@@ -1,0 +1,353 @@
+//! Needle Master skills and planning: segmentation, features, learning from trials, the
+//! planner and its baselines, as thin wrappers of [`skillplan_sim::needle::skills`] and
+//! [`skillplan_sim::needle::plan`].
+//!
+//! Conventions as in [`crate::needle`]: screen pixels, y down; a trial is an `(n, 6)`
+//! float64 array `[t_ms, x, y, w, movement, rotation]`; a demonstration set is a list of
+//! `(NativeLevel, [trial, ...])`. Learning and planning run with the GIL released. Results
+//! are plain data: the simulator's serde records converted to dicts, lists, floats and
+//! `None`, trials as arrays.
+
+use std::path::PathBuf;
+
+use numpy::IntoPyArray;
+use numpy::PyReadonlyArray2;
+use numpy::ndarray::Array2;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use skillplan_sim::needle::plan::{
+    Method, PlanConfig, check_library as sim_check_library, plan as sim_plan,
+};
+use skillplan_sim::needle::skills::{
+    Action, LearnConfig, builtin_demonstrations as sim_builtin, demo_steps, learn as sim_learn,
+    load_demonstrations as sim_load, segment, segment_features,
+};
+use skillplan_sim::needle::{Level, Needle, Trial, World};
+
+use crate::errors::{detached_sim, sim_to_py};
+use crate::needle::{PyLevel, trial_from_py, trial_to_py};
+use crate::skill::PySkillLibrary;
+
+fn action_of(name: &str) -> PyResult<Action> {
+    Action::from_name(name).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "unknown action {name:?}; the actions are {}",
+            Action::ALL.map(Action::name).join(", ")
+        ))
+    })
+}
+
+fn method_of(name: &str) -> PyResult<Method> {
+    [Method::Full, Method::NoGoals, Method::Naive]
+        .into_iter()
+        .find(|m| m.name() == name)
+        .ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "unknown method {name:?}; the methods are full, no-goals, naive"
+            ))
+        })
+}
+
+/// A serde value as plain Python data (dict, list, str, int, float, bool, None).
+fn json_to_py<'py>(py: Python<'py>, v: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
+    use serde_json::Value;
+    Ok(match v {
+        Value::Null => py.None().into_bound(py),
+        Value::Bool(b) => b.into_pyobject(py)?.to_owned().into_any(),
+        Value::Number(n) => {
+            if let Some(i) = n.as_u64() {
+                i.into_pyobject(py)?.into_any()
+            } else if let Some(i) = n.as_i64() {
+                i.into_pyobject(py)?.into_any()
+            } else {
+                n.as_f64().unwrap_or(f64::NAN).into_pyobject(py)?.into_any()
+            }
+        }
+        Value::String(s) => s.into_pyobject(py)?.into_any(),
+        Value::Array(a) => {
+            let l = PyList::empty(py);
+            for x in a {
+                l.append(json_to_py(py, x)?)?;
+            }
+            l.into_any()
+        }
+        Value::Object(o) => {
+            let d = PyDict::new(py);
+            for (k, x) in o {
+                d.set_item(k, json_to_py(py, x)?)?;
+            }
+            d.into_any()
+        }
+    })
+}
+
+fn ser_err(e: serde_json::Error) -> PyErr {
+    PyValueError::new_err(format!("internal serialisation error: {e}"))
+}
+
+/// The action names, in chain order: APPROACH, PASS, CONNECT, EXIT, DONE.
+#[pyfunction]
+pub(crate) fn needle_actions() -> Vec<&'static str> {
+    Action::ALL.map(Action::name).to_vec()
+}
+
+/// Feature names of `action`, in column order.
+#[pyfunction]
+pub(crate) fn needle_feature_names(action: &str) -> PyResult<Vec<String>> {
+    Ok(action_of(action)?.feature_names())
+}
+
+/// The action chain of a level with `n_gates` gates: `(action, next, prev)` per step.
+#[pyfunction]
+pub(crate) fn needle_chain(n_gates: usize) -> Vec<(&'static str, Option<usize>, Option<usize>)> {
+    skillplan_sim::needle::skills::chain(n_gates)
+        .into_iter()
+        .map(|s| (s.action.name(), s.next, s.prev))
+        .collect()
+}
+
+/// Segments of a trial replayed in `level`: dicts `{action, next, prev, start, end}`.
+///
+/// `start` and `end` (exclusive) index the replayed steps: step `i < n` is the pre-move
+/// state of trial row `i`, step `n` the state after the last row.
+#[pyfunction]
+#[pyo3(signature = (level, rows, min_len=2))]
+pub(crate) fn needle_segment<'py>(
+    py: Python<'py>,
+    level: &PyLevel,
+    rows: PyReadonlyArray2<'py, f64>,
+    min_len: usize,
+) -> PyResult<Bound<'py, PyList>> {
+    let trial = trial_from_py(&rows)?;
+    let lv = &level.inner;
+    let (kept, runs) = detached_sim(py, || {
+        let world = World::new(lv.clone());
+        let steps = demo_steps(&world, &trial);
+        let n = lv.gates.len();
+        Ok((segment(&steps, n, min_len), segment(&steps, n, 0)))
+    })?;
+    // Every run (min_len 0) is contiguous; the kept segments are a subsequence of them (a
+    // dropped run is shorter than min_len, a kept one is not unless it is DONE, which is
+    // never dropped), so matching in order by action and length finds their positions.
+    let out = PyList::empty(py);
+    let mut offset = 0;
+    let mut r = runs.iter();
+    for seg in &kept {
+        for run in r.by_ref() {
+            let start = offset;
+            offset += run.steps.len();
+            if run.action == seg.action && run.steps.len() == seg.steps.len() {
+                let d = PyDict::new(py);
+                d.set_item("action", seg.action.name())?;
+                d.set_item("next", seg.next)?;
+                d.set_item("prev", seg.prev)?;
+                d.set_item("start", start)?;
+                d.set_item("end", offset)?;
+                out.append(d)?;
+                break;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Per-action features of a trial replayed in `level`, as learning sees them: a dict
+/// action -> `(n, d)` array (every action present, possibly with 0 rows). Segments lacking
+/// a gate their action's features are about are left out, as in learning.
+#[pyfunction]
+#[pyo3(signature = (level, rows, min_len=2))]
+pub(crate) fn needle_features<'py>(
+    py: Python<'py>,
+    level: &PyLevel,
+    rows: PyReadonlyArray2<'py, f64>,
+    min_len: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let trial = trial_from_py(&rows)?;
+    let lv = &level.inner;
+    let data = detached_sim(py, || {
+        let world = World::new(lv.clone());
+        let steps = demo_steps(&world, &trial);
+        let mut data: Vec<Vec<f64>> = vec![Vec::new(); Action::ALL.len()];
+        for seg in segment(&steps, lv.gates.len(), min_len) {
+            let a = seg.action;
+            if (a.uses_next_gate() && seg.next.is_none())
+                || (a.uses_prev_gate() && seg.prev.is_none())
+            {
+                continue;
+            }
+            data[a as usize].extend(segment_features(lv, &seg)?);
+        }
+        Ok(data)
+    })?;
+    let d = PyDict::new(py);
+    for (a, v) in Action::ALL.into_iter().zip(data) {
+        let nf = a.n_features();
+        let arr = Array2::from_shape_vec((v.len() / nf, nf), v)
+            .map_err(|e| PyValueError::new_err(format!("internal shape error: {e}")))?;
+        d.set_item(a.name(), arr.into_pyarray(py))?;
+    }
+    Ok(d)
+}
+
+type Demos = Vec<(Level, Vec<Trial>)>;
+
+fn demos_to_py<'py>(py: Python<'py>, demos: &Demos) -> PyResult<Bound<'py, PyList>> {
+    let out = PyList::empty(py);
+    for (level, trials) in demos {
+        let ts = PyList::empty(py);
+        for t in trials {
+            ts.append(trial_to_py(py, t)?)?;
+        }
+        out.append((
+            Bound::new(
+                py,
+                PyLevel {
+                    inner: level.clone(),
+                },
+            )?,
+            ts,
+        ))?;
+    }
+    Ok(out)
+}
+
+/// Reads the levels and trials of a data folder (`environment_<L>.txt`,
+/// `trial_<L>_<ms>.csv`), only levels in `levels` if given: a list of
+/// `(NativeLevel, [trial, ...])` in level order.
+#[pyfunction]
+#[pyo3(signature = (dir, levels=None))]
+pub(crate) fn needle_load_demonstrations<'py>(
+    py: Python<'py>,
+    dir: PathBuf,
+    levels: Option<Vec<usize>>,
+) -> PyResult<Bound<'py, PyList>> {
+    let demos = detached_sim(py, || {
+        sim_load(&dir, |l| levels.as_ref().is_none_or(|v| v.contains(&l)))
+    })?;
+    demos_to_py(py, &demos)
+}
+
+/// The scripted demonstrator's trials on `n_levels` random training levels, `per_level`
+/// each, from `seed` (the built-in data): a list of `(NativeLevel, [trial, ...])`.
+#[pyfunction]
+#[pyo3(signature = (n_levels=12, per_level=3, seed=0))]
+pub(crate) fn needle_builtin_demonstrations<'py>(
+    py: Python<'py>,
+    n_levels: usize,
+    per_level: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyList>> {
+    let demos = detached_sim(py, || sim_builtin(n_levels, per_level, seed))?;
+    demos_to_py(py, &demos)
+}
+
+/// Learns one skill per action from `(NativeLevel, [trial, ...])` demonstrations (GIL
+/// released); `n_components=None` picks k in 1..=3 by BIC.
+#[pyfunction]
+#[pyo3(signature = (demos, n_components=Some(3), n_init=3, reg_covar=1e-5, min_len=2, seed=0))]
+pub(crate) fn needle_learn(
+    py: Python<'_>,
+    demos: Vec<(PyRef<'_, PyLevel>, Vec<PyReadonlyArray2<'_, f64>>)>,
+    n_components: Option<usize>,
+    n_init: usize,
+    reg_covar: f64,
+    min_len: usize,
+    seed: u64,
+) -> PyResult<PySkillLibrary> {
+    let mut owned: Demos = Vec::with_capacity(demos.len());
+    for (level, trials) in &demos {
+        let ts = trials
+            .iter()
+            .map(trial_from_py)
+            .collect::<PyResult<Vec<_>>>()?;
+        owned.push((level.inner.clone(), ts));
+    }
+    let cfg = LearnConfig {
+        n_components,
+        n_init,
+        reg_covar,
+        min_len,
+        seed,
+    };
+    detached_sim(py, || {
+        let pairs: Vec<(&Level, &Trial)> = owned
+            .iter()
+            .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
+            .collect();
+        sim_learn(&pairs, &cfg)
+    })
+    .map(|inner| PySkillLibrary { inner })
+}
+
+/// Checks that `skills` has every action a level with `n_gates` gates needs, with this
+/// build's feature names; `ValueError` naming the first one missing or different.
+#[pyfunction]
+pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> PyResult<()> {
+    sim_check_library(&skills.inner, n_gates).map_err(sim_to_py)
+}
+
+/// Plans `level` from `start` (`(x, y, w)`, screen pixels) with `skills` and plays the plan
+/// (GIL released). Returns a dict: `outcome` (dict), `trial` (`(n, 6)` array), `labels`
+/// (action per row), `actions` (dicts `action, start_tick, ticks, costs, rejected`),
+/// `failure` (str or None), `attempts`.
+#[pyfunction]
+#[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None))]
+pub(crate) fn needle_plan<'py>(
+    py: Python<'py>,
+    level: &PyLevel,
+    skills: &PySkillLibrary,
+    start: (f64, f64, f64),
+    method: &str,
+    seed: u64,
+    retries: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (x, y, w) = start;
+    if ![x, y, w].iter().all(|v| v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "start must be finite, found ({x}, {y}, {w})"
+        )));
+    }
+    let defaults = PlanConfig::default();
+    let cfg = PlanConfig {
+        method: method_of(method)?,
+        seed,
+        retries: retries.unwrap_or(defaults.retries),
+        ..defaults
+    };
+    let lv = &level.inner;
+    let lib = &skills.inner;
+    let r = detached_sim(py, || {
+        let world = World::new(lv.clone());
+        sim_plan(&world, Needle { x, y, w }, lib, &cfg)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item(
+        "outcome",
+        json_to_py(py, &serde_json::to_value(&r.outcome).map_err(ser_err)?)?,
+    )?;
+    d.set_item("trial", trial_to_py(py, &r.trial)?)?;
+    d.set_item("labels", &r.labels)?;
+    d.set_item(
+        "actions",
+        json_to_py(py, &serde_json::to_value(&r.actions).map_err(ser_err)?)?,
+    )?;
+    d.set_item("failure", &r.failure)?;
+    d.set_item("attempts", r.attempts)?;
+    Ok(d)
+}
+
+/// Registers this module's functions.
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(needle_actions, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_feature_names, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_chain, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_segment, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_features, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_load_demonstrations, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_builtin_demonstrations, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_learn, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_check_library, m)?)?;
+    m.add_function(wrap_pyfunction!(needle_plan, m)?)?;
+    Ok(())
+}
