@@ -432,7 +432,8 @@ def plan(
 def plot_costs(result: Dict[str, Any], path: Optional[PathLike] = None, *, title=None):
     """Draws the CEM cost per iteration of each action of a :func:`plan` result.
 
-    One line per action (labelled by name and position in the chain). Saved to ``path``
+    One line per action (labelled by name and position in the chain), the planner's cost
+    ``J_t`` per iteration on a symmetric log scale. Saved to ``path``
     (PNG or SVG) if given. Returns the matplotlib ``Figure``; needs matplotlib.
     """
     from .needle import _import_matplotlib
@@ -446,7 +447,8 @@ def plot_costs(result: Dict[str, Any], path: Optional[PathLike] = None, *, title
         if len(c):
             ax.plot(np.arange(1, len(c) + 1), c, marker="o", ms=3, label=f"{i + 1}. {a['name']}")
     ax.set_xlabel("CEM iteration")
-    ax.set_ylabel("cost (negative mean log-weight)")
+    ax.set_ylabel("cost J_t")
+    ax.set_yscale("symlog", linthresh=1.0)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
     if title:

@@ -4,6 +4,14 @@ Commands (see the design notes; their JSON is a contract)::
 
     skillplan needle replay LEVEL TRIAL... [--json]
     skillplan needle show LEVEL [TRIAL...] -o OUT.png
+    skillplan needle learn DATA_DIR|builtin [--levels 0-11] [-k 3|bic] [--seed N] -o SKILLS.json
+    skillplan needle plan LEVEL --skills SKILLS.json [--method full|no-goals|naive] [--seed N]
+                          [--random-start] [--json] [--trial OUT.csv] [--png OUT.png]
+    skillplan needle table [--skills SKILLS.json | --data DATA_DIR] [--levels 10]
+                           [--obstacles 2] [--seed N] [--methods ...] [--json] [--plots DIR]
+
+``LEVEL`` is a level file or ``random:SEED[:OBSTACLES[:GATES]]`` (a generated level, planned
+from the random start).
 
 Bad input (a malformed or missing file) exits with status 2 and one line on stderr,
 ``skillplan: <message>``, naming the file and line; never a traceback.
@@ -63,7 +71,335 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("trials", metavar="TRIAL", nargs="*", help="trial files to draw")
     sh.add_argument("-o", "--output", metavar="OUT", required=True, help="OUT.png or OUT.svg")
     sh.set_defaults(func=_needle_show)
+
+    ln = sub.add_parser(
+        "learn",
+        help="learn one skill per action from trials",
+        description=(
+            "Learn one skill model per action (APPROACH, PASS, CONNECT, EXIT, DONE) from the "
+            "trial files of DATA_DIR, or from the scripted demonstrator's built-in data when "
+            "DATA_DIR is the word 'builtin'."
+        ),
+    )
+    ln.add_argument(
+        "data_dir", metavar="DATA_DIR", help="folder of environment_<L>.txt and trial_<L>_<ms>.csv, or 'builtin'"
+    )
+    ln.add_argument(
+        "--levels", metavar="LIST", default=None,
+        help="level numbers to learn from, e.g. 0-11 or 0,2,5-7 (default: all; ignored for builtin)",
+    )  # fmt: skip
+    ln.add_argument(
+        "-k", "--components", metavar="K|bic", default="3",
+        help="mixture components per skill, or 'bic' to pick 1..3 by BIC (default 3)",
+    )  # fmt: skip
+    ln.add_argument("--seed", type=_nonneg_int, default=0, help="seed of EM (and of builtin data)")
+    ln.add_argument(
+        "--builtin-levels", type=_pos_int, default=12, metavar="N",
+        help="random training levels of the built-in data (default 12)",
+    )  # fmt: skip
+    ln.add_argument("-o", "--output", metavar="SKILLS.json", required=True, help="skill library to write")
+    ln.set_defaults(func=_needle_learn)
+
+    pl = sub.add_parser(
+        "plan",
+        help="plan a level with learned skills",
+        description=(
+            "Plan a level with learned skills and play the plan in the simulator: the outcome, "
+            "per action its ticks, CEM costs and rejections."
+        ),
+    )
+    pl.add_argument("level", metavar="LEVEL", help="level file, or random:SEED[:OBSTACLES[:GATES]]")
+    pl.add_argument("--skills", metavar="SKILLS.json", required=True, help="skill library")
+    pl.add_argument("--method", choices=_METHODS, default="full", help="planner (default full)")
+    pl.add_argument("--seed", type=_nonneg_int, default=0, help="plan seed (default 0)")
+    pl.add_argument(
+        "--random-start", action="store_true",
+        help="start from the random levels' start state (always so for random: levels)",
+    )  # fmt: skip
+    pl.add_argument("--json", action="store_true", help="print the result as JSON")
+    pl.add_argument("--trial", metavar="OUT.csv", help="write the played commands as a trial file")
+    pl.add_argument("--png", metavar="OUT.png", help="draw the level and the path coloured by action")
+    pl.set_defaults(func=_needle_plan)
+
+    tb = sub.add_parser(
+        "table",
+        help="the paper's Table I on random levels",
+        description=(
+            "The paper's experiment: random 2-gate levels (level i has seed SEED + i), each "
+            "planned by every method; prints a table shaped like Table I."
+        ),
+    )
+    src = tb.add_mutually_exclusive_group()
+    src.add_argument("--skills", metavar="SKILLS.json", help="skill library (default: learn from built-in data)")
+    src.add_argument("--data", metavar="DATA_DIR", help="learn the skills from this folder's trials")
+    tb.add_argument(
+        "--data-levels", metavar="LIST", default=None,
+        help="with --data: level numbers to learn from (default: all)",
+    )  # fmt: skip
+    tb.add_argument("--levels", type=_pos_int, default=10, metavar="N", help="random levels (default 10)")
+    tb.add_argument("--obstacles", type=_nonneg_int, default=2, metavar="N", help="deep-tissue blobs per level (default 2)")
+    tb.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the first level (default 0)")
+    tb.add_argument(
+        "--methods", type=_method_list, default=list(_METHODS), metavar="LIST",
+        help="comma-separated methods (default full,no-goals,naive)",
+    )  # fmt: skip
+    tb.add_argument("--json", action="store_true", help="print the result as JSON")
+    tb.add_argument("--plots", metavar="DIR", help="write a picture per level and method, and cost curves")
+    tb.set_defaults(func=_needle_table)
     return parser
+
+
+_METHODS = ("full", "no-goals", "naive")
+
+
+def _nonneg_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an int >= 0, got {s!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an int >= 0, got {s!r}")
+    return v
+
+
+def _pos_int(s: str) -> int:
+    v = _nonneg_int(s)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {s!r}")
+    return v
+
+
+def _method_list(s: str) -> List[str]:
+    out = [m.strip() for m in s.split(",") if m.strip()]
+    bad = [m for m in out if m not in _METHODS]
+    if bad or not out or len(set(out)) != len(out):
+        raise argparse.ArgumentTypeError(
+            f"expected distinct methods among {', '.join(_METHODS)}, got {s!r}"
+        )
+    return out
+
+
+def parse_levels(text: str) -> List[int]:
+    """Level numbers from ``0-11`` or ``0,2,5-7``; ``ValueError`` naming the bad part."""
+    out: List[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        lo, sep, hi = part.partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise ValueError(
+                f"--levels: {part!r} is not a level number or range (like 0-11 or 0,2,5-7)"
+            ) from None
+        if a < 0 or b < a:
+            raise ValueError(f"--levels: {part!r} is not an increasing range of levels >= 0")
+        out.extend(x for x in range(a, b + 1) if x not in out)
+    return out
+
+
+def _level_arg(text: str):
+    """``(Level, is_random)`` for a level file or ``random:SEED[:OBSTACLES[:GATES]]``."""
+    from . import needle
+
+    if text.startswith("random:"):
+        parts = text.split(":")[1:]
+        try:
+            if not 1 <= len(parts) <= 3:
+                raise ValueError
+            nums = [int(p) for p in parts]
+            if any(v < 0 for v in nums):
+                raise ValueError
+        except ValueError:
+            raise ValueError(
+                f"{text}: a random level is random:SEED[:OBSTACLES[:GATES]] with ints >= 0"
+            ) from None
+        seed, obstacles, gates = (nums + [0, 2][len(nums) - 1 :])[:3]
+        return needle.random_level(seed, n_gates=gates, n_obstacles=obstacles), True
+    return needle.load_level(text), False
+
+
+def _load_skills(path: str, n_gates: Optional[int] = None):
+    """The library at ``path``, checked for a level with ``n_gates`` gates; errors name it."""
+    from . import needle
+    from ._skill import SkillLibrary
+
+    lib = SkillLibrary.load(path)
+    if n_gates is not None:
+        try:
+            needle.check_skills(lib, n_gates)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
+    return lib
+
+
+def _needle_learn(args: argparse.Namespace) -> int:
+    from . import needle
+
+    k = args.components
+    if k.lower() == "bic":
+        n_components: Any = "bic"
+    else:
+        try:
+            n_components = int(k)
+        except ValueError:
+            raise ValueError(f"-k: expected an int >= 1 or 'bic', got {k!r}") from None
+        if n_components < 1:
+            raise ValueError(f"-k: expected an int >= 1 or 'bic', got {k!r}")
+    if args.data_dir == "builtin":
+        demos = needle.builtin_demonstrations(args.builtin_levels, 3, args.seed)
+        source = f"built-in demonstrations ({args.builtin_levels} levels, 3 trials each)"
+    else:
+        levels = parse_levels(args.levels) if args.levels is not None else None
+        demos = needle.load_demonstrations(args.data_dir, levels)
+        source = f"{args.data_dir} ({len(demos)} levels)"
+    lib = needle.learn(demonstrations=demos, n_components=n_components, seed=args.seed)
+    lib.save(args.output)
+    steps = needle.training_steps(demos)
+    n_trials = sum(len(t) for _, t in demos)
+    print(f"learned from {n_trials} trials of {source}")
+    print(f"{'action':<9} {'steps':>6} {'k':>2}")
+    for a in lib:
+        print(f"{a:<9} {steps.get(a, 0):>6} {lib[a].gmm.n_components:>2}")
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _plan_json(args, level_name: str, r: Dict[str, Any]) -> Dict[str, Any]:
+    out: Dict[str, Any] = dict(r["outcome"])
+    out.update(
+        method=r["method"],
+        seed=r["seed"],
+        level=level_name,
+        actions=[
+            {"name": a["name"], "ticks": a["ticks"], "costs": a["costs"], "rejected": a["rejected"]}
+            for a in r["actions"]
+        ],
+        failure=r["failure"],
+        attempts=r["attempts"],
+        seconds=r["seconds"],
+    )
+    return out
+
+
+def _needle_plan(args: argparse.Namespace) -> int:
+    from . import needle
+
+    level, is_random = _level_arg(args.level)
+    lib = _load_skills(args.skills, len(level.gates))
+    start = "random" if (is_random or args.random_start) else None
+    r = needle.plan(level, lib, method=args.method, seed=args.seed, start=start)
+    if args.trial:
+        if len(r["trial"]) == 0:
+            raise ValueError(f"{args.trial}: the plan played no tick; there is no trial to write")
+        needle.save_trial(args.trial, r["trial"])
+    if args.png:
+        o = r["outcome"]
+        needle.render(
+            level,
+            [r["trial"]],
+            labels=[r["labels"]],
+            path=args.png,
+            title=(
+                f"{args.level}, {args.method}: cleared {o['gates_cleared']}, "
+                f"broken {o['gates_broken']}, {'finished' if o['finished'] else 'not finished'}"
+            ),
+        )
+    if args.json:
+        print(json.dumps(_plan_json(args, args.level, r), indent=2))
+        return 0
+    o = r["outcome"]
+    print(
+        f"{args.level} ({args.method}, seed {args.seed}): entered {o['gates_entered']}, "
+        f"cleared {o['gates_cleared']}, broken {o['gates_broken']}, "
+        f"{'finished' if o['finished'] else 'not finished'}, "
+        f"deep tissue {'yes' if o['deep_tissue'] else 'no'}, damage {o['damage']:.2f}, "
+        f"score {o['score']:.1f}"
+    )
+    for a in r["actions"]:
+        cost = f"cost {a['costs'][-1]:.2f}" if a["costs"] else "no CEM"
+        rej = sum(a["rejected"].values())
+        print(f"  {a['name']:<9} {a['ticks']:>4} ticks  {cost}  rejected {rej}")
+    if r["failure"]:
+        print(f"  failure: {r['failure']}")
+    print(f"  {r['attempts']} attempt(s), {r['seconds']:.2f} s")
+    for what, p in (("trial", args.trial), ("picture", args.png)):
+        if p:
+            print(f"wrote {what} {p}")
+    return 0
+
+
+_TABLE_HEAD = ("method", "gates entered", "gates cleared", "gates broken", "levels finished",
+               "deep-tissue hits", "mean score")  # fmt: skip
+_METHOD_TITLE = {"naive": "Naive", "no-goals": "No Goals", "full": "Full"}
+
+
+def format_table(result: Dict[str, Any]) -> str:
+    """The text table of a :func:`skillplan.needle.table` result, shaped like Table I."""
+    methods = [m for m in ("naive", "no-goals", "full") if m in result]
+    rows = [
+        (
+            _METHOD_TITLE[m],
+            str(result[m]["gates_entered"]),
+            str(result[m]["gates_cleared"]),
+            str(result[m]["gates_broken"]),
+            str(result[m]["levels_finished"]),
+            str(result[m]["deep_tissue"]),
+            f"{result[m]['mean_score']:.1f}",
+        )
+        for m in methods
+    ]
+    widths = [max(len(x) for x in col) for col in zip(_TABLE_HEAD, *rows)]
+    lines = []
+    for i, row in enumerate([_TABLE_HEAD, *rows]):
+        cells = [row[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(row[1:], widths[1:])]
+        lines.append("| " + " | ".join(cells) + " |")
+        if i == 0:
+            lines.append("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    return "\n".join(lines)
+
+
+def _needle_table(args: argparse.Namespace) -> int:
+    from . import needle
+
+    if args.data_levels is not None and args.data is None:
+        raise ValueError("--data-levels needs --data")
+    if args.skills is not None:
+        skills: Any = _load_skills(args.skills, 2)
+        source = args.skills
+    elif args.data is not None:
+        levels = parse_levels(args.data_levels) if args.data_levels is not None else None
+        skills = needle.learn(args.data, levels=levels)
+        source = f"learned from {args.data}"
+    else:
+        skills = None
+        source = "builtin"
+    progress = (not args.json) and sys.stderr.isatty()
+    result = needle.table(
+        skills,
+        n_levels=args.levels,
+        n_obstacles=args.obstacles,
+        seed=args.seed,
+        methods=args.methods,
+        progress=progress,
+        plots=args.plots,
+        skills_source=source,
+    )
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    n = args.levels
+    print(
+        f"Table I: {n} random 2-gate levels with {args.obstacles} deep-tissue blob(s), "
+        f"{2 * n} gates in all; skills: {source}"
+    )
+    print(format_table(result))
+    print(f"seeds: {', '.join(map(str, result['seeds']))}")
+    per = ", ".join(f"{m} {result[m]['seconds']:.1f} s" for m in args.methods)
+    print(f"time: {result['seconds']:.1f} s in all (planning: {per})")
+    if args.plots:
+        print(f"wrote pictures to {args.plots}")
+    return 0
 
 
 def _help(parser: argparse.ArgumentParser) -> int:

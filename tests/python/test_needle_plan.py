@@ -1,0 +1,155 @@
+"""skillplan.needle skills and planning: segment, features, learn, plan, table (Python API)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skillplan import SkillLibrary, needle
+
+FEATURES = {
+    "APPROACH": ["time_ms", "in_tissue", "speed", "turn",
+                 "next_dx", "next_dy", "next_dist", "next_dtheta"],
+    "PASS": ["time_ms", "in_tissue", "speed", "turn",
+             "next_dx", "next_dy", "next_dist", "next_dtheta"],
+    "CONNECT": ["time_ms", "in_tissue", "speed", "turn",
+                "next_dx", "next_dy", "next_dist", "next_dtheta",
+                "prev_dx", "prev_dy", "prev_dist", "prev_dtheta"],
+    "EXIT": ["time_ms", "in_tissue", "speed", "turn",
+             "prev_dx", "prev_dy", "prev_dist", "prev_dtheta", "exit_dx", "exit_theta"],
+    "DONE": ["time_ms", "in_tissue", "speed", "turn", "exit_dx", "exit_theta"],
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def skills() -> SkillLibrary:
+    return needle.learn(builtin=True)
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return needle.builtin_demonstrations(n_levels=3, per_level=1, seed=0)
+
+
+def test_learn_builtin_gives_the_five_actions_with_their_features(skills):
+    assert list(skills) == ["APPROACH", "PASS", "CONNECT", "EXIT", "DONE"]
+    assert needle.ACTIONS == tuple(skills)
+    for a, names in FEATURES.items():
+        assert skills[a].feature_names == names
+        assert list(needle.FEATURE_NAMES[a]) == names
+        assert skills[a].gmm.n_components == 3
+
+
+def test_learn_is_deterministic_and_takes_demonstrations(demos):
+    a = needle.learn(demonstrations=demos, n_components=2, seed=3)
+    b = needle.learn(demonstrations=demos, n_components=2, seed=3)
+    assert a.to_json() == b.to_json()
+    bic = needle.learn(demonstrations=demos, n_components="bic")
+    assert all(1 <= bic[x].gmm.n_components <= 3 for x in bic)
+    with pytest.raises(ValueError, match="exactly one"):
+        needle.learn()
+    with pytest.raises(ValueError, match="exactly one"):
+        needle.learn("somewhere", builtin=True)
+
+
+def test_learn_names_an_action_without_data(demos):
+    one_gate = [d for d in demos if len(d[0].gates) == 1]
+    assert one_gate
+    with pytest.raises(ValueError, match="CONNECT"):
+        needle.learn(demonstrations=one_gate)
+
+
+def test_segment_and_features_agree(demos):
+    level, trials = demos[2]  # three gates
+    t = trials[0]
+    segs = needle.segment(level, t)
+    assert [s["action"] for s in segs][:2] == ["APPROACH", "PASS"]
+    assert segs[-1]["action"] == "DONE" and segs[-1]["end"] == len(t) + 1
+    for s, nxt in zip(segs, segs[1:]):
+        assert s["start"] < s["end"] <= nxt["start"]
+    X, names = needle.features(level, t, names=True)
+    assert set(X) == set(needle.ACTIONS)
+    for a, x in X.items():
+        assert x.shape[1] == len(names[a]) == len(FEATURES[a])
+        assert x.shape[0] == sum(s["end"] - s["start"] for s in segs if s["action"] == a)
+    # time in the action restarts at 0 for each segment
+    assert X["APPROACH"][0, 0] == 0.0
+    assert needle.training_steps([(level, [t])]) == {a: x.shape[0] for a, x in X.items()}
+
+
+def test_chain():
+    assert [s["action"] for s in needle.chain(2)] == ["APPROACH", "PASS", "CONNECT", "PASS", "EXIT"]
+    assert needle.chain(2)[2] == {"action": "CONNECT", "next": 1, "prev": 0}
+
+
+def test_plan_full_clears_random_level(skills):
+    level = needle.random_level(0)
+    r = needle.plan(level, skills, method="full", seed=0, start="random")
+    o = r["outcome"]
+    assert list(o) == list(needle.OUTCOME_FIELDS)
+    assert (o["gates_cleared"], o["gates_broken"], o["finished"]) == (2, 0, True)
+    assert r["failure"] is None
+    assert [a["name"] for a in r["actions"]] == ["APPROACH", "PASS", "CONNECT", "PASS", "EXIT"]
+    assert r["trial"].shape == (len(r["labels"]), 6)
+    assert sum(a["ticks"] for a in r["actions"]) == len(r["trial"])
+    assert all(len(a["costs"]) == 12 for a in r["actions"])
+    # replaying the played commands gives the plan's outcome exactly
+    rep = needle.replay(level, r["trial"])
+    assert {k: rep[k] for k in needle.OUTCOME_FIELDS} == o
+    assert rep["max_deviation_px"] == 0.0
+    # same seed, same plan; start from a trial's first row is the same start
+    again = needle.plan(level, skills, seed=0, start=r["trial"])
+    assert np.array_equal(again["trial"], r["trial"])
+
+
+@pytest.mark.parametrize("method", ["no-goals", "naive"])
+def test_plan_baselines_run(skills, method):
+    level = needle.random_level(1, n_obstacles=2)
+    r = needle.plan(level, skills, method=method, seed=1, start="random")
+    assert r["method"] == method
+    rep = needle.replay(level, r["trial"])
+    assert {k: rep[k] for k in needle.OUTCOME_FIELDS} == r["outcome"]
+    if method == "naive":
+        assert all(a["costs"] == [] for a in r["actions"])
+
+
+def test_plan_bad_input(skills):
+    level = needle.random_level(0)
+    with pytest.raises(ValueError, match="method"):
+        needle.plan(level, skills, method="greedy")
+    with pytest.raises(ValueError, match="start"):
+        needle.plan(level, skills, start=(1.0, np.nan, 0.0))
+    partial = SkillLibrary([skills[a] for a in skills if a != "EXIT"])
+    with pytest.raises(ValueError, match="EXIT"):
+        needle.plan(level, partial)
+    with pytest.raises(ValueError, match="EXIT"):
+        needle.check_skills(partial, 2)
+    gateless = needle.Level.from_text("Dimensions: 1920,1080\nGates: 0\nSurfaces: 0\n")
+    with pytest.raises(ValueError, match="no gates"):
+        needle.plan(gateless, skills)
+
+
+def test_table_totals_and_ordering(skills, tmp_path):
+    t = needle.table(skills, n_levels=2, n_obstacles=1, seed=5, plots=tmp_path)
+    assert t["seeds"] == [5, 6]
+    for m in needle.METHODS:
+        levels = t[m]["levels"]
+        assert [r["seed"] for r in levels] == [5, 6]
+        for k in ("gates_entered", "gates_cleared", "gates_broken"):
+            assert t[m][k] == sum(r[k] for r in levels)
+        assert t[m]["levels_finished"] == sum(r["finished"] for r in levels)
+        assert t[m]["deep_tissue"] == sum(r["deep_tissue"] for r in levels)
+        assert t[m]["mean_score"] == pytest.approx(np.mean([r["score"] for r in levels]))
+        for s in (5, 6):
+            assert (tmp_path / f"level_{s}_{m}.png").stat().st_size > 0
+            assert (tmp_path / f"costs_{s}_{m}.png").exists() == (m != "naive")
+    assert t["full"]["gates_cleared"] >= t["naive"]["gates_cleared"]
+    with pytest.raises(ValueError, match="method"):
+        needle.table(skills, n_levels=1, methods=["full", "best"])
+
+
+def test_learn_from_shared_human_trials(needle_data):
+    lib = needle.learn(needle_data, levels=range(12), n_components=3)
+    assert list(lib) == list(needle.ACTIONS)
+    r = needle.plan(needle.random_level(2), lib, seed=2, start="random")
+    assert r["outcome"]["gates_cleared"] >= 1
