@@ -235,3 +235,41 @@ def random_start(width: float = 1920.0, height: float = 1080.0) -> Tuple[float, 
 def demonstrate(
     level: NativeLevel, seed: int, start: Optional[Tuple[float, float, float]] = None
 ) -> _F64: ...
+
+# --- Needle Master skills and planning (crates/py/src/plan.rs) -------------------------
+
+def needle_actions() -> List[str]:
+    """``["APPROACH", "PASS", "CONNECT", "EXIT", "DONE"]``."""
+def needle_feature_names(action: str) -> List[str]: ...
+def needle_chain(n_gates: int) -> List[Tuple[str, Optional[int], Optional[int]]]:
+    """``(action, next, prev)`` per action of the chain."""
+def needle_segment(level: NativeLevel, rows: _F64, min_len: int = 2) -> List[Dict[str, Any]]:
+    """``{action, next, prev, start, end}`` per segment (steps ``[start, end)``)."""
+def needle_features(level: NativeLevel, rows: _F64, min_len: int = 2) -> Dict[str, _F64]:
+    """Action -> ``(n, d)`` features."""
+def needle_load_demonstrations(
+    dir: _Path, levels: Optional[List[int]] = None
+) -> List[Tuple[NativeLevel, List[_F64]]]: ...
+def needle_builtin_demonstrations(
+    n_levels: int = 12, per_level: int = 3, seed: int = 0
+) -> List[Tuple[NativeLevel, List[_F64]]]: ...
+def needle_learn(
+    demos: List[Tuple[NativeLevel, List[_F64]]],
+    n_components: Optional[int] = 3,
+    n_init: int = 3,
+    reg_covar: float = 1e-5,
+    min_len: int = 2,
+    seed: int = 0,
+) -> NativeSkillLibrary:
+    """``n_components=None`` picks k in 1..=3 by BIC."""
+def needle_check_library(skills: NativeSkillLibrary, n_gates: int) -> None: ...
+def needle_plan(
+    level: NativeLevel,
+    skills: NativeSkillLibrary,
+    start: Tuple[float, float, float],
+    method: str = "full",
+    seed: int = 0,
+    retries: Optional[int] = None,
+) -> Dict[str, Any]:
+    """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
+    start_tick, ticks, costs, rejected``), ``failure``, ``attempts``."""
