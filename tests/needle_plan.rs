@@ -166,7 +166,12 @@ fn gate_features_are_offsets_in_the_crossing_frame() {
     assert!(z.iter().all(|v| v.abs() < 1e-12), "{z:?}");
     // 43.2 px before the gate and 86.4 px above its centre (y up), heading 30 degrees up.
     let v = f.features(576.0 - 43.2, 540.0 + 86.4, std::f64::consts::FRAC_PI_6);
-    let want = [-0.1, 0.2, (0.01f64 + 0.04).sqrt(), std::f64::consts::FRAC_PI_6];
+    let want = [
+        -0.1,
+        0.2,
+        (0.01f64 + 0.04).sqrt(),
+        std::f64::consts::FRAC_PI_6,
+    ];
     for (a, b) in v.iter().zip(want) {
         assert!((a - b).abs() < 1e-9, "{v:?} vs {want:?}");
     }

@@ -74,8 +74,14 @@ impl Action {
     }
 
     /// Whether the features include the previous gate's group.
+    ///
+    /// Only EXIT: CONNECT's previous-gate offsets, in units of the gate's length, do not
+    /// carry over between levels (the real levels' gates are large and close together,
+    /// the paper's random test gates small and far apart: offsets 2-4 standard deviations
+    /// outside the human data), and with them CONNECT missed 7% of random-level gates;
+    /// heading for the next gate is what the action is about.
     pub fn uses_prev_gate(self) -> bool {
-        matches!(self, Action::Connect | Action::Exit)
+        matches!(self, Action::Exit)
     }
 
     /// Whether the features include the exit group.

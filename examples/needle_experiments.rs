@@ -1,0 +1,177 @@
+//! The Needle Master experiments behind the README's tables.
+//!
+//! `cargo run --release --example needle_experiments -- random 100` plans 100 random 2-gate
+//! levels with 2 deep-tissue blobs with every method, with skills learned from the shared
+//! human trials (levels 0-11) and from the built-in scripted demonstrations, and prints the
+//! rates with 95% Wilson intervals. `... -- lolo` plans each real level 0-12 with skills
+//! learned from the other levels' trials only. Both read the shared data from
+//! `$SKILLPLAN_DATA` (default `../shared/data`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use skillplan::core::skill::SkillLibrary;
+use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_start};
+use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
+use skillplan::sim::needle::skills::{
+    LearnConfig, builtin_demonstrations, learn, load_demonstrations,
+};
+use skillplan::sim::needle::{Level, Needle, Trial, World};
+
+fn data_dir() -> PathBuf {
+    let root = std::env::var_os("SKILLPLAN_DATA")
+        .map_or_else(|| PathBuf::from("../shared/data"), PathBuf::from);
+    root.join("needle-master/human-2015-10-19")
+}
+
+fn learn_from(data: &[(Level, Vec<Trial>)]) -> SkillLibrary {
+    let demos: Vec<(&Level, &Trial)> = data
+        .iter()
+        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
+        .collect();
+    learn(&demos, &LearnConfig::default()).expect("learning")
+}
+
+/// Wilson score interval for `k` successes in `n` trials, 95%.
+fn wilson(k: usize, n: usize) -> (f64, f64) {
+    let (k, n, z) = (k as f64, n as f64, 1.959_963_984_540_054);
+    let p = k / n;
+    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+    let half = z / (1.0 + z * z / n) * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+    (centre - half, centre + half)
+}
+
+fn rate(k: usize, n: usize) -> String {
+    let (lo, hi) = wilson(k, n);
+    format!(
+        "{:5.1}% [{:4.1}, {:5.1}]",
+        100.0 * k as f64 / n as f64,
+        100.0 * lo,
+        100.0 * hi
+    )
+}
+
+fn random(n: usize) {
+    let sources: Vec<(&str, SkillLibrary)> = vec![
+        (
+            "human trials, levels 0-11",
+            learn_from(&load_demonstrations(&data_dir(), |l| l <= 11).expect("shared data")),
+        ),
+        (
+            "scripted demonstrator",
+            learn_from(&builtin_demonstrations(12, 3, 1).expect("demonstrations")),
+        ),
+    ];
+    println!(
+        "{n} random 2-gate levels with 2 deep-tissue blobs (level seeds 0..{n}); 95% Wilson intervals"
+    );
+    for (what, lib) in &sources {
+        println!("\nskills from {what}:");
+        println!(
+            "{:<9} {:>24} {:>24} {:>24} {:>6} {:>9} {:>8}",
+            "method",
+            "gates cleared",
+            "gates broken",
+            "levels finished",
+            "deep",
+            "score",
+            "s/level"
+        );
+        for method in [Method::Full, Method::NoGoals, Method::Naive] {
+            let (mut cleared, mut broken, mut finished, mut deep, mut score) = (0, 0, 0, 0, 0.0);
+            let t0 = Instant::now();
+            for seed in 0..n as u64 {
+                let cfg = RandomLevelConfig {
+                    n_obstacles: 2,
+                    ..RandomLevelConfig::default()
+                };
+                let world = World::new(random_level(&cfg, seed).expect("level"));
+                let r = plan(
+                    &world,
+                    random_start(1920.0, 1080.0),
+                    lib,
+                    &PlanConfig {
+                        method,
+                        seed,
+                        ..PlanConfig::default()
+                    },
+                )
+                .expect("plan");
+                cleared += r.outcome.gates_cleared;
+                broken += r.outcome.gates_broken;
+                finished += usize::from(r.outcome.finished);
+                deep += usize::from(r.outcome.deep_tissue);
+                score += r.outcome.score;
+            }
+            let secs = t0.elapsed().as_secs_f64() / n as f64;
+            println!(
+                "{:<9} {:>24} {:>24} {:>24} {:>6} {:>9.1} {:>8.3}",
+                method.name(),
+                rate(cleared, 2 * n),
+                rate(broken, 2 * n),
+                rate(finished, n),
+                deep,
+                score / n as f64,
+                secs
+            );
+        }
+    }
+}
+
+fn lolo() {
+    let all = load_demonstrations(&data_dir(), |_| true).expect("shared data");
+    println!(
+        "leave-one-level-out: each real level planned with skills learned from the other levels' trials"
+    );
+    println!(
+        "{:<6} {:>6} {:>8} {:>8} {:>7} {:>9} {:>5} {:>8}",
+        "level", "gates", "cleared", "broken", "finished", "deep", "score", "s"
+    );
+    for (i, (level, trials)) in all.iter().enumerate() {
+        let others: Vec<(Level, Vec<Trial>)> = all
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .map(|(_, d)| d.clone())
+            .collect();
+        let lib = learn_from(&others);
+        let first = trials[0].rows[0];
+        let start = Needle {
+            x: first.x,
+            y: first.y,
+            w: first.w,
+        };
+        let world = World::new(level.clone());
+        let t0 = Instant::now();
+        let name = trials.first().and_then(|_| Some(i));
+        match plan(&world, start, &lib, &PlanConfig::default()) {
+            Ok(r) => {
+                let o = r.outcome;
+                println!(
+                    "{:<6} {:>6} {:>8} {:>8} {:>7} {:>9} {:>5.0} {:>8.3}",
+                    name.unwrap_or(i),
+                    level.gates.len(),
+                    o.gates_cleared,
+                    o.gates_broken,
+                    o.finished,
+                    o.deep_tissue,
+                    o.score,
+                    t0.elapsed().as_secs_f64()
+                );
+            }
+            Err(e) => println!("{:<6} {:>6}  not planned: {e}", i, level.gates.len()),
+        }
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    match args.get(1).map(String::as_str) {
+        Some("random") => random(
+            args.get(2)
+                .map_or(100, |s| s.parse().expect("a number of levels")),
+        ),
+        Some("lolo") => lolo(),
+        _ => eprintln!("usage: needle_experiments random [N] | lolo"),
+    }
+}
