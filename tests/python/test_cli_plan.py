@@ -190,3 +190,33 @@ def test_wrong_method_and_bad_level_specs(skills_file):
     assert out.returncode == 2 and "-k" in out.stderr
     out = run("needle", "table", "--skills", skills_file, "--data", "/x")
     assert out.returncode == 2 and "not allowed" in out.stderr
+
+
+WALLED = """\
+Dimensions: 1920,1080
+Gates: 1
+GatePos: 0.5,0.5,1.5707963267948966
+GateX: 1024.8,1024.8,895.2,895.2
+GateY: 648.0,432.0,432.0,648.0
+TopX: 1024.8,1024.8,895.2,895.2
+TopY: 648.0,628.0,628.0,648.0
+BottomX: 1024.8,1024.8,895.2,895.2
+BottomY: 432.0,452.0,452.0,432.0
+Surfaces: 1
+IsDeepTissue: true
+SurfaceX: 700.0,750.0,750.0,700.0
+SurfaceY: -10.0,-10.0,1090.0,1090.0
+"""
+
+
+def test_unreachable_gate_is_an_honest_failure(skills_file, tmp_path):
+    lv = tmp_path / "environment_walled.txt"
+    lv.write_text(WALLED)  # a deep-tissue wall from top to bottom before the gate
+    out = run("needle", "plan", lv, "--skills", skills_file, "--json")
+    assert out.returncode == 0, out.stderr
+    rec = json.loads(out.stdout)
+    assert rec["gates_cleared"] == 0 and not rec["finished"]
+    assert "rejection budget" in rec["failure"] and rec["attempts"] == 3
+    naive = json.loads(run("needle", "plan", lv, "--skills", skills_file, "--method", "naive",
+                           "--json").stdout)  # fmt: skip
+    assert naive["gates_cleared"] == 0 and not naive["finished"]
