@@ -143,7 +143,6 @@ fn lolo() {
         };
         let world = World::new(level.clone());
         let t0 = Instant::now();
-        let name = trials.first().and_then(|_| Some(i));
         match plan(&world, start, &lib, &PlanConfig::default()) {
             Ok(r) => {
                 let o = r.outcome;
