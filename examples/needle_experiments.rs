@@ -148,7 +148,7 @@ fn lolo() {
                 let o = r.outcome;
                 println!(
                     "{:<6} {:>6} {:>8} {:>8} {:>7} {:>9} {:>5.0} {:>8.3}",
-                    name.unwrap_or(i),
+                    i,
                     level.gates.len(),
                     o.gates_cleared,
                     o.gates_broken,
