@@ -1,5 +1,5 @@
 //! Needle Master benchmarks: simulator ticks per second, replay of the shared trials, the
-//! demonstrator and the random level generator.
+//! demonstrator, the random level generator, and planning one 2-gate level with `full`.
 //!
 //! `cargo bench --bench needle`; the tick rate is printed by criterion as a throughput
 //! (elements = ticks). The replay benchmark prints a skip line when the shared data is
@@ -11,7 +11,9 @@ use std::path::PathBuf;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use skillplan::sim::needle::demo::{DemoConfig, demonstrate};
 use skillplan::sim::needle::generate::{RANDOM_START, RandomLevelConfig, random_level};
+use skillplan::sim::needle::plan::{PlanConfig, plan};
 use skillplan::sim::needle::replay::replay;
+use skillplan::sim::needle::skills::{LearnConfig, builtin_demonstrations, learn};
 use skillplan::sim::needle::{Game, Gate, Level, Needle, Surface, Trial, World};
 
 const ROLLOUT_TICKS: u64 = 3000;
@@ -142,5 +144,68 @@ fn demo_and_generate(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, ticks, replay_shared, demo_and_generate);
+criterion_group!(benches, ticks, replay_shared, demo_and_generate, plan_level);
 criterion_main!(benches);
+
+/// Planning one random 2-gate level with 2 blobs by the full method, skills learned from the
+/// built-in demonstrations; also prints the samples rolled out per second.
+fn plan_level(c: &mut Criterion) {
+    let data = builtin_demonstrations(12, 3, 1).expect("demonstrations");
+    let demos: Vec<(&Level, &Trial)> = data
+        .iter()
+        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
+        .collect();
+    let lib = learn(&demos, &LearnConfig::default()).expect("skills");
+    let cfg = RandomLevelConfig {
+        n_obstacles: 2,
+        ..RandomLevelConfig::default()
+    };
+    let worlds: Vec<World> = (0..10)
+        .map(|s| World::new(random_level(&cfg, s).expect("level")))
+        .collect();
+    let pc = PlanConfig::default();
+    // Rollouts per plan: accepted samples, rejected ones and the final mean of every action.
+    let t0 = std::time::Instant::now();
+    let mut rollouts = 0;
+    for (s, w) in worlds.iter().enumerate() {
+        let r = plan(
+            w,
+            RANDOM_START,
+            &lib,
+            &PlanConfig {
+                seed: s as u64,
+                ..pc.clone()
+            },
+        )
+        .expect("plan");
+        for a in &r.actions {
+            rollouts += a.costs.len() * pc.cem.n_samples + a.rejected.values().sum::<usize>() + 1;
+        }
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "plan_level: {rollouts} rollouts for 10 levels in {secs:.2} s: {:.0} samples rolled out per second",
+        rollouts as f64 / secs
+    );
+    let mut g = c.benchmark_group("needle_plan");
+    g.sample_size(20);
+    g.bench_function("full_2_gates_2_blobs", |b| {
+        let mut k = 0;
+        b.iter(|| {
+            k = (k + 1) % worlds.len();
+            black_box(
+                plan(
+                    &worlds[k],
+                    RANDOM_START,
+                    &lib,
+                    &PlanConfig {
+                        seed: k as u64,
+                        ..pc.clone()
+                    },
+                )
+                .expect("plan"),
+            )
+        })
+    });
+    g.finish();
+}
