@@ -128,7 +128,9 @@ where
         }
         let cem_cfg = CemConfig {
             action_index: k as u64,
-            param_scale: problem.param_scale().or_else(|| config.cem.param_scale.clone()),
+            param_scale: problem
+                .param_scale()
+                .or_else(|| config.cem.param_scale.clone()),
             ..config.cem.clone()
         };
         let cem = match optimize(&problem, &objective, problem.initial_surrogate(), &cem_cfg) {
