@@ -343,7 +343,8 @@ impl Default for CemConfig {
             weighting: Weighting::MeanLogLikelihood,
             elite_fraction: None,
             diag_initial: 1.0,
-            diag_decay: 10f64.powf(-0.5),
+            // 10^(-1/2), by the correctly rounded sqrt so that no build's pow() differs.
+            diag_decay: 10f64.sqrt().recip(),
             param_scale: None,
             max_rejections: 10_000,
             tol: None,
@@ -612,7 +613,8 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
             best = Some((best_lw, it.xs[j * d..(j + 1) * d].to_vec(), it.scores[j]));
         }
         let weights = normalised_weights(&it.log_weights, config.elite_fraction);
-        let lambda = config.diag_initial * config.diag_decay.powi(t as i32);
+        // Repeated products, not powi, whose precision differs between builds.
+        let lambda = (0..t).fold(config.diag_initial, |l, _| l * config.diag_decay);
         surrogate = update(&surrogate, &Rows::new(&it.xs, d)?, &weights, config, lambda)?;
         trace.push(IterationTrace {
             iteration: t,

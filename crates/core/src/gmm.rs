@@ -721,7 +721,7 @@ fn prepare_or_reseed(
     let var_all: Vec<f64> = (0..d)
         .map(|j| {
             (0..n)
-                .map(|i| (x.row(i)[j] - mean_all[j]).powi(2))
+                .map(|i| (x.row(i)[j] - mean_all[j]) * (x.row(i)[j] - mean_all[j]))
                 .sum::<f64>()
                 / n as f64
         })
