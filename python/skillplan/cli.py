@@ -57,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
             "from the file's states (px) and the outcome."
         ),
     )
-    rp.add_argument("level", metavar="LEVEL", help="level file (environment_<L>.txt)")
+    rp.add_argument("level", metavar="LEVEL", help="level file (environment_<L>.txt), or random:SEED[:OBSTACLES[:GATES]]")
     rp.add_argument("trials", metavar="TRIAL", nargs="+", help="trial files (trial_<L>_<ms>.csv)")
     rp.add_argument("--json", action="store_true", help="print a JSON list, one object per trial")
     rp.set_defaults(func=_needle_replay)
@@ -67,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw a level and trajectories",
         description="Draw a level and the tip paths of trials, as PNG or SVG (by extension).",
     )
-    sh.add_argument("level", metavar="LEVEL", help="level file (environment_<L>.txt)")
+    sh.add_argument("level", metavar="LEVEL", help="level file (environment_<L>.txt), or random:SEED[:OBSTACLES[:GATES]]")
     sh.add_argument("trials", metavar="TRIAL", nargs="*", help="trial files to draw")
     sh.add_argument("-o", "--output", metavar="OUT", required=True, help="OUT.png or OUT.svg")
     sh.set_defaults(func=_needle_show)
@@ -410,7 +410,7 @@ def _help(parser: argparse.ArgumentParser) -> int:
 def _replay_records(level_path: str, trials: Sequence[str]) -> List[Dict[str, Any]]:
     from . import needle
 
-    level = needle.load_level(level_path)
+    level, _ = _level_arg(level_path)
     out = []
     for t in trials:
         r = needle.replay(level, needle.load_trial(t))
@@ -459,7 +459,7 @@ def _needle_replay(args: argparse.Namespace) -> int:
 def _needle_show(args: argparse.Namespace) -> int:
     from . import needle
 
-    level = needle.load_level(args.level)
+    level, _ = _level_arg(args.level)
     trajectories = [needle.load_trial(t) for t in args.trials]
     needle.render(level, trajectories, path=args.output)
     print(f"wrote {args.output}")

@@ -220,3 +220,23 @@ def test_unreachable_gate_is_an_honest_failure(skills_file, tmp_path):
     naive = json.loads(run("needle", "plan", lv, "--skills", skills_file, "--method", "naive",
                            "--json").stdout)  # fmt: skip
     assert naive["gates_cleared"] == 0 and not naive["finished"]
+
+
+def test_replay_accepts_a_random_level_spec(tmp_path):
+    """The README's round trip: plan random:7:2, then replay the written trial on random:7:2."""
+    import json as _json
+
+    from skillplan.cli import main as _main
+
+    skills = tmp_path / "s.json"
+    trial = tmp_path / "p.csv"
+    assert _main(["needle", "learn", "builtin", "--builtin-levels", "6", "-o", str(skills)]) == 0
+    assert _main(["needle", "plan", "random:7:2", "--skills", str(skills), "--trial", str(trial)]) == 0
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert _main(["needle", "replay", "random:7:2", str(trial), "--json"]) == 0
+    rec = _json.loads(buf.getvalue())[0]
+    assert rec["steps"] > 0 and rec["max_deviation_px"] == 0.0
