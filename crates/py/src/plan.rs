@@ -20,8 +20,8 @@ use skillplan_sim::needle::plan::{
     Method, PlanConfig, check_library as sim_check_library, plan as sim_plan,
 };
 use skillplan_sim::needle::skills::{
-    Action, LearnConfig, builtin_demonstrations as sim_builtin, demo_steps, learn as sim_learn,
-    load_demonstrations as sim_load, segment, segment_features,
+    Action, LearnConfig, builtin_demonstrations as sim_builtin, demo_steps, features_by_action,
+    learn as sim_learn, load_demonstrations as sim_load, segment,
 };
 use skillplan_sim::needle::{Level, Needle, Trial, World};
 
@@ -121,33 +121,23 @@ pub(crate) fn needle_segment<'py>(
 ) -> PyResult<Bound<'py, PyList>> {
     let trial = trial_from_py(&rows)?;
     let lv = &level.inner;
-    let (kept, runs) = detached_sim(py, || {
+    let kept = detached_sim(py, || {
         let world = World::new(lv.clone());
-        let steps = demo_steps(&world, &trial);
-        let n = lv.gates.len();
-        Ok((segment(&steps, n, min_len), segment(&steps, n, 0)))
+        Ok(segment(
+            &demo_steps(&world, &trial),
+            lv.gates.len(),
+            min_len,
+        ))
     })?;
-    // Every run (min_len 0) is contiguous; the kept segments are a subsequence of them (a
-    // dropped run is shorter than min_len, a kept one is not unless it is DONE, which is
-    // never dropped), so matching in order by action and length finds their positions.
     let out = PyList::empty(py);
-    let mut offset = 0;
-    let mut r = runs.iter();
     for seg in &kept {
-        for run in r.by_ref() {
-            let start = offset;
-            offset += run.steps.len();
-            if run.action == seg.action && run.steps.len() == seg.steps.len() {
-                let d = PyDict::new(py);
-                d.set_item("action", seg.action.name())?;
-                d.set_item("next", seg.next)?;
-                d.set_item("prev", seg.prev)?;
-                d.set_item("start", start)?;
-                d.set_item("end", offset)?;
-                out.append(d)?;
-                break;
-            }
-        }
+        let d = PyDict::new(py);
+        d.set_item("action", seg.action.name())?;
+        d.set_item("next", seg.next)?;
+        d.set_item("prev", seg.prev)?;
+        d.set_item("start", seg.start)?;
+        d.set_item("end", seg.start + seg.steps.len())?;
+        out.append(d)?;
     }
     Ok(out)
 }
@@ -165,21 +155,7 @@ pub(crate) fn needle_features<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let trial = trial_from_py(&rows)?;
     let lv = &level.inner;
-    let data = detached_sim(py, || {
-        let world = World::new(lv.clone());
-        let steps = demo_steps(&world, &trial);
-        let mut data: Vec<Vec<f64>> = vec![Vec::new(); Action::ALL.len()];
-        for seg in segment(&steps, lv.gates.len(), min_len) {
-            let a = seg.action;
-            if (a.uses_next_gate() && seg.next.is_none())
-                || (a.uses_prev_gate() && seg.prev.is_none())
-            {
-                continue;
-            }
-            data[a as usize].extend(segment_features(lv, &seg)?);
-        }
-        Ok(data)
-    })?;
+    let data = detached_sim(py, || features_by_action(lv, &trial, min_len))?;
     let d = PyDict::new(py);
     for (a, v) in Action::ALL.into_iter().zip(data) {
         let nf = a.n_features();

@@ -412,8 +412,21 @@ pub struct DemoSegment {
     pub next: Option<usize>,
     /// The gate behind (the one before `next`, or the last gate for EXIT).
     pub prev: Option<usize>,
+    /// Index of its first step among the replayed steps.
+    pub start: usize,
     /// Its steps.
     pub steps: Vec<DemoStep>,
+}
+
+impl DemoSegment {
+    /// Whether the segment has every object its action's features are about (EXIT on a
+    /// level without gates has no previous gate).
+    pub fn has_objects(&self) -> bool {
+        let a = self.action;
+        let missing = (a.uses_next_gate() && self.next.is_none())
+            || (a.uses_prev_gate() && self.prev.is_none());
+        !missing
+    }
 }
 
 /// Splits replayed steps into action segments; runs shorter than `min_len` are dropped,
@@ -436,6 +449,7 @@ pub fn segment(steps: &[DemoStep], n_gates: usize, min_len: usize) -> Vec<DemoSe
                 action: a,
                 next,
                 prev,
+                start,
                 steps: steps[start..i].to_vec(),
             });
         }
@@ -459,6 +473,21 @@ pub fn segment_features(level: &Level, seg: &DemoSegment) -> Result<Vec<f64>> {
         );
     }
     Ok(out)
+}
+
+/// The features of one demonstration as learning uses them, per action (indexed by
+/// `Action as usize`, row-major): segments lacking an object their action is about are
+/// left out.
+pub fn features_by_action(level: &Level, trial: &Trial, min_len: usize) -> Result<Vec<Vec<f64>>> {
+    let world = World::new(level.clone());
+    let steps = demo_steps(&world, trial);
+    let mut data: Vec<Vec<f64>> = vec![Vec::new(); Action::ALL.len()];
+    for seg in segment(&steps, level.gates.len(), min_len) {
+        if seg.has_objects() {
+            data[seg.action as usize].extend(segment_features(level, &seg)?);
+        }
+    }
+    Ok(data)
 }
 
 /// Options of [`learn`].
@@ -496,17 +525,11 @@ impl Default for LearnConfig {
 pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibrary> {
     let mut data: Vec<Vec<f64>> = vec![Vec::new(); Action::ALL.len()];
     for (level, trial) in demos {
-        let world = World::new((*level).clone());
-        let steps = demo_steps(&world, trial);
-        for seg in segment(&steps, level.gates.len(), cfg.min_len) {
-            let a = seg.action;
-            if (a.uses_next_gate() && seg.next.is_none())
-                || (a.uses_prev_gate() && seg.prev.is_none())
-            {
-                continue;
-            }
-            let f = segment_features(level, &seg)?;
-            data[seg.action as usize].extend(f);
+        for (all, new) in data
+            .iter_mut()
+            .zip(features_by_action(level, trial, cfg.min_len)?)
+        {
+            all.extend(new);
         }
     }
     let mut lib = SkillLibrary::new();
