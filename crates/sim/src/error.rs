@@ -39,6 +39,145 @@ pub enum Error {
     /// An error of the core library.
     #[error(transparent)]
     Core(#[from] skillplan_core::Error),
+    /// A URDF document could not be parsed (unreadable XML, a missing required element or
+    /// attribute, a bad number): urdf-rs's message, or ours.
+    #[error("{}: invalid URDF: {message}", .path.display())]
+    Urdf {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A joint names a parent or child link that the document does not define.
+    #[error("{}: joint '{joint}' names unknown {role} link '{link}'", .path.display())]
+    UnknownLink {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// The joint.
+        joint: String,
+        /// `"parent"` or `"child"`.
+        role: &'static str,
+        /// The link name it gives.
+        link: String,
+    },
+    /// Two links or two joints share a name.
+    #[error("{}: duplicate {kind} name '{name}'", .path.display())]
+    DuplicateName {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// `"link"` or `"joint"`.
+        kind: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A link is the child of more than one joint.
+    #[error("{}: link '{link}' is the child of several joints: {}", .path.display(), .joints.join(", "))]
+    SeveralParents {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// The link.
+        link: String,
+        /// The joints that name it as child.
+        joints: Vec<String>,
+    },
+    /// The joints form a cycle: these links are not reachable from a root.
+    #[error("{}: kinematic cycle through links {}", .path.display(), .links.join(", "))]
+    KinematicCycle {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// The links on (or hanging from) the cycle.
+        links: Vec<String>,
+    },
+    /// The link tree has more than one root (a link that is no joint's child).
+    #[error("{}: several root links: {}", .path.display(), .roots.join(", "))]
+    SeveralRoots {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// The roots.
+        roots: Vec<String>,
+    },
+    /// A revolute or prismatic joint has no `<limit>` (or an all-zero one).
+    #[error("{}: {kind} joint '{joint}' has no <limit lower upper velocity effort>", .path.display())]
+    MissingLimits {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// The joint.
+        joint: String,
+        /// `"revolute"` or `"prismatic"`.
+        kind: &'static str,
+    },
+    /// A movable joint's axis is zero (or not finite).
+    #[error("{}: joint '{joint}' has a zero axis {axis:?}", .path.display())]
+    ZeroAxis {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// The joint.
+        joint: String,
+        /// The axis as written.
+        axis: [f64; 3],
+    },
+    /// A joint type or feature the model does not support (floating, planar, spherical; a
+    /// mimic of an unknown or fixed joint).
+    #[error("{}: joint '{joint}': {what}", .path.display())]
+    UnsupportedJoint {
+        /// The file (or `<string>`).
+        path: PathBuf,
+        /// The joint.
+        joint: String,
+        /// What is unsupported.
+        what: String,
+    },
+    /// A collision mesh could not be found, read or parsed.
+    #[error("{}: link '{link}': mesh '{filename}' ({}): {message}", .path.display(), .resolved.display())]
+    Mesh {
+        /// The URDF file (or `<string>`).
+        path: PathBuf,
+        /// The link whose collision element names the mesh.
+        link: String,
+        /// The filename as the URDF writes it.
+        filename: String,
+        /// Where we looked for it.
+        resolved: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A slice or matrix given to a kinematics function has the wrong size.
+    #[error("{what}: expected {expected}, got {got}")]
+    Dimension {
+        /// Which argument.
+        what: &'static str,
+        /// The size the robot needs.
+        expected: usize,
+        /// The size given.
+        got: usize,
+    },
+    /// A link or joint name (or index) the robot does not have.
+    #[error("robot '{robot}' has no {kind} '{name}'")]
+    UnknownName {
+        /// The robot.
+        robot: String,
+        /// `"link"` or `"joint"`.
+        kind: &'static str,
+        /// The name (or index) asked for.
+        name: String,
+    },
+    /// Inverse kinematics did not reach the target within the iteration cap.
+    #[error(
+        "IK for link '{link}' did not converge in {iterations} iterations ({restarts} restarts): \
+         position error {position_error:.3e} m, angle error {angle_error:.3e} rad"
+    )]
+    IkNotConverged {
+        /// The target link.
+        link: String,
+        /// Iterations spent over all attempts.
+        iterations: usize,
+        /// Restarts tried after the first attempt.
+        restarts: usize,
+        /// Best position error reached (m).
+        position_error: f64,
+        /// Best angle error reached (rad).
+        angle_error: f64,
+    },
 }
 
 /// Reads a whole file, naming it on failure.

@@ -4,6 +4,7 @@
 //!
 //! - [`needle`]: the Needle Master game, faithful enough to replay recorded human trials.
 
+pub mod arm;
 pub mod error;
 pub mod needle;
 

@@ -1,0 +1,109 @@
+//! Arm kinematics benchmarks: FK of all links, FK + end-effector Jacobian, one link's FK, and
+//! IK of a random reachable pose, for the UR5 and the 7-DOF WAM of `assets/robots/`.
+//!
+//! `cargo bench --bench arm` prints criterion's per-call figures, and before them a one-line
+//! per-call estimate of each (a plain timing loop, for a quick look).
+//! For comparison (robots.md): Pinocchio computes UR5 FK in about 0.44 us per call from Python
+//! (FK + end-effector Jacobian 0.77 us).
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::{Isometry3, Matrix6xX};
+use rand::Rng;
+use skillplan::core::rng;
+use skillplan::sim::arm::{
+    IkConfig, Robot, fk, fk_link, ik, jacobian, ur5_urdf_path, wam7_urdf_path,
+};
+
+fn robots() -> Vec<(Robot, &'static str)> {
+    vec![
+        (
+            Robot::from_urdf_file(ur5_urdf_path(), None).unwrap(),
+            "tool0",
+        ),
+        (
+            Robot::from_urdf_file(wam7_urdf_path(), None).unwrap(),
+            "grasp_link",
+        ),
+    ]
+}
+
+fn random_q(robot: &Robot, seed: u64, i: u64) -> Vec<f64> {
+    let mut r = rng::stream(seed, 0xbe, i, 0);
+    robot
+        .q_limits()
+        .map(|l| l.lower + (l.upper - l.lower) * r.random::<f64>())
+        .collect()
+}
+
+/// Mean time of `f` over `n` calls (ns).
+fn quick(n: u32, mut f: impl FnMut()) -> f64 {
+    let t = Instant::now();
+    for _ in 0..n {
+        f();
+    }
+    t.elapsed().as_secs_f64() * 1e9 / n as f64
+}
+
+fn kinematics(c: &mut Criterion) {
+    for (robot, ee) in robots() {
+        let name = robot.name().to_string();
+        let link = robot.link(ee).unwrap();
+        let q = random_q(&robot, 1, 0);
+        let mut out = vec![Isometry3::identity(); robot.num_links()];
+        let mut j = Matrix6xX::zeros(robot.dof());
+        let t_fk = quick(200_000, || fk(&robot, black_box(&q), &mut out).unwrap());
+        let t_j = quick(200_000, || {
+            fk(&robot, black_box(&q), &mut out).unwrap();
+            jacobian(&robot, black_box(&q), link, &mut j).unwrap();
+        });
+        println!(
+            "{name}: fk (all {} links) {t_fk:.0} ns/call; fk + jacobian({ee}) {t_j:.0} ns/call",
+            robot.num_links()
+        );
+        let mut g = c.benchmark_group(format!("arm_{name}"));
+        g.bench_function("fk_all_links", |b| {
+            b.iter(|| fk(&robot, black_box(&q), &mut out).unwrap())
+        });
+        g.bench_function("fk_link_ee", |b| {
+            b.iter(|| fk_link(&robot, black_box(&q), link).unwrap())
+        });
+        g.bench_function("jacobian_ee", |b| {
+            b.iter(|| jacobian(&robot, black_box(&q), link, &mut j).unwrap())
+        });
+        g.bench_function("fk_all_plus_jacobian_ee", |b| {
+            b.iter(|| {
+                fk(&robot, black_box(&q), &mut out).unwrap();
+                jacobian(&robot, black_box(&q), link, &mut j).unwrap()
+            })
+        });
+        // IK: targets from FK of random in-limit configurations, start at mid-range.
+        let targets: Vec<_> = (0..64)
+            .map(|i| fk_link(&robot, &random_q(&robot, 2, i), link).unwrap())
+            .collect();
+        let q0 = robot.q_mid();
+        let cfg = IkConfig::default();
+        let t_ik = quick(64, || {
+            for t in &targets {
+                black_box(ik(&robot, link, t, &q0, &cfg).unwrap());
+            }
+        }) / targets.len() as f64;
+        println!(
+            "{name}: ik({ee}) of a random reachable pose {:.1} us/call",
+            t_ik / 1e3
+        );
+        let mut k = 0;
+        g.bench_function("ik_random_reachable_pose", |b| {
+            b.iter(|| {
+                k = (k + 1) % targets.len();
+                ik(&robot, link, &targets[k], &q0, &cfg).unwrap()
+            })
+        });
+        g.finish();
+    }
+}
+
+criterion_group!(benches, kinematics);
+criterion_main!(benches);

@@ -1,0 +1,45 @@
+//! Arm workcells: the robot model and its kinematics.
+//!
+//! - [`model`]: [`Robot`], a URDF file (urdf-rs) flattened into immutable arrays in
+//!   topological order: parents, joint origins, axes, types, limits, `q` indices, masses and
+//!   collision geometry as plain f64 shapes.
+//! - [`kinematics`]: pure functions on a `&Robot`: [`fk`], [`fk_link`], [`jacobian`],
+//!   [`jacobian_at`], [`ik`], [`fk_batch`].
+//!
+//! Our robots ship in `assets/robots/` (see [`ur5_urdf_path`], [`wam7_urdf_path`]): a UR5 with
+//! a parallel-jaw gripper and a 7-DOF Barrett WAM with a simple two-finger hand, primitives
+//! only. Both name their gripping frame `grasp_link`.
+//!
+//! ```
+//! use skillplan_sim::arm::{Robot, fk, ur5_urdf_path};
+//! let robot = Robot::from_urdf_file(ur5_urdf_path(), None).unwrap();
+//! let mut poses = vec![nalgebra::Isometry3::identity(); robot.num_links()];
+//! fk(&robot, &vec![0.0; robot.dof()], &mut poses).unwrap();
+//! let tool0 = poses[robot.link("tool0").unwrap()];
+//! assert!((tool0.translation.x - 0.81725).abs() < 1e-9);
+//! ```
+
+pub mod kinematics;
+pub mod model;
+
+pub use kinematics::{
+    IkConfig, IkSolution, fk, fk_batch, fk_link, fk_unchecked, ik, jacobian, jacobian_at,
+};
+pub use model::{Collision, Inertial, JointKind, JointLimits, Mesh, Robot, Shape};
+
+use std::path::PathBuf;
+
+/// The folder of our robot descriptions (`assets/robots` of the source tree).
+pub fn robots_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots")
+}
+
+/// `assets/robots/ur5.urdf`: UR5 (ROS layout, `tool0`) with a parallel-jaw gripper.
+pub fn ur5_urdf_path() -> PathBuf {
+    robots_dir().join("ur5.urdf")
+}
+
+/// `assets/robots/wam7.urdf`: 7-DOF Barrett WAM (Spong DH) with a two-finger hand.
+pub fn wam7_urdf_path() -> PathBuf {
+    robots_dir().join("wam7.urdf")
+}

@@ -1,0 +1,871 @@
+//! The robot model: a URDF file flattened into immutable arrays.
+//!
+//! [`Robot`] keeps one entry per link, in topological order (every parent before its
+//! children; link 0 is the root). Entry `i > 0` also describes the joint whose child is link
+//! `i`: its origin in the parent link's frame, its axis (a unit vector in the joint frame, which
+//! is the child link's frame at zero displacement), its type and limits, and the index into
+//! the configuration `q` that drives it. There are no locks and no interior mutability: share
+//! one `Robot` (or an `Arc<Robot>`) across rayon threads and call the pure functions of
+//! [`super::kinematics`].
+//!
+//! Loading is done on urdf-rs (plain URDF, no xacro). `package://pkg/rest` mesh paths are
+//! resolved as `<package_root>/pkg/rest` without ROS; relative paths against the URDF file's
+//! folder; `file://` paths as absolute paths. Only *collision* geometry is kept (visual
+//! elements are ignored, so a missing visual mesh is no error). Collision meshes in STL or OBJ
+//! are read and their vertices and triangles kept (f64, scale applied); other mesh formats are
+//! an error naming the mesh.
+//!
+//! Supported joint types: revolute, continuous, prismatic, fixed; `<mimic>` on a revolute,
+//! continuous or prismatic joint of another movable, non-mimic joint (value =
+//! `multiplier * q[j] + offset`). Floating, planar and spherical joints are rejected.
+
+use std::collections::HashMap;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+
+use crate::error::{Error, Result};
+
+/// The kind of the joint above a link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// No joint (the root link) or a fixed joint.
+    Fixed,
+    /// Rotation about the axis, within limits.
+    Revolute,
+    /// Rotation about the axis, unlimited (limits are `-inf..inf`).
+    Continuous,
+    /// Translation along the axis, within limits.
+    Prismatic,
+}
+
+impl JointKind {
+    /// Whether the joint moves (is driven by an entry of `q`).
+    pub fn is_movable(self) -> bool {
+        !matches!(self, JointKind::Fixed)
+    }
+}
+
+/// Joint limits (radians or metres; rad/s or m/s; N m or N). Fixed joints have all zeros;
+/// continuous joints have infinite position limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimits {
+    /// Lower position limit.
+    pub lower: f64,
+    /// Upper position limit.
+    pub upper: f64,
+    /// Velocity limit.
+    pub velocity: f64,
+    /// Effort limit.
+    pub effort: f64,
+}
+
+impl JointLimits {
+    const NONE: JointLimits = JointLimits {
+        lower: 0.0,
+        upper: 0.0,
+        velocity: 0.0,
+        effort: 0.0,
+    };
+
+    /// Whether both position limits are finite.
+    pub fn is_bounded(&self) -> bool {
+        self.lower.is_finite() && self.upper.is_finite()
+    }
+}
+
+/// A triangle mesh read from an STL or OBJ file, in the collision element's frame (the
+/// URDF `scale` already applied).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mesh {
+    /// The file it was read from.
+    pub source: PathBuf,
+    /// Vertices (metres).
+    pub vertices: Vec<Point3<f64>>,
+    /// Triangles as vertex indices.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// A collision shape in its own frame (f64; the collision layer turns these into parry
+/// shapes).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    /// A box centred on the origin; `half_extents` are half the URDF `size`.
+    Box {
+        /// Half the edge lengths along x, y, z.
+        half_extents: Vector3<f64>,
+    },
+    /// A cylinder centred on the origin along z.
+    Cylinder {
+        /// Radius.
+        radius: f64,
+        /// Full length along z.
+        length: f64,
+    },
+    /// A capsule centred on the origin along z (URDF convention: `length` is the cylindrical
+    /// part between the two hemisphere centres).
+    Capsule {
+        /// Radius.
+        radius: f64,
+        /// Distance between the two hemisphere centres.
+        length: f64,
+    },
+    /// A sphere centred on the origin.
+    Sphere {
+        /// Radius.
+        radius: f64,
+    },
+    /// A triangle mesh (shared: cloning a robot does not copy vertices).
+    Mesh(Arc<Mesh>),
+}
+
+/// One collision element of a link.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Collision {
+    /// The link it belongs to (index).
+    pub link: usize,
+    /// The element's `name` attribute, if any.
+    pub name: Option<String>,
+    /// The shape's frame in the link frame.
+    pub origin: Isometry3<f64>,
+    /// The shape.
+    pub shape: Shape,
+}
+
+/// Mass properties of a link (URDF `<inertial>`; zero mass when absent).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inertial {
+    /// Mass (kg).
+    pub mass: f64,
+    /// Centre of mass frame in the link frame.
+    pub origin: Isometry3<f64>,
+    /// Inertia tensor about the centre of mass, in the inertial frame (kg m^2).
+    pub inertia: Matrix3<f64>,
+}
+
+/// A robot: a tree of links flattened into arrays in topological order (see the module doc).
+///
+/// Immutable after loading, `Send + Sync`; `Clone` is cheap apart from the name strings
+/// (meshes are shared).
+#[derive(Debug, Clone)]
+pub struct Robot {
+    name: String,
+    source: PathBuf,
+    link_names: Vec<String>,
+    parents: Vec<Option<usize>>,
+    joint_names: Vec<Option<String>>,
+    kinds: Vec<JointKind>,
+    origins: Vec<Isometry3<f64>>,
+    axes: Vec<Unit<Vector3<f64>>>,
+    limits: Vec<JointLimits>,
+    q_index: Vec<Option<usize>>,
+    mimic: Vec<(f64, f64)>,
+    /// For each `q` entry, the link whose joint it drives directly.
+    q_links: Vec<usize>,
+    inertials: Vec<Inertial>,
+    collisions: Vec<Collision>,
+    collision_ranges: Vec<Range<usize>>,
+    link_lookup: HashMap<String, usize>,
+    joint_lookup: HashMap<String, usize>,
+}
+
+/// An URDF `<origin>` as an isometry (rpy = fixed-axis roll about x, pitch about y, yaw
+/// about z, i.e. `Rz(yaw) Ry(pitch) Rx(roll)`).
+pub fn pose_to_isometry(pose: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = pose.xyz.0;
+    let [r, p, w] = pose.rpy.0;
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, p, w),
+    )
+}
+
+impl Robot {
+    /// Loads a URDF file. Relative mesh paths are resolved against the file's folder,
+    /// `package://pkg/...` against `package_root` (`<root>/pkg/...`); a `package://` mesh
+    /// without a root is an [`Error::Mesh`].
+    pub fn from_urdf_file(path: impl AsRef<Path>, package_root: Option<&Path>) -> Result<Robot> {
+        let path = path.as_ref();
+        let xml = crate::error::read_text(path)?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        Self::load(&xml, path, base, package_root)
+    }
+
+    /// Loads a URDF document from a string; relative mesh paths are resolved against
+    /// `base_dir`, `package://` ones against `package_root`. Errors name the file as
+    /// `<string>`.
+    pub fn from_urdf_str(
+        xml: &str,
+        base_dir: impl AsRef<Path>,
+        package_root: Option<&Path>,
+    ) -> Result<Robot> {
+        Self::load(xml, Path::new("<string>"), base_dir.as_ref(), package_root)
+    }
+
+    fn load(xml: &str, path: &Path, base: &Path, package_root: Option<&Path>) -> Result<Robot> {
+        let urdf = parse_urdf(xml, path)?;
+        build(&urdf, path, base, package_root)
+    }
+
+    /// The robot's name (URDF `<robot name>`).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The file it was loaded from (`<string>` for a string).
+    pub fn source(&self) -> &Path {
+        &self.source
+    }
+
+    /// Number of links (the length of an FK output buffer).
+    pub fn num_links(&self) -> usize {
+        self.link_names.len()
+    }
+
+    /// Degrees of freedom: the length of `q` (movable joints that are not mimics), in
+    /// topological order of their child links.
+    pub fn dof(&self) -> usize {
+        self.q_links.len()
+    }
+
+    /// Link names in topological order.
+    pub fn link_names(&self) -> &[String] {
+        &self.link_names
+    }
+
+    /// Name of link `i`.
+    pub fn link_name(&self, link: usize) -> &str {
+        &self.link_names[link]
+    }
+
+    /// Index of a link by name.
+    pub fn link(&self, name: &str) -> Option<usize> {
+        self.link_lookup.get(name).copied()
+    }
+
+    /// Index of a link by name, or [`Error::UnknownName`].
+    pub fn link_index(&self, name: &str) -> Result<usize> {
+        self.link(name).ok_or_else(|| Error::UnknownName {
+            robot: self.name.clone(),
+            kind: "link",
+            name: name.to_string(),
+        })
+    }
+
+    /// The link whose parent joint has this name (the joint's index in the per-link arrays).
+    pub fn joint(&self, name: &str) -> Option<usize> {
+        self.joint_lookup.get(name).copied()
+    }
+
+    /// The `q` index driving the named joint (`None` for a fixed joint or an unknown name;
+    /// a mimic joint gives the index of the joint it follows).
+    pub fn joint_q_index(&self, name: &str) -> Option<usize> {
+        self.joint(name).and_then(|l| self.q_index[l])
+    }
+
+    /// Parent link of each link (`None` for the root, link 0).
+    pub fn parents(&self) -> &[Option<usize>] {
+        &self.parents
+    }
+
+    /// Name of the joint above each link (`None` for the root).
+    pub fn joint_names(&self) -> &[Option<String>] {
+        &self.joint_names
+    }
+
+    /// Type of the joint above each link ([`JointKind::Fixed`] for the root).
+    pub fn joint_kinds(&self) -> &[JointKind] {
+        &self.kinds
+    }
+
+    /// Origin of the joint above each link, in the parent link's frame (identity for the
+    /// root).
+    pub fn joint_origins(&self) -> &[Isometry3<f64>] {
+        &self.origins
+    }
+
+    /// Axis of the joint above each link (unit; in the joint frame).
+    pub fn joint_axes(&self) -> &[Unit<Vector3<f64>>] {
+        &self.axes
+    }
+
+    /// Limits of the joint above each link.
+    pub fn joint_limits(&self) -> &[JointLimits] {
+        &self.limits
+    }
+
+    /// For each link, the `q` index driving its joint (`None` if fixed).
+    pub fn q_indices(&self) -> &[Option<usize>] {
+        &self.q_index
+    }
+
+    /// For each link, `(multiplier, offset)` of its joint value in `q[q_index]` (`(1, 0)`
+    /// except for mimic joints).
+    pub fn mimics(&self) -> &[(f64, f64)] {
+        &self.mimic
+    }
+
+    /// For each `q` entry, the link whose joint it drives (not counting mimics).
+    pub fn q_links(&self) -> &[usize] {
+        &self.q_links
+    }
+
+    /// Limits of each `q` entry.
+    pub fn q_limits(&self) -> impl ExactSizeIterator<Item = JointLimits> + '_ {
+        self.q_links.iter().map(|&l| self.limits[l])
+    }
+
+    /// Name of the joint driven by each `q` entry.
+    pub fn q_names(&self) -> impl ExactSizeIterator<Item = &str> + '_ {
+        self.q_links
+            .iter()
+            .map(|&l| self.joint_names[l].as_deref().unwrap_or(""))
+    }
+
+    /// Mass properties of each link.
+    pub fn inertials(&self) -> &[Inertial] {
+        &self.inertials
+    }
+
+    /// Mass of each link.
+    pub fn masses(&self) -> impl ExactSizeIterator<Item = f64> + '_ {
+        self.inertials.iter().map(|i| i.mass)
+    }
+
+    /// All collision elements, grouped by link in link order.
+    pub fn collisions(&self) -> &[Collision] {
+        &self.collisions
+    }
+
+    /// The collision elements of one link.
+    pub fn link_collisions(&self, link: usize) -> &[Collision] {
+        &self.collisions[self.collision_ranges[link].clone()]
+    }
+
+    /// Whether `link` is `ancestor` or lies below it.
+    pub fn is_descendant(&self, link: usize, ancestor: usize) -> bool {
+        let mut l = Some(link);
+        while let Some(i) = l {
+            if i == ancestor {
+                return true;
+            }
+            l = self.parents[i];
+        }
+        false
+    }
+
+    /// For each `q` entry, whether it moves `link` (its joint, or a joint mimicking it, lies
+    /// on the path from the root to `link`).
+    pub fn chain_mask(&self, link: usize) -> Vec<bool> {
+        let mut mask = vec![false; self.dof()];
+        let mut l = Some(link);
+        while let Some(i) = l {
+            if let Some(k) = self.q_index[i] {
+                mask[k] = true;
+            }
+            l = self.parents[i];
+        }
+        mask
+    }
+
+    /// The middle of each `q` entry's range (0 for unbounded entries).
+    pub fn q_mid(&self) -> Vec<f64> {
+        self.q_limits()
+            .map(|l| {
+                if l.is_bounded() {
+                    0.5 * (l.lower + l.upper)
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+}
+
+/// urdf-rs at one boundary: its error text plus the file; a panic inside it (not seen on
+/// our inputs, but its XML layer is old) becomes an error too.
+fn parse_urdf(xml: &str, path: &Path) -> Result<urdf_rs::Robot> {
+    let parsed = std::panic::catch_unwind(|| urdf_rs::read_from_string(xml));
+    match parsed {
+        Ok(Ok(r)) => Ok(r),
+        Ok(Err(e)) => Err(Error::Urdf {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }),
+        Err(_) => Err(Error::Urdf {
+            path: path.to_path_buf(),
+            message: "the URDF parser panicked on this document".to_string(),
+        }),
+    }
+}
+
+fn build(
+    urdf: &urdf_rs::Robot,
+    path: &Path,
+    base: &Path,
+    package_root: Option<&Path>,
+) -> Result<Robot> {
+    let p = || path.to_path_buf();
+    if urdf.links.is_empty() {
+        return Err(Error::Urdf {
+            path: p(),
+            message: format!("robot '{}' has no <link>", urdf.name),
+        });
+    }
+    // Names.
+    let mut by_name: HashMap<&str, usize> = HashMap::new();
+    for (i, l) in urdf.links.iter().enumerate() {
+        if by_name.insert(l.name.as_str(), i).is_some() {
+            return Err(Error::DuplicateName {
+                path: p(),
+                kind: "link",
+                name: l.name.clone(),
+            });
+        }
+    }
+    let mut joint_by_name: HashMap<&str, usize> = HashMap::new();
+    for (j, joint) in urdf.joints.iter().enumerate() {
+        if joint_by_name.insert(joint.name.as_str(), j).is_some() {
+            return Err(Error::DuplicateName {
+                path: p(),
+                kind: "joint",
+                name: joint.name.clone(),
+            });
+        }
+    }
+    // Parent joint of each link (URDF link index), children lists.
+    let n = urdf.links.len();
+    let mut parent_joint: Vec<Option<usize>> = vec![None; n];
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (j, joint) in urdf.joints.iter().enumerate() {
+        let find = |name: &str, role: &'static str| {
+            by_name
+                .get(name)
+                .copied()
+                .ok_or_else(|| Error::UnknownLink {
+                    path: p(),
+                    joint: joint.name.clone(),
+                    role,
+                    link: name.to_string(),
+                })
+        };
+        let parent = find(&joint.parent.link, "parent")?;
+        let child = find(&joint.child.link, "child")?;
+        if let Some(other) = parent_joint[child] {
+            return Err(Error::SeveralParents {
+                path: p(),
+                link: joint.child.link.clone(),
+                joints: vec![urdf.joints[other].name.clone(), joint.name.clone()],
+            });
+        }
+        parent_joint[child] = Some(j);
+        children[parent].push(j);
+    }
+    // Topological order from the roots (breadth first, children in document order).
+    let roots: Vec<usize> = (0..n).filter(|&i| parent_joint[i].is_none()).collect();
+    let mut order: Vec<usize> = Vec::with_capacity(n);
+    let mut seen = vec![false; n];
+    for &r in &roots {
+        order.push(r);
+        seen[r] = true;
+    }
+    let mut head = 0;
+    while head < order.len() {
+        let l = order[head];
+        head += 1;
+        for &j in &children[l] {
+            let c = by_name[urdf.joints[j].child.link.as_str()];
+            if !seen[c] {
+                seen[c] = true;
+                order.push(c);
+            }
+        }
+    }
+    if order.len() < n {
+        return Err(Error::KinematicCycle {
+            path: p(),
+            links: (0..n)
+                .filter(|&i| !seen[i])
+                .map(|i| urdf.links[i].name.clone())
+                .collect(),
+        });
+    }
+    if roots.len() > 1 {
+        return Err(Error::SeveralRoots {
+            path: p(),
+            roots: roots.iter().map(|&i| urdf.links[i].name.clone()).collect(),
+        });
+    }
+    let mut new_index = vec![0usize; n];
+    for (k, &l) in order.iter().enumerate() {
+        new_index[l] = k;
+    }
+
+    // Per-link arrays.
+    let mut parents = Vec::with_capacity(n);
+    let mut joint_names = Vec::with_capacity(n);
+    let mut kinds = Vec::with_capacity(n);
+    let mut origins = Vec::with_capacity(n);
+    let mut axes = Vec::with_capacity(n);
+    let mut limits = Vec::with_capacity(n);
+    let mut q_index: Vec<Option<usize>> = vec![None; n];
+    let mut mimic = vec![(1.0, 0.0); n];
+    let mut q_links = Vec::new();
+    let mut mimics_pending: Vec<(usize, &urdf_rs::Joint, &urdf_rs::Mimic)> = Vec::new();
+    for (k, &l) in order.iter().enumerate() {
+        let Some(j) = parent_joint[l] else {
+            parents.push(None);
+            joint_names.push(None);
+            kinds.push(JointKind::Fixed);
+            origins.push(Isometry3::identity());
+            axes.push(Vector3::z_axis());
+            limits.push(JointLimits::NONE);
+            continue;
+        };
+        let joint = &urdf.joints[j];
+        parents.push(Some(new_index[by_name[joint.parent.link.as_str()]]));
+        joint_names.push(Some(joint.name.clone()));
+        origins.push(pose_to_isometry(&joint.origin));
+        let unsupported = |what: &str| Error::UnsupportedJoint {
+            path: p(),
+            joint: joint.name.clone(),
+            what: what.to_string(),
+        };
+        let kind = match joint.joint_type {
+            urdf_rs::JointType::Fixed => JointKind::Fixed,
+            urdf_rs::JointType::Revolute => JointKind::Revolute,
+            urdf_rs::JointType::Continuous => JointKind::Continuous,
+            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+            urdf_rs::JointType::Floating => return Err(unsupported("floating joints")),
+            urdf_rs::JointType::Planar => return Err(unsupported("planar joints")),
+            urdf_rs::JointType::Spherical => return Err(unsupported("spherical joints")),
+        };
+        kinds.push(kind);
+        // Axis.
+        let a = joint.axis.xyz.0;
+        let v = Vector3::new(a[0], a[1], a[2]);
+        let norm = v.norm();
+        if kind.is_movable() {
+            if !(norm.is_finite() && norm > 1e-12) {
+                return Err(Error::ZeroAxis {
+                    path: p(),
+                    joint: joint.name.clone(),
+                    axis: a,
+                });
+            }
+            axes.push(Unit::new_unchecked(v / norm));
+        } else {
+            axes.push(Vector3::z_axis());
+        }
+        // Limits. urdf-rs gives all zeros for a missing <limit> (URDF 1.0/1.1 and 1.2 alike).
+        let lim = &joint.limit;
+        let l = match kind {
+            JointKind::Fixed => JointLimits::NONE,
+            JointKind::Continuous => JointLimits {
+                lower: f64::NEG_INFINITY,
+                upper: f64::INFINITY,
+                velocity: lim.velocity,
+                effort: lim.effort,
+            },
+            JointKind::Revolute | JointKind::Prismatic => {
+                let all_zero = lim.lower == 0.0
+                    && lim.upper == 0.0
+                    && lim.velocity == 0.0
+                    && lim.effort == 0.0;
+                if all_zero {
+                    return Err(Error::MissingLimits {
+                        path: p(),
+                        joint: joint.name.clone(),
+                        kind: if kind == JointKind::Revolute {
+                            "revolute"
+                        } else {
+                            "prismatic"
+                        },
+                    });
+                }
+                if lim.lower.is_nan() || lim.upper.is_nan() || lim.lower > lim.upper {
+                    return Err(Error::Urdf {
+                        path: p(),
+                        message: format!(
+                            "joint '{}': lower limit {} above upper limit {}",
+                            joint.name, lim.lower, lim.upper
+                        ),
+                    });
+                }
+                JointLimits {
+                    lower: lim.lower,
+                    upper: lim.upper,
+                    velocity: lim.velocity,
+                    effort: lim.effort,
+                }
+            }
+        };
+        limits.push(l);
+        if kind.is_movable() {
+            if let Some(m) = &joint.mimic {
+                mimics_pending.push((k, joint, m));
+            } else {
+                q_index[k] = Some(q_links.len());
+                q_links.push(k);
+            }
+        }
+    }
+    for (k, joint, m) in mimics_pending {
+        let Some(&tj) = joint_by_name.get(m.joint.as_str()) else {
+            return Err(Error::UnsupportedJoint {
+                path: p(),
+                joint: joint.name.clone(),
+                what: format!("mimics unknown joint '{}'", m.joint),
+            });
+        };
+        let t = new_index[by_name[urdf.joints[tj].child.link.as_str()]];
+        let qi = q_index[t].filter(|_| urdf.joints[tj].mimic.is_none());
+        let Some(qi) = qi else {
+            return Err(Error::UnsupportedJoint {
+                path: p(),
+                joint: joint.name.clone(),
+                what: format!("mimics '{}', which is fixed or itself a mimic", m.joint),
+            });
+        };
+        q_index[k] = Some(qi);
+        mimic[k] = (m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0));
+    }
+
+    // Links: inertials and collision geometry.
+    let mut inertials = Vec::with_capacity(n);
+    let mut collisions = Vec::new();
+    let mut collision_ranges = Vec::with_capacity(n);
+    for (k, &l) in order.iter().enumerate() {
+        let link = &urdf.links[l];
+        let i = &link.inertial;
+        let t = &i.inertia;
+        inertials.push(Inertial {
+            mass: i.mass.value,
+            origin: pose_to_isometry(&i.origin),
+            inertia: Matrix3::new(
+                t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+            ),
+        });
+        let start = collisions.len();
+        for c in &link.collision {
+            let shape = shape_of(&c.geometry, &link.name, path, base, package_root)?;
+            collisions.push(Collision {
+                link: k,
+                name: c.name.clone(),
+                origin: pose_to_isometry(&c.origin),
+                shape,
+            });
+        }
+        collision_ranges.push(start..collisions.len());
+    }
+
+    let link_names: Vec<String> = order.iter().map(|&l| urdf.links[l].name.clone()).collect();
+    let link_lookup = link_names
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.clone(), i))
+        .collect();
+    let joint_lookup = joint_names
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| s.as_ref().map(|s| (s.clone(), i)))
+        .collect();
+    Ok(Robot {
+        name: urdf.name.clone(),
+        source: path.to_path_buf(),
+        link_names,
+        parents,
+        joint_names,
+        kinds,
+        origins,
+        axes,
+        limits,
+        q_index,
+        mimic,
+        q_links,
+        inertials,
+        collisions,
+        collision_ranges,
+        link_lookup,
+        joint_lookup,
+    })
+}
+
+fn shape_of(
+    g: &urdf_rs::Geometry,
+    link: &str,
+    path: &Path,
+    base: &Path,
+    package_root: Option<&Path>,
+) -> Result<Shape> {
+    let bad = |what: String| Error::Urdf {
+        path: path.to_path_buf(),
+        message: format!("link '{link}': {what}"),
+    };
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    Ok(match g {
+        urdf_rs::Geometry::Box { size } => {
+            let s = size.0;
+            if !s.iter().all(|&v| positive(v)) {
+                return Err(bad(format!("box size {s:?} must be positive")));
+            }
+            Shape::Box {
+                half_extents: Vector3::new(s[0], s[1], s[2]) * 0.5,
+            }
+        }
+        urdf_rs::Geometry::Cylinder { radius, length } => {
+            if !(positive(*radius) && positive(*length)) {
+                return Err(bad(format!(
+                    "cylinder radius {radius} and length {length} must be positive"
+                )));
+            }
+            Shape::Cylinder {
+                radius: *radius,
+                length: *length,
+            }
+        }
+        urdf_rs::Geometry::Capsule { radius, length } => {
+            if !(positive(*radius) && length.is_finite() && *length >= 0.0) {
+                return Err(bad(format!(
+                    "capsule radius {radius} must be positive and length {length} not negative"
+                )));
+            }
+            Shape::Capsule {
+                radius: *radius,
+                length: *length,
+            }
+        }
+        urdf_rs::Geometry::Sphere { radius } => {
+            if !positive(*radius) {
+                return Err(bad(format!("sphere radius {radius} must be positive")));
+            }
+            Shape::Sphere { radius: *radius }
+        }
+        urdf_rs::Geometry::Mesh { filename, scale } => {
+            let scale = scale.map(|s| s.0).unwrap_or([1.0; 3]);
+            Shape::Mesh(Arc::new(load_mesh(
+                filename,
+                scale,
+                link,
+                path,
+                base,
+                package_root,
+            )?))
+        }
+    })
+}
+
+/// Where a mesh filename points: `package://pkg/rest` -> `<root>/pkg/rest`,
+/// `file:///abs` -> `/abs`, relative -> `<base>/rel`, absolute as is.
+pub fn resolve_mesh_path(
+    filename: &str,
+    base: &Path,
+    package_root: Option<&Path>,
+) -> std::result::Result<PathBuf, String> {
+    if let Some(rest) = filename.strip_prefix("package://") {
+        let root = package_root
+            .ok_or_else(|| "a package:// path needs a package root (none was given)".to_string())?;
+        if rest.is_empty() || rest.starts_with('/') {
+            return Err("package:// path without a package name".to_string());
+        }
+        Ok(root.join(rest))
+    } else if let Some(rest) = filename.strip_prefix("file://") {
+        Ok(PathBuf::from(rest))
+    } else if filename.contains("://") {
+        Err("only package://, file:// and plain paths are supported".to_string())
+    } else {
+        let p = Path::new(filename);
+        Ok(if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            base.join(p)
+        })
+    }
+}
+
+fn load_mesh(
+    filename: &str,
+    scale: [f64; 3],
+    link: &str,
+    path: &Path,
+    base: &Path,
+    package_root: Option<&Path>,
+) -> Result<Mesh> {
+    let err = |resolved: PathBuf, message: String| Error::Mesh {
+        path: path.to_path_buf(),
+        link: link.to_string(),
+        filename: filename.to_string(),
+        resolved,
+        message,
+    };
+    let resolved = resolve_mesh_path(filename, base, package_root)
+        .map_err(|m| err(PathBuf::from(filename), m))?;
+    let bytes = std::fs::read(&resolved).map_err(|e| err(resolved.clone(), e.to_string()))?;
+    let ext = resolved
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    let sc = |v: [f64; 3]| Point3::new(v[0] * scale[0], v[1] * scale[1], v[2] * scale[2]);
+    let (vertices, triangles) = match ext.as_str() {
+        "stl" => {
+            let mut cursor = std::io::Cursor::new(&bytes);
+            let m = std::panic::catch_unwind(move || stl_io::read_stl(&mut cursor))
+                .map_err(|_| err(resolved.clone(), "STL reader panicked".to_string()))?
+                .map_err(|e| err(resolved.clone(), format!("invalid STL: {e}")))?;
+            let vertices: Vec<_> = m.vertices.iter().map(|v| sc(v.0.map(f64::from))).collect();
+            let triangles = m
+                .faces
+                .iter()
+                .map(|f| f.vertices.map(|i| i as u32))
+                .collect();
+            (vertices, triangles)
+        }
+        "obj" => {
+            let opts = tobj::LoadOptions {
+                single_index: true,
+                triangulate: true,
+                ..Default::default()
+            };
+            let mut reader = std::io::BufReader::new(std::io::Cursor::new(&bytes));
+            let (models, _) =
+                tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+                    .map_err(|e| err(resolved.clone(), format!("invalid OBJ: {e}")))?;
+            let mut vertices = Vec::new();
+            let mut triangles = Vec::new();
+            for m in &models {
+                let offset = vertices.len() as u32;
+                for v in m.mesh.positions.chunks_exact(3) {
+                    vertices.push(sc([v[0] as f64, v[1] as f64, v[2] as f64]));
+                }
+                for t in m.mesh.indices.chunks_exact(3) {
+                    triangles.push([t[0] + offset, t[1] + offset, t[2] + offset]);
+                }
+            }
+            (vertices, triangles)
+        }
+        _ => {
+            return Err(err(
+                resolved.clone(),
+                format!("unsupported mesh format '{ext}' (STL and OBJ are read)"),
+            ));
+        }
+    };
+    if vertices.is_empty() {
+        return Err(err(resolved, "mesh has no vertices".to_string()));
+    }
+    if let Some(bad) = triangles
+        .iter()
+        .flatten()
+        .find(|&&i| i as usize >= vertices.len())
+    {
+        return Err(err(resolved, format!("triangle index {bad} out of range")));
+    }
+    Ok(Mesh {
+        source: resolved,
+        vertices,
+        triangles,
+    })
+}
