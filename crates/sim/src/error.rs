@@ -178,6 +178,23 @@ pub enum Error {
         /// Best angle error reached (rad).
         angle_error: f64,
     },
+    /// A collision shape parry cannot build (a zero or non-finite extent, a flat or empty
+    /// mesh hull).
+    #[error("'{owner}': unusable collision shape {shape}")]
+    CollisionShape {
+        /// The link or obstacle it belongs to.
+        owner: String,
+        /// The shape, as debug text.
+        shape: String,
+    },
+    /// Random object placements kept overlapping.
+    #[error("no non-overlapping placement of {} in {attempts} attempts", .objects.join(", "))]
+    Placement {
+        /// The objects to place.
+        objects: Vec<String>,
+        /// Attempts made.
+        attempts: u64,
+    },
 }
 
 /// Reads a whole file, naming it on failure.

@@ -43,3 +43,6 @@ pub fn ur5_urdf_path() -> PathBuf {
 pub fn wam7_urdf_path() -> PathBuf {
     robots_dir().join("wam7.urdf")
 }
+
+pub mod collision;
+pub mod convert;

@@ -1,0 +1,641 @@
+//! Collision checking of a robot configuration against a static scene and against itself
+//! (parry3d).
+//!
+//! - [`RobotCollider`]: the robot's collision geometry as parry shapes, built once from the
+//!   model ([`Robot::collisions`]: boxes, spheres, capsules, cylinders; meshes as the convex
+//!   hull of their vertices) with the list of link pairs to test for self-collision.
+//!   Immutable, `Send + Sync`: share one across threads.
+//! - [`StaticScene`]: named static obstacles (each one or more shapes in its own frame, at a
+//!   pose), their parry shapes and bounding boxes built once.
+//! - Queries take the link poses of one configuration ([`super::fk`] output, base frame):
+//!   [`RobotCollider::in_collision`] (early exit), [`RobotCollider::in_scene_collision`],
+//!   [`RobotCollider::in_self_collision`], [`RobotCollider::colliding_pairs`] and
+//!   [`RobotCollider::min_distance`] (signed: negative is the penetration depth).
+//!
+//! Every query places the robot's shapes once (f64 pose to f32 through [`super::convert`]),
+//! then runs a broad phase on parry's axis-aligned bounding boxes and calls the narrow test
+//! (`parry3d::query::intersection_test`, `closest_points`, `contact`) only for pairs whose boxes
+//! overlap (or, for the distance, whose boxes are closer than the best distance so far).
+//! Touching counts as colliding.
+//!
+//! Self-collision pairs. Two links are never tested against each other when
+//! - one is the other's nearest ancestor that has collision geometry (adjacent links; frames
+//!   without geometry in between, such as `flange` or `tool0`, are skipped),
+//! - they are rigidly connected (only fixed joints between them),
+//! - they are driven by the same `q` entry (a gripper's mimic fingers),
+//! - they collide in every one of [`ALWAYS_SAMPLES`] seeded random configurations (shapes that
+//!   overlap by construction, e.g. the spheres around a WAM's shoulder joints; this is the
+//!   "always in collision" rule of MoveIt's setup assistant),
+//! - or they are on the caller's allow-list ([`RobotCollider::with_allowed`]).
+//!
+//! Scene pairs. Links that never move (the root and everything fixed to it) are not tested
+//! against the scene: the robot's base stands on the table, and its contact there is no
+//! planning question.
+
+use nalgebra::{Isometry3, Point3};
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
+use parry3d::math::Pose;
+use parry3d::query::{self, ClosestPoints};
+use parry3d::shape::SharedShape;
+use rand::Rng;
+use skillplan_core::rng;
+
+use super::convert;
+use super::kinematics::fk_unchecked;
+use super::model::{Robot, Shape};
+use crate::error::{Error, Result};
+
+/// Random configurations sampled to find link pairs that are in collision in all of them.
+pub const ALWAYS_SAMPLES: usize = 256;
+
+/// Second word of the random stream of those samples
+/// (`rng::stream(0, ALLOW_STREAM, 0, 0)`).
+pub const ALLOW_STREAM: u64 = (1 << 63) + 0x4143;
+
+/// What a robot link is near or touching.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Body {
+    /// Another link of the robot (self-collision).
+    Link(usize),
+    /// An obstacle of the scene (index into [`StaticScene::obstacles`]).
+    Obstacle(usize),
+}
+
+/// The closest (or deepest) pair of a distance query.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClosestPair {
+    /// The robot link.
+    pub link: usize,
+    /// What it is closest to.
+    pub other: Body,
+    /// The closest points (base frame): on the link, then on the other body. When they
+    /// penetrate, the deepest points of the contact.
+    pub points: [Point3<f64>; 2],
+}
+
+/// A static obstacle: one or more shapes in the obstacle's frame, at a pose in the base frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Obstacle {
+    /// A name for reports.
+    pub name: String,
+    /// The obstacle's frame in the robot's base frame.
+    pub pose: Isometry3<f64>,
+    /// Its shapes, each with its pose in the obstacle's frame.
+    pub shapes: Vec<(Isometry3<f64>, Shape)>,
+}
+
+impl Obstacle {
+    /// An obstacle of one shape centred on its frame.
+    pub fn new(name: impl Into<String>, shape: Shape, pose: Isometry3<f64>) -> Obstacle {
+        Obstacle {
+            name: name.into(),
+            pose,
+            shapes: vec![(Isometry3::identity(), shape)],
+        }
+    }
+}
+
+#[derive(Clone)]
+struct Part {
+    obstacle: usize,
+    pose: Pose,
+    shape: SharedShape,
+    aabb: Aabb,
+}
+
+/// Static obstacles with their parry shapes and bounding boxes (built once; immutable).
+#[derive(Clone)]
+pub struct StaticScene {
+    obstacles: Vec<Obstacle>,
+    parts: Vec<Part>,
+}
+
+impl std::fmt::Debug for StaticScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StaticScene")
+            .field("obstacles", &self.obstacles)
+            .field("parts", &self.parts.len())
+            .finish()
+    }
+}
+
+impl StaticScene {
+    /// Builds the parry shapes of the obstacles. Errors: [`Error::CollisionShape`] for a
+    /// degenerate shape.
+    pub fn new(obstacles: Vec<Obstacle>) -> Result<StaticScene> {
+        let mut parts = Vec::new();
+        for (i, o) in obstacles.iter().enumerate() {
+            for (local, s) in &o.shapes {
+                let (shape, fix) = convert::shape(s).ok_or_else(|| Error::CollisionShape {
+                    owner: o.name.clone(),
+                    shape: format!("{s:?}"),
+                })?;
+                let pose = convert::pose(&(o.pose * local * fix));
+                let aabb = shape.compute_aabb(&pose);
+                parts.push(Part {
+                    obstacle: i,
+                    pose,
+                    shape,
+                    aabb,
+                });
+            }
+        }
+        Ok(StaticScene { obstacles, parts })
+    }
+
+    /// An empty scene (self-collision only).
+    pub fn empty() -> StaticScene {
+        StaticScene {
+            obstacles: Vec::new(),
+            parts: Vec::new(),
+        }
+    }
+
+    /// The obstacles.
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+}
+
+#[derive(Clone)]
+struct Element {
+    link: usize,
+    local: Pose,
+    shape: SharedShape,
+}
+
+/// A robot's collision geometry as parry shapes, with the self-collision pairs to test (see
+/// the module doc). Immutable, `Send + Sync`.
+#[derive(Clone)]
+pub struct RobotCollider {
+    num_links: usize,
+    elements: Vec<Element>,
+    /// Element pairs to test for self-collision (`a < b`).
+    self_pairs: Vec<(u32, u32)>,
+    /// Whether each element takes part in scene tests (its link moves).
+    scene_tested: Vec<bool>,
+    /// `allowed[a * n + b]`: links `a` and `b` are not tested against each other.
+    allowed: Vec<bool>,
+}
+
+impl std::fmt::Debug for RobotCollider {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RobotCollider")
+            .field("num_links", &self.num_links)
+            .field("elements", &self.elements.len())
+            .field("self_pairs", &self.self_pairs.len())
+            .finish()
+    }
+}
+
+/// The robot's shapes placed at one configuration: pose and bounding box per element.
+struct Placed {
+    poses: Vec<Pose>,
+    aabbs: Vec<Aabb>,
+}
+
+impl RobotCollider {
+    /// Builds the collider with the default allow-list (module doc). Errors:
+    /// [`Error::CollisionShape`] for a degenerate shape (e.g. a flat mesh).
+    pub fn new(robot: &Robot) -> Result<RobotCollider> {
+        Self::with_allowed(robot, &[])
+    }
+
+    /// Builds the collider with extra link pairs (by name) never to test against each other.
+    /// Errors: [`Error::UnknownName`] for a name the robot lacks, [`Error::CollisionShape`].
+    pub fn with_allowed(robot: &Robot, extra: &[(&str, &str)]) -> Result<RobotCollider> {
+        let n = robot.num_links();
+        let mut elements = Vec::new();
+        for c in robot.collisions() {
+            let (shape, fix) = convert::shape(&c.shape).ok_or_else(|| Error::CollisionShape {
+                owner: robot.link_name(c.link).to_string(),
+                shape: format!("{:?}", c.shape),
+            })?;
+            elements.push(Element {
+                link: c.link,
+                local: convert::pose(&(c.origin * fix)),
+                shape,
+            });
+        }
+        let has_geometry: Vec<bool> = (0..n)
+            .map(|l| !robot.link_collisions(l).is_empty())
+            .collect();
+        let parents = robot.parents();
+        let kinds = robot.joint_kinds();
+        // Rigid groups: a link joined to its parent by a fixed joint shares its group.
+        let mut group = vec![0usize; n];
+        for l in 0..n {
+            group[l] = match parents[l] {
+                Some(p) if !kinds[l].is_movable() => group[p],
+                _ => l,
+            };
+        }
+        let mut allowed = vec![false; n * n];
+        let mut allow = |a: usize, b: usize| {
+            allowed[a * n + b] = true;
+            allowed[b * n + a] = true;
+        };
+        for l in 0..n {
+            allow(l, l);
+            // Nearest ancestor with geometry.
+            let mut a = parents[l];
+            while let Some(p) = a {
+                if has_geometry[p] {
+                    allow(l, p);
+                    break;
+                }
+                a = parents[p];
+            }
+            for m in 0..n {
+                if group[l] == group[m] {
+                    allow(l, m);
+                }
+                let (ql, qm) = (robot.q_indices()[l], robot.q_indices()[m]);
+                if ql.is_some() && ql == qm {
+                    allow(l, m);
+                }
+            }
+        }
+        for (a, b) in extra {
+            let (a, b) = (robot.link_index(a)?, robot.link_index(b)?);
+            allow(a, b);
+        }
+        let scene_tested = elements.iter().map(|e| group[e.link] != group[0]).collect();
+        let mut collider = RobotCollider {
+            num_links: n,
+            elements,
+            self_pairs: Vec::new(),
+            scene_tested,
+            allowed,
+        };
+        collider.rebuild_pairs();
+        collider.allow_always_colliding(robot);
+        Ok(collider)
+    }
+
+    fn rebuild_pairs(&mut self) {
+        let n = self.num_links;
+        self.self_pairs.clear();
+        for a in 0..self.elements.len() {
+            for b in a + 1..self.elements.len() {
+                let (la, lb) = (self.elements[a].link, self.elements[b].link);
+                if !self.allowed[la * n + lb] {
+                    self.self_pairs.push((a as u32, b as u32));
+                }
+            }
+        }
+    }
+
+    /// Allows the link pairs that collide in every one of [`ALWAYS_SAMPLES`] random
+    /// configurations (uniform within the limits, `[-pi, pi]` for unbounded joints).
+    fn allow_always_colliding(&mut self, robot: &Robot) {
+        if self.self_pairs.is_empty() {
+            return;
+        }
+        let n = self.num_links;
+        let mut always = vec![true; n * n];
+        let mut candidate = vec![false; n * n];
+        for &(a, b) in &self.self_pairs {
+            let (la, lb) = (
+                self.elements[a as usize].link,
+                self.elements[b as usize].link,
+            );
+            candidate[la * n + lb] = true;
+        }
+        let limits: Vec<_> = robot.q_limits().collect();
+        let mut r = rng::stream(0, ALLOW_STREAM, 0, 0);
+        let mut q = vec![0.0; robot.dof()];
+        let mut poses = vec![Isometry3::identity(); n];
+        for _ in 0..ALWAYS_SAMPLES {
+            for (v, l) in q.iter_mut().zip(&limits) {
+                let (lo, hi) = if l.is_bounded() {
+                    (l.lower, l.upper)
+                } else {
+                    (-std::f64::consts::PI, std::f64::consts::PI)
+                };
+                *v = if hi > lo { r.random_range(lo..=hi) } else { lo };
+            }
+            fk_unchecked(robot, &q, &mut poses);
+            let placed = self.place(&poses);
+            let mut hit = vec![false; n * n];
+            for &(a, b) in &self.self_pairs {
+                let (a, b) = (a as usize, b as usize);
+                let (la, lb) = (self.elements[a].link, self.elements[b].link);
+                if !hit[la * n + lb] && self.pair_intersects(&placed, a, b) {
+                    hit[la * n + lb] = true;
+                }
+            }
+            for i in 0..n * n {
+                always[i] &= hit[i] || !candidate[i];
+            }
+        }
+        let mut changed = false;
+        for la in 0..n {
+            for lb in 0..n {
+                if candidate[la * n + lb] && always[la * n + lb] {
+                    self.allowed[la * n + lb] = true;
+                    self.allowed[lb * n + la] = true;
+                    changed = true;
+                }
+            }
+        }
+        if changed {
+            self.rebuild_pairs();
+        }
+    }
+
+    /// Number of links the collider expects poses for.
+    pub fn num_links(&self) -> usize {
+        self.num_links
+    }
+
+    /// Whether links `a` and `b` are never tested against each other.
+    pub fn is_allowed(&self, a: usize, b: usize) -> bool {
+        self.allowed[a * self.num_links + b]
+    }
+
+    /// The link pairs tested for self-collision (`a < b`, each once).
+    pub fn self_link_pairs(&self) -> Vec<(usize, usize)> {
+        let mut v: Vec<(usize, usize)> = self
+            .self_pairs
+            .iter()
+            .map(|&(a, b)| {
+                let (la, lb) = (
+                    self.elements[a as usize].link,
+                    self.elements[b as usize].link,
+                );
+                (la.min(lb), la.max(lb))
+            })
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    fn place(&self, poses: &[Isometry3<f64>]) -> Placed {
+        assert_eq!(
+            poses.len(),
+            self.num_links,
+            "one pose per link (fk output) expected"
+        );
+        let mut p = Vec::with_capacity(self.elements.len());
+        let mut b = Vec::with_capacity(self.elements.len());
+        for e in &self.elements {
+            let pose = convert::pose(&poses[e.link]) * e.local;
+            b.push(e.shape.compute_aabb(&pose));
+            p.push(pose);
+        }
+        Placed { poses: p, aabbs: b }
+    }
+
+    fn pair_intersects(&self, placed: &Placed, a: usize, b: usize) -> bool {
+        placed.aabbs[a].intersects(&placed.aabbs[b])
+            && query::intersection_test(
+                &placed.poses[a],
+                &*self.elements[a].shape,
+                &placed.poses[b],
+                &*self.elements[b].shape,
+            )
+            .map(|r| r.intersecting)
+            .unwrap_or(false)
+    }
+
+    fn scene_intersects(&self, placed: &Placed, e: usize, part: &Part) -> bool {
+        placed.aabbs[e].intersects(&part.aabb)
+            && query::intersection_test(
+                &placed.poses[e],
+                &*self.elements[e].shape,
+                &part.pose,
+                &*part.shape,
+            )
+            .map(|r| r.intersecting)
+            .unwrap_or(false)
+    }
+
+    /// Whether the configuration (link poses from [`super::fk`]) touches the scene or itself.
+    /// Stops at the first colliding pair.
+    ///
+    /// Panics if `poses` does not have one entry per link.
+    pub fn in_collision(&self, poses: &[Isometry3<f64>], scene: &StaticScene) -> bool {
+        let placed = self.place(poses);
+        self.scene_hit(&placed, scene) || self.self_hit(&placed)
+    }
+
+    /// Whether a moving link touches a scene obstacle.
+    pub fn in_scene_collision(&self, poses: &[Isometry3<f64>], scene: &StaticScene) -> bool {
+        let placed = self.place(poses);
+        self.scene_hit(&placed, scene)
+    }
+
+    /// Whether two links that are not allowed to touch do.
+    pub fn in_self_collision(&self, poses: &[Isometry3<f64>]) -> bool {
+        let placed = self.place(poses);
+        self.self_hit(&placed)
+    }
+
+    fn scene_hit(&self, placed: &Placed, scene: &StaticScene) -> bool {
+        (0..self.elements.len()).any(|e| {
+            self.scene_tested[e]
+                && scene
+                    .parts
+                    .iter()
+                    .any(|p| self.scene_intersects(placed, e, p))
+        })
+    }
+
+    fn self_hit(&self, placed: &Placed) -> bool {
+        self.self_pairs
+            .iter()
+            .any(|&(a, b)| self.pair_intersects(placed, a as usize, b as usize))
+    }
+
+    /// Every colliding (link, body) pair, each once: links against obstacles, then link
+    /// pairs (with the lower link index first).
+    pub fn colliding_pairs(
+        &self,
+        poses: &[Isometry3<f64>],
+        scene: &StaticScene,
+    ) -> Vec<(usize, Body)> {
+        let placed = self.place(poses);
+        let mut out = Vec::new();
+        for e in 0..self.elements.len() {
+            if !self.scene_tested[e] {
+                continue;
+            }
+            for p in &scene.parts {
+                let pair = (self.elements[e].link, Body::Obstacle(p.obstacle));
+                if !out.contains(&pair) && self.scene_intersects(&placed, e, p) {
+                    out.push(pair);
+                }
+            }
+        }
+        for &(a, b) in &self.self_pairs {
+            let (la, lb) = (
+                self.elements[a as usize].link,
+                self.elements[b as usize].link,
+            );
+            let pair = (la.min(lb), Body::Link(la.max(lb)));
+            if !out.contains(&pair) && self.pair_intersects(&placed, a as usize, b as usize) {
+                out.push(pair);
+            }
+        }
+        out
+    }
+
+    /// The smallest signed distance between a moving link and a scene obstacle, or between
+    /// two links tested for self-collision, with the pair and its closest points (base
+    /// frame). Negative: the penetration depth of the deepest pair. With nothing to test,
+    /// `f64::INFINITY` and a pair with NaN points.
+    pub fn min_distance(
+        &self,
+        poses: &[Isometry3<f64>],
+        scene: &StaticScene,
+    ) -> (f64, ClosestPair) {
+        self.distance(poses, Some(scene), true)
+    }
+
+    /// [`Self::min_distance`] over the link-obstacle pairs only.
+    pub fn min_scene_distance(
+        &self,
+        poses: &[Isometry3<f64>],
+        scene: &StaticScene,
+    ) -> (f64, ClosestPair) {
+        self.distance(poses, Some(scene), false)
+    }
+
+    /// [`Self::min_distance`] over the self-collision pairs only.
+    pub fn min_self_distance(&self, poses: &[Isometry3<f64>]) -> (f64, ClosestPair) {
+        self.distance(poses, None, true)
+    }
+
+    fn distance(
+        &self,
+        poses: &[Isometry3<f64>],
+        scene: Option<&StaticScene>,
+        with_self: bool,
+    ) -> (f64, ClosestPair) {
+        let placed = self.place(poses);
+        let no_parts: &[Part] = &[];
+        let parts = scene.map_or(no_parts, |s| &s.parts);
+        let mut best = f64::INFINITY;
+        let nan = Point3::new(f64::NAN, f64::NAN, f64::NAN);
+        let mut pair = ClosestPair {
+            link: 0,
+            other: Body::Link(0),
+            points: [nan, nan],
+        };
+        let mut consider = |pa: &Pose,
+                            sa: &SharedShape,
+                            aa: &Aabb,
+                            pb: &Pose,
+                            sb: &SharedShape,
+                            ab: &Aabb,
+                            link: usize,
+                            other: Body,
+                            best: &mut f64| {
+            let gap = aabb_gap(aa, ab);
+            if gap > 0.0 && gap >= *best {
+                return;
+            }
+            let found = if *best <= 0.0 {
+                // Only a deeper penetration can win now.
+                Ok(ClosestPoints::Intersecting)
+            } else if best.is_finite() {
+                query::closest_points(pa, &**sa, pb, &**sb, convert::real(*best))
+            } else {
+                query::closest_points(pa, &**sa, pb, &**sb, f32::MAX)
+            };
+            match found {
+                Ok(ClosestPoints::WithinMargin(p1, p2)) => {
+                    let (p1, p2) = (convert::point3(p1), convert::point3(p2));
+                    let d = (p2 - p1).norm();
+                    if d < *best {
+                        *best = d;
+                        pair = ClosestPair {
+                            link,
+                            other,
+                            points: [p1, p2],
+                        };
+                    }
+                }
+                Ok(ClosestPoints::Intersecting) => {
+                    if let Ok(Some(c)) = query::contact(pa, &**sa, pb, &**sb, 0.0) {
+                        let d = convert::real64(c.dist).min(0.0);
+                        if d < *best {
+                            *best = d;
+                            pair = ClosestPair {
+                                link,
+                                other,
+                                points: [convert::point3(c.point1), convert::point3(c.point2)],
+                            };
+                        }
+                    } else if 0.0 < *best {
+                        *best = 0.0;
+                        let c = convert::point3(pa.translation);
+                        pair = ClosestPair {
+                            link,
+                            other,
+                            points: [c, c],
+                        };
+                    }
+                }
+                _ => {}
+            }
+        };
+        for (e, el) in self.elements.iter().enumerate() {
+            if !self.scene_tested[e] {
+                continue;
+            }
+            for p in parts {
+                consider(
+                    &placed.poses[e],
+                    &el.shape,
+                    &placed.aabbs[e],
+                    &p.pose,
+                    &p.shape,
+                    &p.aabb,
+                    el.link,
+                    Body::Obstacle(p.obstacle),
+                    &mut best,
+                );
+            }
+        }
+        let self_pairs: &[(u32, u32)] = if with_self { &self.self_pairs } else { &[] };
+        for &(a, b) in self_pairs {
+            let (a, b) = (a as usize, b as usize);
+            consider(
+                &placed.poses[a],
+                &self.elements[a].shape,
+                &placed.aabbs[a],
+                &placed.poses[b],
+                &self.elements[b].shape,
+                &placed.aabbs[b],
+                self.elements[a].link,
+                Body::Link(self.elements[b].link),
+                &mut best,
+            );
+        }
+        (best, pair)
+    }
+}
+
+/// Euclidean gap between two boxes (0 when they overlap), f64.
+fn aabb_gap(a: &Aabb, b: &Aabb) -> f64 {
+    let g = (a.mins - b.maxs)
+        .max(b.mins - a.maxs)
+        .max(parry3d::math::Vector::ZERO);
+    convert::real64(g.length())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn assert_send_sync<T: Send + Sync>() {}
+
+    #[test]
+    fn collider_is_send_sync() {
+        assert_send_sync::<RobotCollider>();
+        assert_send_sync::<StaticScene>();
+    }
+}
