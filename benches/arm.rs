@@ -5,6 +5,13 @@
 //! per-call estimate of each (a plain timing loop, for a quick look).
 //! For comparison (robots.md): Pinocchio computes UR5 FK in about 0.44 us per call from Python
 //! (FK + end-effector Jacobian 0.77 us).
+//!
+//! Results, 2026-12-13, AMD EPYC (2 vCPUs), release profile, criterion medians:
+//!
+//! | robot | fk (all links) | fk_link (ee) | jacobian (ee) | fk + jacobian | ik (random pose) |
+//! |---|---|---|---|---|---|
+//! | UR5 + gripper (15 links, 7 dof), `tool0` | 203 ns | 195 ns | 319 ns | 499 ns | 26.7 us |
+//! | WAM7 + hand (14 links, 8 dof), `grasp_link` | 196 ns | 192 ns | 336 ns | 532 ns | 76.8 us |
 
 use std::hint::black_box;
 use std::time::Instant;
