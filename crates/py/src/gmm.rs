@@ -18,14 +18,27 @@ pub(crate) struct PyGaussianMixture {
     pub(crate) inner: GaussianMixture,
 }
 
-/// The core error for a JSON document that `serde_json` refused, under `path`.
-pub(crate) fn parse_error(e: serde_json::Error, path: Option<PathBuf>) -> Error {
-    Error::Parse {
-        path: path.unwrap_or_else(|| PathBuf::from("<string>")),
-        line: e.line(),
-        column: e.column(),
-        message: e.to_string(),
-    }
+/// A core value as its JSON document.
+pub(crate) fn to_json<T: serde::Serialize>(value: &T, what: &str) -> PyResult<String> {
+    serde_json::to_string(value).map_err(|e| {
+        pyo3::exceptions::PyValueError::new_err(format!("cannot serialise the {what}: {e}"))
+    })
+}
+
+/// A core value from its JSON document; errors name `path` (default `<string>`), line and
+/// column.
+pub(crate) fn from_json<T: serde::de::DeserializeOwned>(
+    s: &str,
+    path: Option<PathBuf>,
+) -> PyResult<T> {
+    guarded(|| {
+        serde_json::from_str::<T>(s).map_err(|e| Error::Parse {
+            path: path.unwrap_or_else(|| PathBuf::from("<string>")),
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        })
+    })
 }
 
 /// Samples `(n, d)` and the component of each `(n,)`.
@@ -217,17 +230,14 @@ impl PyGaussianMixture {
 
     /// The core's JSON document of the mixture.
     fn to_json(&self) -> PyResult<String> {
-        serde_json::to_string(&self.inner).map_err(|e| {
-            pyo3::exceptions::PyValueError::new_err(format!("cannot serialise the mixture: {e}"))
-        })
+        to_json(&self.inner, "mixture")
     }
 
     /// Parses the core's JSON document; errors name `path` (default `<string>`), line and column.
     #[staticmethod]
     #[pyo3(signature = (s, path=None))]
     fn from_json(s: &str, path: Option<PathBuf>) -> PyResult<Self> {
-        guarded(|| serde_json::from_str::<GaussianMixture>(s).map_err(|e| parse_error(e, path)))
-            .map(|inner| Self { inner })
+        from_json(s, path).map(|inner| Self { inner })
     }
 
     fn __repr__(&self) -> String {

@@ -9,7 +9,7 @@ use skillplan_core::skill::{SkillLibrary, SkillModel, Standardizer};
 
 use crate::arrays;
 use crate::errors::{detached, guarded};
-use crate::gmm::{PyGaussianMixture, init_method, parse_error};
+use crate::gmm::{PyGaussianMixture, from_json, init_method, to_json};
 
 /// A skill: action name, feature names, standardiser and mixture (immutable).
 #[pyclass(module = "skillplan._native", name = "NativeSkillModel", frozen)]
@@ -161,17 +161,14 @@ impl PySkillModel {
 
     /// The core's JSON document of the skill.
     fn to_json(&self) -> PyResult<String> {
-        serde_json::to_string(&self.inner).map_err(|e| {
-            pyo3::exceptions::PyValueError::new_err(format!("cannot serialise the skill: {e}"))
-        })
+        to_json(&self.inner, "skill")
     }
 
     /// Parses the core's JSON document of a skill.
     #[staticmethod]
     #[pyo3(signature = (s, path=None))]
     fn from_json(s: &str, path: Option<PathBuf>) -> PyResult<Self> {
-        guarded(|| serde_json::from_str::<SkillModel>(s).map_err(|e| parse_error(e, path)))
-            .map(|inner| Self { inner })
+        from_json(s, path).map(|inner| Self { inner })
     }
 
     fn __repr__(&self) -> String {
