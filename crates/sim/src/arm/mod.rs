@@ -46,3 +46,4 @@ pub fn wam7_urdf_path() -> PathBuf {
 
 pub mod collision;
 pub mod convert;
+pub mod scene;
