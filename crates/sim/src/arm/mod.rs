@@ -46,4 +46,5 @@ pub fn wam7_urdf_path() -> PathBuf {
 
 pub mod collision;
 pub mod convert;
+pub mod execute;
 pub mod scene;
