@@ -25,7 +25,7 @@ Randomness: every random choice takes an int seed (``random_state``), ``None`` m
 the same seed gives the same bits on any number of threads.
 """
 
-from . import cem, needle
+from . import arm, cem, needle
 from ._checks import NotFittedError
 from ._gmm import GaussianMixture
 from ._skill import SkillLibrary, SkillModel, Standardizer
@@ -39,6 +39,7 @@ __all__ = [
     "SkillModel",
     "Standardizer",
     "__version__",
+    "arm",
     "cem",
     "needle",
 ]

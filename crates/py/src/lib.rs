@@ -17,6 +17,7 @@
 
 use pyo3::prelude::*;
 
+mod arm;
 mod arrays;
 mod cem;
 mod errors;
@@ -33,6 +34,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<skill::PySkillLibrary>()?;
     m.add_function(wrap_pyfunction!(cem::cem_optimize, m)?)?;
     needle::register(m)?;
+    arm::register(m)?;
     plan::register(m)?;
     m.add(
         "InfeasibleError",

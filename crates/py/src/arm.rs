@@ -1,0 +1,1013 @@
+//! Arm workcells: the robot model and its kinematics, collision checking against a workcell
+//! and rapier execution of a joint trajectory, as thin wrappers of [`skillplan_sim::arm`].
+//!
+//! Conventions at this boundary:
+//! - poses are `(4, 4)` homogeneous transforms (row-major numpy, base frame of the robot),
+//!   FK of all links `(n_links, 4, 4)` in the model's topological link order;
+//! - `q` is a C-contiguous float64 `(dof,)` array in the order of `q_names`; batches are
+//!   `(m, dof)`, one configuration per row;
+//! - a link is given by name (`str`) or by index (`int`);
+//! - Jacobians are `(6, dof)`: linear velocity rows first, then angular, both in the base
+//!   frame;
+//! - `q` must be finite: a NaN or infinity is refused here with a `ValueError` naming the
+//!   entry (the kinematics functions do not check it).
+//!
+//! Single FK / Jacobian calls keep the GIL (they take well under a microsecond, less than
+//! releasing it costs); batches, IK, collision queries, building the collider and execution
+//! release it. A panic (a bug) becomes `RuntimeError`.
+
+use std::borrow::Cow;
+use std::path::PathBuf;
+use std::sync::{Arc, OnceLock};
+
+use nalgebra::{Isometry3, Matrix3, Matrix6xX, Rotation3, Translation3, UnitQuaternion, Vector3};
+use numpy::IntoPyArray;
+use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::prelude::*;
+use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyString};
+use skillplan_sim::arm::collision::{Body, ClosestPair, RobotCollider, StaticScene};
+use skillplan_sim::arm::execute::{ExecuteConfig, Gripper, Touched, execute as sim_execute};
+use skillplan_sim::arm::scene::{ObjectKind, Placement, SceneObject, Workcell};
+use skillplan_sim::arm::{
+    IkConfig, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked, ik as sim_ik, jacobian_at,
+};
+
+use crate::errors::{detached_sim, guarded, sim_to_py};
+
+fn shape_err(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(format!("internal shape error: {e}"))
+}
+
+/// Runs `f` holding the GIL; a simulator error is mapped by [`sim_to_py`], a panic (a bug)
+/// becomes `RuntimeError`.
+fn guarded_sim<T>(f: impl FnOnce() -> skillplan_sim::Result<T>) -> PyResult<T> {
+    guarded(|| Ok(f()))?.map_err(sim_to_py)
+}
+
+/// A link by name (`str`) or by index (`int`); a string is tried first, without building
+/// an error on the way (this sits on the per-call path of FK and Jacobians).
+fn link_of(robot: &Robot, link: &Bound<'_, PyAny>) -> PyResult<usize> {
+    if let Ok(s) = link.cast::<PyString>() {
+        return robot.link_index(&s.to_cow()?).map_err(sim_to_py);
+    }
+    let i: usize = link.extract().map_err(|_| {
+        PyValueError::new_err(format!(
+            "link must be a link name (str) or a non-negative index (int), got {}",
+            link.repr().map(|r| r.to_string()).unwrap_or_default()
+        ))
+    })?;
+    if i < robot.num_links() {
+        Ok(i)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "robot '{}' has no link #{i} (it has {} links)",
+            robot.name(),
+            robot.num_links()
+        )))
+    }
+}
+
+/// Borrows `q` (copies a strided one) and checks its length and that every entry is finite.
+fn q_of<'a>(
+    robot: &Robot,
+    q: &'a PyReadonlyArray1<'_, f64>,
+    what: &str,
+) -> PyResult<Cow<'a, [f64]>> {
+    let q = match q.as_slice() {
+        Ok(s) => Cow::Borrowed(s),
+        Err(_) => Cow::Owned(q.as_array().to_vec()),
+    };
+    if q.len() != robot.dof() {
+        return Err(PyValueError::new_err(format!(
+            "{what} must have {} entries (robot '{}': {}), got {}",
+            robot.dof(),
+            robot.name(),
+            robot.q_names().collect::<Vec<_>>().join(", "),
+            q.len()
+        )));
+    }
+    check_finite(&q, what, robot.dof())?;
+    Ok(q)
+}
+
+/// The first non-finite entry of a flat `(rows, d)` buffer as a `ValueError`.
+fn check_finite(v: &[f64], what: &str, d: usize) -> PyResult<()> {
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        let at = if v.len() == d {
+            format!("entry {i}")
+        } else {
+            format!("row {}, entry {}", i / d, i % d)
+        };
+        return Err(PyValueError::new_err(format!(
+            "{what} must be finite: {at} is {}",
+            v[i]
+        )));
+    }
+    Ok(())
+}
+
+/// Borrows a `(m, dof)` batch and checks its width and finiteness.
+fn qs_of<'a>(
+    robot: &Robot,
+    qs: &'a PyReadonlyArray2<'_, f64>,
+    what: &str,
+) -> PyResult<&'a [f64]> {
+    let cols = qs.shape()[1];
+    if cols != robot.dof() {
+        return Err(PyValueError::new_err(format!(
+            "{what} must have shape (n, {}) for robot '{}' ({}), got {:?}",
+            robot.dof(),
+            robot.name(),
+            robot.q_names().collect::<Vec<_>>().join(", "),
+            qs.shape()
+        )));
+    }
+    let v = qs
+        .as_slice()
+        .map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))?;
+    check_finite(v, what, robot.dof().max(1))?;
+    Ok(v)
+}
+
+/// Row-major 4x4 of an isometry.
+fn homogeneous(iso: &Isometry3<f64>) -> [f64; 16] {
+    let m = iso.to_homogeneous();
+    let mut out = [0.0; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            out[4 * r + c] = m[(r, c)];
+        }
+    }
+    out
+}
+
+fn poses_to_py<'py>(
+    py: Python<'py>,
+    poses: &[Isometry3<f64>],
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    // Written in place into a fresh numpy array (no intermediate Vec, no capsule owner).
+    let arr = PyArray3::<f64>::zeros(py, [poses.len(), 4, 4], false);
+    {
+        let mut rw = arr.readwrite();
+        let out = rw.as_slice_mut().map_err(shape_err)?;
+        for (chunk, p) in out.chunks_exact_mut(16).zip(poses) {
+            chunk.copy_from_slice(&homogeneous(p));
+        }
+    }
+    Ok(arr)
+}
+
+fn pose_to_py<'py>(py: Python<'py>, pose: &Isometry3<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let arr = PyArray2::<f64>::zeros(py, [4, 4], false);
+    arr.readwrite()
+        .as_slice_mut()
+        .map_err(shape_err)?
+        .copy_from_slice(&homogeneous(pose));
+    Ok(arr)
+}
+
+/// A `(4, 4)` homogeneous transform as an isometry: finite, last row `(0, 0, 0, 1)`, a
+/// rotation block orthonormal within 1e-6 with determinant +1.
+fn pose_from_py(a: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Isometry3<f64>> {
+    let v = a.as_array();
+    if v.shape() != [4, 4] {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be a (4, 4) homogeneous transform, got shape {:?}",
+            v.shape()
+        )));
+    }
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be finite, found {x}"
+        )));
+    }
+    let last = [v[(3, 0)], v[(3, 1)], v[(3, 2)], v[(3, 3)]];
+    if last != [0.0, 0.0, 0.0, 1.0] {
+        return Err(PyValueError::new_err(format!(
+            "{what}: the last row of a homogeneous transform must be (0, 0, 0, 1), got {last:?}"
+        )));
+    }
+    let r = Matrix3::from_fn(|i, j| v[(i, j)]);
+    let err = (r.transpose() * r - Matrix3::identity()).abs().max();
+    if err > 1e-6 || r.determinant() < 0.0 {
+        return Err(PyValueError::new_err(format!(
+            "{what}: the rotation block must be orthonormal with determinant +1 \
+             (|R^T R - I| = {err:.2e}, det = {:.6})",
+            r.determinant()
+        )));
+    }
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
+    Ok(Isometry3::from_parts(
+        Translation3::new(v[(0, 3)], v[(1, 3)], v[(2, 3)]),
+        rot,
+    ))
+}
+
+fn jacobian_to_py<'py>(
+    py: Python<'py>,
+    j: &Matrix6xX<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let n = j.ncols();
+    let arr = PyArray2::<f64>::zeros(py, [6, n], false);
+    {
+        let mut rw = arr.readwrite();
+        let out = rw.as_slice_mut().map_err(shape_err)?;
+        for r in 0..6 {
+            for c in 0..n {
+                out[r * n + c] = j[(r, c)];
+            }
+        }
+    }
+    Ok(arr)
+}
+
+/// A robot model loaded from URDF (immutable). Its collision geometry (parry shapes and
+/// the self-collision pairs) is built on first use by a collision query.
+#[pyclass(module = "skillplan._native", name = "NativeRobot", frozen)]
+#[derive(Debug)]
+pub(crate) struct PyRobot {
+    inner: Arc<Robot>,
+    collider: OnceLock<Arc<RobotCollider>>,
+}
+
+impl PyRobot {
+    fn new(robot: Robot) -> Self {
+        PyRobot {
+            inner: Arc::new(robot),
+            collider: OnceLock::new(),
+        }
+    }
+
+    /// The collider, built (GIL released) on first use.
+    fn collider(&self, py: Python<'_>) -> PyResult<Arc<RobotCollider>> {
+        if let Some(c) = self.collider.get() {
+            return Ok(c.clone());
+        }
+        let robot = self.inner.clone();
+        let c = Arc::new(detached_sim(py, move || RobotCollider::new(&robot))?);
+        Ok(self.collider.get_or_init(|| c).clone())
+    }
+}
+
+#[pymethods]
+impl PyRobot {
+    /// Loads a URDF file; `package://pkg/...` meshes resolve to `<package_root>/pkg/...`.
+    #[staticmethod]
+    #[pyo3(signature = (path, package_root=None))]
+    fn from_urdf_file(
+        py: Python<'_>,
+        path: PathBuf,
+        package_root: Option<PathBuf>,
+    ) -> PyResult<Self> {
+        detached_sim(py, || {
+            Robot::from_urdf_file(&path, package_root.as_deref())
+        })
+        .map(Self::new)
+    }
+
+    /// Parses a URDF document; relative mesh paths resolve against `base_dir`. Errors name
+    /// the document `<string>`.
+    #[staticmethod]
+    #[pyo3(signature = (xml, base_dir=PathBuf::from("."), package_root=None))]
+    fn from_urdf_str(
+        py: Python<'_>,
+        xml: &str,
+        base_dir: PathBuf,
+        package_root: Option<PathBuf>,
+    ) -> PyResult<Self> {
+        let xml = xml.to_string();
+        detached_sim(py, move || {
+            Robot::from_urdf_str(&xml, &base_dir, package_root.as_deref())
+        })
+        .map(Self::new)
+    }
+
+    /// The robot's name (URDF `<robot name>`).
+    #[getter]
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    /// The file it was loaded from (`<string>` for a string).
+    #[getter]
+    fn source(&self) -> PathBuf {
+        self.inner.source().to_path_buf()
+    }
+
+    /// Degrees of freedom (the length of `q`).
+    #[getter]
+    fn dof(&self) -> usize {
+        self.inner.dof()
+    }
+
+    /// Number of links.
+    #[getter]
+    fn num_links(&self) -> usize {
+        self.inner.num_links()
+    }
+
+    /// Link names in topological order (the rows of `fk`).
+    #[getter]
+    fn link_names(&self) -> Vec<String> {
+        self.inner.link_names().to_vec()
+    }
+
+    /// Parent link index of each link (`None` for the root).
+    #[getter]
+    fn parents(&self) -> Vec<Option<usize>> {
+        self.inner.parents().to_vec()
+    }
+
+    /// Name of the joint above each link (`None` for the root).
+    #[getter]
+    fn link_joint_names(&self) -> Vec<Option<String>> {
+        self.inner.joint_names().to_vec()
+    }
+
+    /// Names of the joints driven by the entries of `q`, in order.
+    #[getter]
+    fn q_names(&self) -> Vec<String> {
+        self.inner.q_names().map(str::to_string).collect()
+    }
+
+    /// For each link, `(q index or None, multiplier, offset)`: its joint value is
+    /// `multiplier * q[index] + offset` (mimic joints; `(i, 1, 0)` otherwise).
+    #[getter]
+    fn link_q(&self) -> Vec<(Option<usize>, f64, f64)> {
+        self.inner
+            .q_indices()
+            .iter()
+            .zip(self.inner.mimics())
+            .map(|(k, (m, c))| (*k, *m, *c))
+            .collect()
+    }
+
+    /// Lower position limits of the `q` entries (`-inf` for continuous joints).
+    #[getter]
+    fn lower<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let v: Vec<f64> = self.inner.q_limits().map(|l| l.lower).collect();
+        Array1::from(v).into_pyarray(py)
+    }
+
+    /// Upper position limits of the `q` entries (`inf` for continuous joints).
+    #[getter]
+    fn upper<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let v: Vec<f64> = self.inner.q_limits().map(|l| l.upper).collect();
+        Array1::from(v).into_pyarray(py)
+    }
+
+    /// Velocity limits of the `q` entries.
+    #[getter]
+    fn velocity_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let v: Vec<f64> = self.inner.q_limits().map(|l| l.velocity).collect();
+        Array1::from(v).into_pyarray(py)
+    }
+
+    /// Index of a link by name (`ValueError` for an unknown name).
+    fn link_index(&self, name: &str) -> PyResult<usize> {
+        self.inner.link_index(name).map_err(sim_to_py)
+    }
+
+    /// Poses of all links `(num_links, 4, 4)`.
+    fn fk<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let robot = &*self.inner;
+        let q = q_of(robot, &q, "q")?;
+        let mut out = vec![Isometry3::identity(); robot.num_links()];
+        guarded(|| {
+            fk_unchecked(robot, &q, &mut out);
+            Ok(())
+        })?;
+        poses_to_py(py, &out)
+    }
+
+    /// Pose of one link `(4, 4)` (only its chain is computed).
+    fn fk_link<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+        link: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let robot = &*self.inner;
+        let q = q_of(robot, &q, "q")?;
+        let link = link_of(robot, link)?;
+        let pose = guarded_sim(|| fk_link(robot, &q, link))?;
+        pose_to_py(py, &pose)
+    }
+
+    /// Geometric Jacobian `(6, dof)` of `point` (link frame, default its origin) of `link`:
+    /// linear rows first, then angular, base frame.
+    #[pyo3(signature = (q, link, point=None))]
+    fn jacobian<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray1<'_, f64>,
+        link: &Bound<'_, PyAny>,
+        point: Option<[f64; 3]>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let robot = &*self.inner;
+        let q = q_of(robot, &q, "q")?;
+        let link = link_of(robot, link)?;
+        let p = point.unwrap_or([0.0; 3]);
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "point must be finite, got {p:?}"
+            )));
+        }
+        let mut j = Matrix6xX::zeros(robot.dof());
+        guarded_sim(|| jacobian_at(robot, &q, link, &Vector3::from(p), &mut j))?;
+        jacobian_to_py(py, &j)
+    }
+
+    /// Damped-least-squares IK of `link` to `target` `(4, 4)` from `q0` (default mid-range),
+    /// GIL released. A dict `{q, position_error, angle_error, iterations, restarts}`;
+    /// `ValueError` when no attempt converges.
+    #[pyo3(signature = (link, target, q0=None, *, max_iterations=None, restarts=None,
+        position_tolerance=None, angle_tolerance=None, damping=None, max_step=None,
+        null_space_gain=None, point=None, seed=None))]
+    fn ik<'py>(
+        &self,
+        py: Python<'py>,
+        link: &Bound<'_, PyAny>,
+        target: PyReadonlyArray2<'_, f64>,
+        q0: Option<PyReadonlyArray1<'_, f64>>,
+        max_iterations: Option<usize>,
+        restarts: Option<usize>,
+        position_tolerance: Option<f64>,
+        angle_tolerance: Option<f64>,
+        damping: Option<f64>,
+        max_step: Option<f64>,
+        null_space_gain: Option<f64>,
+        point: Option<[f64; 3]>,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let robot = self.inner.clone();
+        let link = link_of(&robot, link)?;
+        let target = pose_from_py(&target, "target")?;
+        let q0: Vec<f64> = match &q0 {
+            Some(q) => q_of(&robot, q, "q0")?.to_vec(),
+            None => robot.q_mid(),
+        };
+        let mut c = IkConfig::default();
+        if let Some(v) = max_iterations {
+            c.max_iterations = v;
+        }
+        if let Some(v) = restarts {
+            c.restarts = v;
+        }
+        let positive = |v: Option<f64>, what: &str, strict: bool| -> PyResult<Option<f64>> {
+            match v {
+                Some(x) if !(x.is_finite() && (x > 0.0 || (!strict && x == 0.0))) => {
+                    Err(PyValueError::new_err(format!(
+                        "{what} must be a finite number {} 0, got {x}",
+                        if strict { ">" } else { ">=" }
+                    )))
+                }
+                _ => Ok(v),
+            }
+        };
+        if let Some(v) = positive(position_tolerance, "position_tolerance", true)? {
+            c.position_tolerance = v;
+        }
+        if let Some(v) = positive(angle_tolerance, "angle_tolerance", true)? {
+            c.angle_tolerance = v;
+        }
+        if let Some(v) = positive(damping, "damping", true)? {
+            c.damping = v;
+        }
+        if let Some(v) = positive(max_step, "max_step", true)? {
+            c.max_step = v;
+        }
+        if let Some(v) = positive(null_space_gain, "null_space_gain", false)? {
+            c.null_space_gain = v;
+        }
+        if let Some(p) = point {
+            if !p.iter().all(|v| v.is_finite()) {
+                return Err(PyValueError::new_err(format!(
+                    "point must be finite, got {p:?}"
+                )));
+            }
+            c.point = Vector3::from(p);
+        }
+        if let Some(s) = seed {
+            c.seed = s;
+        }
+        let sol = detached_sim(py, move || sim_ik(&robot, link, &target, &q0, &c))?;
+        let d = PyDict::new(py);
+        d.set_item("q", Array1::from(sol.q).into_pyarray(py))?;
+        d.set_item("position_error", sol.position_error)?;
+        d.set_item("angle_error", sol.angle_error)?;
+        d.set_item("iterations", sol.iterations)?;
+        d.set_item("restarts", sol.restarts)?;
+        Ok(d)
+    }
+
+    /// Pose of `link` for each row of `qs` `(m, dof)` -> `(m, 4, 4)`, in parallel (rayon)
+    /// with the GIL released.
+    fn fk_batch<'py>(
+        &self,
+        py: Python<'py>,
+        qs: PyReadonlyArray2<'_, f64>,
+        link: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let robot = &*self.inner;
+        let link = link_of(robot, link)?;
+        let m = qs.shape()[0];
+        let flat = qs_of(robot, &qs, "qs")?;
+        if m == 0 {
+            return poses_to_py(py, &[]);
+        }
+        let out = detached_sim(py, || {
+            let poses = sim_fk_batch(robot, flat, link)?;
+            Ok(poses.iter().flat_map(homogeneous).collect::<Vec<f64>>())
+        })?;
+        Ok(Array3::from_shape_vec((m, 4, 4), out)
+            .map_err(shape_err)?
+            .into_pyarray(py))
+    }
+
+    /// The link pairs tested for self-collision (indices, `a < b`); builds the collider.
+    fn self_collision_pairs(&self, py: Python<'_>) -> PyResult<Vec<(usize, usize)>> {
+        Ok(self.collider(py)?.self_link_pairs())
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "NativeRobot(name={:?}, dof={}, links={})",
+            self.inner.name(),
+            self.inner.dof(),
+            self.inner.num_links()
+        )
+    }
+}
+
+fn kind_of(name: &str) -> PyResult<ObjectKind> {
+    Ok(match name {
+        "link" => ObjectKind::Link,
+        "node" => ObjectKind::Node,
+        "sander" => ObjectKind::Sander,
+        "vise" => ObjectKind::Vise,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "unknown object kind '{name}' (link, node, sander, vise)"
+            )));
+        }
+    })
+}
+
+fn kind_name(k: ObjectKind) -> &'static str {
+    match k {
+        ObjectKind::Link => "link",
+        ObjectKind::Node => "node",
+        ObjectKind::Sander => "sander",
+        ObjectKind::Vise => "vise",
+    }
+}
+
+fn finite3(v: [f64; 3], what: &str) -> PyResult<[f64; 3]> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(v)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{what} must be finite (x, y, yaw), got {v:?}"
+        )))
+    }
+}
+
+/// A workcell: the table (top at z = 0 of the robot's base frame) and objects resting on it,
+/// with its static collision scene (obstacle 0 the table, then the objects in order).
+#[pyclass(module = "skillplan._native", name = "NativeScene", frozen)]
+#[derive(Debug)]
+pub(crate) struct PyScene {
+    cell: Workcell,
+    scene: StaticScene,
+}
+
+impl PyScene {
+    fn new(cell: Workcell) -> PyResult<Self> {
+        let scene = guarded_sim(|| cell.static_scene())?;
+        Ok(PyScene { cell, scene })
+    }
+
+    fn obstacle_name(&self, i: usize) -> String {
+        self.scene
+            .obstacles()
+            .get(i)
+            .map(|o| o.name.clone())
+            .unwrap_or_else(|| format!("#{i}"))
+    }
+}
+
+#[pymethods]
+impl PyScene {
+    /// A table with objects `[(kind, x, y, yaw), ...]` resting on it (kinds `link`, `node`,
+    /// `sander`, `vise`; named by kind, numbered from the second of a kind on).
+    #[staticmethod]
+    fn from_objects(objects: Vec<(String, f64, f64, f64)>) -> PyResult<Self> {
+        let mut counts: Vec<(ObjectKind, usize)> = Vec::new();
+        let mut objs = Vec::with_capacity(objects.len());
+        for (kind, x, y, yaw) in objects {
+            let k = kind_of(&kind)?;
+            finite3([x, y, yaw], &format!("placement of {kind}"))?;
+            let n = match counts.iter_mut().find(|(c, _)| *c == k) {
+                Some((_, n)) => {
+                    *n += 1;
+                    *n
+                }
+                None => {
+                    counts.push((k, 1));
+                    1
+                }
+            };
+            let name = if n == 1 {
+                kind.clone()
+            } else {
+                format!("{kind}{n}")
+            };
+            objs.push(SceneObject::resting(name, k, x, y, yaw));
+        }
+        Self::new(Workcell::new(objs))
+    }
+
+    /// The assembly cell: a link at `link` and a node at `node` (each `(x, y, yaw)`).
+    #[staticmethod]
+    fn assembly(link: [f64; 3], node: [f64; 3]) -> PyResult<Self> {
+        Self::new(Workcell::assembly(
+            finite3(link, "link")?,
+            finite3(node, "node")?,
+        ))
+    }
+
+    /// The workshop cell: a sander at `sander` beside a vise at `vise` (`(x, y, yaw)`).
+    #[staticmethod]
+    fn workshop(sander: [f64; 3], vise: [f64; 3]) -> PyResult<Self> {
+        Self::new(Workcell::workshop(
+            finite3(sander, "sander")?,
+            finite3(vise, "vise")?,
+        ))
+    }
+
+    /// A random assembly (`"assembly"`) or workshop (`"workshop"`) cell; the same seed
+    /// gives the same placements.
+    #[staticmethod]
+    fn random(task: &str, seed: u64) -> PyResult<Self> {
+        let cell = match task {
+            "assembly" => guarded_sim(|| Workcell::random_assembly(seed))?,
+            "workshop" => guarded_sim(|| Workcell::random_workshop(seed))?,
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "unknown task '{task}' (assembly, workshop)"
+                )));
+            }
+        };
+        Self::new(cell)
+    }
+
+    /// Objects `[(kind, (x0, x1), (y0, y1), (yaw0, yaw1)), ...]` at seeded random,
+    /// non-overlapping placements within those ranges.
+    #[staticmethod]
+    fn random_objects(
+        seed: u64,
+        objects: Vec<(String, (f64, f64), (f64, f64), (f64, f64))>,
+    ) -> PyResult<Self> {
+        let mut spec = Vec::with_capacity(objects.len());
+        for (kind, x, y, yaw) in objects {
+            let k = kind_of(&kind)?;
+            for (what, (lo, hi)) in [("x", x), ("y", y), ("yaw", yaw)] {
+                if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                    return Err(PyValueError::new_err(format!(
+                        "{kind}: the {what} range must be finite with low <= high, got ({lo}, {hi})"
+                    )));
+                }
+            }
+            spec.push((k, Placement { x, y, yaw }));
+        }
+        Self::new(guarded_sim(|| Workcell::random(seed, &spec))?)
+    }
+
+    /// The objects: `[(name, kind, pose (4, 4)), ...]`.
+    #[getter]
+    fn objects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let list = PyList::empty(py);
+        for o in &self.cell.objects {
+            list.append((o.name.clone(), kind_name(o.kind), pose_to_py(py, &o.pose)?))?;
+        }
+        Ok(list)
+    }
+
+    /// Names of the collision obstacles: `table`, then the objects.
+    #[getter]
+    fn obstacle_names(&self) -> Vec<String> {
+        self.scene
+            .obstacles()
+            .iter()
+            .map(|o| o.name.clone())
+            .collect()
+    }
+
+    /// The table's pose `(4, 4)` and size `(x, y, thickness)`.
+    #[getter]
+    fn table<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f64>>, [f64; 3])> {
+        Ok((
+            pose_to_py(py, &self.cell.table.pose)?,
+            skillplan_sim::arm::scene::TABLE_SIZE,
+        ))
+    }
+
+    fn __repr__(&self) -> String {
+        let names: Vec<&str> = self.cell.objects.iter().map(|o| o.name.as_str()).collect();
+        format!("NativeScene(objects=[{}])", names.join(", "))
+    }
+}
+
+fn scene_or_empty(scene: Option<&PyScene>) -> StaticScene {
+    scene.map_or_else(StaticScene::empty, |s| s.scene.clone())
+}
+
+fn poses_at(robot: &Robot, q: &[f64]) -> Vec<Isometry3<f64>> {
+    let mut out = vec![Isometry3::identity(); robot.num_links()];
+    fk_unchecked(robot, &q, &mut out);
+    out
+}
+
+fn body_name(robot: &Robot, scene: Option<&PyScene>, b: Body) -> (&'static str, String) {
+    match b {
+        Body::Link(l) => ("link", robot.link_name(l).to_string()),
+        Body::Obstacle(o) => (
+            "obstacle",
+            scene.map_or_else(|| format!("#{o}"), |s| s.obstacle_name(o)),
+        ),
+    }
+}
+
+/// Whether the robot at `q` touches the scene (or itself); `scene=None` checks
+/// self-collision only. GIL released.
+#[pyfunction]
+#[pyo3(signature = (robot, q, scene=None))]
+pub(crate) fn in_collision(
+    py: Python<'_>,
+    robot: &PyRobot,
+    q: PyReadonlyArray1<'_, f64>,
+    scene: Option<&PyScene>,
+) -> PyResult<bool> {
+    let collider = robot.collider(py)?;
+    let r = &*robot.inner;
+    let q = q_of(r, &q, "q")?;
+    let s = scene.map(|s| &s.scene);
+    detached_sim(py, || {
+        let poses = poses_at(r, &q);
+        Ok(match s {
+            Some(s) => collider.in_collision(&poses, s),
+            None => collider.in_self_collision(&poses),
+        })
+    })
+}
+
+/// Every colliding pair at `q`: `[(link name, other name, "obstacle" | "link"), ...]`
+/// (links against obstacles first, then link pairs). GIL released.
+#[pyfunction]
+#[pyo3(signature = (robot, q, scene=None))]
+pub(crate) fn colliding_pairs(
+    py: Python<'_>,
+    robot: &PyRobot,
+    q: PyReadonlyArray1<'_, f64>,
+    scene: Option<&PyScene>,
+) -> PyResult<Vec<(String, String, &'static str)>> {
+    let collider = robot.collider(py)?;
+    let r = &*robot.inner;
+    let q = q_of(r, &q, "q")?;
+    let s = scene_or_empty(scene);
+    let pairs = detached_sim(py, || Ok(collider.colliding_pairs(&poses_at(r, &q), &s)))?;
+    Ok(pairs
+        .into_iter()
+        .map(|(l, b)| {
+            let (kind, name) = body_name(r, scene, b);
+            (r.link_name(l).to_string(), name, kind)
+        })
+        .collect())
+}
+
+fn pair_to_py<'py>(
+    py: Python<'py>,
+    robot: &Robot,
+    scene: Option<&PyScene>,
+    pair: &ClosestPair,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let (kind, name) = body_name(robot, scene, pair.other);
+    d.set_item("link", robot.link_name(pair.link))?;
+    d.set_item("other", name)?;
+    d.set_item("other_kind", kind)?;
+    let flat: Vec<f64> = pair
+        .points
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
+    d.set_item(
+        "points",
+        Array2::from_shape_vec((2, 3), flat)
+            .map_err(shape_err)?
+            .into_pyarray(py),
+    )?;
+    Ok(d)
+}
+
+/// The smallest signed distance at `q` between a moving link and the scene or between two
+/// links tested for self-collision (negative: penetration depth), with the pair `{link,
+/// other, other_kind, points (2, 3)}` (`which`: `"all"`, `"scene"` or `"self"`). GIL
+/// released.
+#[pyfunction]
+#[pyo3(signature = (robot, q, scene=None, which="all"))]
+pub(crate) fn distance<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    q: PyReadonlyArray1<'_, f64>,
+    scene: Option<&PyScene>,
+    which: &str,
+) -> PyResult<(f64, Bound<'py, PyDict>)> {
+    let collider = robot.collider(py)?;
+    let r = &*robot.inner;
+    let q = q_of(r, &q, "q")?;
+    let s = scene_or_empty(scene);
+    let which = match which {
+        "all" => 0,
+        "scene" => 1,
+        "self" => 2,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "which must be 'all', 'scene' or 'self', got '{which}'"
+            )));
+        }
+    };
+    let (d, pair) = detached_sim(py, || {
+        let poses = poses_at(r, &q);
+        Ok(match which {
+            0 => collider.min_distance(&poses, &s),
+            1 => collider.min_scene_distance(&poses, &s),
+            _ => collider.min_self_distance(&poses),
+        })
+    })?;
+    Ok((d, pair_to_py(py, r, scene, &pair)?))
+}
+
+/// Runs a trajectory `(steps, dof)` with per-step gripper commands (`True`: close) in a
+/// rapier world built from `scene`, `dt` seconds per step (GIL released). A dict: see
+/// `skillplan.arm.execute`.
+#[pyfunction]
+#[pyo3(signature = (robot, scene, trajectory, close, dt, *, substeps=None,
+    grasp_tolerance=None, lock_distance=None, lock_angle=None, displacement_threshold=None,
+    tip_threshold=None, contact_tolerance=None, release_grace_steps=None))]
+pub(crate) fn execute<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    scene: &PyScene,
+    trajectory: PyReadonlyArray2<'_, f64>,
+    close: Vec<bool>,
+    dt: f64,
+    substeps: Option<usize>,
+    grasp_tolerance: Option<f64>,
+    lock_distance: Option<f64>,
+    lock_angle: Option<f64>,
+    displacement_threshold: Option<f64>,
+    tip_threshold: Option<f64>,
+    contact_tolerance: Option<f64>,
+    release_grace_steps: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let r = &*robot.inner;
+    let steps = trajectory.shape()[0];
+    let q = qs_of(r, &trajectory, "trajectory")?;
+    if close.len() != steps {
+        return Err(PyValueError::new_err(format!(
+            "gripper must have one command per trajectory step ({steps}), got {}",
+            close.len()
+        )));
+    }
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "dt must be a finite number > 0, got {dt}"
+        )));
+    }
+    let mut c = ExecuteConfig::default();
+    let nonneg = |v: Option<f64>, what: &str| -> PyResult<Option<f64>> {
+        match v {
+            Some(x) if !(x.is_finite() && x >= 0.0) => Err(PyValueError::new_err(format!(
+                "{what} must be a finite number >= 0, got {x}"
+            ))),
+            _ => Ok(v),
+        }
+    };
+    if let Some(v) = substeps {
+        if v == 0 {
+            return Err(PyValueError::new_err("substeps must be >= 1, got 0"));
+        }
+        c.substeps = v;
+    }
+    if let Some(v) = nonneg(grasp_tolerance, "grasp_tolerance")? {
+        c.grasp_tolerance = v;
+    }
+    if let Some(v) = nonneg(lock_distance, "lock_distance")? {
+        c.lock_distance = v;
+    }
+    if let Some(v) = nonneg(lock_angle, "lock_angle")? {
+        c.lock_angle = v;
+    }
+    if let Some(v) = nonneg(displacement_threshold, "displacement_threshold")? {
+        c.displacement_threshold = v;
+    }
+    if let Some(v) = nonneg(tip_threshold, "tip_threshold")? {
+        c.tip_threshold = v;
+    }
+    if let Some(v) = nonneg(contact_tolerance, "contact_tolerance")? {
+        c.contact_tolerance = v;
+    }
+    if let Some(v) = release_grace_steps {
+        c.release_grace_steps = v;
+    }
+    let grip: Vec<Gripper> = close
+        .iter()
+        .map(|&c| if c { Gripper::Close } else { Gripper::Open })
+        .collect();
+    let cell = &scene.cell;
+    let rep = detached_sim(py, || sim_execute(r, cell, q, &grip, dt, &c))?;
+
+    let obj = |i: usize| {
+        cell.objects
+            .get(i)
+            .map(|o| o.name.clone())
+            .unwrap_or_else(|| format!("#{i}"))
+    };
+    let names = |v: &[usize]| v.iter().map(|&i| obj(i)).collect::<Vec<_>>();
+    let d = PyDict::new(py);
+    d.set_item("steps", rep.steps)?;
+    let contacts = PyList::empty(py);
+    for ct in &rep.contacts {
+        let e = PyDict::new(py);
+        e.set_item("link", r.link_name(ct.link))?;
+        e.set_item(
+            "other",
+            match ct.other {
+                Touched::Table => "table".to_string(),
+                Touched::Object(i) => obj(i),
+            },
+        )?;
+        e.set_item("first_step", ct.first_step)?;
+        e.set_item("steps", ct.steps)?;
+        contacts.append(e)?;
+    }
+    d.set_item("contacts", contacts)?;
+    d.set_item("collisions", rep.contact_count())?;
+    d.set_item(
+        "contact_links",
+        rep.contact_links
+            .iter()
+            .map(|&l| r.link_name(l).to_string())
+            .collect::<Vec<_>>(),
+    )?;
+    d.set_item("displaced", names(&rep.displaced))?;
+    d.set_item("tipped", names(&rep.tipped))?;
+    d.set_item("knocked_over", rep.knocked_over())?;
+    d.set_item("ever_grasped", names(&rep.ever_grasped))?;
+    d.set_item("grasped", rep.grasped.map(obj))?;
+    d.set_item(
+        "mated",
+        rep.mated
+            .iter()
+            .map(|&(a, b)| (obj(a), obj(b)))
+            .collect::<Vec<_>>(),
+    )?;
+    d.set_item(
+        "object_names",
+        cell.objects.iter().map(|o| o.name.clone()).collect::<Vec<_>>(),
+    )?;
+    d.set_item("final_poses", poses_to_py(py, &rep.final_poses)?)?;
+    d.set_item(
+        "max_height",
+        Array1::from(rep.max_height.clone()).into_pyarray(py),
+    )?;
+    Ok(d)
+}
+
+/// The folder of the shipped robot descriptions (`assets/robots` of the source tree the
+/// extension was built from).
+#[pyfunction]
+pub(crate) fn robots_dir() -> PathBuf {
+    skillplan_sim::arm::robots_dir()
+}
+
+/// Registers this module's classes and functions.
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyRobot>()?;
+    m.add_class::<PyScene>()?;
+    m.add_function(wrap_pyfunction!(in_collision, m)?)?;
+    m.add_function(wrap_pyfunction!(colliding_pairs, m)?)?;
+    m.add_function(wrap_pyfunction!(distance, m)?)?;
+    m.add_function(wrap_pyfunction!(execute, m)?)?;
+    m.add_function(wrap_pyfunction!(robots_dir, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,554 @@
+"""Arm workcells: robot models from URDF, kinematics, collision checking and execution.
+
+Units are metres and radians. Poses are ``(4, 4)`` homogeneous transforms in the robot's
+base frame (its root link); FK of all links is ``(n_links, 4, 4)`` in the order of
+:attr:`Robot.link_names` (topological: every parent before its children). A configuration
+``q`` is a float64 array of :attr:`Robot.dof` entries in the order of :attr:`Robot.q_names`
+(movable joints that are not mimics; a mimic joint follows ``multiplier * q[j] + offset``);
+batches are ``(m, dof)``, one configuration per row. A link is given by name or by index.
+Jacobians are ``(6, dof)``: the linear velocity rows first, then the angular ones, both in
+the base frame (Pinocchio's ``LOCAL_WORLD_ALIGNED`` convention).
+
+The shipped robots (``assets/robots``): :meth:`Robot.ur5` (a UR5 with a parallel-jaw gripper,
+7 dof: six arm joints and the jaw) and :meth:`Robot.wam7` (a 7-DOF Barrett WAM with a
+two-finger hand, 8 dof); both name their gripping frame ``grasp_link``.
+
+A :class:`Scene` is a workcell: a table whose top is the plane ``z = 0`` of the base frame,
+and objects resting on it (the magnetic kit's ``link`` and ``node``, a ``sander``, a
+``vise``); :func:`in_collision`, :func:`colliding_pairs` and :func:`distance` check a
+configuration against it, :func:`execute` runs a trajectory in a physics world.
+
+Errors: bad arguments (a wrong ``q`` length, a NaN, an unknown link name, a malformed URDF,
+IK that does not converge) raise ``ValueError`` naming the problem; a missing file raises
+``FileNotFoundError``.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _native
+from ._checks import check_int, check_seed
+
+__all__ = [
+    "OBJECT_KINDS",
+    "Robot",
+    "Scene",
+    "colliding_pairs",
+    "distance",
+    "execute",
+    "in_collision",
+    "robots_dir",
+]
+
+PathLike = Union[str, "os.PathLike[str]"]
+Link = Union[str, int]
+
+#: The kinds of workcell objects.
+OBJECT_KINDS: Tuple[str, ...] = ("link", "node", "sander", "vise")
+
+_IK_KEYS = (
+    "max_iterations",
+    "restarts",
+    "position_tolerance",
+    "angle_tolerance",
+    "damping",
+    "max_step",
+    "null_space_gain",
+    "point",
+    "seed",
+)
+
+
+def robots_dir() -> str:
+    """The folder of the shipped robot descriptions (``assets/robots``)."""
+    return os.fspath(_native.robots_dir())
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+def _vector(q: Any, what: str) -> np.ndarray:
+    try:
+        a = np.ascontiguousarray(q, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{what} must be convertible to a float64 array: {e}") from e
+    if a.ndim != 1:
+        raise ValueError(f"{what} must be a 1-D array of joint values, got shape {a.shape}")
+    return a
+
+
+def _matrix(x: Any, what: str) -> np.ndarray:
+    try:
+        a = np.ascontiguousarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{what} must be convertible to a float64 array: {e}") from e
+    if a.ndim != 2:
+        raise ValueError(f"{what} must be a 2-D array, got shape {a.shape}")
+    return a
+
+
+def _link(link: Any) -> Link:
+    if isinstance(link, str):
+        return link
+    if isinstance(link, (int, np.integer)) and not isinstance(link, bool):
+        if link < 0:
+            raise ValueError(f"link index must be >= 0, got {link}")
+        return int(link)
+    raise ValueError(f"link must be a link name (str) or index (int), got {link!r}")
+
+
+class Robot:
+    """A robot model loaded from URDF (immutable; safe to share between threads).
+
+    Load one with :meth:`from_urdf`, :meth:`from_urdf_string`, :meth:`ur5` or :meth:`wam7`.
+    Supported: revolute, continuous, prismatic and fixed joints, ``<mimic>`` joints; collision
+    geometry of boxes, cylinders, capsules, spheres and STL/OBJ meshes (visual elements are
+    ignored). ``package://pkg/...`` paths resolve to ``<package_root>/pkg/...`` without ROS.
+    """
+
+    __slots__ = ("_native", "_lower", "_upper", "_velocity")
+
+    def __init__(self, native: "_native.NativeRobot"):
+        if not isinstance(native, _native.NativeRobot):
+            raise TypeError(
+                "Robot is made by Robot.from_urdf, Robot.from_urdf_string, Robot.ur5 or "
+                f"Robot.wam7, not from {type(native).__name__}"
+            )
+        self._native = native
+        self._lower = _readonly(native.lower)
+        self._upper = _readonly(native.upper)
+        self._velocity = _readonly(native.velocity_limits)
+
+    @classmethod
+    def from_urdf(cls, path: PathLike, package_root: Optional[PathLike] = None) -> "Robot":
+        """Reads a URDF file (plain URDF, no xacro)."""
+        root = None if package_root is None else os.fspath(package_root)
+        return cls(_native.NativeRobot.from_urdf_file(os.fspath(path), root))
+
+    @classmethod
+    def from_urdf_string(
+        cls,
+        xml: str,
+        base_dir: Optional[PathLike] = None,
+        package_root: Optional[PathLike] = None,
+    ) -> "Robot":
+        """Parses a URDF document; relative mesh paths resolve against ``base_dir``
+        (default the working directory). Errors name the document ``<string>``."""
+        if not isinstance(xml, str):
+            raise ValueError(f"xml must be a str, got {type(xml).__name__}")
+        base = "." if base_dir is None else os.fspath(base_dir)
+        root = None if package_root is None else os.fspath(package_root)
+        return cls(_native.NativeRobot.from_urdf_str(xml, base, root))
+
+    @classmethod
+    def ur5(cls) -> "Robot":
+        """The shipped UR5 with a parallel-jaw gripper (``assets/robots/ur5.urdf``)."""
+        return cls.from_urdf(os.path.join(robots_dir(), "ur5.urdf"))
+
+    @classmethod
+    def wam7(cls) -> "Robot":
+        """The shipped 7-DOF Barrett WAM with a two-finger hand (``assets/robots/wam7.urdf``)."""
+        return cls.from_urdf(os.path.join(robots_dir(), "wam7.urdf"))
+
+    @property
+    def native(self) -> "_native.NativeRobot":
+        """The native robot."""
+        return self._native
+
+    @property
+    def name(self) -> str:
+        """The URDF ``<robot name>``."""
+        return self._native.name
+
+    @property
+    def source(self) -> str:
+        """The file it was read from (``<string>`` for a string)."""
+        return os.fspath(self._native.source)
+
+    @property
+    def dof(self) -> int:
+        """Degrees of freedom: the length of ``q``."""
+        return self._native.dof
+
+    @property
+    def n_links(self) -> int:
+        """Number of links (the first axis of :meth:`fk`)."""
+        return self._native.num_links
+
+    @property
+    def link_names(self) -> List[str]:
+        """Link names in topological order."""
+        return self._native.link_names
+
+    @property
+    def parents(self) -> List[Optional[int]]:
+        """Parent link index of each link (``None`` for the root)."""
+        return self._native.parents
+
+    @property
+    def q_names(self) -> List[str]:
+        """Names of the joints driven by the entries of ``q``, in order."""
+        return self._native.q_names
+
+    joint_names = q_names
+
+    @property
+    def link_joint_names(self) -> List[Optional[str]]:
+        """Name of the joint above each link (``None`` for the root)."""
+        return self._native.link_joint_names
+
+    @property
+    def mimics(self) -> Dict[str, Tuple[str, float, float]]:
+        """Mimic joints: ``{joint: (followed joint, multiplier, offset)}``."""
+        names, joints = self.q_names, self.link_joint_names
+        out = {}
+        for (k, m, c), j in zip(self._native.link_q, joints):
+            if k is not None and j is not None and j != names[k]:
+                out[j] = (names[k], m, c)
+        return out
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower position limits ``(dof,)`` (``-inf`` for continuous joints)."""
+        return self._lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper position limits ``(dof,)`` (``inf`` for continuous joints)."""
+        return self._upper
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """Velocity limits ``(dof,)``."""
+        return self._velocity
+
+    def link_index(self, name: str) -> int:
+        """Index of a link by name (``ValueError`` for an unknown name)."""
+        return self._native.link_index(name)
+
+    def fk(self, q: Any, link: Optional[Link] = None) -> np.ndarray:
+        """Forward kinematics: poses of all links ``(n_links, 4, 4)``, or of ``link``
+        ``(4, 4)``."""
+        # Fast path: a float64 1-D array goes straight to Rust (which checks the length and
+        # finiteness); anything else is converted first.
+        try:
+            if link is None:
+                return self._native.fk(q)
+            if isinstance(link, str):
+                return self._native.fk_link(q, link)
+        except TypeError:
+            pass
+        q = _vector(q, "q")
+        if link is None:
+            return self._native.fk(q)
+        return self._native.fk_link(q, _link(link))
+
+    def jacobian(self, q: Any, link: Link, point: Optional[Sequence[float]] = None) -> np.ndarray:
+        """Geometric Jacobian ``(6, dof)`` of ``link``'s frame origin (or of ``point``, given
+        in the link frame): rows 0-2 the linear velocity, rows 3-5 the angular velocity, both
+        in the base frame, per unit of each ``q`` entry."""
+        if point is None and isinstance(link, str):
+            try:
+                return self._native.jacobian(q, link)
+            except TypeError:
+                pass
+        p = None if point is None else tuple(float(v) for v in point)
+        if p is not None and len(p) != 3:
+            raise ValueError(f"point must have 3 coordinates, got {len(p)}")
+        return self._native.jacobian(_vector(q, "q"), _link(link), p)
+
+    def ik(self, link: Link, target: Any, q0: Any = None, **config: Any) -> Dict[str, Any]:
+        """Inverse kinematics: joint values that bring ``link`` (or ``config['point']`` of
+        it) to ``target`` ``(4, 4)``, by damped least squares from ``q0`` (default
+        mid-range), then from seeded random restarts.
+
+        ``config``: ``max_iterations`` (100 per attempt), ``restarts`` (20),
+        ``position_tolerance`` (1e-6 m), ``angle_tolerance`` (1e-6 rad), ``damping`` (1e-2),
+        ``max_step`` (0.5 per joint and step), ``null_space_gain`` (0.1; pull toward
+        mid-range for redundant chains), ``point`` (3 coordinates in the link frame),
+        ``seed`` (0).
+
+        Returns ``{"q", "position_error", "angle_error", "iterations", "restarts"}``;
+        raises ``ValueError`` when no attempt converges (the message gives the best errors).
+        """
+        unknown = sorted(set(config) - set(_IK_KEYS))
+        if unknown:
+            raise ValueError(
+                f"unknown IK setting(s) {', '.join(unknown)}; known: {', '.join(_IK_KEYS)}"
+            )
+        kw: Dict[str, Any] = {}
+        for key in ("max_iterations", "restarts"):
+            if key in config:
+                kw[key] = check_int(config[key], key, 1 if key == "max_iterations" else 0)
+        for key in ("position_tolerance", "angle_tolerance", "damping", "max_step",
+                    "null_space_gain"):
+            if key in config:
+                kw[key] = float(config[key])
+        if "point" in config:
+            p = tuple(float(v) for v in config["point"])
+            if len(p) != 3:
+                raise ValueError(f"point must have 3 coordinates, got {len(p)}")
+            kw["point"] = p
+        if "seed" in config:
+            kw["seed"] = check_seed(config["seed"])
+        t = _matrix(target, "target")
+        q = None if q0 is None else _vector(q0, "q0")
+        return self._native.ik(_link(link), t, q, **kw)
+
+    def fk_batch(self, qs: Any, link: Link) -> np.ndarray:
+        """Poses of ``link`` for each row of ``qs`` ``(m, dof)``: ``(m, 4, 4)``, computed in
+        parallel in Rust with the GIL released (the result does not depend on the thread
+        count)."""
+        return self._native.fk_batch(_matrix(qs, "qs"), _link(link))
+
+    def self_collision_pairs(self) -> List[Tuple[str, str]]:
+        """The link pairs tested for self-collision (adjacent, rigidly joined, mimic-driven
+        and always-colliding pairs are left out)."""
+        names = self.link_names
+        return [(names[a], names[b]) for a, b in self._native.self_collision_pairs()]
+
+    def __repr__(self) -> str:
+        return f"Robot(name={self.name!r}, dof={self.dof}, links={self.n_links})"
+
+
+def _placement(v: Any, what: str) -> Tuple[float, float, float]:
+    t = tuple(float(x) for x in v)
+    if len(t) != 3:
+        raise ValueError(f"{what} must be (x, y, yaw), got {v!r}")
+    return t  # type: ignore[return-value]
+
+
+class Scene:
+    """A workcell: a table (1.2 x 1.0 x 0.04, top at ``z = 0`` of the robot's base frame,
+    centred at ``x = 0.35``) and objects resting upright on it.
+
+    Make one with :meth:`assembly`, :meth:`workshop`, :meth:`random`, :meth:`random_objects`
+    or :meth:`from_objects`. For collision checking its obstacles are the table and the
+    objects (:attr:`obstacle_names`).
+    """
+
+    __slots__ = ("_native",)
+
+    def __init__(self, native: "_native.NativeScene"):
+        if not isinstance(native, _native.NativeScene):
+            raise TypeError(
+                "Scene is made by Scene.assembly, Scene.workshop, Scene.random, "
+                f"Scene.random_objects or Scene.from_objects, not from {type(native).__name__}"
+            )
+        self._native = native
+
+    @classmethod
+    def empty(cls) -> "Scene":
+        """The table alone."""
+        return cls(_native.NativeScene.from_objects([]))
+
+    @classmethod
+    def from_objects(cls, objects: Sequence[Tuple[str, float, float, float]]) -> "Scene":
+        """Objects ``[(kind, x, y, yaw), ...]`` (kinds :data:`OBJECT_KINDS`) resting on the
+        table; named by kind (``node``, ``node2``, ...)."""
+        objs = []
+        for o in objects:
+            if len(o) != 4:
+                raise ValueError(f"an object is (kind, x, y, yaw), got {o!r}")
+            objs.append((str(o[0]), float(o[1]), float(o[2]), float(o[3])))
+        return cls(_native.NativeScene.from_objects(objs))
+
+    @classmethod
+    def assembly(cls, link: Sequence[float], node: Sequence[float]) -> "Scene":
+        """The assembly cell: the beam (``link``) and a node at ``(x, y, yaw)`` each."""
+        return cls(
+            _native.NativeScene.assembly(_placement(link, "link"), _placement(node, "node"))
+        )
+
+    @classmethod
+    def workshop(cls, sander: Sequence[float], vise: Sequence[float]) -> "Scene":
+        """The workshop cell: a sander beside a vise at ``(x, y, yaw)`` each."""
+        return cls(
+            _native.NativeScene.workshop(
+                _placement(sander, "sander"), _placement(vise, "vise")
+            )
+        )
+
+    @classmethod
+    def random(cls, task: str = "assembly", seed: Optional[int] = None) -> "Scene":
+        """A random ``"assembly"`` cell (link and node in x 0.3..0.6, y -0.3..0.3, any yaw)
+        or ``"workshop"`` cell (sander in x 0.35..0.55, y -0.3..0, vise in y 0.1..0.35, yaw
+        within +-0.5), with non-overlapping footprints. Same seed, same placements."""
+        return cls(_native.NativeScene.random(str(task), check_seed(seed)))
+
+    @classmethod
+    def random_objects(
+        cls,
+        objects: Sequence[Tuple[str, Tuple[float, float], Tuple[float, float], Tuple[float, float]]],
+        seed: Optional[int] = None,
+    ) -> "Scene":
+        """Objects ``[(kind, (x0, x1), (y0, y1), (yaw0, yaw1)), ...]`` at uniform random,
+        non-overlapping placements within those ranges (``ValueError`` when 1000 draws all
+        overlap)."""
+        spec = []
+        for o in objects:
+            if len(o) != 4:
+                raise ValueError(f"an object is (kind, x_range, y_range, yaw_range), got {o!r}")
+            kind, *ranges = o
+            rs = []
+            for r in ranges:
+                lo, hi = (float(v) for v in r)
+                rs.append((lo, hi))
+            spec.append((str(kind), rs[0], rs[1], rs[2]))
+        return cls(_native.NativeScene.random_objects(check_seed(seed), spec))
+
+    @property
+    def native(self) -> "_native.NativeScene":
+        """The native scene."""
+        return self._native
+
+    @property
+    def objects(self) -> List[Tuple[str, str, np.ndarray]]:
+        """``[(name, kind, pose (4, 4)), ...]``."""
+        return [(n, k, _readonly(p)) for n, k, p in self._native.objects]
+
+    @property
+    def object_names(self) -> List[str]:
+        """The objects' names, in order."""
+        return [n for n, _, _ in self._native.objects]
+
+    @property
+    def obstacle_names(self) -> List[str]:
+        """The collision obstacles: ``table``, then the objects."""
+        return self._native.obstacle_names
+
+    def pose(self, name: str) -> np.ndarray:
+        """The pose ``(4, 4)`` of the named object."""
+        for n, _, p in self._native.objects:
+            if n == name:
+                return _readonly(p)
+        raise ValueError(f"the scene has no object '{name}' (it has {', '.join(self.object_names)})")
+
+    def __repr__(self) -> str:
+        return f"Scene(objects={self.object_names})"
+
+
+def _scene(scene: Optional[Scene]) -> Optional["_native.NativeScene"]:
+    if scene is None:
+        return None
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a Scene or None, got {type(scene).__name__}")
+    return scene.native
+
+
+def _robot(robot: Robot) -> "_native.NativeRobot":
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
+    return robot.native
+
+
+def in_collision(robot: Robot, q: Any, scene: Optional[Scene] = None) -> bool:
+    """Whether the robot at ``q`` touches the scene or itself (touching counts).
+    ``scene=None`` checks self-collision only. Links that never move (the base) are not
+    tested against the scene."""
+    return _native.in_collision(_robot(robot), _vector(q, "q"), _scene(scene))
+
+
+def colliding_pairs(
+    robot: Robot, q: Any, scene: Optional[Scene] = None
+) -> List[Tuple[str, str, str]]:
+    """Every colliding pair at ``q``: ``(link, other, kind)`` with ``kind`` ``"obstacle"``
+    (``other`` an obstacle name) or ``"link"`` (self-collision)."""
+    return _native.colliding_pairs(_robot(robot), _vector(q, "q"), _scene(scene))
+
+
+def distance(
+    robot: Robot, q: Any, scene: Optional[Scene] = None, which: str = "all"
+) -> Tuple[float, Dict[str, Any]]:
+    """The smallest signed distance (m) at ``q`` between a moving link and an obstacle, or
+    between two links tested for self-collision; negative is the penetration depth.
+
+    ``which``: ``"all"``, ``"scene"`` (obstacles only) or ``"self"``. Returns ``(d, pair)``
+    with ``pair = {"link", "other", "other_kind" ("obstacle" | "link"), "points" (2, 3)}``,
+    the closest (or deepest) points on the link and on the other body, base frame. With
+    nothing to test, ``d`` is ``inf`` and the points NaN.
+    """
+    return _native.distance(_robot(robot), _vector(q, "q"), _scene(scene), str(which))
+
+
+def _gripper(gripper: Any, steps: int) -> List[bool]:
+    if isinstance(gripper, str):
+        gripper = [gripper] * steps
+    out = []
+    for i, g in enumerate(gripper):
+        if isinstance(g, str):
+            if g not in ("open", "close"):
+                raise ValueError(f"gripper step {i}: 'open' or 'close', got {g!r}")
+            out.append(g == "close")
+        elif isinstance(g, (bool, np.bool_, int, np.integer)) and g in (0, 1):
+            out.append(bool(g))
+        else:
+            raise ValueError(
+                f"gripper step {i}: True/1/'close' or False/0/'open', got {g!r}"
+            )
+    return out
+
+
+def execute(
+    robot: Robot,
+    scene: Scene,
+    trajectory: Any,
+    gripper: Any,
+    dt: float,
+    **config: Any,
+) -> Dict[str, Any]:
+    """Runs a joint trajectory ``(steps, dof)`` in a rapier world built from ``scene``: the
+    table and the vise fixed, the other objects dynamic, the robot's links kinematic,
+    following FK of each row (interpolated over ``substeps`` physics steps of ``dt /
+    substeps``).
+
+    ``gripper`` has one command per step: ``True``/``1``/``"close"`` or
+    ``False``/``0``/``"open"`` (or one string for all steps). The jaw entry of ``q`` is
+    driven by these commands at the joint's velocity limit, not by the trajectory; an
+    object between the closing fingers is grasped and follows the grasp frame; a link's end
+    against a node's face locks magnetically.
+
+    ``config``: ``substeps`` (4), ``grasp_tolerance`` (0.002 m), ``lock_distance`` (0.005
+    m), ``lock_angle`` (0.05 rad), ``displacement_threshold`` (0.02 m), ``tip_threshold``
+    (30 degrees), ``contact_tolerance`` (1e-3 m), ``release_grace_steps`` (25).
+
+    Returns a dict: ``steps``; ``contacts`` (``[{"link", "other", "first_step",
+    "steps"}]``, robot-to-scene contacts, not counting fingers on the object they grasp nor
+    the base on the table); ``collisions`` (their number); ``contact_links``;
+    ``displaced`` and ``tipped`` (objects moved or tipped without a grasp);
+    ``knocked_over``; ``ever_grasped``; ``grasped`` (at the end, or ``None``); ``mated``
+    (``[(link object, node object)]``); ``object_names``; ``final_poses`` ``(n_objects, 4,
+    4)``; ``max_height`` ``(n_objects,)``.
+    """
+    known = (
+        "substeps",
+        "grasp_tolerance",
+        "lock_distance",
+        "lock_angle",
+        "displacement_threshold",
+        "tip_threshold",
+        "contact_tolerance",
+        "release_grace_steps",
+    )
+    unknown = sorted(set(config) - set(known))
+    if unknown:
+        raise ValueError(
+            f"unknown execute setting(s) {', '.join(unknown)}; known: {', '.join(known)}"
+        )
+    kw: Dict[str, Any] = {}
+    for key, value in config.items():
+        if key in ("substeps", "release_grace_steps"):
+            kw[key] = check_int(value, key, 1 if key == "substeps" else 0)
+        else:
+            kw[key] = float(value)
+    traj = _matrix(trajectory, "trajectory")
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
+    close = _gripper(gripper, traj.shape[0])
+    return _native.execute(_robot(robot), scene.native, traj, close, float(dt), **kw)
