@@ -273,3 +273,126 @@ def needle_plan(
 ) -> Dict[str, Any]:
     """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
     start_tick, ticks, costs, rejected``), ``failure``, ``attempts``."""
+
+# --- arm (crates/py/src/arm.rs) -------------------------------------------------------------
+# Poses are (4, 4) row-major homogeneous transforms in the robot's base frame; q is (dof,)
+# float64 (finite; checked); a link is a name (str) or an index (int).
+
+_LinkRef = Union[str, int]
+
+class NativeRobot:
+    """A robot model loaded from URDF (immutable)."""
+
+    @staticmethod
+    def from_urdf_file(path: _Path, package_root: Optional[_Path] = None) -> "NativeRobot": ...
+    @staticmethod
+    def from_urdf_str(
+        xml: str, base_dir: _Path = ".", package_root: Optional[_Path] = None
+    ) -> "NativeRobot": ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def num_links(self) -> int: ...
+    @property
+    def link_names(self) -> List[str]: ...
+    @property
+    def parents(self) -> List[Optional[int]]: ...
+    @property
+    def link_joint_names(self) -> List[Optional[str]]: ...
+    @property
+    def q_names(self) -> List[str]: ...
+    @property
+    def link_q(self) -> List[Tuple[Optional[int], float, float]]:
+        """Per link: (q index or None, mimic multiplier, offset)."""
+    @property
+    def lower(self) -> _F64: ...
+    @property
+    def upper(self) -> _F64: ...
+    @property
+    def velocity_limits(self) -> _F64: ...
+    def link_index(self, name: str) -> int: ...
+    def fk(self, q: _F64) -> _F64:
+        """``(dof,)`` -> ``(num_links, 4, 4)``."""
+    def fk_link(self, q: _F64, link: _LinkRef) -> _F64:
+        """``(dof,)`` -> ``(4, 4)``."""
+    def jacobian(
+        self, q: _F64, link: _LinkRef, point: Optional[Tuple[float, float, float]] = None
+    ) -> _F64:
+        """``(6, dof)``, linear rows first, base frame."""
+    def ik(
+        self,
+        link: _LinkRef,
+        target: _F64,
+        q0: Optional[_F64] = None,
+        *,
+        max_iterations: Optional[int] = None,
+        restarts: Optional[int] = None,
+        position_tolerance: Optional[float] = None,
+        angle_tolerance: Optional[float] = None,
+        damping: Optional[float] = None,
+        max_step: Optional[float] = None,
+        null_space_gain: Optional[float] = None,
+        point: Optional[Tuple[float, float, float]] = None,
+        seed: Optional[int] = None,
+    ) -> Dict[str, Any]:
+        """``{q, position_error, angle_error, iterations, restarts}``; ValueError if not
+        converged."""
+    def fk_batch(self, qs: _F64, link: _LinkRef) -> _F64:
+        """``(m, dof)`` -> ``(m, 4, 4)`` (GIL released)."""
+    def self_collision_pairs(self) -> List[Tuple[int, int]]: ...
+
+class NativeScene:
+    """A workcell: the table and objects resting on it (immutable)."""
+
+    @staticmethod
+    def from_objects(objects: List[Tuple[str, float, float, float]]) -> "NativeScene": ...
+    @staticmethod
+    def assembly(
+        link: Tuple[float, float, float], node: Tuple[float, float, float]
+    ) -> "NativeScene": ...
+    @staticmethod
+    def workshop(
+        sander: Tuple[float, float, float], vise: Tuple[float, float, float]
+    ) -> "NativeScene": ...
+    @staticmethod
+    def random(task: str, seed: int) -> "NativeScene": ...
+    @staticmethod
+    def random_objects(
+        seed: int,
+        objects: List[Tuple[str, Tuple[float, float], Tuple[float, float], Tuple[float, float]]],
+    ) -> "NativeScene": ...
+    @property
+    def objects(self) -> List[Tuple[str, str, _F64]]: ...
+    @property
+    def obstacle_names(self) -> List[str]: ...
+    @property
+    def table(self) -> Tuple[_F64, List[float]]: ...
+
+def in_collision(robot: NativeRobot, q: _F64, scene: Optional[NativeScene] = None) -> bool: ...
+def colliding_pairs(
+    robot: NativeRobot, q: _F64, scene: Optional[NativeScene] = None
+) -> List[Tuple[str, str, str]]: ...
+def distance(
+    robot: NativeRobot, q: _F64, scene: Optional[NativeScene] = None, which: str = "all"
+) -> Tuple[float, Dict[str, Any]]: ...
+def execute(
+    robot: NativeRobot,
+    scene: NativeScene,
+    trajectory: _F64,
+    close: List[bool],
+    dt: float,
+    *,
+    substeps: Optional[int] = None,
+    grasp_tolerance: Optional[float] = None,
+    lock_distance: Optional[float] = None,
+    lock_angle: Optional[float] = None,
+    displacement_threshold: Optional[float] = None,
+    tip_threshold: Optional[float] = None,
+    contact_tolerance: Optional[float] = None,
+    release_grace_steps: Optional[int] = None,
+) -> Dict[str, Any]: ...
+def robots_dir() -> str: ...
