@@ -110,11 +110,7 @@ fn check_finite(v: &[f64], what: &str, d: usize) -> PyResult<()> {
 }
 
 /// Borrows a `(m, dof)` batch and checks its width and finiteness.
-fn qs_of<'a>(
-    robot: &Robot,
-    qs: &'a PyReadonlyArray2<'_, f64>,
-    what: &str,
-) -> PyResult<&'a [f64]> {
+fn qs_of<'a>(robot: &Robot, qs: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<&'a [f64]> {
     let cols = qs.shape()[1];
     if cols != robot.dof() {
         return Err(PyValueError::new_err(format!(
@@ -206,10 +202,7 @@ fn pose_from_py(a: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Isometry3
     ))
 }
 
-fn jacobian_to_py<'py>(
-    py: Python<'py>,
-    j: &Matrix6xX<f64>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn jacobian_to_py<'py>(py: Python<'py>, j: &Matrix6xX<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let n = j.ncols();
     let arr = PyArray2::<f64>::zeros(py, [6, n], false);
     {
@@ -262,10 +255,7 @@ impl PyRobot {
         path: PathBuf,
         package_root: Option<PathBuf>,
     ) -> PyResult<Self> {
-        detached_sim(py, || {
-            Robot::from_urdf_file(&path, package_root.as_deref())
-        })
-        .map(Self::new)
+        detached_sim(py, || Robot::from_urdf_file(&path, package_root.as_deref())).map(Self::new)
     }
 
     /// Parses a URDF document; relative mesh paths resolve against `base_dir`. Errors name
@@ -570,6 +560,9 @@ fn kind_name(k: ObjectKind) -> &'static str {
     }
 }
 
+/// `(kind, x range, y range, yaw range)` of a random placement.
+type RandomObject = (String, (f64, f64), (f64, f64), (f64, f64));
+
 fn finite3(v: [f64; 3], what: &str) -> PyResult<[f64; 3]> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(v)
@@ -672,10 +665,7 @@ impl PyScene {
     /// Objects `[(kind, (x0, x1), (y0, y1), (yaw0, yaw1)), ...]` at seeded random,
     /// non-overlapping placements within those ranges.
     #[staticmethod]
-    fn random_objects(
-        seed: u64,
-        objects: Vec<(String, (f64, f64), (f64, f64), (f64, f64))>,
-    ) -> PyResult<Self> {
+    fn random_objects(seed: u64, objects: Vec<RandomObject>) -> PyResult<Self> {
         let mut spec = Vec::with_capacity(objects.len());
         for (kind, x, y, yaw) in objects {
             let k = kind_of(&kind)?;
@@ -732,7 +722,7 @@ fn scene_or_empty(scene: Option<&PyScene>) -> StaticScene {
 
 fn poses_at(robot: &Robot, q: &[f64]) -> Vec<Isometry3<f64>> {
     let mut out = vec![Isometry3::identity(); robot.num_links()];
-    fk_unchecked(robot, &q, &mut out);
+    fk_unchecked(robot, q, &mut out);
     out
 }
 
@@ -804,11 +794,7 @@ fn pair_to_py<'py>(
     d.set_item("link", robot.link_name(pair.link))?;
     d.set_item("other", name)?;
     d.set_item("other_kind", kind)?;
-    let flat: Vec<f64> = pair
-        .points
-        .iter()
-        .flat_map(|p| [p.x, p.y, p.z])
-        .collect();
+    let flat: Vec<f64> = pair.points.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
     d.set_item(
         "points",
         Array2::from_shape_vec((2, 3), flat)
@@ -983,7 +969,10 @@ pub(crate) fn execute<'py>(
     )?;
     d.set_item(
         "object_names",
-        cell.objects.iter().map(|o| o.name.clone()).collect::<Vec<_>>(),
+        cell.objects
+            .iter()
+            .map(|o| o.name.clone())
+            .collect::<Vec<_>>(),
     )?;
     d.set_item("final_poses", poses_to_py(py, &rep.final_poses)?)?;
     d.set_item(
