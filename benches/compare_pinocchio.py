@@ -108,13 +108,23 @@ def bench_robot(name: str, calls: int, batch: int, repeats: int):
     ours_jac = robot.jacobian
 
     def our_fk_jac(q):
-        ours_fk(q)
+        fk_into(q, buf)
         ours_jac(q, EE)
+
+    # Like with like: Pinocchio fills its Data in place; `fk_into` fills a preallocated
+    # array in place (the native call, as Pinocchio's functions are called directly).
+    buf = np.empty((robot.n_links, 4, 4))
+    fk_into = robot._native.fk_into
+
+    def our_fk_into(q):
+        fk_into(q, buf)
 
     rows = []
     t_p = best_per_call(pin_fk, pqs, repeats)
+    t_o = best_per_call(our_fk_into, oqs, repeats)
+    rows.append(("FK, all frames, in place (single calls)", t_p, t_o))
     t_o = best_per_call(ours_fk, oqs, repeats)
-    rows.append(("FK, all frames (single calls)", t_p, t_o))
+    rows.append(("FK, all frames, new array (single calls)", t_p, t_o))
     t_p = best_per_call(pin_fk_jac, pqs, repeats)
     t_o = best_per_call(our_fk_jac, oqs, repeats)
     rows.append(("FK + ee Jacobian (single calls)", t_p, t_o))

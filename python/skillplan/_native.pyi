@@ -317,6 +317,8 @@ class NativeRobot:
     def link_index(self, name: str) -> int: ...
     def fk(self, q: _F64) -> _F64:
         """``(dof,)`` -> ``(num_links, 4, 4)``."""
+    def fk_into(self, q: _F64, out: _F64) -> None:
+        """``(dof,)`` -> writes ``(num_links, 4, 4)`` into ``out``."""
     def fk_link(self, q: _F64, link: _LinkRef) -> _F64:
         """``(dof,)`` -> ``(4, 4)``."""
     def jacobian(

@@ -232,9 +232,20 @@ class Robot:
         """Index of a link by name (``ValueError`` for an unknown name)."""
         return self._native.link_index(name)
 
-    def fk(self, q: Any, link: Optional[Link] = None) -> np.ndarray:
+    def fk(self, q: Any, link: Optional[Link] = None, *, out: Optional[np.ndarray] = None) -> np.ndarray:
         """Forward kinematics: poses of all links ``(n_links, 4, 4)``, or of ``link``
-        ``(4, 4)``."""
+        ``(4, 4)``. With ``out`` (a C-contiguous float64 ``(n_links, 4, 4)`` array) the poses
+        of all links are written into it and it is returned: nothing is allocated."""
+        if out is not None:
+            if link is not None:
+                raise ValueError("out= fills the poses of all links; give no link")
+            if not isinstance(out, np.ndarray):
+                raise ValueError("out must be a numpy array")
+            try:
+                self._native.fk_into(q, out)
+            except TypeError:
+                self._native.fk_into(_vector(q, "q"), out)
+            return out
         # Fast path: a float64 1-D array goes straight to Rust (which checks the length and
         # finiteness); anything else is converted first.
         try:

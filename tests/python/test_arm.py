@@ -511,3 +511,16 @@ def test_execute_bad_arguments():
         arm.execute(r, scene, traj, ["open", "grab", "open"], dt=0.01)
     with pytest.raises(ValueError, match="unknown execute setting"):
         arm.execute(r, scene, traj, "open", dt=0.01, substep=2)
+
+
+def test_fk_into_a_preallocated_array_equals_fk():
+    robot = arm.Robot.ur5()
+    rng = np.random.default_rng(4)
+    q = rng.uniform(robot.lower, robot.upper)
+    out = np.empty((robot.n_links, 4, 4))
+    assert robot.fk(q, out=out) is out
+    np.testing.assert_array_equal(out, robot.fk(q))
+    with pytest.raises(ValueError, match="shape"):
+        robot.fk(q, out=np.empty((3, 4, 4)))
+    with pytest.raises(ValueError, match="entries"):
+        robot.fk(q[:3], out=out)

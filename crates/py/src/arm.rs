@@ -377,6 +377,36 @@ impl PyRobot {
         poses_to_py(py, &out)
     }
 
+    /// Poses of every link written into `out` `(n_links, 4, 4)`, C-contiguous float64: no
+    /// allocation, like Pinocchio's `forwardKinematics` filling its `Data`.
+    fn fk_into(
+        &self,
+        q: PyReadonlyArray1<'_, f64>,
+        mut out: numpy::PyReadwriteArray3<'_, f64>,
+    ) -> PyResult<()> {
+        let robot = &*self.inner;
+        let q = q_of(robot, &q, "q")?;
+        let n = robot.num_links();
+        if out.shape() != [n, 4, 4] {
+            return Err(PyValueError::new_err(format!(
+                "out must have shape ({n}, 4, 4), got {:?}",
+                out.shape()
+            )));
+        }
+        let dst = out
+            .as_slice_mut()
+            .map_err(|_| PyValueError::new_err("out must be a C-contiguous float64 array"))?;
+        let mut poses = vec![Isometry3::identity(); n];
+        guarded(|| {
+            fk_unchecked(robot, &q, &mut poses);
+            Ok(())
+        })?;
+        for (chunk, p) in dst.chunks_exact_mut(16).zip(&poses) {
+            chunk.copy_from_slice(&homogeneous(p));
+        }
+        Ok(())
+    }
+
     /// Pose of one link `(4, 4)` (only its chain is computed).
     fn fk_link<'py>(
         &self,
