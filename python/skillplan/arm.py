@@ -148,13 +148,15 @@ class Robot:
 
     @classmethod
     def ur5(cls) -> "Robot":
-        """The shipped UR5 with a parallel-jaw gripper (``assets/robots/ur5.urdf``)."""
-        return cls.from_urdf(os.path.join(robots_dir(), "ur5.urdf"))
+        """The shipped UR5 with a parallel-jaw gripper (``assets/robots/ur5.urdf``, built into
+        the extension)."""
+        return cls(_native.NativeRobot.shipped("ur5"))
 
     @classmethod
     def wam7(cls) -> "Robot":
-        """The shipped 7-DOF Barrett WAM with a two-finger hand (``assets/robots/wam7.urdf``)."""
-        return cls.from_urdf(os.path.join(robots_dir(), "wam7.urdf"))
+        """The shipped 7-DOF Barrett WAM with a two-finger hand (``assets/robots/wam7.urdf``,
+        built into the extension)."""
+        return cls(_native.NativeRobot.shipped("wam7"))
 
     @property
     def native(self) -> "_native.NativeRobot":

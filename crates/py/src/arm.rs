@@ -258,6 +258,25 @@ impl PyRobot {
         detached_sim(py, || Robot::from_urdf_file(&path, package_root.as_deref())).map(Self::new)
     }
 
+    /// One of the shipped robots, `"ur5"` or `"wam7"`, from the URDF text built into the
+    /// extension (an installed package needs no source tree).
+    #[staticmethod]
+    fn shipped(py: Python<'_>, name: &str) -> PyResult<Self> {
+        let xml = match name {
+            "ur5" => UR5_URDF,
+            "wam7" => WAM7_URDF,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "no shipped robot {other:?}; there are \"ur5\" and \"wam7\""
+                )));
+            }
+        };
+        detached_sim(py, move || {
+            Robot::from_urdf_str(xml, skillplan_sim::arm::robots_dir(), None)
+        })
+        .map(Self::new)
+    }
+
     /// Parses a URDF document; relative mesh paths resolve against `base_dir`. Errors name
     /// the document `<string>`.
     #[staticmethod]
@@ -1011,6 +1030,11 @@ pub(crate) fn execute<'py>(
     )?;
     Ok(d)
 }
+
+/// `assets/robots/ur5.urdf`, built in.
+const UR5_URDF: &str = include_str!("../../../assets/robots/ur5.urdf");
+/// `assets/robots/wam7.urdf`, built in.
+const WAM7_URDF: &str = include_str!("../../../assets/robots/wam7.urdf");
 
 /// The folder of the shipped robot descriptions (`assets/robots` of the source tree the
 /// extension was built from).
