@@ -47,4 +47,6 @@ pub fn wam7_urdf_path() -> PathBuf {
 pub mod collision;
 pub mod convert;
 pub mod execute;
+pub mod plan;
 pub mod scene;
+pub mod skills;

@@ -1,0 +1,246 @@
+//! Arm skills: seeded demonstrations segment into the task's skills, object-frame features,
+//! learning, and planning APPROACH(link) in a novel placement (and an honest failure out of
+//! reach).
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use skillplan::sim::arm::collision::RobotCollider;
+use skillplan::sim::arm::plan::{ArmState, PlanConfig, plan_skill};
+use skillplan::sim::arm::scene::{ObjectKind, Workcell};
+use skillplan::sim::arm::skills::{
+    ArmSkill, DemoConfig, LearnConfig, N_FEATURES, Task, demonstrate, demonstrations, is_near,
+    learn, object_frame_features, segment, segment_features,
+};
+use skillplan::sim::arm::{IkConfig, fk, ik};
+use std::f64::consts::PI;
+
+fn skills_of(task: Task, d: &skillplan::sim::arm::skills::Demonstration) -> Vec<ArmSkill> {
+    let _ = task;
+    segment(d, 3).unwrap().iter().map(|s| s.skill).collect()
+}
+
+#[test]
+fn demonstrations_are_seeded_and_segment_into_the_task() {
+    for task in [Task::Workshop, Task::Assembly] {
+        let robot = task.robot().unwrap();
+        let a = demonstrate(task, &robot, 7, 0, &DemoConfig::default()).unwrap();
+        let b = demonstrate(task, &robot, 7, 0, &DemoConfig::default()).unwrap();
+        assert_eq!(a.steps, b.steps);
+        assert_eq!(a.cell, b.cell);
+        assert_ne!(
+            demonstrate(task, &robot, 8, 0, &DemoConfig::default())
+                .unwrap()
+                .cell,
+            a.cell
+        );
+        assert_eq!(skills_of(task, &a), task.skills());
+        assert!(a.report.contacts.is_empty() && !a.report.knocked_over());
+        match task {
+            Task::Assembly => assert_eq!(a.report.mated, vec![(0, 1)]),
+            Task::Workshop => assert_eq!(a.report.grasped, Some(0)),
+        }
+    }
+}
+
+#[test]
+fn features_in_object_frames_match_hand_computation() {
+    // A link at (0.5, 0.1) turned by 30 degrees; the grasp frame 0.1 above its centre,
+    // 0.02 along the link's x, top down with the fingers along the link's x (the reference).
+    let yaw = PI / 6.0;
+    let link = Isometry3::from_parts(
+        Translation3::new(0.5, 0.1, 0.028),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    );
+    let down = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw + PI / 2.0)
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI);
+    let p = link * nalgebra::Point3::new(0.02, 0.0, 0.1);
+    let ee = Isometry3::from_parts(Translation3::from(p.coords), down);
+    let f = object_frame_features(ObjectKind::Link, &link, &ee);
+    let want = [0.02, 0.0, 0.1, 0.02f64.hypot(0.1), 0.0, 0.0, 0.0, 1.0];
+    for (a, b) in f.iter().zip(want) {
+        assert!((a - b).abs() < 1e-9, "{f:?} vs {want:?}");
+    }
+    // The gripper turned by 180 degrees about its z and the link's end-for-end flip are
+    // the same grasp: same orientation features, and |dx| is kept.
+    let flipped = ee * Isometry3::rotation(Vector3::z() * PI);
+    let g = object_frame_features(ObjectKind::Link, &link, &flipped);
+    assert!((g[0].abs() - 0.02).abs() < 1e-9 && (g[2] - 0.1).abs() < 1e-9);
+    for k in 4..8 {
+        assert!((g[k] - want[k]).abs() < 1e-9, "{g:?}");
+    }
+    // A node: the face toward the grasp frame is +x whatever the node's yaw.
+    let node = Isometry3::from_parts(
+        Translation3::new(0.4, 0.0, 0.028),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+    );
+    let ee = Isometry3::from_parts(
+        Translation3::new(0.4, -0.15, 0.05),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI),
+    );
+    let f = object_frame_features(ObjectKind::Node, &node, &ee);
+    assert!((f[0] - 0.15 * 0.3f64.cos()).abs() < 1e-9, "{f:?}");
+    assert!((f[1].abs() - 0.15 * 0.3f64.sin()).abs() < 1e-9, "{f:?}");
+    assert!((f[2] - 0.022).abs() < 1e-9 && f[7] >= 0.0);
+}
+
+#[test]
+fn learning_gives_one_model_per_skill() {
+    let task = Task::Workshop;
+    let robot = task.robot().unwrap();
+    let demos = demonstrations(task, &robot, 4, 3, &DemoConfig::default()).unwrap();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    assert_eq!(lib.len(), task.skills().len());
+    for &s in task.skills() {
+        let m = lib.get(s.name()).unwrap();
+        assert_eq!(m.feature_names(), s.feature_names(task).as_slice());
+        assert_eq!(m.n_features(), N_FEATURES);
+    }
+    assert_eq!(lib.get("LIFT").unwrap().feature_names()[2], "vise_dx");
+    // Same seed, same models.
+    let again = learn(
+        &demonstrations(task, &robot, 4, 3, &DemoConfig::default()).unwrap(),
+        &LearnConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(lib.to_json_string(), again.to_json_string());
+}
+
+/// The demonstrated pre-grasp: the APPROACH segments' last features (link frame).
+fn planned_approach(task: Task) {
+    let robot = task.robot().unwrap();
+    let collider = RobotCollider::new(&robot).unwrap();
+    let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default()).unwrap();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    let mut ends = Vec::new();
+    for d in &demos {
+        let s = segment(d, 3)
+            .unwrap()
+            .into_iter()
+            .find(|s| s.skill == ArmSkill::Approach)
+            .unwrap();
+        let f = segment_features(d, &s);
+        ends.push(f[f.len() - N_FEATURES..].to_vec());
+    }
+    // A novel placement and start.
+    let cell = task.random_cell(12345).unwrap();
+    let grasp = robot.link("grasp_link").unwrap();
+    let start = Isometry3::from_parts(
+        Translation3::new(0.35, 0.0, 0.38),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI),
+    );
+    let q = ik(&robot, grasp, &start, &task.ik_seed(), &IkConfig::default())
+        .unwrap()
+        .q;
+    let state = ArmState::new(&robot, task, &cell, q).unwrap();
+    let cfg = PlanConfig::default();
+    let t = std::time::Instant::now();
+    let plan = plan_skill(
+        &robot,
+        &collider,
+        task,
+        &cell,
+        &lib,
+        ArmSkill::Approach,
+        Some(ArmSkill::Grasp),
+        &state,
+        &cfg,
+    )
+    .unwrap();
+    let elapsed = t.elapsed();
+    let costs = plan.cem.costs();
+    println!(
+        "{task:?} APPROACH: {elapsed:?}, costs {costs:?}, rejected {:?}",
+        plan.cem.rejected
+    );
+    assert!(costs.last().unwrap() < costs.first().unwrap(), "{costs:?}");
+    // The end pose relative to the object against the demonstrated pre-grasps.
+    let r = &plan.rollout;
+    let n = r.steps();
+    let kind = skillplan::sim::arm::skills::task_kinds(task)[0];
+    let f = object_frame_features(kind, &r.objects[n - 1][0], &r.ee[n - 1]);
+    let lo = |k: usize| ends.iter().map(|e| e[2 + k]).fold(f64::INFINITY, f64::min);
+    let hi = |k: usize| {
+        ends.iter()
+            .map(|e| e[2 + k])
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    println!(
+        "end {f:?}; demo dx {}..{} dy {}..{} dz {}..{}",
+        lo(0),
+        hi(0),
+        lo(1),
+        hi(1),
+        lo(2),
+        hi(2)
+    );
+    // APPROACH ends where GRASP's `near` predicate starts to hold (the segmentation's
+    // boundary): the plan must end there, and within 6 cm per axis of the demonstrated
+    // APPROACH ends (their pre-grasp heights spread over 7 cm, and a segment ends as soon
+    // as the grasp frame enters the 2.5 cm `near` cylinder, still descending).
+    assert!(is_near(task, &r.objects[n - 1][0], &r.ee[n - 1]), "{f:?}");
+    for k in 0..3 {
+        assert!(
+            f[k] > lo(k) - 0.06 && f[k] < hi(k) + 0.06,
+            "axis {k}: {f:?}"
+        );
+    }
+    // The accepted trajectory is collision free.
+    let scene = cell.static_scene().unwrap();
+    let mut poses = vec![Isometry3::identity(); robot.num_links()];
+    let dof = robot.dof();
+    for i in 0..n {
+        let mut q = r.q[i * dof..(i + 1) * dof].to_vec();
+        q[dof - 1] = robot.q_limits().nth(dof - 1).unwrap().upper;
+        fk(&robot, &q, &mut poses).unwrap();
+        assert!(!collider.in_collision(&poses, &scene), "step {i}");
+    }
+}
+
+#[test]
+fn planning_approach_link_reaches_the_pre_grasp() {
+    planned_approach(Task::Assembly);
+}
+
+#[test]
+fn planning_approach_sander_reaches_the_pre_grasp() {
+    planned_approach(Task::Workshop);
+}
+
+#[test]
+fn out_of_reach_is_an_honest_failure() {
+    let task = Task::Workshop;
+    let robot = task.robot().unwrap();
+    let collider = RobotCollider::new(&robot).unwrap();
+    let demos = demonstrations(task, &robot, 3, 5, &DemoConfig::default()).unwrap();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    let cell = Workcell::workshop([2.5, 0.0, 0.0], [0.45, 0.25, 0.0]);
+    let grasp = robot.link("grasp_link").unwrap();
+    let start = Isometry3::from_parts(
+        Translation3::new(0.35, 0.0, 0.38),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI),
+    );
+    let q = ik(&robot, grasp, &start, &task.ik_seed(), &IkConfig::default())
+        .unwrap()
+        .q;
+    let state = ArmState::new(&robot, task, &cell, q).unwrap();
+    let mut cfg = PlanConfig::default();
+    cfg.cem.max_rejections = 400;
+    let t = std::time::Instant::now();
+    let r = plan_skill(
+        &robot,
+        &collider,
+        task,
+        &cell,
+        &lib,
+        ArmSkill::Grasp,
+        None,
+        &state,
+        &cfg,
+    );
+    println!("{r:?} in {:?}", t.elapsed());
+    assert!(matches!(
+        r,
+        Err(skillplan::sim::Error::Core(
+            skillplan::core::Error::Infeasible { .. }
+        ))
+    ));
+}
