@@ -442,10 +442,7 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
                 rejected: Default::default(),
             });
         }
-        let prev = match a {
-            Action::Exit | Action::Done => n_gates.checked_sub(1),
-            _ => next.and_then(|g| g.checked_sub(1)),
-        };
+        let prev = a.prev_gate(next, n_gates);
         let map = FeatureMap::new(level, a, next, prev)?;
         let skill: &SkillModel = library.get(a.name())?;
         let mut best = (f64::NEG_INFINITY, 0.0, 8.0);

@@ -68,6 +68,15 @@ impl Action {
         Self::ALL.into_iter().find(|a| a.name() == s)
     }
 
+    /// The gate behind an action heading for `next` on a level with `n_gates` gates: the
+    /// last gate for EXIT and DONE, else the one before `next`.
+    pub fn prev_gate(self, next: Option<usize>, n_gates: usize) -> Option<usize> {
+        match self {
+            Action::Exit | Action::Done => n_gates.checked_sub(1),
+            _ => next.and_then(|g| g.checked_sub(1)),
+        }
+    }
+
     /// Whether the features include the next gate's group.
     pub fn uses_next_gate(self) -> bool {
         matches!(self, Action::Approach | Action::Pass | Action::Connect)
@@ -441,10 +450,7 @@ pub fn segment(steps: &[DemoStep], n_gates: usize, min_len: usize) -> Vec<DemoSe
         }
         if i - start >= min_len || a == Action::Done {
             let next = steps[start].next_gate;
-            let prev = match a {
-                Action::Exit | Action::Done => n_gates.checked_sub(1),
-                _ => next.and_then(|g| g.checked_sub(1)),
-            };
+            let prev = a.prev_gate(next, n_gates);
             out.push(DemoSegment {
                 action: a,
                 next,
