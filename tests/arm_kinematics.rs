@@ -588,3 +588,18 @@ fn package_paths_resolve_against_the_given_root() {
     assert_eq!((m.vertices.len(), m.triangles.len()), (4, 2));
     let _: &Path = r.source();
 }
+
+#[test]
+fn non_finite_joint_values_are_refused_by_name() {
+    let robot =
+        skillplan::sim::arm::Robot::from_urdf_file(skillplan::sim::arm::ur5_urdf_path(), None)
+            .unwrap();
+    let mut q = vec![0.0; robot.dof()];
+    q[2] = f64::NAN;
+    let mut out = vec![nalgebra::Isometry3::identity(); robot.num_links()];
+    let e = skillplan::sim::arm::fk(&robot, &q, &mut out).unwrap_err();
+    assert!(
+        e.to_string().contains("entry 2 (elbow_joint) is NaN"),
+        "{e}"
+    );
+}

@@ -56,6 +56,16 @@ fn check_q(robot: &Robot, q: &[f64]) -> Result<()> {
             got: q.len(),
         });
     }
+    if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+        return Err(Error::Invalid {
+            field: "q (joint values)",
+            reason: format!(
+                "entry {i} ({}) is {}",
+                robot.q_names().nth(i).unwrap_or("?"),
+                q[i]
+            ),
+        });
+    }
     Ok(())
 }
 
