@@ -1,10 +1,16 @@
 //! Arm skills: seeded demonstrations segment into the task's skills, object-frame features,
-//! learning, and planning APPROACH(link) in a novel placement (and an honest failure out of
-//! reach).
+//! learning, planning APPROACH in a novel placement (and an honest failure out of reach),
+//! and whole tasks: each skill planned from where the previous one ended, the trajectory
+//! judged in rapier (workshop on three novel placements, assembly on two, bit-identical on
+//! one and two rayon threads, an honest failed trial out of reach). The planner runs with
+//! its default settings (60 samples, 8 iterations per skill); the whole file takes a few
+//! seconds in the debug profile.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use skillplan::sim::arm::collision::RobotCollider;
-use skillplan::sim::arm::plan::{ArmState, PlanConfig, plan_skill};
+use skillplan::sim::arm::plan::{
+    ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, plan_skill, run_task,
+};
 use skillplan::sim::arm::scene::{ObjectKind, Workcell};
 use skillplan::sim::arm::skills::{
     ArmSkill, DemoConfig, LearnConfig, N_FEATURES, Task, demonstrate, demonstrations, is_near,
@@ -243,4 +249,131 @@ fn out_of_reach_is_an_honest_failure() {
             skillplan::core::Error::Infeasible { .. }
         ))
     ));
+}
+
+/// Demonstrations (6, seed 11), the library and a task configuration with their ends.
+fn learned(
+    task: Task,
+) -> (
+    skillplan::sim::arm::Robot,
+    RobotCollider,
+    skillplan::core::skill::SkillLibrary,
+    TaskConfig,
+) {
+    let robot = task.robot().unwrap();
+    let collider = RobotCollider::new(&robot).unwrap();
+    let demos = demonstrations(task, &robot, 6, 11, &DemoConfig::default()).unwrap();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    let cfg = TaskConfig {
+        ends: Some(DemoEnds::from_demos(&demos, 3).unwrap()),
+        ..TaskConfig::default()
+    };
+    (robot, collider, lib, cfg)
+}
+
+fn show(seed: u64, run: &TaskRun) {
+    for s in &run.skills {
+        println!(
+            "seed {seed} {:?}: success {} planned {} errors {:?} / {:?} in {:?}, rejected {:?} {:?}",
+            s.skill,
+            s.success,
+            s.planned,
+            s.position_error,
+            s.angle_error,
+            s.planning_time,
+            s.rejected,
+            s.failure
+        );
+    }
+    println!(
+        "seed {seed}: success {}, collisions {}, knocked over {}, replica gap {:?}",
+        run.success, run.collisions, run.knocked_over, run.replica_gap
+    );
+}
+
+/// Novel placements: `Task::random_cell(seed)` with seeds the demonstrations do not use
+/// (theirs are drawn from the demonstrator's own streams).
+fn task_succeeds(task: Task, seeds: &[u64]) {
+    let (robot, collider, lib, cfg) = learned(task);
+    for &seed in seeds {
+        let cell = task.random_cell(seed).unwrap();
+        let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+        show(seed, &run);
+        assert_eq!(run.skills.len(), task.skills().len(), "seed {seed}");
+        for s in &run.skills {
+            assert!(s.success && s.planned, "seed {seed}: {:?}", s.skill);
+            assert!(s.position_error.unwrap().is_finite());
+        }
+        assert!(run.success, "seed {seed}");
+        assert_eq!(run.collisions, 0);
+        assert!(!run.knocked_over);
+        let rep = run.report.as_ref().unwrap();
+        assert_eq!(rep.steps, run.gripper.len());
+        match task {
+            Task::Assembly => assert_eq!(rep.mated, vec![(0, 1)]),
+            Task::Workshop => {
+                assert_eq!(rep.grasped, Some(0));
+                assert!(skillplan::sim::arm::skills::sander_above_vise(
+                    &cell,
+                    &rep.final_poses[0]
+                ));
+            }
+        }
+    }
+}
+
+#[test]
+fn workshop_task_succeeds_on_novel_placements() {
+    task_succeeds(Task::Workshop, &[1003, 1004, 1005]);
+}
+
+#[test]
+fn assembly_task_succeeds_on_novel_placements() {
+    task_succeeds(Task::Assembly, &[1000, 1002]);
+}
+
+#[test]
+fn task_runs_are_identical_on_one_and_two_threads() {
+    let task = Task::Workshop;
+    let (robot, collider, lib, cfg) = learned(task);
+    let cell = task.random_cell(1003).unwrap();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.q, b.q);
+    assert_eq!(a.gripper, b.gripper);
+    assert_eq!(a.report, b.report);
+    assert_eq!(a.end, b.end);
+    for (x, y) in a.skills.iter().zip(&b.skills) {
+        assert_eq!(x.costs, y.costs);
+        assert_eq!(x.rejected, y.rejected);
+    }
+}
+
+#[test]
+fn a_task_out_of_reach_is_an_honest_failed_trial() {
+    let task = Task::Workshop;
+    let (robot, collider, lib, mut cfg) = learned(task);
+    cfg.plan.cem.max_rejections = 400;
+    let cell = Workcell::workshop([2.5, 0.0, 0.0], [0.45, 0.25, 0.0]);
+    let t = std::time::Instant::now();
+    let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+    show(0, &run);
+    assert!(t.elapsed().as_secs() < 60);
+    assert!(!run.success);
+    assert_eq!(run.skills.len(), 1);
+    assert!(!run.skills[0].planned && !run.skills[0].success);
+    assert!(
+        run.skills[0]
+            .failure
+            .as_deref()
+            .unwrap()
+            .contains("infeasible")
+    );
+    assert!(run.report.is_none());
 }

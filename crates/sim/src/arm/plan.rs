@@ -15,10 +15,15 @@
 //! its velocity limit: the limit violation the IK's clamping to position limits leaves),
 //! `collision` (the robot against the table and the objects not held, or against itself;
 //! checked with the jaw fully open, the widest it gets), `object_collision` (a held object
-//! against the table or the other objects; PLACE may touch the node it mates with).
+//! more than [`HELD_PENETRATION`] into the table or the other objects; PLACE may touch the node it mates with), and,
+//! with [`PlanConfig::effect_margin`], `no_grasp` (GRASP ends without a grasp) and
+//! `no_mate` (PLACE ends without its link within the margin of a mate).
 //!
 //! Features: each step under the skill's map ([`super::skills::push_features`]), the final
 //! state under the goal skill's map (time 0, the goal's starting gripper command).
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 use parry3d::query;
@@ -31,12 +36,14 @@ use skillplan_core::task::ActionProblem;
 
 use super::collision::{RobotCollider, StaticScene};
 use super::convert;
-use super::execute::Gripper;
+use super::execute::{ExecuteConfig, ExecutionReport, Gripper, execute};
 use super::kinematics::{IkConfig, fk_unchecked, ik};
 use super::model::Robot;
-use super::scene::{ObjectKind, Workcell};
+use super::scene::{ObjectKind, SANDER_BODY, VISE_SIZE, Workcell};
 use super::skills::{
-    ArmSkill, Replica, Task, WorldState, nearest_grasp, push_features, task_kinds,
+    ArmSkill, DEMO_DT, Demonstration, N_FEATURES, Replica, Task, WorldState, end_to_face,
+    mate_check, mated_link_pose, nearest_grasp, push_features, sander_above_vise, segment,
+    segment_features, task_kinds,
 };
 use crate::error::{Error, Result};
 
@@ -44,6 +51,10 @@ use crate::error::{Error, Result};
 pub const WAYPOINTS: usize = 3;
 /// Parameters per skill.
 pub const DIM: usize = 7 * WAYPOINTS;
+
+/// Deepest penetration (m) of a held object into the table or another object that is
+/// not an `object_collision`.
+pub const HELD_PENETRATION: f64 = 0.002;
 
 /// Settings of the arm planner.
 #[derive(Clone, Debug, PartialEq)]
@@ -60,6 +71,14 @@ pub struct PlanConfig {
     pub close_time: f64,
     /// IK tolerance of a step (m; the angle tolerance is 10 times it, in rad).
     pub ik_tolerance: f64,
+    /// Gain of the per-step IK's null-space pull toward mid-range (redundant arms only: it
+    /// keeps the WAM's spare degree of freedom away from its limits).
+    pub null_space_gain: f64,
+    /// Reject (`no_grasp`, `no_mate`) GRASP samples that end without a grasp and PLACE
+    /// samples whose link does not end within this margin of a mate (distance m, angle
+    /// rad; tighter than the 5 mm / 0.05 rad lock so that rapier, whose held link may sit a
+    /// little differently, locks too). `None` leaves the choice to the likelihood alone.
+    pub effect_margin: Option<(f64, f64)>,
 }
 
 impl Default for PlanConfig {
@@ -78,6 +97,8 @@ impl Default for PlanConfig {
             max_segment: 2.5,
             close_time: 0.5,
             ik_tolerance: 1e-4,
+            null_space_gain: 0.05,
+            effect_margin: Some((0.0025, 0.025)),
         }
     }
 }
@@ -151,6 +172,7 @@ pub struct SkillProblem<'a> {
     grasp_link: usize,
     cfg: PlanConfig,
     init: Surrogate,
+    precise: bool,
 }
 
 fn shapes_of(kind: ObjectKind) -> Vec<(SharedShape, Isometry3<f64>)> {
@@ -207,6 +229,7 @@ impl<'a> SkillProblem<'a> {
         fk_unchecked(robot, &start.q, &mut poses);
         let start_pose = poses[grasp_link];
         let init = initial_surrogate(task, skill, &start, &start_pose);
+        let precise = hint_waypoints(task, skill, &start, &start_pose).1;
         Ok(SkillProblem {
             robot,
             collider,
@@ -222,6 +245,7 @@ impl<'a> SkillProblem<'a> {
             grasp_link,
             cfg: cfg.clone(),
             init,
+            precise,
         })
     }
 
@@ -236,8 +260,10 @@ impl<'a> SkillProblem<'a> {
         self.held_shapes.iter().any(|(s, local)| {
             let p = convert::pose(&(object * local));
             self.held_obstacles.iter().any(|(o, op, _)| {
-                query::intersection_test(&p, &**s, &convert::pose(op), &**o)
-                    .map(|r| r.intersecting)
+                // Touching within HELD_PENETRATION is allowed (a mated link's end disc rests
+                // on the table).
+                query::contact(&p, &**s, &convert::pose(op), &**o, 0.0)
+                    .map(|c| c.is_some_and(|c| convert::real64(c.dist) < -HELD_PENETRATION))
                     .unwrap_or(false)
             })
         })
@@ -251,45 +277,135 @@ fn offset_pose(start: &Isometry3<f64>, o: &[f64]) -> Isometry3<f64> {
     )
 }
 
-/// Where the search starts: the last waypoint at a hint pose for the skill, the others on
-/// the way, at about 0.2 m/s.
+fn raised(p: &Isometry3<f64>, h: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(p.translation.vector + Vector3::new(0.0, 0.0, h)),
+        p.rotation,
+    )
+}
+
+/// Hint waypoints of a skill from `start` (grasp frame at `ee`): the geometry the skill is
+/// about, not the learned model (the model scores the samples). APPROACH: 11 cm above the
+/// nearest grasp; GRASP: down to it; ALIGN: lift 8 cm, over to 6.5 cm out from the node
+/// face toward the link (the held link turned to line up, 2.7 cm up), down to it; PLACE:
+/// slide onto the face; RELEASE: stay; DISENGAGE: 12 cm up; LIFT: 23 cm up, over the vise
+/// (the sander's bottom 6 cm above its top). Also whether the last waypoint must be precise.
+fn hint_waypoints(
+    task: Task,
+    skill: ArmSkill,
+    start: &ArmState,
+    ee: &Isometry3<f64>,
+) -> ([Isometry3<f64>; WAYPOINTS], bool) {
+    let objects = &start.world.objects;
+    let rel = start
+        .world
+        .grasp
+        .unwrap_or_else(|| ee.inverse() * objects[0]);
+    let thirds = |target: Isometry3<f64>| {
+        [
+            ee.lerp_slerp(&target, 1.0 / 3.0),
+            ee.lerp_slerp(&target, 2.0 / 3.0),
+            target,
+        ]
+    };
+    match (task, skill) {
+        (_, ArmSkill::Approach) => (
+            thirds(raised(&nearest_grasp(task, &objects[0], ee), 0.11)),
+            false,
+        ),
+        (_, ArmSkill::Grasp) => {
+            let g = nearest_grasp(task, &objects[0], ee);
+            let above = raised(&g, 0.03);
+            ([ee.lerp_slerp(&above, 0.5), above, g], true)
+        }
+        (Task::Assembly, ArmSkill::Align) => {
+            let (mated, n) = mated_link_pose(&objects[0], &objects[1]);
+            let align = Isometry3::from_parts(
+                Translation3::from(
+                    mated.translation.vector + n * 0.065 + Vector3::new(0.0, 0.0, 0.027),
+                ),
+                mated.rotation,
+            ) * rel.inverse();
+            ([raised(ee, 0.08), raised(&align, 0.05), align], false)
+        }
+        (Task::Assembly, ArmSkill::Place) => {
+            let (mated, n) = mated_link_pose(&objects[0], &objects[1]);
+            let place = Isometry3::from_parts(
+                Translation3::from(
+                    mated.translation.vector - n * 0.001 + Vector3::new(0.0, 0.0, 0.001),
+                ),
+                mated.rotation,
+            ) * rel.inverse();
+            (thirds(place), true)
+        }
+        (_, ArmSkill::Release) => ([*ee; WAYPOINTS], false),
+        (_, ArmSkill::Disengage) => (
+            [raised(ee, 0.04), raised(ee, 0.08), raised(ee, 0.12)],
+            false,
+        ),
+        (Task::Workshop, ArmSkill::Lift) => {
+            let vise = objects[1];
+            let top = vise.translation.z + 0.5 * VISE_SIZE[2];
+            let sander = Isometry3::from_parts(
+                Translation3::new(
+                    vise.translation.x,
+                    vise.translation.y,
+                    top + 0.5 * SANDER_BODY[2] + 0.06,
+                ),
+                objects[0].rotation,
+            );
+            let target = sander * rel.inverse();
+            ([raised(ee, 0.23), raised(&target, 0.03), target], false)
+        }
+        // A skill of the other task: up and over object 1.
+        _ => (
+            thirds(Isometry3::from_parts(
+                Translation3::from(objects[1].translation.vector + Vector3::new(0.0, 0.0, 0.2)),
+                ee.rotation,
+            )),
+            false,
+        ),
+    }
+}
+
+/// Where the search starts: the hint waypoints ([`hint_waypoints`]) as offsets from the
+/// start pose, with segment durations for about 0.15 m/s and 0.6 rad/s (at least 0.3 s;
+/// RELEASE 0.2 s each, the jaw opening); position spread 2 cm (2 mm at a precise last
+/// waypoint), angle spread 0.08 rad (a precise skill: 0.02, its last waypoint 0.01), durations
+/// 0.2 s.
 fn initial_surrogate(
     task: Task,
     skill: ArmSkill,
     start: &ArmState,
     ee: &Isometry3<f64>,
 ) -> Surrogate {
-    let objects = &start.world.objects;
-    let up = |p: &Isometry3<f64>, h: f64| {
-        Isometry3::from_parts(
-            Translation3::from(p.translation.vector + Vector3::new(0.0, 0.0, h)),
-            p.rotation,
-        )
-    };
-    let target = match skill {
-        ArmSkill::Approach => up(&nearest_grasp(task, &objects[0], ee), 0.11),
-        ArmSkill::Grasp => nearest_grasp(task, &objects[0], ee),
-        ArmSkill::Align | ArmSkill::Lift => Isometry3::from_parts(
-            Translation3::from(objects[1].translation.vector + Vector3::new(0.0, 0.0, 0.2)),
-            ee.rotation,
-        ),
-        ArmSkill::Place => up(ee, -0.02),
-        ArmSkill::Release => *ee,
-        ArmSkill::Disengage => up(ee, 0.12),
-    };
-    let dp = target.translation.vector - ee.translation.vector;
-    let (r, p, y) = (target.rotation * ee.rotation.inverse()).euler_angles();
-    let per = (dp.norm() / 0.2 / WAYPOINTS as f64).max(0.25);
+    let (wps, precise) = hint_waypoints(task, skill, start, ee);
     let mut mean = Vec::with_capacity(DIM);
     let mut var = Vec::with_capacity(DIM);
-    for k in 0..WAYPOINTS {
-        let f = (k + 1) as f64 / WAYPOINTS as f64;
-        mean.extend([dp.x * f, dp.y * f, dp.z * f, r * f, p * f, y * f]);
-        var.extend([0.03f64, 0.03, 0.03, 0.1, 0.1, 0.1].map(|s| s * s));
+    let mut durations = Vec::with_capacity(WAYPOINTS);
+    let mut from = *ee;
+    for (k, wp) in wps.iter().enumerate() {
+        let dp = wp.translation.vector - ee.translation.vector;
+        let (r, p, y) = (wp.rotation * ee.rotation.inverse()).euler_angles();
+        mean.extend([dp.x, dp.y, dp.z, r, p, y]);
+        let (sp, sa) = match (precise, k == WAYPOINTS - 1) {
+            (true, true) => (0.002f64, 0.01f64),
+            (true, false) => (0.02, 0.02),
+            _ => (0.02, 0.08),
+        };
+        var.extend([sp * sp, sp * sp, sp * sp, sa * sa, sa * sa, sa * sa]);
+        let d = (wp.translation.vector - from.translation.vector).norm();
+        let a = wp.rotation.angle_to(&from.rotation);
+        durations.push(if skill == ArmSkill::Release {
+            0.2
+        } else {
+            (d / 0.15).max(a / 0.6).max(0.3)
+        });
+        from = *wp;
     }
-    for _ in 0..WAYPOINTS {
-        mean.push(per);
-        var.push(0.3 * 0.3);
+    for t in durations {
+        mean.push(t);
+        var.push(0.2 * 0.2);
     }
     Surrogate::gaussian(
         DVector::from_vec(mean),
@@ -314,7 +430,7 @@ impl Problem for SkillProblem<'_> {
             max_iterations: 50,
             position_tolerance: self.cfg.ik_tolerance,
             angle_tolerance: 10.0 * self.cfg.ik_tolerance,
-            null_space_gain: 0.0,
+            null_space_gain: self.cfg.null_space_gain,
             ..IkConfig::default()
         };
         let limits: Vec<_> = robot.q_limits().collect();
@@ -380,6 +496,20 @@ impl Problem for SkillProblem<'_> {
             out.ee.push(ee);
             out.objects.push(state.world.objects.clone());
         }
+        if let Some((d, a)) = self.cfg.effect_margin {
+            let w = &state.world;
+            match self.skill {
+                ArmSkill::Grasp if w.grasp.is_none() => return Err(Rejection::new("no_grasp")),
+                ArmSkill::Place
+                    if self.task == Task::Assembly
+                        && (w.grasp.is_none()
+                            || mate_check(&w.objects[0], &w.objects[1], d, a).is_none()) =>
+                {
+                    return Err(Rejection::new("no_mate"));
+                }
+                _ => {}
+            }
+        }
         out.end = state;
         Ok(out)
     }
@@ -438,11 +568,16 @@ impl ActionProblem for SkillProblem<'_> {
         r.end.clone()
     }
 
-    /// Positions 1 cm, angles 0.03 rad, durations 0.1 s.
+    /// Positions 1 cm, angles 0.03 rad (the last waypoint of GRASP and PLACE: 1 mm,
+    /// 0.01 rad), durations 0.1 s.
     fn param_scale(&self) -> Option<Vec<f64>> {
         let mut v = Vec::with_capacity(DIM);
-        for _ in 0..WAYPOINTS {
-            v.extend([0.01, 0.01, 0.01, 0.03, 0.03, 0.03]);
+        for k in 0..WAYPOINTS {
+            if self.precise && k == WAYPOINTS - 1 {
+                v.extend([0.001, 0.001, 0.001, 0.01, 0.01, 0.01]);
+            } else {
+                v.extend([0.01, 0.01, 0.01, 0.03, 0.03, 0.03]);
+            }
         }
         v.extend([0.1; WAYPOINTS]);
         Some(v)
@@ -489,4 +624,351 @@ pub fn plan_skill(
         reason: format!("the best sample was rejected on re-rollout ({})", r.reason),
     })?;
     Ok(SkillPlan { cem, rollout })
+}
+
+// ---------------------------------------------------------------------------------------
+// Tasks: skill after skill.
+
+/// The demonstrated end of each skill: the mean over demonstrations of the last step's
+/// grasp frame in the skill's (canonical) object frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DemoEnds {
+    ends: Vec<(ArmSkill, Vector3<f64>, UnitQuaternion<f64>)>,
+}
+
+impl DemoEnds {
+    /// From demonstrations, segmented with segments of at least `min_len` steps.
+    pub fn from_demos(demos: &[Demonstration], min_len: usize) -> Result<DemoEnds> {
+        let mut acc: Vec<(ArmSkill, Vector3<f64>, nalgebra::Vector4<f64>, usize)> = Vec::new();
+        for d in demos {
+            for seg in segment(d, min_len)? {
+                let f = segment_features(d, &seg);
+                let last = &f[f.len() - N_FEATURES..];
+                let p = Vector3::new(last[2], last[3], last[4]);
+                let q = nalgebra::Vector4::new(last[6], last[7], last[8], last[9]);
+                match acc.iter_mut().find(|a| a.0 == seg.skill) {
+                    Some(a) => {
+                        a.1 += p;
+                        a.2 += if a.2.dot(&q) < 0.0 { -q } else { q };
+                        a.3 += 1;
+                    }
+                    None => acc.push((seg.skill, p, q, 1)),
+                }
+            }
+        }
+        Ok(DemoEnds {
+            ends: acc
+                .into_iter()
+                .map(|(s, p, q, n)| {
+                    (
+                        s,
+                        p / n as f64,
+                        UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(q)),
+                    )
+                })
+                .collect(),
+        })
+    }
+
+    /// The demonstrated end of `skill`: position and rotation from the reference grasp.
+    pub fn get(&self, skill: ArmSkill) -> Option<(Vector3<f64>, UnitQuaternion<f64>)> {
+        self.ends.iter().find(|e| e.0 == skill).map(|e| (e.1, e.2))
+    }
+
+    /// Position (m) and angle (rad) errors of an end state against `skill`'s demonstrated
+    /// end, both in the skill's object frame.
+    pub fn errors(
+        &self,
+        task: Task,
+        skill: ArmSkill,
+        ee: &Isometry3<f64>,
+        objects: &[Isometry3<f64>],
+    ) -> Option<(f64, f64)> {
+        let (p, q) = self.get(skill)?;
+        let mut f = Vec::with_capacity(N_FEATURES);
+        push_features(task, skill, 0.0, Gripper::Open, ee, 0.0, objects, &mut f);
+        let fp = Vector3::new(f[2], f[3], f[4]);
+        let fq = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(f[9], f[6], f[7], f[8]));
+        Some(((fp - p).norm(), fq.angle_to(&q)))
+    }
+}
+
+/// The default start of a task: top down above the table's front (assembly: 0.4 m out,
+/// 0.36 m up, the hand turned as at the WAM's IK seed; workshop: 0.35 m out, 0.38 m up).
+pub fn default_start(task: Task) -> Isometry3<f64> {
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    match task {
+        Task::Assembly => Isometry3::from_parts(
+            Translation3::new(0.4, 0.0, 0.36),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI) * down,
+        ),
+        Task::Workshop => Isometry3::from_parts(Translation3::new(0.35, 0.0, 0.38), down),
+    }
+}
+
+/// Settings of [`run_task`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TaskConfig {
+    /// The planner (its `cem.action_index` is set per skill).
+    pub plan: PlanConfig,
+    /// The grasp frame's start pose (IK from [`Task::ik_seed`]); `None` is
+    /// [`default_start`].
+    pub start: Option<Isometry3<f64>>,
+    /// The rapier run of the whole trajectory (its `substeps` are scaled so that a physics
+    /// step lasts as long as in the demonstrations).
+    pub execute: ExecuteConfig,
+    /// Demonstrated skill ends, for the per-skill errors.
+    pub ends: Option<DemoEnds>,
+}
+
+/// One skill of a task run.
+#[derive(Clone, Debug)]
+pub struct SkillOutcome {
+    /// The skill.
+    pub skill: ArmSkill,
+    /// Whether a trajectory was found.
+    pub planned: bool,
+    /// Whether its end state does what the skill is for (the replica's state; see
+    /// [`skill_done`]).
+    pub success: bool,
+    /// End position error against the demonstrated end (m, skill's object frame).
+    pub position_error: Option<f64>,
+    /// End angle error against the demonstrated end (rad).
+    pub angle_error: Option<f64>,
+    /// Wall-clock planning time.
+    pub planning_time: Duration,
+    /// Cost per CEM iteration.
+    pub costs: Vec<f64>,
+    /// Rejections by reason.
+    pub rejected: BTreeMap<String, usize>,
+    /// Trajectory steps (without the start).
+    pub steps: usize,
+    /// The replica's state at its end and the grasp frame there (`None` if not planned).
+    pub end: Option<(ArmState, Isometry3<f64>)>,
+    /// Why it was not planned.
+    pub failure: Option<String>,
+}
+
+/// A task run: the skills planned from one another, the whole trajectory run in rapier.
+#[derive(Clone, Debug)]
+pub struct TaskRun {
+    /// The task.
+    pub task: Task,
+    /// The skills attempted, in order (the run stops at the first that fails).
+    pub skills: Vec<SkillOutcome>,
+    /// Every skill succeeded and rapier agrees (assembly: the link mated to the node and
+    /// released; workshop: the sander held above the vise; no robot-scene contact, nothing
+    /// knocked over).
+    pub success: bool,
+    /// Robot-scene contact pairs in rapier.
+    pub collisions: usize,
+    /// Whether rapier knocked something over.
+    pub knocked_over: bool,
+    /// The rapier report (`None` when nothing was planned).
+    pub report: Option<ExecutionReport>,
+    /// The replica's state where the last planned skill ended.
+    pub end: ArmState,
+    /// Largest distance between the replica's and rapier's final object positions (m).
+    pub replica_gap: Option<f64>,
+    /// The whole trajectory, `steps x dof`, row-major.
+    pub q: Vec<f64>,
+    /// Gripper command per step.
+    pub gripper: Vec<Gripper>,
+    /// Sum of the skills' planning times.
+    pub planning_time: Duration,
+}
+
+impl TaskRun {
+    /// Number of skills that succeeded.
+    pub fn skills_done(&self) -> usize {
+        self.skills.iter().filter(|s| s.success).count()
+    }
+}
+
+/// Whether `skill` did its job, judged on the replica's end state with the grasp frame at
+/// `ee`: APPROACH `near`; GRASP grasped; ALIGN grasped, lifted and a link end within 15 cm
+/// of a node face; PLACE mated and held; RELEASE mated and let go; DISENGAGE mated, jaw open
+/// and the grasp frame 5 cm above the link; LIFT held with the sander above the vise.
+pub fn skill_done(
+    task: Task,
+    robot: &Robot,
+    cell: &Workcell,
+    skill: ArmSkill,
+    end: &ArmState,
+    ee: &Isometry3<f64>,
+) -> Result<bool> {
+    let replica = Replica::new(task, robot)?;
+    let w = &end.world;
+    let p = replica.predicates(w, end.gripper, ee);
+    Ok(match skill {
+        ArmSkill::Approach => p.near,
+        ArmSkill::Grasp => p.grasped,
+        ArmSkill::Align => {
+            p.grasped && p.lifted && !p.mated && end_to_face(&w.objects[0], &w.objects[1]) < 0.15
+        }
+        ArmSkill::Place => p.mated && p.grasped,
+        ArmSkill::Release => p.mated && !p.grasped,
+        ArmSkill::Disengage => {
+            p.mated
+                && !p.grasped
+                && p.jaw_open
+                && ee.translation.z > w.objects[0].translation.z + 0.05
+        }
+        ArmSkill::Lift => p.grasped && sander_above_vise(cell, &w.objects[0]),
+    })
+}
+
+/// Plans `task`'s skills one after the other in `cell` from `cfg.start`: skill `k` from the
+/// state skill `k - 1` left (the replica's), with skill `k + 1`'s model as the goal term
+/// (`cem.action_index = k`); stops at the first skill that cannot be planned or does not do
+/// its job ([`skill_done`]); then runs the whole trajectory in rapier ([`execute`]) to judge
+/// the trial. Errors: a start pose IK cannot reach, a missing model; a placement out of
+/// reach is a failed trial, not an error.
+pub fn run_task(
+    task: Task,
+    robot: &Robot,
+    collider: &RobotCollider,
+    cell: &Workcell,
+    library: &SkillLibrary,
+    cfg: &TaskConfig,
+) -> Result<TaskRun> {
+    let grasp_link = robot.link_index("grasp_link")?;
+    let ik_start = IkConfig {
+        restarts: 0,
+        null_space_gain: 0.0,
+        ..IkConfig::default()
+    };
+    let start = cfg.start.unwrap_or_else(|| default_start(task));
+    let q0 = ik(robot, grasp_link, &start, &task.ik_seed(), &ik_start)
+        .or_else(|_| {
+            ik(
+                robot,
+                grasp_link,
+                &start,
+                &task.ik_seed(),
+                &IkConfig {
+                    restarts: 30,
+                    ..IkConfig::default()
+                },
+            )
+        })?
+        .q;
+    let mut state = ArmState::new(robot, task, cell, q0)?;
+    let dof = robot.dof();
+    let mut q_all = state.q.clone();
+    let mut gripper_all = vec![state.gripper];
+    let skills = task.skills();
+    let mut outcomes = Vec::with_capacity(skills.len());
+    let mut planning_time = Duration::ZERO;
+    for (k, &skill) in skills.iter().enumerate() {
+        let goal = skills.get(k + 1).copied();
+        let mut pc = cfg.plan.clone();
+        pc.cem.action_index = k as u64;
+        let t = Instant::now();
+        let planned = plan_skill(
+            robot, collider, task, cell, library, skill, goal, &state, &pc,
+        );
+        let elapsed = t.elapsed();
+        planning_time += elapsed;
+        let plan = match planned {
+            Ok(p) => p,
+            Err(Error::Core(
+                e @ (skillplan_core::Error::Infeasible { .. }
+                | skillplan_core::Error::ZeroLikelihood { .. }),
+            )) => {
+                outcomes.push(SkillOutcome {
+                    skill,
+                    planned: false,
+                    success: false,
+                    position_error: None,
+                    angle_error: None,
+                    planning_time: elapsed,
+                    costs: Vec::new(),
+                    rejected: BTreeMap::new(),
+                    steps: 0,
+                    end: None,
+                    failure: Some(e.to_string()),
+                });
+                break;
+            }
+            Err(e) => return Err(e),
+        };
+        let r = &plan.rollout;
+        let n = r.steps();
+        let ee = r.ee[n - 1];
+        let success = skill_done(task, robot, cell, skill, &r.end, &ee)?;
+        let errors = cfg
+            .ends
+            .as_ref()
+            .and_then(|e| e.errors(task, skill, &ee, &r.objects[n - 1]));
+        q_all.extend_from_slice(&r.q[dof..]);
+        gripper_all.extend_from_slice(&r.gripper[1..]);
+        outcomes.push(SkillOutcome {
+            skill,
+            planned: true,
+            success,
+            position_error: errors.map(|e| e.0),
+            angle_error: errors.map(|e| e.1),
+            planning_time: elapsed,
+            costs: plan.cem.costs(),
+            rejected: plan.cem.rejected.clone(),
+            steps: n - 1,
+            end: Some((r.end.clone(), ee)),
+            failure: None,
+        });
+        state = r.end.clone();
+        if !success {
+            break;
+        }
+    }
+    let all_done = outcomes.len() == skills.len() && outcomes.iter().all(|o| o.success);
+    let report = if gripper_all.len() > 1 {
+        let per = (cfg.plan.dt / DEMO_DT).round().max(1.0) as usize;
+        let ex = ExecuteConfig {
+            substeps: cfg.execute.substeps.max(1) * per,
+            ..cfg.execute.clone()
+        };
+        Some(execute(
+            robot,
+            cell,
+            &q_all,
+            &gripper_all,
+            cfg.plan.dt,
+            &ex,
+        )?)
+    } else {
+        None
+    };
+    let (collisions, knocked_over, done) = match &report {
+        Some(rep) => {
+            let done = match task {
+                Task::Assembly => rep.mated == vec![(0, 1)] && rep.grasped.is_none(),
+                Task::Workshop => {
+                    rep.grasped == Some(0) && sander_above_vise(cell, &rep.final_poses[0])
+                }
+            };
+            (rep.contact_count(), rep.knocked_over(), done)
+        }
+        None => (0, false, false),
+    };
+    let replica_gap = report.as_ref().map(|rep| {
+        rep.final_poses
+            .iter()
+            .zip(&state.world.objects)
+            .map(|(a, b)| (a.translation.vector - b.translation.vector).norm())
+            .fold(0.0, f64::max)
+    });
+    Ok(TaskRun {
+        task,
+        skills: outcomes,
+        end: state,
+        replica_gap,
+        success: all_done && done && collisions == 0 && !knocked_over,
+        collisions,
+        knocked_over,
+        report,
+        q: q_all,
+        gripper: gripper_all,
+        planning_time,
+    })
 }

@@ -43,8 +43,10 @@
 //! object's reference top-down grasp* (so that a demonstrated grasp is near the identity and
 //! the sign canonicalisation `qw >= 0` never flips inside the data), and the grasp frame's
 //! speed (m/s, the per-step change that tells moving from hovering). APPROACH, GRASP,
-//! RELEASE, DISENGAGE are about object 0; ALIGN, PLACE, LIFT about object 1 (the held object
-//! moves rigidly with the gripper, so its own frame says nothing there).
+//! RELEASE, DISENGAGE are about object 0; ALIGN, PLACE, LIFT about object 1, and there the
+//! pose is not the grasp frame's but the held object's: its symmetric top-down grasp nearest
+//! the grasp frame ([`nearest_grasp`], rigid with object 0), so that where the link's end
+//! or the sander sits relative to the target does not depend on where the hand holds it.
 //!
 //! Symmetries ([`object_frame_features`]): the link's eight-way grasp symmetry (turns by
 //! multiples of 90 degrees about its long axis, times the end-for-end flip), the node's 24
@@ -436,7 +438,13 @@ pub fn push_features(
     let kind = task_kinds(task)[i];
     out.push(time);
     out.push(gripper_value(gripper));
-    out.extend(object_frame_features(kind, &objects[i], ee));
+    if i == 0 {
+        out.extend(object_frame_features(kind, &objects[0], ee));
+    } else {
+        // The held object's pose, as the grasp of it nearest the grasp frame.
+        let held = nearest_grasp(task, &objects[0], ee);
+        out.extend(object_frame_features(kind, &objects[1], &held));
+    }
     out.push(speed);
 }
 
@@ -514,9 +522,9 @@ fn rest_height(task: Task) -> f64 {
 }
 
 /// A male end of a link at `link` within `dist` of a node face at `node`, normals opposed
-/// within `angle` and twist within `angle` of a multiple of 90 degrees: the end's face
+/// within `angle` and twist within `angle` of a multiple of 90 degrees: the link's pose
 /// frame in the base frame snapped to the mate, if any.
-fn mate_check(
+pub fn mate_check(
     link: &Isometry3<f64>,
     node: &Isometry3<f64>,
     dist: f64,
@@ -552,7 +560,7 @@ fn mate_check(
 }
 
 /// Distance of the nearest male end of the link to the nearest horizontal node face centre.
-fn end_to_face(link: &Isometry3<f64>, node: &Isometry3<f64>) -> f64 {
+pub fn end_to_face(link: &Isometry3<f64>, node: &Isometry3<f64>) -> f64 {
     let mut best = f64::INFINITY;
     for male in ObjectKind::Link.mates() {
         let m = link * male.frame;
@@ -566,6 +574,48 @@ fn end_to_face(link: &Isometry3<f64>, node: &Isometry3<f64>) -> f64 {
         }
     }
     best
+}
+
+/// Where a link at `link` lies when mated to the node at `node` the way the demonstrator
+/// does it: on the horizontal node face toward the link, level on the table, with the end
+/// that needs the least turn about z. Returns the mated link pose and the face's outward
+/// normal (base frame).
+pub fn mated_link_pose(
+    link: &Isometry3<f64>,
+    node: &Isometry3<f64>,
+) -> (Isometry3<f64>, Vector3<f64>) {
+    let to_link = (link.translation.vector - node.translation.vector).xy();
+    let n = [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()]
+        .iter()
+        .map(|a| node.rotation * a)
+        .max_by(|a, b| a.xy().dot(&to_link).total_cmp(&b.xy().dot(&to_link)))
+        .expect("faces");
+    let axis = link.rotation * Vector3::y();
+    let (mut best_delta, mut best_abs) = (0.0, f64::INFINITY);
+    for e in [axis, -axis] {
+        let delta = (e.x * -n.y - e.y * -n.x).atan2(e.x * -n.x + e.y * -n.y);
+        if delta.abs() < best_abs {
+            best_abs = delta.abs();
+            best_delta = delta;
+        }
+    }
+    let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), best_delta);
+    let mut y = turn * axis;
+    y.z = 0.0;
+    let y = y.normalize();
+    let z = Vector3::z();
+    let centre = node.translation.vector + n * (0.5 * NODE_SIZE + LINK_END);
+    (
+        Isometry3::from_parts(
+            Translation3::new(
+                centre.x,
+                centre.y,
+                TABLE_TOP + ObjectKind::Link.rest_height(),
+            ),
+            rot_from_columns(y.cross(&z), y, z),
+        ),
+        n,
+    )
 }
 
 // ---------------------------------------------------------------------------------------

@@ -1,0 +1,144 @@
+//! Runs trials of the arm tasks: demonstrations, learning, then each skill planned from the
+//! end of the previous one in novel seeded placements, the whole trajectory run in rapier.
+//!
+//! ```text
+//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both]
+//! ```
+//! Defaults: 10 trials, seeds 1000.., 6 demonstrations (seed 11), both tasks.
+
+use std::time::Duration;
+
+use skillplan::sim::arm::collision::RobotCollider;
+use skillplan::sim::arm::plan::{DemoEnds, TaskConfig, TaskRun, run_task};
+use skillplan::sim::arm::skills::{DemoConfig, LearnConfig, Task, demonstrations, learn};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let trials: u64 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(10);
+    let first: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(1000);
+    let n_demos: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(6);
+    let which = args.get(4).map(String::as_str).unwrap_or("both");
+    let tasks: Vec<Task> = match which {
+        "workshop" => vec![Task::Workshop],
+        "assembly" => vec![Task::Assembly],
+        _ => vec![Task::Workshop, Task::Assembly],
+    };
+    for task in tasks {
+        let robot = task.robot()?;
+        let collider = RobotCollider::new(&robot)?;
+        let demos = demonstrations(task, &robot, n_demos, 11, &DemoConfig::default())?;
+        let lib = learn(&demos, &LearnConfig::default())?;
+        let cfg = TaskConfig {
+            ends: Some(DemoEnds::from_demos(
+                &demos,
+                LearnConfig::default().min_len,
+            )?),
+            ..TaskConfig::default()
+        };
+        println!(
+            "== {task:?}: {n_demos} demonstrations, seeds {first}..{}",
+            first + trials
+        );
+        let mut runs: Vec<TaskRun> = Vec::new();
+        for seed in first..first + trials {
+            let cell = task.random_cell(seed)?;
+            let run = run_task(task, &robot, &collider, &cell, &lib, &cfg)?;
+            let skills: Vec<String> = run
+                .skills
+                .iter()
+                .map(|s| {
+                    format!(
+                        "{}:{}{}",
+                        s.skill.name(),
+                        if s.success { "ok" } else { "FAIL" },
+                        match (s.position_error, s.angle_error) {
+                            (Some(p), Some(a)) => format!("({:.1}mm,{:.3}rad)", 1e3 * p, a),
+                            _ => s
+                                .failure
+                                .as_deref()
+                                .map(|f| format!("({f})"))
+                                .unwrap_or_default(),
+                        }
+                    )
+                })
+                .collect();
+            println!(
+                "seed {seed}: {} in {:.2?}; collisions {}, knocked over {}; {}",
+                if run.success { "SUCCESS" } else { "failure" },
+                run.planning_time,
+                run.collisions,
+                run.knocked_over,
+                skills.join(" ")
+            );
+            if !run.success {
+                if let Some(r) = &run.report {
+                    println!(
+                        "    rapier: mated {:?}, grasped {:?}, contacts {:?}, replica gap {:.1} mm",
+                        r.mated,
+                        r.grasped,
+                        r.contacts,
+                        1e3 * run.replica_gap.unwrap_or(f64::NAN)
+                    );
+                    if std::env::var("VERBOSE").is_ok() {
+                        println!(
+                            "    rapier poses {:?}\n    replica {:?}",
+                            r.final_poses, run.end.world.objects
+                        );
+                    }
+                }
+                if let Some(s) = run.skills.last() {
+                    println!(
+                        "    last skill rejected {:?}, costs {:?}",
+                        s.rejected, s.costs
+                    );
+                }
+            }
+            runs.push(run);
+        }
+        let n = runs.len() as f64;
+        println!("-- {task:?} summary over {} trials", runs.len());
+        for (k, skill) in task.skills().iter().enumerate() {
+            let done: Vec<_> = runs.iter().filter_map(|r| r.skills.get(k)).collect();
+            let ok = done.iter().filter(|s| s.success).count();
+            let ms = |f: &dyn Fn(&&skillplan::sim::arm::plan::SkillOutcome) -> Option<f64>| {
+                median(done.iter().filter_map(f).collect())
+            };
+            println!(
+                "{:<10} attempted {:>3}, succeeded {:>3} ({:>5.1}% of trials); median pos err {:>6.1} mm, angle err {:.3} rad, planning {:.2} s",
+                skill.name(),
+                done.len(),
+                ok,
+                100.0 * ok as f64 / n,
+                1e3 * ms(&|s| s.position_error),
+                ms(&|s| s.angle_error),
+                ms(&|s| Some(s.planning_time.as_secs_f64())),
+            );
+        }
+        let succ = runs.iter().filter(|r| r.success).count();
+        let t: Vec<f64> = runs.iter().map(|r| r.planning_time.as_secs_f64()).collect();
+        let total: Duration = runs.iter().map(|r| r.planning_time).sum();
+        println!(
+            "TASK {task:?}: {succ}/{} succeeded ({:.0}%), collisions in {} trials, knocked over in {}; median planning {:.2} s per task (total {:.1?})",
+            runs.len(),
+            100.0 * succ as f64 / n,
+            runs.iter().filter(|r| r.collisions > 0).count(),
+            runs.iter().filter(|r| r.knocked_over).count(),
+            median(t),
+            total
+        );
+    }
+    Ok(())
+}
