@@ -719,6 +719,8 @@ pub struct TaskConfig {
     pub execute: ExecuteConfig,
     /// Demonstrated skill ends, for the per-skill errors.
     pub ends: Option<DemoEnds>,
+    /// Do not look before GRASP (see [`run_task`]): plan on the replica's state alone.
+    pub blind: bool,
 }
 
 /// One skill of a task run.
@@ -822,7 +824,10 @@ pub fn skill_done(
 /// state skill `k - 1` left (the replica's), with skill `k + 1`'s model as the goal term
 /// (`cem.action_index = k`); stops at the first skill that cannot be planned or does not do
 /// its job ([`skill_done`]); then runs the whole trajectory in rapier ([`execute`]) to judge
-/// the trial. Errors: a start pose IK cannot reach, a missing model; a placement out of
+/// the trial. Unless `cfg.blind`, GRASP is planned after a look at the world, as the
+/// demonstrator does: the trajectory so far runs in rapier and the objects not held take
+/// its poses (a resting link rolls a little on its end discs, which the replica does not
+/// model). Errors: a start pose IK cannot reach, a missing model; a placement out of
 /// reach is a failed trial, not an error.
 pub fn run_task(
     task: Task,
@@ -860,8 +865,23 @@ pub fn run_task(
     let skills = task.skills();
     let mut outcomes = Vec::with_capacity(skills.len());
     let mut planning_time = Duration::ZERO;
+    let per = (cfg.plan.dt / DEMO_DT).round().max(1.0) as usize;
+    let ex = ExecuteConfig {
+        substeps: cfg.execute.substeps.max(1) * per,
+        ..cfg.execute.clone()
+    };
     for (k, &skill) in skills.iter().enumerate() {
         let goal = skills.get(k + 1).copied();
+        if skill == ArmSkill::Grasp && !cfg.blind && gripper_all.len() > 1 {
+            // Look, as the demonstrator does: a resting link may roll a little on its end
+            // discs, which the replica does not model.
+            let seen = execute(robot, cell, &q_all, &gripper_all, cfg.plan.dt, &ex)?;
+            for (i, p) in seen.final_poses.iter().enumerate() {
+                if !(i == 0 && state.world.grasp.is_some()) {
+                    state.world.objects[i] = *p;
+                }
+            }
+        }
         let mut pc = cfg.plan.clone();
         pc.cem.action_index = k as u64;
         let t = Instant::now();
@@ -923,11 +943,6 @@ pub fn run_task(
     }
     let all_done = outcomes.len() == skills.len() && outcomes.iter().all(|o| o.success);
     let report = if gripper_all.len() > 1 {
-        let per = (cfg.plan.dt / DEMO_DT).round().max(1.0) as usize;
-        let ex = ExecuteConfig {
-            substeps: cfg.execute.substeps.max(1) * per,
-            ..cfg.execute.clone()
-        };
         Some(execute(
             robot,
             cell,
