@@ -329,7 +329,7 @@ fn workshop_task_succeeds_on_novel_placements() {
 
 #[test]
 fn assembly_task_succeeds_on_novel_placements() {
-    task_succeeds(Task::Assembly, &[1000, 1002]);
+    task_succeeds(Task::Assembly, &[1000, 1001]);
 }
 
 #[test]

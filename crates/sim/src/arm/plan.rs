@@ -14,7 +14,8 @@
 //! Rejections: `ik_failure` (a step IK cannot reach), `joint_velocity` (a joint faster than
 //! its velocity limit: the limit violation the IK's clamping to position limits leaves),
 //! `collision` (the robot against the table and the objects not held, or against itself;
-//! checked with the jaw fully open, the widest it gets), `object_collision` (a held object
+//! checked with the jaw fully open, the widest it gets; GRASP also keeps
+//! [`PlanConfig::grasp_clearance`] from the scene), `object_collision` (a held object
 //! more than [`HELD_PENETRATION`] into the table or the other objects; PLACE may touch the node it mates with), and,
 //! with [`PlanConfig::effect_margin`], `no_grasp` (GRASP ends without a grasp) and
 //! `no_mate` (PLACE ends without its link within the margin of a mate).
@@ -79,6 +80,9 @@ pub struct PlanConfig {
     /// rad; tighter than the 5 mm / 0.05 rad lock so that rapier, whose held link may sit a
     /// little differently, locks too). `None` leaves the choice to the likelihood alone.
     pub effect_margin: Option<(f64, f64)>,
+    /// GRASP's steps keep the robot this far (m) from the scene (rapier counts contacts
+    /// closer than 1 mm; the fingers pass close to the table there).
+    pub grasp_clearance: f64,
 }
 
 impl Default for PlanConfig {
@@ -99,6 +103,7 @@ impl Default for PlanConfig {
             ik_tolerance: 1e-4,
             null_space_gain: 0.05,
             effect_margin: Some((0.0025, 0.025)),
+            grasp_clearance: 0.0015,
         }
     }
 }
@@ -477,7 +482,12 @@ impl Problem for SkillProblem<'_> {
             check.copy_from_slice(&q);
             check[jaw_k] = self.replica.jaw_open();
             fk_unchecked(robot, &check, &mut poses);
-            if self.collider.in_collision(&poses, &self.scene) {
+            if self.collider.in_collision(&poses, &self.scene)
+                || (self.skill == ArmSkill::Grasp
+                    && self.cfg.grasp_clearance > 0.0
+                    && self.collider.min_scene_distance(&poses, &self.scene).0
+                        < self.cfg.grasp_clearance)
+            {
                 return Err(Rejection::new("collision"));
             }
             let ee = poses[self.grasp_link];
