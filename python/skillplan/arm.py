@@ -42,6 +42,19 @@ __all__ = [
     "execute",
     "in_collision",
     "robots_dir",
+    "BUILTIN_DEMONSTRATIONS",
+    "Demonstrations",
+    "SKILL_KEYS",
+    "TASKS",
+    "TRIAL_KEYS",
+    "demonstrate",
+    "learn",
+    "plot_costs",
+    "plot_distances",
+    "run_task",
+    "summarize",
+    "task_skills",
+    "trials",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -565,3 +578,311 @@ def execute(
         raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
     close = _gripper(gripper, traj.shape[0])
     return _native.execute(_robot(robot), scene.native, traj, close, float(dt), **kw)
+
+
+# ---------------------------------------------------------------------------------------
+# The arm tasks: demonstrations, learning, trials on novel placements.
+
+#: The arm tasks: ``"assembly"`` (link onto node, on the WAM) and ``"workshop"`` (sander
+#: over the vise, on the UR5).
+TASKS: Tuple[str, ...] = ("assembly", "workshop")
+
+#: The built-in demonstrations :func:`learn` uses when given none: this many, from this seed.
+BUILTIN_DEMONSTRATIONS: Tuple[int, int] = (6, 11)
+
+#: The keys of a trial (:func:`run_task`) and of each of its skills.
+TRIAL_KEYS: Tuple[str, ...] = (
+    "task",
+    "seed",
+    "success",
+    "collisions",
+    "knocked_over",
+    "plan_seconds",
+    "dt",
+    "skills",
+)
+SKILL_KEYS: Tuple[str, ...] = (
+    "name",
+    "planned",
+    "success",
+    "position_error",
+    "angle_error",
+    "plan_seconds",
+    "costs",
+    "rejected",
+    "steps",
+    "failure",
+)
+
+
+def _task(task: Any) -> str:
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+    return task
+
+
+class Demonstrations(list):
+    """Demonstrations of one arm task: a list of plain dicts, one per demonstration.
+
+    Each dict: ``index``, ``attempts`` (draws until the demonstrator succeeded), ``time``
+    ``(n,)`` s, ``q`` ``(n, dof)``, ``ee`` ``(n, 4, 4)`` (the grasp frame), ``gripper``
+    ``(n,)`` bool (closed), ``objects`` ``(n, n_objects, 4, 4)``, ``object_kinds``,
+    ``segments`` (``[{"name", "start", "end"}]``, steps by skill, end exclusive). The
+    native demonstrations are kept with them, so that :func:`learn` and :func:`run_task`
+    use them exactly.
+    """
+
+    def __init__(self, native: "_native.NativeArmDemonstrations") -> None:
+        super().__init__(native.data())
+        self._native = native
+
+    @property
+    def task(self) -> str:
+        """The task's name."""
+        return self._native.task
+
+    @property
+    def seed(self) -> int:
+        """The seed they were drawn from."""
+        return self._native.seed
+
+    def __repr__(self) -> str:
+        return f"Demonstrations(task={self.task!r}, n={len(self)}, seed={self.seed})"
+
+
+def demonstrate(task: str, n: int = 4, seed: int = 0) -> Demonstrations:
+    """``n`` scripted noisy teleoperation demonstrations of ``task`` (``"assembly"`` or
+    ``"workshop"``), each a whole task (every skill once), from ``seed``: the same seed gives
+    the same demonstrations. See :class:`Demonstrations` for the data."""
+    task = _task(task)
+    n = check_int(n, "n", 1)
+    return Demonstrations(_native.NativeArmDemonstrations(task, n, check_seed(seed)))
+
+
+_BUILTIN: Dict[str, Demonstrations] = {}
+
+
+def _builtin(task: str) -> Demonstrations:
+    if task not in _BUILTIN:
+        n, seed = BUILTIN_DEMONSTRATIONS
+        _BUILTIN[task] = demonstrate(task, n, seed)
+    return _BUILTIN[task]
+
+
+def _demos(task: str, demonstrations: Optional[Demonstrations]) -> Demonstrations:
+    if demonstrations is None:
+        return _builtin(task)
+    if not isinstance(demonstrations, Demonstrations):
+        raise ValueError(
+            "demonstrations must come from skillplan.arm.demonstrate, got "
+            f"{type(demonstrations).__name__}"
+        )
+    if demonstrations.task != task:
+        raise ValueError(f"demonstrations of {demonstrations.task!r}, not of {task!r}")
+    return demonstrations
+
+
+def learn(task: str, demonstrations: Optional[Demonstrations] = None, seed: int = 0):
+    """A :class:`~skillplan.SkillLibrary` with one skill model (a 3-component GMM over
+    the end effector in the object's frame, gripper and time) per skill of ``task``, learned
+    from ``demonstrations`` (default: the built-in ones, :data:`BUILTIN_DEMONSTRATIONS`),
+    EM seeded by ``seed``."""
+    from ._skill import SkillLibrary
+
+    task = _task(task)
+    demos = _demos(task, demonstrations)
+    lib = SkillLibrary._wrap(demos._native.learn(check_seed(seed)))
+    lib._arm_demonstrations = demos
+    return lib
+
+
+def run_task(
+    task: str,
+    skills,
+    seed: int,
+    *,
+    demonstrations: Optional[Demonstrations] = None,
+    distances: bool = False,
+) -> Dict[str, Any]:
+    """One trial of ``task`` on the novel placement of ``seed``: each skill planned with
+    ``skills`` (a :class:`~skillplan.SkillLibrary`) from the end of the previous one (the
+    next skill's model as goal), the whole trajectory run in rapier.
+
+    The per-skill errors are against the demonstrated skill ends of ``demonstrations``
+    (default: those ``skills`` were learned from by :func:`learn`, else the built-in ones).
+
+    Returns a dict (:data:`TRIAL_KEYS`): ``task``, ``seed``, ``success`` (every skill did
+    its job and rapier agrees, without robot-scene contact or anything knocked over),
+    ``collisions`` (robot-scene contact pairs), ``knocked_over``, ``plan_seconds``, and
+    ``skills``, the skills attempted in order (the run stops at the first that fails), each
+    (:data:`SKILL_KEYS`) ``name``, ``planned``, ``success``, ``position_error`` (m) and
+    ``angle_error`` (rad) against the demonstrated end (``None`` if not planned),
+    ``plan_seconds``, ``costs`` (per CEM iteration), ``rejected`` (samples by reason),
+    ``steps`` and ``failure`` (why it was not planned, or ``None``). With ``distances``
+    each skill also has ``distance``: the grasp frame's distance (m) to the skill's object
+    at each of its steps.
+    """
+    from ._skill import SkillLibrary
+
+    task = _task(task)
+    if not isinstance(skills, SkillLibrary):
+        raise ValueError(f"skills must be a SkillLibrary, got {type(skills).__name__}")
+    if demonstrations is None:
+        demonstrations = getattr(skills, "_arm_demonstrations", None)
+        if demonstrations is not None and demonstrations.task != task:
+            demonstrations = None
+    demos = _demos(task, demonstrations)
+    return demos._native.run_task(skills._native, check_seed(seed), distances=bool(distances))
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None
+    import sys
+
+    return tqdm(total=total, file=sys.stderr, unit="trial", leave=False, dynamic_ncols=True)
+
+
+def _median(values: Sequence[float]) -> Optional[float]:
+    v = [x for x in values if x is not None]
+    return float(np.median(v)) if v else None
+
+
+def summarize(task: str, trials: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
+    """Per skill of ``task`` over ``trials``: ``name``, ``attempted``, ``succeeded``,
+    medians ``position_error`` (m), ``angle_error`` (rad) and ``plan_seconds`` over the
+    trials that attempted it (``None`` if none did)."""
+    names = task_skills(task)
+    out = []
+    for name in names:
+        done = [s for t in trials for s in t["skills"] if s["name"] == name]
+        out.append(
+            {
+                "name": name,
+                "attempted": len(done),
+                "succeeded": sum(bool(s["success"]) for s in done),
+                "position_error": _median([s["position_error"] for s in done]),
+                "angle_error": _median([s["angle_error"] for s in done]),
+                "plan_seconds": _median([s["plan_seconds"] for s in done]),
+            }
+        )
+    return out
+
+
+def task_skills(task: str) -> List[str]:
+    """The skills of ``task``, in order."""
+    return list(_native.arm_task_skills(_task(task)))
+
+
+def trials(
+    task: str,
+    n_trials: int = 10,
+    seed: int = 1000,
+    *,
+    skills=None,
+    demonstrations: Optional[Demonstrations] = None,
+    progress: bool = False,
+    plots: Optional[PathLike] = None,
+) -> Dict[str, Any]:
+    """The paper's arm experiment: learn ``task``'s skills (unless ``skills`` is given) from
+    ``demonstrations`` (default: the built-in ones), then ``n_trials`` trials on the novel
+    placements of seeds ``seed, seed + 1, ...`` (:func:`run_task`).
+
+    Returns ``{"task", "trials": [...], "success_rate", "skills": summarize(...),
+    "seconds"}``. ``progress`` shows a tqdm bar on stderr. ``plots`` (a folder) receives
+    ``<task>_costs.png`` (cost per CEM iteration per skill, the first trial) and
+    ``<task>_distance.png`` (the grasp frame's distance to each skill's object over time,
+    the first trial); needs matplotlib.
+    """
+    import time
+
+    task = _task(task)
+    n_trials = check_int(n_trials, "n_trials", 1)
+    seed = check_seed(seed)
+    demos = _demos(task, demonstrations)
+    if skills is None:
+        skills = learn(task, demos)
+    t0 = time.perf_counter()
+    bar = _progress(n_trials, progress)
+    runs = []
+    try:
+        for i in range(n_trials):
+            want = plots is not None and i == 0
+            runs.append(run_task(task, skills, seed + i, demonstrations=demos, distances=want))
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(success=sum(r["success"] for r in runs))
+    finally:
+        if bar is not None:
+            bar.close()
+    if plots is not None:
+        os.makedirs(os.fspath(plots), exist_ok=True)
+        plot_costs(runs[0], os.path.join(os.fspath(plots), f"{task}_costs.png"))
+        plot_distances(runs[0], os.path.join(os.fspath(plots), f"{task}_distance.png"))
+        runs[0] = dict(runs[0])
+        runs[0]["skills"] = [
+            {k: v for k, v in s.items() if k != "distance"} for s in runs[0]["skills"]
+        ]
+    return {
+        "task": task,
+        "trials": runs,
+        "success_rate": sum(bool(r["success"]) for r in runs) / len(runs),
+        "skills": summarize(task, runs),
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def plot_costs(trial: Dict[str, Any], path: Optional[PathLike] = None):
+    """Cost per CEM iteration of each skill of one trial (:func:`run_task`), one curve per
+    skill; written to ``path`` (PNG or SVG) if given. Returns the matplotlib ``Figure``."""
+    from .needle import _import_matplotlib
+
+    Figure, FigureCanvasAgg = _import_matplotlib()
+    fig = Figure(figsize=(6.0, 4.0), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    for s in trial["skills"]:
+        if s["costs"]:
+            ax.plot(range(1, len(s["costs"]) + 1), s["costs"], marker=".", label=s["name"])
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("cost")
+    ax.set_title(f"{trial['task']}: cost per iteration (seed {trial['seed']})")
+    if ax.lines:
+        ax.legend()
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(os.fspath(path))
+    return fig
+
+
+def plot_distances(trial: Dict[str, Any], path: Optional[PathLike] = None):
+    """The grasp frame's distance to each skill's object over time for one trial run with
+    ``distances=True`` (:func:`run_task`), ``trial["dt"]`` s a step. Written to ``path``
+    if given; returns the matplotlib ``Figure``."""
+    dt = float(trial["dt"])
+    from .needle import _import_matplotlib
+
+    Figure, FigureCanvasAgg = _import_matplotlib()
+    fig = Figure(figsize=(6.0, 4.0), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    t = 0.0
+    for s in trial["skills"]:
+        d = s.get("distance") or []
+        if d:
+            ts = t + dt * np.arange(1, len(d) + 1)
+            ax.plot(ts, d, label=s["name"])
+        t += dt * s["steps"]
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("grasp frame to the skill's object frame (m)")
+    ax.set_title(f"{trial['task']}: end effector to object (seed {trial['seed']})")
+    if ax.lines:
+        ax.legend()
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(os.fspath(path))
+    return fig

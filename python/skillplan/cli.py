@@ -9,6 +9,8 @@ Commands (see the design notes; their JSON is a contract)::
                           [--random-start] [--json] [--trial OUT.csv] [--png OUT.png]
     skillplan needle table [--skills SKILLS.json | --data DATA_DIR] [--levels 10]
                            [--obstacles 2] [--seed N] [--methods ...] [--json] [--plots DIR]
+    skillplan arm assembly [--trials N] [--seed N] [--json] [--plots DIR]
+    skillplan arm workshop [--trials N] [--seed N] [--json] [--plots DIR]
 
 ``LEVEL`` is a level file or ``random:SEED[:OBSTACLES[:GATES]]`` (a generated level, planned
 from the random start).
@@ -146,6 +148,32 @@ def build_parser() -> argparse.ArgumentParser:
     tb.add_argument("--json", action="store_true", help="print the result as JSON")
     tb.add_argument("--plots", metavar="DIR", help="write a picture per level and method, and cost curves")
     tb.set_defaults(func=_needle_table)
+
+    arm = commands.add_parser(
+        "arm",
+        help="the arm tasks (assembly, workshop)",
+        description="The arm tasks: learn from demonstrations, then plan novel placements.",
+    )
+    arm.set_defaults(func=lambda args: _help(arm))
+    arm_sub = arm.add_subparsers(dest="arm_command", metavar="COMMAND")
+    for task, what in (
+        ("assembly", "link onto node with the WAM"),
+        ("workshop", "sander over the vise with the UR5"),
+    ):
+        tp = arm_sub.add_parser(
+            task,
+            help=f"the {task} task ({what})",
+            description=(
+                f"The {task} task ({what}): learn the skills from the built-in "
+                "demonstrations, then plan and run N trials on novel placements (trial i "
+                "has seed SEED + i); prints a table per skill."
+            ),
+        )
+        tp.add_argument("--trials", type=_pos_int, default=10, metavar="N", help="trials (default 10)")
+        tp.add_argument("--seed", type=_nonneg_int, default=1000, help="seed of the first placement (default 1000)")
+        tp.add_argument("--json", action="store_true", help="print the result as JSON")
+        tp.add_argument("--plots", metavar="DIR", help="write cost-per-iteration and distance figures (first trial)")
+        tp.set_defaults(func=_arm_task, task=task)
     return parser
 
 
@@ -163,7 +191,10 @@ def _nonneg_int(s: str) -> int:
 
 
 def _pos_int(s: str) -> int:
-    v = _nonneg_int(s)
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {s!r}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected an int >= 1, got {s!r}")
     return v
@@ -399,6 +430,82 @@ def _needle_table(args: argparse.Namespace) -> int:
     print(f"time: {result['seconds']:.1f} s in all (planning: {per})")
     if args.plots:
         print(f"wrote pictures to {args.plots}")
+    return 0
+
+
+def _fmt(v: Optional[float], scale: float, spec: str) -> str:
+    return "-" if v is None else format(scale * v, spec)
+
+
+def format_arm_table(result: Dict[str, Any]) -> str:
+    """The per-skill table of an arm experiment (:func:`skillplan.arm.trials`)."""
+    n = len(result["trials"])
+    head = ("skill", "attempted", "succeeded", "pos err mm", "angle err rad", "plan s")
+    rows = [
+        (
+            s["name"],
+            str(s["attempted"]),
+            f"{s['succeeded']}/{n}",
+            _fmt(s["position_error"], 1e3, ".1f"),
+            _fmt(s["angle_error"], 1.0, ".3f"),
+            _fmt(s["plan_seconds"], 1.0, ".2f"),
+        )
+        for s in result["skills"]
+    ]
+    widths = [max(len(x) for x in col) for col in zip(head, *rows)]
+    lines = []
+    for i, row in enumerate([head, *rows]):
+        cells = [row[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(row[1:], widths[1:])]
+        lines.append("  ".join(cells).rstrip())
+        if i == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _arm_json(result: Dict[str, Any]) -> Dict[str, Any]:
+    keys = ("name", "success", "position_error", "angle_error", "plan_seconds", "costs")
+    return {
+        "trials": [
+            {
+                "seed": t["seed"],
+                "success": t["success"],
+                "collisions": t["collisions"],
+                "knocked_over": t["knocked_over"],
+                "skills": [{k: s[k] for k in keys} for s in t["skills"]],
+            }
+            for t in result["trials"]
+        ],
+        "success_rate": result["success_rate"],
+    }
+
+
+def _arm_task(args: argparse.Namespace) -> int:
+    from . import arm
+
+    progress = (not args.json) and sys.stderr.isatty()
+    result = arm.trials(
+        args.task, n_trials=args.trials, seed=args.seed, progress=progress, plots=args.plots
+    )
+    if args.json:
+        print(json.dumps(_arm_json(result), indent=2))
+        return 0
+    n = len(result["trials"])
+    n_demos, demo_seed = arm.BUILTIN_DEMONSTRATIONS
+    last = args.seed + n - 1
+    print(
+        f"{args.task}: {n} trial(s) on novel placements (seeds {args.seed}..{last}); "
+        f"skills learned from {n_demos} built-in demonstrations (seed {demo_seed})"
+    )
+    print(format_arm_table(result))
+    ok = sum(bool(t["success"]) for t in result["trials"])
+    coll = sum(t["collisions"] > 0 for t in result["trials"])
+    knocked = sum(bool(t["knocked_over"]) for t in result["trials"])
+    print(
+        f"task success: {ok}/{n} ({100.0 * result['success_rate']:.0f}%); trials with "
+        f"collisions: {coll}; knocked over: {knocked}; time {result['seconds']:.1f} s"
+    )
+    if args.plots:
+        print(f"wrote figures to {args.plots}")
     return 0
 
 

@@ -1,0 +1,324 @@
+//! The arm tasks (assembly, workshop) as thin wrappers of [`skillplan_sim::arm::skills`] and
+//! [`skillplan_sim::arm::plan`]: seeded demonstrations, learning a skill library from them,
+//! and one trial of a task on a seeded novel placement.
+//!
+//! Demonstrations stay native ([`PyArmDemonstrations`], frozen) so that learning and the
+//! per-skill errors (against the demonstrated skill ends) use them as they are; `data()`
+//! gives them as plain data. Everything heavy (demonstrating, learning, planning and the
+//! rapier run) releases the GIL. A trial is a plain `dict`:
+//! `{"task", "seed", "success", "collisions", "knocked_over", "plan_seconds", "dt", "skills":
+//! [{"name", "planned", "success", "position_error", "angle_error", "plan_seconds", "costs",
+//! "rejected", "steps", "failure"}]}`, errors in metres and radians (`None` when the skill was
+//! not planned); with `distances=True` each skill also has `"distance"`, the grasp frame's
+//! distance (m) to the skill's frame object at each of its steps (against the object's pose
+//! where the skill started: a skill's frame object rests while the skill runs).
+
+use std::sync::{Arc, OnceLock};
+
+use nalgebra::Isometry3;
+use numpy::IntoPyArray;
+use numpy::ndarray::{Array1, Array2, Array3, Array4};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use skillplan_sim::arm::collision::RobotCollider;
+use skillplan_sim::arm::execute::Gripper;
+use skillplan_sim::arm::plan::{DemoEnds, TaskConfig, TaskRun, run_task};
+use skillplan_sim::arm::scene::Workcell;
+use skillplan_sim::arm::skills::{
+    DemoConfig, Demonstration, LearnConfig, Task, demonstrations, learn, segment,
+};
+use skillplan_sim::arm::{Robot, fk_link};
+
+use crate::errors::detached_sim;
+use crate::skill::PySkillLibrary;
+
+fn task_of(name: &str) -> PyResult<Task> {
+    match name {
+        "assembly" => Ok(Task::Assembly),
+        "workshop" => Ok(Task::Workshop),
+        _ => Err(PyValueError::new_err(format!(
+            "unknown task {name:?}: expected 'assembly' or 'workshop'"
+        ))),
+    }
+}
+
+fn task_name(task: Task) -> &'static str {
+    match task {
+        Task::Assembly => "assembly",
+        Task::Workshop => "workshop",
+    }
+}
+
+fn homogeneous(iso: &nalgebra::Isometry3<f64>) -> [f64; 16] {
+    let m = iso.to_homogeneous();
+    let mut out = [0.0; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            out[4 * r + c] = m[(r, c)];
+        }
+    }
+    out
+}
+
+/// Seeded demonstrations of one task, with the task's robot (immutable).
+#[pyclass(module = "skillplan._native", name = "NativeArmDemonstrations", frozen)]
+pub(crate) struct PyArmDemonstrations {
+    task: Task,
+    seed: u64,
+    robot: Arc<Robot>,
+    collider: OnceLock<Arc<RobotCollider>>,
+    demos: Arc<Vec<Demonstration>>,
+}
+
+impl PyArmDemonstrations {
+    fn collider(&self, py: Python<'_>) -> PyResult<Arc<RobotCollider>> {
+        if let Some(c) = self.collider.get() {
+            return Ok(c.clone());
+        }
+        let robot = self.robot.clone();
+        let c = Arc::new(detached_sim(py, || RobotCollider::new(&robot))?);
+        Ok(self.collider.get_or_init(|| c).clone())
+    }
+}
+
+#[pymethods]
+impl PyArmDemonstrations {
+    /// `n` demonstrations of `task` (`"assembly"` or `"workshop"`) from `seed` (GIL
+    /// released).
+    #[new]
+    fn new(py: Python<'_>, task: &str, n: usize, seed: u64) -> PyResult<Self> {
+        let task = task_of(task)?;
+        if n == 0 {
+            return Err(PyValueError::new_err("n must be at least 1"));
+        }
+        let (robot, demos) = detached_sim(py, || {
+            let robot = task.robot()?;
+            let demos = demonstrations(task, &robot, n, seed, &DemoConfig::default())?;
+            Ok((robot, demos))
+        })?;
+        Ok(Self {
+            task,
+            seed,
+            robot: Arc::new(robot),
+            collider: OnceLock::new(),
+            demos: Arc::new(demos),
+        })
+    }
+
+    /// The task's name.
+    #[getter]
+    fn task(&self) -> &'static str {
+        task_name(self.task)
+    }
+
+    /// The seed they were drawn from.
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    fn __len__(&self) -> usize {
+        self.demos.len()
+    }
+
+    /// The demonstrations as plain data: per demonstration a dict `{"index", "attempts",
+    /// "time" (n,), "q" (n, dof), "ee" (n, 4, 4), "gripper" (n,) bool (closed), "objects"
+    /// (n, n_objects, 4, 4), "object_kinds", "segments": [{"name", "start", "end"}]}`.
+    fn data<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let min_len = LearnConfig::default().min_len;
+        let out = PyList::empty(py);
+        for (i, d) in self.demos.iter().enumerate() {
+            let n = d.steps.len();
+            let dof = self.robot.dof();
+            let n_obj = d.cell.objects.len();
+            let mut q = Vec::with_capacity(n * dof);
+            let mut ee = Vec::with_capacity(n * 16);
+            let mut objects = Vec::with_capacity(n * n_obj * 16);
+            for s in &d.steps {
+                q.extend_from_slice(&s.q);
+                ee.extend_from_slice(&homogeneous(&s.ee));
+                for o in &s.objects {
+                    objects.extend_from_slice(&homogeneous(o));
+                }
+            }
+            let n_obj_steps = d.steps.first().map_or(0, |s| s.objects.len());
+            let dict = PyDict::new(py);
+            dict.set_item("index", i)?;
+            dict.set_item("attempts", d.attempts)?;
+            dict.set_item(
+                "time",
+                Array1::from_iter(d.steps.iter().map(|s| s.time)).into_pyarray(py),
+            )?;
+            dict.set_item(
+                "q",
+                Array2::from_shape_vec((n, dof), q)
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?
+                    .into_pyarray(py),
+            )?;
+            dict.set_item(
+                "ee",
+                Array3::from_shape_vec((n, 4, 4), ee)
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?
+                    .into_pyarray(py),
+            )?;
+            dict.set_item(
+                "gripper",
+                Array1::from_iter(d.steps.iter().map(|s| s.gripper == Gripper::Close))
+                    .into_pyarray(py),
+            )?;
+            dict.set_item(
+                "objects",
+                Array4::from_shape_vec((n, n_obj_steps, 4, 4), objects)
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?
+                    .into_pyarray(py),
+            )?;
+            let kinds: Vec<String> = d
+                .cell
+                .objects
+                .iter()
+                .map(|o| format!("{:?}", o.kind).to_lowercase())
+                .collect();
+            dict.set_item("object_kinds", kinds)?;
+            let segs = PyList::empty(py);
+            for s in segment(d, min_len).map_err(crate::errors::sim_to_py)? {
+                let sd = PyDict::new(py);
+                sd.set_item("name", s.skill.name())?;
+                sd.set_item("start", s.start)?;
+                sd.set_item("end", s.end)?;
+                segs.append(sd)?;
+            }
+            dict.set_item("segments", segs)?;
+            out.append(dict)?;
+        }
+        Ok(out)
+    }
+
+    /// One skill model per skill of the task, EM seeded by `seed` (GIL released).
+    fn learn(&self, py: Python<'_>, seed: u64) -> PyResult<PySkillLibrary> {
+        let demos = self.demos.clone();
+        let cfg = LearnConfig {
+            seed,
+            ..LearnConfig::default()
+        };
+        detached_sim(py, || learn(&demos, &cfg)).map(|inner| PySkillLibrary { inner })
+    }
+
+    /// One trial: the task's skills planned one after the other with `library` on the
+    /// novel placement of `seed`, the whole trajectory run in rapier; errors against these
+    /// demonstrations' skill ends (GIL released). See the module doc for the dict.
+    #[pyo3(signature = (library, seed, *, distances=false))]
+    fn run_task<'py>(
+        &self,
+        py: Python<'py>,
+        library: &PySkillLibrary,
+        seed: u64,
+        distances: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let collider = self.collider(py)?;
+        let robot = self.robot.clone();
+        let demos = self.demos.clone();
+        let lib = library.inner.clone();
+        let task = self.task;
+        let dt = TaskConfig::default().plan.dt;
+        let (run, dist) = detached_sim(py, || {
+            let cfg = TaskConfig {
+                ends: Some(DemoEnds::from_demos(
+                    &demos,
+                    LearnConfig::default().min_len,
+                )?),
+                ..TaskConfig::default()
+            };
+            let cell = task.random_cell(seed)?;
+            let run = run_task(task, &robot, &collider, &cell, &lib, &cfg)?;
+            let dist = if distances {
+                Some(skill_distances(&robot, &cell, &run)?)
+            } else {
+                None
+            };
+            Ok((run, dist))
+        })?;
+        let out = PyDict::new(py);
+        out.set_item("task", task_name(task))?;
+        out.set_item("seed", seed)?;
+        out.set_item("success", run.success)?;
+        out.set_item("collisions", run.collisions)?;
+        out.set_item("knocked_over", run.knocked_over)?;
+        out.set_item("plan_seconds", run.planning_time.as_secs_f64())?;
+        out.set_item("dt", dt)?;
+        let skills = PyList::empty(py);
+        for (k, s) in run.skills.iter().enumerate() {
+            let d = PyDict::new(py);
+            d.set_item("name", s.skill.name())?;
+            d.set_item("planned", s.planned)?;
+            d.set_item("success", s.success)?;
+            d.set_item("position_error", s.position_error)?;
+            d.set_item("angle_error", s.angle_error)?;
+            d.set_item("plan_seconds", s.planning_time.as_secs_f64())?;
+            d.set_item("costs", s.costs.clone())?;
+            d.set_item("rejected", s.rejected.clone())?;
+            d.set_item("steps", s.steps)?;
+            d.set_item("failure", s.failure.clone())?;
+            if let Some(dist) = &dist {
+                d.set_item("distance", dist.get(k).cloned().unwrap_or_default())?;
+            }
+            skills.append(d)?;
+        }
+        out.set_item("skills", skills)?;
+        Ok(out)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "NativeArmDemonstrations(task={:?}, n={}, seed={})",
+            task_name(self.task),
+            self.demos.len(),
+            self.seed
+        )
+    }
+}
+
+/// Per skill, the grasp frame's distance to the skill's frame object at each of its steps:
+/// FK of the trajectory against the object's pose where the skill started (the replica's
+/// state the previous skill left, the workcell's for the first); a skill's frame object is
+/// never the one it carries, so it rests while the skill runs.
+fn skill_distances(
+    robot: &Robot,
+    cell: &Workcell,
+    run: &TaskRun,
+) -> skillplan_sim::Result<Vec<Vec<f64>>> {
+    let dof = robot.dof();
+    let grasp = robot.link_index("grasp_link")?;
+    let n_rows = run.q.len() / dof.max(1);
+    let mut out = Vec::with_capacity(run.skills.len());
+    let mut row = 1usize;
+    let mut objects: Vec<Isometry3<f64>> = cell.objects.iter().map(|o| o.pose).collect();
+    for s in &run.skills {
+        let obj = s.skill.frame_object();
+        let mut d = Vec::with_capacity(s.steps);
+        if let Some(p) = objects.get(obj) {
+            for i in row..(row + s.steps).min(n_rows) {
+                let ee = fk_link(robot, &run.q[i * dof..(i + 1) * dof], grasp)?;
+                d.push((ee.translation.vector - p.translation.vector).norm());
+            }
+        }
+        row += s.steps;
+        if let Some((state, _)) = &s.end {
+            objects.clone_from(&state.world.objects);
+        }
+        out.push(d);
+    }
+    Ok(out)
+}
+
+/// The skills of `task`, in order.
+#[pyfunction]
+fn arm_task_skills(task: &str) -> PyResult<Vec<&'static str>> {
+    Ok(task_of(task)?.skills().iter().map(|s| s.name()).collect())
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyArmDemonstrations>()?;
+    m.add_function(wrap_pyfunction!(arm_task_skills, m)?)?;
+    Ok(())
+}
