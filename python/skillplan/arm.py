@@ -849,7 +849,9 @@ def plot_costs(trial: Dict[str, Any], path: Optional[PathLike] = None):
         if s["costs"]:
             ax.plot(range(1, len(s["costs"]) + 1), s["costs"], marker=".", label=s["name"])
     ax.set_xlabel("iteration")
-    ax.set_ylabel("cost")
+    # Costs of different skills differ by orders of magnitude (a few hundred to 1e20).
+    ax.set_yscale("symlog")
+    ax.set_ylabel("cost (symlog)")
     ax.set_title(f"{trial['task']}: cost per iteration (seed {trial['seed']})")
     if ax.lines:
         ax.legend()
