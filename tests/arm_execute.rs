@@ -1,4 +1,5 @@
-//! Rapier execution: a scripted grasp and lift of the link holds it, a scripted place of the
+//! Rapier execution: a scripted grasp and lift of the link holds it (with the reported
+//! object-in-hand pose; the per-step trace behind its flag), a scripted place of the
 //! link against a node face mates it, a fast sweep through a standing node knocks it over
 //! (and the report says so); workcell placements are seeded and never overlap.
 
@@ -126,6 +127,41 @@ fn grasp_and_lift_the_link() {
     assert!(report.mated.is_empty());
     assert!(!report.knocked_over(), "{report:?}");
     assert!(report.contacts.is_empty(), "{:?}", report.contacts);
+    // One grasp, held to the end: the link follows the grasp frame rigidly with the
+    // recorded object-in-hand pose (about 1 cm of the grasp frame, the hand top down on it).
+    assert_eq!(report.grasps.len(), 1);
+    let g = report.grasps[0];
+    assert_eq!((g.object, g.released), (link, None));
+    assert!(g.step >= 130 && g.step < 180, "grasped at step {}", g.step);
+    let mut poses = vec![Isometry3::identity(); robot.num_links()];
+    let last = &s.rows[s.rows.len() - robot.dof()..];
+    fk(&robot, last, &mut poses).unwrap();
+    let held = poses[robot.link("grasp_link").unwrap()] * g.in_hand;
+    let gap = (held.translation.vector - report.final_poses[link].translation.vector).norm();
+    assert!(gap < 1e-4, "held {gap} m from the recorded grasp");
+    assert!(held.rotation.angle_to(&report.final_poses[link].rotation) < 1e-4);
+    assert!(
+        g.in_hand.translation.vector.norm() < 0.01,
+        "{:?}",
+        g.in_hand
+    );
+    // No trace unless asked for; with it, one row per step ending at the final poses.
+    assert!(report.trace.is_empty());
+    let traced = execute(
+        &robot,
+        &cell,
+        &s.rows,
+        &s.grip,
+        DT,
+        &ExecuteConfig {
+            trace: true,
+            ..ExecuteConfig::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(traced.trace.len(), traced.steps);
+    assert_eq!(traced.trace.last().unwrap(), &traced.final_poses);
+    assert_eq!(traced.grasps, report.grasps);
 }
 
 #[test]
@@ -159,6 +195,12 @@ fn place_the_link_on_a_node_face_mates_it() {
     println!("{report:#?}");
     assert_eq!(report.mated, vec![(link, node)]);
     assert_eq!(report.grasped, None);
+    assert_eq!(report.grasps.len(), 1);
+    assert!(
+        report.grasps[0]
+            .released
+            .is_some_and(|r| r > report.grasps[0].step)
+    );
     // Link and node end face to face, 0.150 centre to centre.
     let d =
         report.final_poses[link].translation.vector - report.final_poses[node].translation.vector;

@@ -32,7 +32,9 @@
 //! displaced more than [`ExecuteConfig::displacement_threshold`] or tipped beyond
 //! [`ExecuteConfig::tip_threshold`] (from their start) without having been grasped (nor
 //! mated to a grasped object); the grasped object and the mated pairs at the end; the final
-//! object poses.
+//! object poses; each grasp with the object's pose in the hand ([`GraspRecord`]: where
+//! rapier's closing fingers left it, which a kinematic replica does not know); with
+//! [`ExecuteConfig::trace`], every object's pose after each step.
 
 use std::collections::BTreeMap;
 
@@ -80,6 +82,9 @@ pub struct ExecuteConfig {
     /// Steps after a release during which finger contacts with the released object are
     /// not counted.
     pub release_grace_steps: usize,
+    /// Record every object's pose after each trajectory step
+    /// ([`ExecutionReport::trace`]).
+    pub trace: bool,
 }
 
 impl Default for ExecuteConfig {
@@ -93,6 +98,7 @@ impl Default for ExecuteConfig {
             tip_threshold: 30f64.to_radians(),
             release_grace_steps: 25,
             contact_tolerance: 1e-3,
+            trace: false,
         }
     }
 }
@@ -119,6 +125,20 @@ pub struct RobotContact {
     pub steps: usize,
 }
 
+/// One grasp of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspRecord {
+    /// The trajectory step at which it was taken.
+    pub step: usize,
+    /// The grasped object.
+    pub object: usize,
+    /// The object's pose in the grasp frame (the `grasp_link`'s frame, or the fingers'
+    /// parent's) while held: what the object follows rigidly until released.
+    pub in_hand: Isometry3<f64>,
+    /// The step at which it was released (`None`: held at the end).
+    pub released: Option<usize>,
+}
+
 /// What happened in a run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExecutionReport {
@@ -142,6 +162,11 @@ pub struct ExecutionReport {
     pub final_poses: Vec<Isometry3<f64>>,
     /// Highest centre height (z) each object reached.
     pub max_height: Vec<f64>,
+    /// Every grasp, in order, with the object's pose in the hand.
+    pub grasps: Vec<GraspRecord>,
+    /// With [`ExecuteConfig::trace`]: every object's pose (base frame) after each step,
+    /// `steps` rows in workcell order; empty otherwise.
+    pub trace: Vec<Vec<Isometry3<f64>>>,
 }
 
 impl ExecutionReport {
@@ -332,6 +357,8 @@ pub fn execute(
     let mut max_height: Vec<f64> = start.iter().map(|p| p.translation.z).collect();
     let mut grasped: Option<(usize, Isometry3<f64>)> = None;
     let mut ever_grasped: Vec<usize> = Vec::new();
+    let mut grasps: Vec<GraspRecord> = Vec::new();
+    let mut trace: Vec<Vec<Isometry3<f64>>> = Vec::new();
     let mut released_at: Vec<Option<usize>> = vec![None; cell.objects.len()];
     let mut locks: Vec<Lock> = Vec::new();
     let mut contacts: BTreeMap<(usize, Touched), (usize, usize)> = BTreeMap::new();
@@ -354,6 +381,9 @@ pub fn execute(
             if let Some((obj, _)) = grasped.take() {
                 world.bodies[bodies[obj]].set_body_type(RigidBodyType::Dynamic, true);
                 released_at[obj] = Some(step);
+                if let Some(g) = grasps.last_mut() {
+                    g.released = Some(step);
+                }
             }
         }
         fk_unchecked(robot, &row, &mut poses);
@@ -410,6 +440,12 @@ pub fn execute(
                         world.bodies[bodies[i]]
                             .set_body_type(RigidBodyType::KinematicPositionBased, true);
                         grasped = Some((i, rel));
+                        grasps.push(GraspRecord {
+                            step,
+                            object: i,
+                            in_hand: rel,
+                            released: None,
+                        });
                         if !ever_grasped.contains(&i) {
                             ever_grasped.push(i);
                         }
@@ -454,6 +490,14 @@ pub fn execute(
                     }
                 }
             }
+        }
+
+        if config.trace {
+            trace.push(
+                (0..cell.objects.len())
+                    .map(|i| object_pose(&world, i))
+                    .collect(),
+            );
         }
 
         // Contacts.
@@ -553,6 +597,8 @@ pub fn execute(
         mated: locks.iter().map(|k| (k.link_obj, k.node_obj)).collect(),
         final_poses,
         max_height,
+        grasps,
+        trace,
     })
 }
 

@@ -16,7 +16,8 @@
 //! `collision` (the robot against the table and the objects not held, or against itself;
 //! checked with the jaw fully open, the widest it gets; GRASP also keeps
 //! [`PlanConfig::grasp_clearance`] from the scene), `object_collision` (a held object
-//! more than [`HELD_PENETRATION`] into the table or the other objects; PLACE may touch the node it mates with), and,
+//! more than [`HELD_PENETRATION`] into the table or the other objects; PLACE's node too
+//! unless [`PlanConfig::place_node_free`]), and,
 //! with [`PlanConfig::effect_margin`], `no_grasp` (GRASP ends without a grasp) and
 //! `no_mate` (PLACE ends without its link within the margin of a mate).
 //!
@@ -83,6 +84,10 @@ pub struct PlanConfig {
     /// GRASP's steps keep the robot this far (m) from the scene (rapier counts contacts
     /// closer than 1 mm; the fingers pass close to the table there).
     pub grasp_clearance: f64,
+    /// PLACE's held link may run into the node it mates with (by default it is an obstacle
+    /// like the others: rapier's node, pushed before the lock, would slide away; `run_task`
+    /// falls back to this when PLACE is infeasible otherwise).
+    pub place_node_free: bool,
 }
 
 impl Default for PlanConfig {
@@ -104,6 +109,7 @@ impl Default for PlanConfig {
             null_space_gain: 0.05,
             effect_margin: Some((0.0025, 0.025)),
             grasp_clearance: 0.0015,
+            place_node_free: false,
         }
     }
 }
@@ -221,7 +227,7 @@ impl<'a> SkillProblem<'a> {
                 }
             }
             for (i, o) in current.objects.iter().enumerate().skip(1) {
-                if skill == ArmSkill::Place && i == 1 {
+                if skill == ArmSkill::Place && i == 1 && cfg.place_node_free {
                     continue;
                 }
                 for (sh, local) in shapes_of(o.kind) {
@@ -731,6 +737,9 @@ pub struct TaskConfig {
     pub ends: Option<DemoEnds>,
     /// Do not look before GRASP (see [`run_task`]): plan on the replica's state alone.
     pub blind: bool,
+    /// Do not feel the grasp after GRASP (see [`run_task`]): ALIGN and PLACE aim with the
+    /// replica's grasp (and PLACE's link may run into its node).
+    pub replica_grasp: bool,
 }
 
 /// One skill of a task run.
@@ -837,9 +846,41 @@ pub fn skill_done(
 /// the trial. Unless `cfg.blind`, GRASP is planned after a look at the world, as the
 /// demonstrator does: the trajectory so far runs in rapier and the objects not held take
 /// its poses (a resting link rolls a little on its end discs, which the replica does not
-/// model). Errors: a start pose IK cannot reach, a missing model; a placement out of
+/// model). Unless `cfg.blind` or `cfg.replica_grasp`, the grasp is felt after GRASP: the
+/// trajectory so far runs in rapier and the state takes its object poses and the held
+/// link's pose in the hand ([`ExecutionReport::grasps`]; the closing fingers turn it a
+/// little), so that ALIGN and PLACE aim with the real grasp; PLACE then keeps the link out
+/// of the node too, within [`HELD_PENETRATION`] (a sweep through it would push rapier's node
+/// away before the lock; [`PlanConfig::place_node_free`] when infeasible otherwise). If
+/// ALIGN or PLACE then cannot be planned, the trial is planned again with the replica's
+/// grasp (`replica_grasp`; the planning times add up). Errors: a start pose IK cannot reach, a missing model; a placement out of
 /// reach is a failed trial, not an error.
 pub fn run_task(
+    task: Task,
+    robot: &Robot,
+    collider: &RobotCollider,
+    cell: &Workcell,
+    library: &SkillLibrary,
+    cfg: &TaskConfig,
+) -> Result<TaskRun> {
+    let run = run_skills(task, robot, collider, cell, library, cfg)?;
+    let stuck = run
+        .skills
+        .last()
+        .is_some_and(|s| !s.planned && matches!(s.skill, ArmSkill::Align | ArmSkill::Place));
+    if cfg.blind || cfg.replica_grasp || !stuck {
+        return Ok(run);
+    }
+    // The felt grasp left no way to line the link up: plan with the replica's grasp.
+    let mut numb = cfg.clone();
+    numb.replica_grasp = true;
+    numb.plan.place_node_free = true;
+    let mut second = run_skills(task, robot, collider, cell, library, &numb)?;
+    second.planning_time += run.planning_time;
+    Ok(second)
+}
+
+fn run_skills(
     task: Task,
     robot: &Robot,
     collider: &RobotCollider,
@@ -895,9 +936,21 @@ pub fn run_task(
         let mut pc = cfg.plan.clone();
         pc.cem.action_index = k as u64;
         let t = Instant::now();
-        let planned = plan_skill(
+        let mut planned = plan_skill(
             robot, collider, task, cell, library, skill, goal, &state, &pc,
         );
+        if skill == ArmSkill::Place
+            && !pc.place_node_free
+            && matches!(
+                planned,
+                Err(Error::Core(skillplan_core::Error::Infeasible { .. }))
+            )
+        {
+            pc.place_node_free = true;
+            planned = plan_skill(
+                robot, collider, task, cell, library, skill, goal, &state, &pc,
+            );
+        }
         let elapsed = t.elapsed();
         planning_time += elapsed;
         let plan = match planned {
@@ -949,6 +1002,19 @@ pub fn run_task(
         state = r.end.clone();
         if !success {
             break;
+        }
+        if skill == ArmSkill::Grasp && !cfg.blind && !cfg.replica_grasp {
+            // Feel the grasp: rapier's closing fingers may push the object a little before
+            // it is held; the skills after aim with the object where rapier holds it.
+            let felt = execute(robot, cell, &q_all, &gripper_all, cfg.plan.dt, &ex)?;
+            if let Some(g) = felt
+                .grasps
+                .last()
+                .filter(|g| g.object == 0 && g.released.is_none())
+            {
+                state.world.grasp = Some(g.in_hand);
+                state.world.objects.clone_from(&felt.final_poses);
+            }
         }
     }
     let all_done = outcomes.len() == skills.len() && outcomes.iter().all(|o| o.success);
