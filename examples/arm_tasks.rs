@@ -2,9 +2,10 @@
 //! end of the previous one in novel seeded placements, the whole trajectory run in rapier.
 //!
 //! ```text
-//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both]
+//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both] [BETA]
 //! ```
-//! Defaults: 10 trials, seeds 1000.., 6 demonstrations (seed 11), both tasks.
+//! Defaults: 10 trials, seeds 1000.., 6 demonstrations (seed 11), both tasks, goal weight 1
+//! (0 plans without the goal term).
 
 use std::time::Duration;
 
@@ -31,6 +32,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let first: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(1000);
     let n_demos: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(6);
     let which = args.get(4).map(String::as_str).unwrap_or("both");
+    // Goal weight: 1 plans each skill with the next skill's model as goal, 0 without.
+    let beta: f64 = args.get(5).map(|s| s.parse()).transpose()?.unwrap_or(1.0);
     let tasks: Vec<Task> = match which {
         "workshop" => vec![Task::Workshop],
         "assembly" => vec![Task::Assembly],
@@ -48,6 +51,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             )?),
             ..TaskConfig::default()
         };
+        let mut cfg = cfg;
+        cfg.plan.cem.beta = beta;
         println!(
             "== {task:?}: {n_demos} demonstrations, seeds {first}..{}",
             first + trials
