@@ -1225,41 +1225,9 @@ fn script_assembly(t: &mut Teleop<'_>) -> std::result::Result<(), Retry> {
     let link = t.state.objects[0];
     let node = t.state.objects[1];
     let rel = t.pose.inverse() * link; // link in the grasp frame
-    // The node face toward the link, and the link end that needs the least turn.
-    let to_link = (link.translation.vector - node.translation.vector).xy();
-    let faces: Vec<Vector3<f64>> = [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()]
-        .iter()
-        .map(|a| node.rotation * a)
-        .collect();
-    let n = *faces
-        .iter()
-        .max_by(|a, b| a.xy().dot(&to_link).total_cmp(&b.xy().dot(&to_link)))
-        .expect("faces");
-    let axis = link.rotation * Vector3::y();
-    let (mut best_delta, mut best_abs) = (0.0, f64::INFINITY);
-    for e in [axis, -axis] {
-        // Turn about z taking e to -n.
-        let delta = (e.x * -n.y - e.y * -n.x).atan2(e.x * -n.x + e.y * -n.y);
-        if delta.abs() < best_abs {
-            best_abs = delta.abs();
-            best_delta = delta;
-        }
-    }
-    // The mated link lies level with its end on the face.
-    let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), best_delta);
-    let mut y = turn * axis;
-    y.z = 0.0;
-    let y = y.normalize();
-    let z = Vector3::z();
-    let centre = node.translation.vector + n * (0.5 * NODE_SIZE + LINK_END);
-    let mated = Isometry3::from_parts(
-        Translation3::new(
-            centre.x,
-            centre.y,
-            TABLE_TOP + ObjectKind::Link.rest_height(),
-        ),
-        rot_from_columns(y.cross(&z), y, z),
-    );
+    // The node face toward the link, and the link level on it with the end that needs the
+    // least turn.
+    let (mated, n) = mated_link_pose(&link, &node);
     let shift = |l: &Isometry3<f64>, out: f64, up: f64| {
         Isometry3::from_parts(
             Translation3::from(l.translation.vector + n * out + Vector3::new(0.0, 0.0, up)),
