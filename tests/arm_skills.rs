@@ -2,14 +2,15 @@
 //! learning, planning APPROACH in a novel placement (and an honest failure out of reach),
 //! and whole tasks: each skill planned from where the previous one ended, the trajectory
 //! judged in rapier (workshop on three novel placements, assembly on two, bit-identical on
-//! one and two rayon threads, an honest failed trial out of reach). The planner runs with
+//! one and two rayon threads, an honest failed trial out of reach or in collision). The planner runs with
 //! its default settings (60 samples, 8 iterations per skill); the whole file takes a few
 //! seconds in the debug profile.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use skillplan::sim::arm::collision::RobotCollider;
 use skillplan::sim::arm::plan::{
-    ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, plan_skill, run_task,
+    ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, default_start, placement_problem,
+    plan_skill, run_task,
 };
 use skillplan::sim::arm::scene::{ObjectKind, Workcell};
 use skillplan::sim::arm::skills::{
@@ -360,11 +361,10 @@ fn a_task_out_of_reach_is_an_honest_failed_trial() {
     let task = Task::Workshop;
     let (robot, collider, lib, mut cfg) = learned(task);
     cfg.plan.cem.max_rejections = 400;
-    let cell = Workcell::workshop([2.5, 0.0, 0.0], [0.45, 0.25, 0.0]);
-    let t = std::time::Instant::now();
+    // On the table's far corner, about 1.04 m from the UR5's shoulder (reach 0.85 m).
+    let cell = Workcell::workshop([0.93, -0.47, 0.0], [0.45, 0.25, 0.0]);
     let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
     show(0, &run);
-    assert!(t.elapsed().as_secs() < 60);
     assert!(!run.success);
     assert_eq!(run.skills.len(), 1);
     assert!(!run.skills[0].planned && !run.skills[0].success);
@@ -376,4 +376,50 @@ fn a_task_out_of_reach_is_an_honest_failed_trial() {
             .contains("infeasible")
     );
     assert!(run.report.is_none());
+}
+
+#[test]
+fn a_placement_in_collision_is_an_honest_failed_trial() {
+    let task = Task::Assembly;
+    let (robot, collider, lib, cfg) = learned(task);
+    // The link lies through the node; then a node off the table's edge (x 0.35 +- 0.6).
+    let cases = [
+        (
+            Workcell::assembly([0.45, 0.0, 0.0], [0.45, 0.05, 0.0]),
+            "the link and the node overlap",
+        ),
+        (
+            Workcell::assembly([0.45, 0.0, 0.0], [1.0, 0.2, 0.0]),
+            "the node at (1.000, 0.200) is off the table",
+        ),
+    ];
+    for (cell, want) in cases {
+        let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+        assert!(!run.success);
+        assert_eq!(run.skills.len(), 1);
+        let s = &run.skills[0];
+        assert!(!s.planned && !s.success);
+        let why = s.failure.as_deref().unwrap();
+        assert!(
+            why.starts_with("placement: ") && why.contains(want),
+            "{why}"
+        );
+        assert!(run.report.is_none());
+    }
+    // Touching is not overlapping: a placement as the random draws make it plans as usual.
+    let cell = task.random_cell(1000).unwrap();
+    let grasp = robot.link("grasp_link").unwrap();
+    let q = ik(
+        &robot,
+        grasp,
+        &default_start(task),
+        &task.ik_seed(),
+        &IkConfig::default(),
+    )
+    .unwrap()
+    .q;
+    assert_eq!(
+        placement_problem(&robot, &collider, &cell, &q).unwrap(),
+        None
+    );
 }

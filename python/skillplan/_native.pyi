@@ -413,7 +413,32 @@ class NativeArmDemonstrations:
     def data(self) -> List[Dict[str, Any]]: ...
     def learn(self, seed: int) -> NativeSkillLibrary: ...
     def run_task(
-        self, library: NativeSkillLibrary, seed: int, *, distances: bool = False
+        self,
+        library: NativeSkillLibrary,
+        seed: int,
+        *,
+        scene: Optional[NativeScene] = None,
+        distances: bool = False,
+        n_samples: Optional[int] = None,
+        n_iter: Optional[int] = None,
+        alpha: Optional[float] = None,
+        beta: Optional[float] = None,
+        plan_seed: int = 0,
+    ) -> Dict[str, Any]: ...
+    def plan_skill(
+        self,
+        library: NativeSkillLibrary,
+        skill: str,
+        seed: int,
+        *,
+        scene: Optional[NativeScene] = None,
+        start: Optional[Tuple[Any, ...]] = None,
+        goal: bool = True,
+        n_samples: Optional[int] = None,
+        n_iter: Optional[int] = None,
+        alpha: Optional[float] = None,
+        beta: Optional[float] = None,
+        plan_seed: int = 0,
     ) -> Dict[str, Any]: ...
 
 def arm_task_skills(task: str) -> List[str]: ...

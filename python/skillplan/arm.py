@@ -49,6 +49,10 @@ __all__ = [
     "TRIAL_KEYS",
     "demonstrate",
     "learn",
+    "FIGURE_PLANNER",
+    "PLANNER_KEYS",
+    "PLAN_KEYS",
+    "plan_skill",
     "plot_costs",
     "plot_distances",
     "run_task",
@@ -696,17 +700,69 @@ def learn(task: str, demonstrations: Optional[Demonstrations] = None, seed: int 
     return lib
 
 
+def _planner(planner: Dict[str, Any]) -> Dict[str, Any]:
+    unknown = set(planner) - set(PLANNER_KEYS)
+    if unknown:
+        raise ValueError(
+            f"unknown planner setting(s) {sorted(unknown)}; expected some of {list(PLANNER_KEYS)}"
+        )
+    out: Dict[str, Any] = {}
+    for k in ("n_samples", "n_iter"):
+        if planner.get(k) is not None:
+            out[k] = check_int(planner[k], k, 2 if k == "n_samples" else 1)
+    for k in ("alpha", "beta"):
+        if planner.get(k) is not None:
+            out[k] = float(planner[k])
+    if planner.get("plan_seed") is not None:
+        out["plan_seed"] = check_seed(planner["plan_seed"])
+    return out
+
+
+#: Planner settings :func:`run_task` and :func:`plan_skill` accept as keywords (``None``
+#: keeps the default: 60 samples, 8 iterations, alpha 0.7, beta 1, planner seed 0).
+PLANNER_KEYS: Tuple[str, ...] = ("n_samples", "n_iter", "alpha", "beta", "plan_seed")
+
+#: The planner of the paper's cost figure: 30 iterations with alpha 0.75.
+FIGURE_PLANNER: Dict[str, Any] = {"n_iter": 30, "alpha": 0.75}
+
+
+def _skills_and_demos(task: str, skills, demonstrations: Optional[Demonstrations]):
+    from ._skill import SkillLibrary
+
+    if not isinstance(skills, SkillLibrary):
+        raise ValueError(f"skills must be a SkillLibrary, got {type(skills).__name__}")
+    if demonstrations is None:
+        demonstrations = getattr(skills, "_arm_demonstrations", None)
+        if demonstrations is not None and demonstrations.task != task:
+            demonstrations = None
+    return _demos(task, demonstrations)
+
+
+def _task_scene(scene: Optional["Scene"]):
+    if scene is None:
+        return None
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a skillplan.arm.Scene, got {type(scene).__name__}")
+    return scene.native
+
+
 def run_task(
     task: str,
     skills,
     seed: int,
     *,
+    scene: Optional["Scene"] = None,
     demonstrations: Optional[Demonstrations] = None,
     distances: bool = False,
+    **planner: Any,
 ) -> Dict[str, Any]:
-    """One trial of ``task`` on the novel placement of ``seed``: each skill planned with
-    ``skills`` (a :class:`~skillplan.SkillLibrary`) from the end of the previous one (the
-    next skill's model as goal), the whole trajectory run in rapier.
+    """One trial of ``task`` on the novel placement of ``seed`` (or on ``scene``, whose
+    first two objects must be the task's: link and node, or sander and vise): each skill
+    planned with ``skills`` (a :class:`~skillplan.SkillLibrary`) from the end of the
+    previous one (the next skill's model as goal), the whole trajectory run in rapier.
+
+    ``planner``: any of :data:`PLANNER_KEYS` (e.g. ``beta=0`` plans without the goal
+    term, ``**FIGURE_PLANNER`` as in the paper's cost figure).
 
     The per-skill errors are against the demonstrated skill ends of ``demonstrations``
     (default: those ``skills`` were learned from by :func:`learn`, else the built-in ones).
@@ -718,21 +774,106 @@ def run_task(
     (:data:`SKILL_KEYS`) ``name``, ``planned``, ``success``, ``position_error`` (m) and
     ``angle_error`` (rad) against the demonstrated end (``None`` if not planned),
     ``plan_seconds``, ``costs`` (per CEM iteration), ``rejected`` (samples by reason),
-    ``steps`` and ``failure`` (why it was not planned, or ``None``). With ``distances``
-    each skill also has ``distance``: the grasp frame's distance (m) to the skill's object
-    at each of its steps.
+    ``steps`` and ``failure`` (why it was not planned, or ``None``; a placement with
+    objects off the table or interpenetrating, or touching the robot's start pose, fails
+    its first skill with ``"placement: ..."``; one out of reach runs out of the planner's
+    rejection budget). With ``distances`` each skill also has ``distance``: the grasp
+    frame's distance (m) to the skill's object at each of its steps.
     """
-    from ._skill import SkillLibrary
-
     task = _task(task)
-    if not isinstance(skills, SkillLibrary):
-        raise ValueError(f"skills must be a SkillLibrary, got {type(skills).__name__}")
-    if demonstrations is None:
-        demonstrations = getattr(skills, "_arm_demonstrations", None)
-        if demonstrations is not None and demonstrations.task != task:
-            demonstrations = None
-    demos = _demos(task, demonstrations)
-    return demos._native.run_task(skills._native, check_seed(seed), distances=bool(distances))
+    demos = _skills_and_demos(task, skills, demonstrations)
+    return demos._native.run_task(
+        skills._native,
+        check_seed(seed),
+        scene=_task_scene(scene),
+        distances=bool(distances),
+        **_planner(planner),
+    )
+
+
+#: Keys of a skill plan (:func:`plan_skill`).
+PLAN_KEYS: Tuple[str, ...] = (
+    "name",
+    "goal",
+    "success",
+    "plan_seconds",
+    "costs",
+    "rejected",
+    "dt",
+    "q",
+    "gripper",
+    "ee",
+    "objects",
+    "end",
+)
+
+
+def plan_skill(
+    task: str,
+    skills,
+    skill: str,
+    seed: int = 1000,
+    *,
+    scene: Optional["Scene"] = None,
+    start: Optional[Dict[str, Any]] = None,
+    goal: bool = True,
+    demonstrations: Optional[Demonstrations] = None,
+    **planner: Any,
+) -> Dict[str, Any]:
+    """Plans one ``skill`` of ``task`` with ``skills`` (the next skill's model as the goal
+    term unless ``goal=False``) on the placement of ``seed`` (or ``scene``), from ``start``
+    (the ``"end"`` of a previous plan, so that skills chain) or from the task's start pose
+    with the gripper open. The plan is rolled out with the planner's kinematic replica of
+    grasping and mating, not run in rapier (:func:`run_task` does that).
+
+    ``planner``: any of :data:`PLANNER_KEYS`.
+
+    Returns a dict (:data:`PLAN_KEYS`): ``name``, ``goal`` (the goal skill or ``None``),
+    ``success`` (the skill did its job), ``plan_seconds``, ``costs`` (per iteration),
+    ``rejected`` (samples by reason), ``dt`` (s per step), ``q`` ``(n, dof)``, ``gripper``
+    ``(n,)`` bool (closed), ``ee`` ``(n, 4, 4)`` (the grasp frame), ``objects`` ``(n,
+    n_objects, 4, 4)``, and ``end``: ``{"q", "gripper", "objects", "grasp", "mated",
+    "jaw"}`` (``grasp`` the held object in the grasp frame, or ``None``). Raises
+    :class:`~skillplan.InfeasibleError` when every sample is rejected within the budget.
+    """
+    task = _task(task)
+    demos = _skills_and_demos(task, skills, demonstrations)
+    if start is not None:
+        try:
+            start = (
+                [float(v) for v in np.asarray(start["q"], dtype=np.float64).ravel()],
+                bool(start["gripper"]),
+                np.ascontiguousarray(start["objects"], dtype=np.float64),
+                None
+                if start["grasp"] is None
+                else np.ascontiguousarray(start["grasp"], dtype=np.float64),
+                bool(start["mated"]),
+                float(start["jaw"]),
+            )
+        except (KeyError, TypeError) as e:
+            raise ValueError(
+                "start must be the 'end' of a plan: a dict with q, gripper, objects, grasp, "
+                f"mated, jaw ({e})"
+            ) from None
+    out = demos._native.plan_skill(
+        skills._native,
+        str(skill),
+        check_seed(seed),
+        scene=_task_scene(scene),
+        start=start,
+        goal=bool(goal),
+        **_planner(planner),
+    )
+    q, gripper, objects, grasp, mated, jaw = out["end"]
+    out["end"] = {
+        "q": np.asarray(q),
+        "gripper": gripper,
+        "objects": objects,
+        "grasp": grasp,
+        "mated": mated,
+        "jaw": jaw,
+    }
+    return out
 
 
 def _progress(total: int, enabled: bool):
@@ -787,16 +928,20 @@ def trials(
     demonstrations: Optional[Demonstrations] = None,
     progress: bool = False,
     plots: Optional[PathLike] = None,
+    **planner: Any,
 ) -> Dict[str, Any]:
     """The paper's arm experiment: learn ``task``'s skills (unless ``skills`` is given) from
     ``demonstrations`` (default: the built-in ones), then ``n_trials`` trials on the novel
-    placements of seeds ``seed, seed + 1, ...`` (:func:`run_task`).
+    placements of seeds ``seed, seed + 1, ...`` (:func:`run_task`, with ``planner``'s
+    settings, e.g. ``beta=0``).
 
     Returns ``{"task", "trials": [...], "success_rate", "skills": summarize(...),
-    "seconds"}``. ``progress`` shows a tqdm bar on stderr. ``plots`` (a folder) receives
-    ``<task>_costs.png`` (cost per CEM iteration per skill, the first trial) and
-    ``<task>_distance.png`` (the grasp frame's distance to each skill's object over time,
-    the first trial); needs matplotlib.
+    "seconds"}``. ``progress`` shows a tqdm bar on stderr. ``plots`` (a folder) receives the
+    paper's two figures, from a run of the first placement planned as in the paper
+    (:data:`FIGURE_PLANNER`: 30 iterations, alpha 0.75, each skill with its goal):
+    ``<task>_costs.png`` (cost per iteration per skill) and ``<task>_distance.png`` (the
+    grasp frame's distance to each skill's object over time); needs matplotlib. That run
+    is returned as ``"figure_trial"`` and does not count among the trials.
     """
     import time
 
@@ -811,29 +956,28 @@ def trials(
     runs = []
     try:
         for i in range(n_trials):
-            want = plots is not None and i == 0
-            runs.append(run_task(task, skills, seed + i, demonstrations=demos, distances=want))
+            runs.append(run_task(task, skills, seed + i, demonstrations=demos, **planner))
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(success=sum(r["success"] for r in runs))
     finally:
         if bar is not None:
             bar.close()
-    if plots is not None:
-        os.makedirs(os.fspath(plots), exist_ok=True)
-        plot_costs(runs[0], os.path.join(os.fspath(plots), f"{task}_costs.png"))
-        plot_distances(runs[0], os.path.join(os.fspath(plots), f"{task}_distance.png"))
-        runs[0] = dict(runs[0])
-        runs[0]["skills"] = [
-            {k: v for k, v in s.items() if k != "distance"} for s in runs[0]["skills"]
-        ]
-    return {
+    out = {
         "task": task,
         "trials": runs,
         "success_rate": sum(bool(r["success"]) for r in runs) / len(runs),
         "skills": summarize(task, runs),
         "seconds": time.perf_counter() - t0,
     }
+    if plots is not None:
+        figure = dict(planner, **FIGURE_PLANNER)
+        fig_run = run_task(task, skills, seed, demonstrations=demos, distances=True, **figure)
+        os.makedirs(os.fspath(plots), exist_ok=True)
+        plot_costs(fig_run, os.path.join(os.fspath(plots), f"{task}_costs.png"))
+        plot_distances(fig_run, os.path.join(os.fspath(plots), f"{task}_distance.png"))
+        out["figure_trial"] = fig_run
+    return out
 
 
 def plot_costs(trial: Dict[str, Any], path: Optional[PathLike] = None):

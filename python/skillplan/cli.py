@@ -9,8 +9,8 @@ Commands (see the design notes; their JSON is a contract)::
                           [--random-start] [--json] [--trial OUT.csv] [--png OUT.png]
     skillplan needle table [--skills SKILLS.json | --data DATA_DIR] [--levels 10]
                            [--obstacles 2] [--seed N] [--methods ...] [--json] [--plots DIR]
-    skillplan arm assembly [--trials N] [--seed N] [--json] [--plots DIR]
-    skillplan arm workshop [--trials N] [--seed N] [--json] [--plots DIR]
+    skillplan arm assembly [--trials N] [--seed N] [--beta B] [--json] [--plots DIR]
+    skillplan arm workshop [--trials N] [--seed N] [--beta B] [--json] [--plots DIR]
 
 ``LEVEL`` is a level file or ``random:SEED[:OBSTACLES[:GATES]]`` (a generated level, planned
 from the random start).
@@ -172,7 +172,18 @@ def build_parser() -> argparse.ArgumentParser:
         tp.add_argument("--trials", type=_pos_int, default=10, metavar="N", help="trials (default 10)")
         tp.add_argument("--seed", type=_nonneg_int, default=1000, help="seed of the first placement (default 1000)")
         tp.add_argument("--json", action="store_true", help="print the result as JSON")
-        tp.add_argument("--plots", metavar="DIR", help="write cost-per-iteration and distance figures (first trial)")
+        tp.add_argument(
+            "--beta",
+            type=_nonneg_float,
+            default=1.0,
+            help="weight of the goal term (default 1; 0 plans each skill without the next one's model)",
+        )
+        tp.add_argument(
+            "--plots",
+            metavar="DIR",
+            help="write the paper's figures (cost per iteration over 30 iterations with alpha "
+            "0.75; grasp frame to object over time), from the first placement",
+        )
         tp.set_defaults(func=_arm_task, task=task)
     return parser
 
@@ -187,6 +198,16 @@ def _nonneg_int(s: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an int >= 0, got {s!r}") from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected an int >= 0, got {s!r}")
+    return v
+
+
+def _nonneg_float(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {s!r}") from None
+    if not (v >= 0.0 and v != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {s!r}")
     return v
 
 
@@ -462,8 +483,39 @@ def format_arm_table(result: Dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def format_arm_trial(trial: Dict[str, Any]) -> str:
+    """One line per arm trial (:func:`skillplan.arm.run_task`): outcome, planning time,
+    each skill with its end errors, or why it failed."""
+    parts = []
+    for s in trial["skills"]:
+        mark = "ok" if s["success"] else "FAIL"
+        if s["position_error"] is not None:
+            what = f"{1e3 * s['position_error']:.1f} mm, {s['angle_error']:.3f} rad"
+        else:
+            what = s["failure"] or "not planned"
+        parts.append(f"{s['name']} {mark} ({what})")
+    extra = []
+    if trial["collisions"]:
+        extra.append(f"{trial['collisions']} collision(s)")
+    if trial["knocked_over"]:
+        extra.append("knocked over")
+    return (
+        f"seed {trial['seed']}: {'success' if trial['success'] else 'failure'} in "
+        f"{trial['plan_seconds']:.2f} s{'; ' + ', '.join(extra) if extra else ''}: "
+        + "; ".join(parts)
+    )
+
+
 def _arm_json(result: Dict[str, Any]) -> Dict[str, Any]:
-    keys = ("name", "success", "position_error", "angle_error", "plan_seconds", "costs")
+    keys = (
+        "name",
+        "success",
+        "position_error",
+        "angle_error",
+        "plan_seconds",
+        "costs",
+        "failure",
+    )
     return {
         "trials": [
             {
@@ -471,6 +523,7 @@ def _arm_json(result: Dict[str, Any]) -> Dict[str, Any]:
                 "success": t["success"],
                 "collisions": t["collisions"],
                 "knocked_over": t["knocked_over"],
+                "plan_seconds": t["plan_seconds"],
                 "skills": [{k: s[k] for k in keys} for s in t["skills"]],
             }
             for t in result["trials"]
@@ -484,7 +537,12 @@ def _arm_task(args: argparse.Namespace) -> int:
 
     progress = (not args.json) and sys.stderr.isatty()
     result = arm.trials(
-        args.task, n_trials=args.trials, seed=args.seed, progress=progress, plots=args.plots
+        args.task,
+        n_trials=args.trials,
+        seed=args.seed,
+        progress=progress,
+        plots=args.plots,
+        beta=args.beta,
     )
     if args.json:
         print(json.dumps(_arm_json(result), indent=2))
@@ -495,7 +553,10 @@ def _arm_task(args: argparse.Namespace) -> int:
     print(
         f"{args.task}: {n} trial(s) on novel placements (seeds {args.seed}..{last}); "
         f"skills learned from {n_demos} built-in demonstrations (seed {demo_seed})"
+        + ("" if args.beta == 1.0 else f"; goal weight {args.beta:g}")
     )
+    for t in result["trials"]:
+        print(format_arm_trial(t))
     print(format_arm_table(result))
     ok = sum(bool(t["success"]) for t in result["trials"])
     coll = sum(t["collisions"] > 0 for t in result["trials"])

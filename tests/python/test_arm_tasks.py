@@ -113,3 +113,99 @@ def test_cli_bad_trials_exits_2(bad):
     p = run("arm", "workshop", "--trials", bad)
     assert p.returncode == 2
     assert "--trials" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.fixture(scope="module")
+def assembly_skills():
+    return arm.learn("assembly")
+
+
+def test_plan_skill_chains_the_workshop_from_end_to_start(workshop_skills):
+    robot = arm.Robot.ur5()
+    start = None
+    for name in arm.task_skills("workshop"):
+        p = arm.plan_skill("workshop", workshop_skills, name, 1003, start=start)
+        assert set(p) == set(arm.PLAN_KEYS)
+        n = p["q"].shape[0]
+        assert p["q"].shape == (n, robot.dof) and p["ee"].shape == (n, 4, 4)
+        assert p["objects"].shape == (n, 2, 4, 4) and p["gripper"].shape == (n,)
+        assert p["success"], (name, p["rejected"])
+        assert p["goal"] == {"APPROACH": "GRASP", "GRASP": "LIFT", "LIFT": None}[name]
+        # The rollout's grasp frame is the robot's FK of its joints.
+        for i in (0, n - 1):
+            np.testing.assert_allclose(robot.fk(p["q"][i], "grasp_link"), p["ee"][i], atol=1e-9)
+        if start is not None:
+            # Each skill starts where the last ended.
+            np.testing.assert_array_equal(p["q"][0], start["q"])
+        start = p["end"]
+    # LIFT ends holding the sander (object 0 in the grasp frame) above the vise.
+    assert start["grasp"] is not None and start["gripper"]
+    sander, vise = start["objects"][0], start["objects"][1]
+    assert sander[2, 3] > vise[2, 3] + 0.05
+    with pytest.raises(ValueError, match="not one of workshop's skills"):
+        arm.plan_skill("workshop", workshop_skills, "PLACE", 1003)
+    with pytest.raises(ValueError, match="start must be the 'end' of a plan"):
+        arm.plan_skill("workshop", workshop_skills, "GRASP", 1003, start={"q": [0.0]})
+    with pytest.raises(ValueError, match="unknown planner setting"):
+        arm.plan_skill("workshop", workshop_skills, "GRASP", 1003, iterations=3)
+    with pytest.raises(ValueError, match="alpha must be in"):
+        arm.plan_skill("workshop", workshop_skills, "GRASP", 1003, alpha=1.5)
+
+
+@pytest.mark.parametrize("task", ["workshop", "assembly"])
+def test_the_cost_falls_over_the_papers_thirty_iterations_for_every_skill(task, assembly_skills):
+    skills = assembly_skills if task == "assembly" else arm.learn("workshop")
+    r = arm.run_task(task, skills, 1000, **arm.FIGURE_PLANNER)
+    assert r["success"]
+    assert [s["name"] for s in r["skills"]] == arm.task_skills(task)
+    for s in r["skills"]:
+        c = np.asarray(s["costs"])
+        assert c.shape == (30,) and np.all(np.isfinite(c)), s["name"]
+        # Lower at the end than at the start, and the end is within 1% of the lowest.
+        assert c[-1] < c[0], (s["name"], c)
+        assert c[-1] <= c.min() + 0.01 * abs(c.min()), (s["name"], c)
+
+
+def test_without_the_goal_term_fewer_workshop_trials_succeed():
+    full = arm.trials("workshop", 10, seed=1000)
+    blind = arm.trials("workshop", 10, seed=1000, beta=0.0)
+    ok = lambda r: sum(t["success"] for t in r["trials"])  # noqa: E731
+    assert ok(full) >= 9
+    assert ok(blind) < ok(full), (ok(blind), ok(full))
+
+
+def test_a_placement_in_collision_fails_that_trial_only(assembly_skills):
+    through = arm.Scene.assembly((0.45, 0.0, 0.0), (0.45, 0.05, 0.0))
+    r = arm.run_task("assembly", assembly_skills, 0, scene=through)
+    assert not r["success"] and len(r["skills"]) == 1
+    assert r["skills"][0]["failure"].startswith("placement: the link and the node overlap")
+    far = arm.Scene.assembly((1.5, 0.0, 0.0), (0.45, 0.3, 0.0))
+    r = arm.run_task("assembly", assembly_skills, 0, scene=far)
+    assert not r["success"] and "off the table" in r["skills"][0]["failure"]
+    with pytest.raises(ValueError, match="needs a"):
+        arm.run_task("assembly", assembly_skills, 0, scene=arm.Scene.workshop((0.4, 0, 0), (0.5, 0.3, 0)))
+
+
+_THREADS_SCRIPT = """
+import hashlib, json
+from skillplan import arm
+lib = arm.learn("assembly")
+r = arm.run_task("assembly", lib, 1000)
+for s in r["skills"]:
+    s.pop("plan_seconds")
+r.pop("plan_seconds")
+print(hashlib.sha256((lib.to_json() + json.dumps(r, sort_keys=True)).encode()).hexdigest())
+"""
+
+
+def test_learning_and_an_assembly_run_do_not_depend_on_the_thread_count():
+    import os
+
+    digests = set()
+    for threads in ("1", "2"):
+        env = {**os.environ, "RAYON_NUM_THREADS": threads}
+        out = subprocess.run(
+            [sys.executable, "-c", _THREADS_SCRIPT], env=env, capture_output=True, text=True, check=True
+        )
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1, digests

@@ -74,6 +74,36 @@ impl Standardizer {
         Ok(Self { mean, scale })
     }
 
+    /// Raises each scale to at least `floor` (per feature): the resolution below which
+    /// differences do not matter (a sensor's noise, a controller's precision). Without it, a
+    /// feature the demonstrations held almost exactly still (a hand at rest while the
+    /// gripper opens) makes every sub-millimetre deviation cost like a blunder.
+    ///
+    /// ```
+    /// # use skillplan_core::skill::Standardizer;
+    /// let s = Standardizer { mean: vec![0.0, 0.0], scale: vec![1e-7, 2.0] };
+    /// assert_eq!(s.with_floor(&[1e-3, 1e-3]).unwrap().scale, vec![1e-3, 2.0]);
+    /// ```
+    pub fn with_floor(mut self, floor: &[f64]) -> Result<Self> {
+        if floor.len() != self.scale.len() {
+            return Err(Error::Dimension {
+                what: "standardizer floor against features".into(),
+                expected: self.scale.len(),
+                got: floor.len(),
+            });
+        }
+        if let Some(j) = floor.iter().position(|f| !(f.is_finite() && *f >= 0.0)) {
+            return Err(Error::config(
+                "standardizer floor",
+                format!("entry {j} is {}; floors must be finite and >= 0", floor[j]),
+            ));
+        }
+        for (s, f) in self.scale.iter_mut().zip(floor) {
+            *s = s.max(*f);
+        }
+        Ok(self)
+    }
+
     /// Number of features.
     pub fn n_features(&self) -> usize {
         self.mean.len()
@@ -198,6 +228,18 @@ impl SkillModel {
         x: &Rows<'_>,
         config: &GmmConfig,
     ) -> Result<Self> {
+        Self::fit_with_floor(action, feature_names, x, &vec![0.0; x.n_cols()], config)
+    }
+
+    /// As [`SkillModel::fit`], with the standardiser's scales raised to at least `floor`
+    /// ([`Standardizer::with_floor`]).
+    pub fn fit_with_floor(
+        action: impl Into<String>,
+        feature_names: Vec<String>,
+        x: &Rows<'_>,
+        floor: &[f64],
+        config: &GmmConfig,
+    ) -> Result<Self> {
         let action = action.into();
         if feature_names.len() != x.n_cols() {
             return Err(Error::Dimension {
@@ -206,7 +248,7 @@ impl SkillModel {
                 got: feature_names.len(),
             });
         }
-        let standardizer = Standardizer::fit(x)?;
+        let standardizer = Standardizer::fit(x)?.with_floor(floor)?;
         let gmm = config.fit(&standardizer.transform(x), None)?;
         Self::new(action, feature_names, standardizer, gmm)
     }

@@ -129,7 +129,7 @@ fn qs_of<'a>(robot: &Robot, qs: &'a PyReadonlyArray2<'_, f64>, what: &str) -> Py
 }
 
 /// Row-major 4x4 of an isometry.
-fn homogeneous(iso: &Isometry3<f64>) -> [f64; 16] {
+pub(crate) fn homogeneous(iso: &Isometry3<f64>) -> [f64; 16] {
     let m = iso.to_homogeneous();
     let mut out = [0.0; 16];
     for r in 0..4 {
@@ -167,8 +167,16 @@ fn pose_to_py<'py>(py: Python<'py>, pose: &Isometry3<f64>) -> PyResult<Bound<'py
 
 /// A `(4, 4)` homogeneous transform as an isometry: finite, last row `(0, 0, 0, 1)`, a
 /// rotation block orthonormal within 1e-6 with determinant +1.
-fn pose_from_py(a: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Isometry3<f64>> {
-    let v = a.as_array();
+pub(crate) fn pose_from_py(a: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Isometry3<f64>> {
+    pose_from_view(a.as_array(), what)
+}
+
+/// A (4, 4) homogeneous transform as an isometry, checked (finite, last row, orthonormal
+/// rotation).
+pub(crate) fn pose_from_view(
+    v: numpy::ndarray::ArrayView2<'_, f64>,
+    what: &str,
+) -> PyResult<Isometry3<f64>> {
     if v.shape() != [4, 4] {
         return Err(PyValueError::new_err(format!(
             "{what} must be a (4, 4) homogeneous transform, got shape {:?}",
@@ -627,7 +635,7 @@ fn finite3(v: [f64; 3], what: &str) -> PyResult<[f64; 3]> {
 #[pyclass(module = "skillplan._native", name = "NativeScene", frozen)]
 #[derive(Debug)]
 pub(crate) struct PyScene {
-    cell: Workcell,
+    pub(crate) cell: Workcell,
     scene: StaticScene,
 }
 

@@ -16,20 +16,25 @@
 use std::sync::{Arc, OnceLock};
 
 use nalgebra::Isometry3;
-use numpy::IntoPyArray;
+use numpy::{IntoPyArray, PyReadonlyArray2, PyReadonlyArray3};
 use numpy::ndarray::{Array1, Array2, Array3, Array4};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use skillplan_sim::arm::collision::RobotCollider;
 use skillplan_sim::arm::execute::Gripper;
-use skillplan_sim::arm::plan::{DemoEnds, TaskConfig, TaskRun, run_task};
+use skillplan_sim::arm::plan::{
+    ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, default_start, plan_skill, run_task,
+    skill_done,
+};
 use skillplan_sim::arm::scene::Workcell;
 use skillplan_sim::arm::skills::{
-    DemoConfig, Demonstration, LearnConfig, Task, demonstrations, learn, segment,
+    DemoConfig, Demonstration, LearnConfig, Task, WorldState, demonstrations, learn, segment,
+    task_kinds,
 };
-use skillplan_sim::arm::{Robot, fk_link};
+use skillplan_sim::arm::{IkConfig, Robot, fk_link, ik};
 
+use crate::arm::{PyScene, homogeneous, pose_from_py, pose_from_view};
 use crate::errors::detached_sim;
 use crate::skill::PySkillLibrary;
 
@@ -50,16 +55,6 @@ fn task_name(task: Task) -> &'static str {
     }
 }
 
-fn homogeneous(iso: &nalgebra::Isometry3<f64>) -> [f64; 16] {
-    let m = iso.to_homogeneous();
-    let mut out = [0.0; 16];
-    for r in 0..4 {
-        for c in 0..4 {
-            out[4 * r + c] = m[(r, c)];
-        }
-    }
-    out
-}
 
 /// Seeded demonstrations of one task, with the task's robot (immutable).
 #[pyclass(module = "skillplan._native", name = "NativeArmDemonstrations", frozen)]
@@ -205,31 +200,45 @@ impl PyArmDemonstrations {
     }
 
     /// One trial: the task's skills planned one after the other with `library` on the
-    /// novel placement of `seed`, the whole trajectory run in rapier; errors against these
-    /// demonstrations' skill ends (GIL released). See the module doc for the dict.
-    #[pyo3(signature = (library, seed, *, distances=false))]
+    /// novel placement of `seed` (or on `scene`), the whole trajectory run in rapier; errors
+    /// against these demonstrations' skill ends (GIL released). See the module doc for the
+    /// dict. `n_samples`, `n_iter`, `alpha`, `beta` and `plan_seed` change the planner.
+    #[pyo3(signature = (library, seed, *, scene=None, distances=false, n_samples=None,
+        n_iter=None, alpha=None, beta=None, plan_seed=0))]
     fn run_task<'py>(
         &self,
         py: Python<'py>,
         library: &PySkillLibrary,
         seed: u64,
+        scene: Option<PyRef<'py, PyScene>>,
         distances: bool,
+        n_samples: Option<usize>,
+        n_iter: Option<usize>,
+        alpha: Option<f64>,
+        beta: Option<f64>,
+        plan_seed: u64,
     ) -> PyResult<Bound<'py, PyDict>> {
         let collider = self.collider(py)?;
         let robot = self.robot.clone();
         let demos = self.demos.clone();
         let lib = library.inner.clone();
         let task = self.task;
-        let dt = TaskConfig::default().plan.dt;
+        let plan = plan_config(n_samples, n_iter, alpha, beta, plan_seed)?;
+        let dt = plan.dt;
+        let given = scene.map(|s| task_cell(task, &s.cell)).transpose()?;
         let (run, dist) = detached_sim(py, || {
             let cfg = TaskConfig {
                 ends: Some(DemoEnds::from_demos(
                     &demos,
                     LearnConfig::default().min_len,
                 )?),
+                plan,
                 ..TaskConfig::default()
             };
-            let cell = task.random_cell(seed)?;
+            let cell = match given {
+                Some(c) => c,
+                None => task.random_cell(seed)?,
+            };
             let run = run_task(task, &robot, &collider, &cell, &lib, &cfg)?;
             let dist = if distances {
                 Some(skill_distances(&robot, &cell, &run)?)
@@ -265,6 +274,113 @@ impl PyArmDemonstrations {
             skills.append(d)?;
         }
         out.set_item("skills", skills)?;
+        Ok(out)
+    }
+
+    /// One skill planned with `library` (the next skill's model as goal unless `goal` is
+    /// false) from `start` (the `end` of a previous plan: `(q, gripper_closed, objects,
+    /// grasp, mated, jaw)`), or from the task's start pose with the gripper open, on the
+    /// placement of `seed` (or `scene`). Not executed in rapier. GIL released. Returns
+    /// `{"name", "goal", "success", "plan_seconds", "costs", "rejected", "dt", "q" (n, dof),
+    /// "gripper" (n,) bool, "ee" (n, 4, 4), "objects" (n, n_objects, 4, 4), "end"}`, where
+    /// `end` is the start tuple of the next skill.
+    #[pyo3(signature = (library, skill, seed, *, scene=None, start=None, goal=true,
+        n_samples=None, n_iter=None, alpha=None, beta=None, plan_seed=0))]
+    fn plan_skill<'py>(
+        &self,
+        py: Python<'py>,
+        library: &PySkillLibrary,
+        skill: &str,
+        seed: u64,
+        scene: Option<PyRef<'py, PyScene>>,
+        start: Option<StartArgs<'py>>,
+        goal: bool,
+        n_samples: Option<usize>,
+        n_iter: Option<usize>,
+        alpha: Option<f64>,
+        beta: Option<f64>,
+        plan_seed: u64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let task = self.task;
+        let skills = task.skills();
+        let k = skills
+            .iter()
+            .position(|s| s.name() == skill)
+            .ok_or_else(|| {
+                PyValueError::new_err(format!(
+                    "skill {skill:?} is not one of {}'s skills {:?}",
+                    task_name(task),
+                    skills.iter().map(|s| s.name()).collect::<Vec<_>>()
+                ))
+            })?;
+        let arm_skill = skills[k];
+        let goal_skill = if goal { skills.get(k + 1).copied() } else { None };
+        let mut pc = plan_config(n_samples, n_iter, alpha, beta, plan_seed)?;
+        pc.cem.action_index = k as u64;
+        let cell = match scene {
+            Some(s) => task_cell(task, &s.cell)?,
+            None => task.random_cell(seed).map_err(crate::errors::sim_to_py)?,
+        };
+        let robot = self.robot.clone();
+        let start_state = match start {
+            Some(a) => Some(a.state(&robot, &cell)?),
+            None => None,
+        };
+        let collider = self.collider(py)?;
+        let lib = library.inner.clone();
+        let dof = robot.dof();
+        let t = std::time::Instant::now();
+        let (plan, success) = detached_sim(py, || {
+            let state = match start_state {
+                Some(s) => s,
+                None => {
+                    let grasp = robot.link_index("grasp_link")?;
+                    let q = ik(
+                        &robot,
+                        grasp,
+                        &default_start(task),
+                        &task.ik_seed(),
+                        &IkConfig::default(),
+                    )?
+                    .q;
+                    ArmState::new(&robot, task, &cell, q)?
+                }
+            };
+            let plan = plan_skill(
+                &robot, &collider, task, &cell, &lib, arm_skill, goal_skill, &state, &pc,
+            )?;
+            let r = &plan.rollout;
+            let ee = r.ee[r.steps() - 1];
+            let success = skill_done(task, &robot, &cell, arm_skill, &r.end, &ee)?;
+            Ok((plan, success))
+        })?;
+        let seconds = t.elapsed().as_secs_f64();
+        let r = &plan.rollout;
+        let n = r.steps();
+        let n_obj = cell.objects.len();
+        let out = PyDict::new(py);
+        out.set_item("name", arm_skill.name())?;
+        out.set_item("goal", goal_skill.map(|g| g.name()))?;
+        out.set_item("success", success)?;
+        out.set_item("plan_seconds", seconds)?;
+        out.set_item("costs", plan.cem.costs())?;
+        out.set_item("rejected", plan.cem.rejected.clone())?;
+        out.set_item("dt", pc.dt)?;
+        out.set_item("q", array2(py, n, dof, r.q.clone())?)?;
+        out.set_item(
+            "gripper",
+            Array1::from_iter(r.gripper.iter().map(|g| *g == Gripper::Close)).into_pyarray(py),
+        )?;
+        let ee: Vec<f64> = r.ee.iter().flat_map(homogeneous).collect();
+        out.set_item("ee", array3(py, n, ee)?)?;
+        let objects: Vec<f64> = r.objects.iter().flatten().flat_map(homogeneous).collect();
+        out.set_item(
+            "objects",
+            Array4::from_shape_vec((n, n_obj, 4, 4), objects)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?
+                .into_pyarray(py),
+        )?;
+        out.set_item("end", end_tuple(py, &r.end)?)?;
         Ok(out)
     }
 
@@ -309,6 +425,159 @@ fn skill_distances(
         out.push(d);
     }
     Ok(out)
+}
+
+/// The planner with the caller's changes, each checked.
+fn plan_config(
+    n_samples: Option<usize>,
+    n_iter: Option<usize>,
+    alpha: Option<f64>,
+    beta: Option<f64>,
+    seed: u64,
+) -> PyResult<PlanConfig> {
+    let mut pc = PlanConfig::default();
+    if let Some(n) = n_samples {
+        if n < 2 {
+            return Err(PyValueError::new_err(format!(
+                "n_samples must be at least 2, got {n}"
+            )));
+        }
+        pc.cem.n_samples = n;
+    }
+    if let Some(n) = n_iter {
+        if n < 1 {
+            return Err(PyValueError::new_err("n_iter must be at least 1, got 0"));
+        }
+        pc.cem.n_iter = n;
+    }
+    if let Some(a) = alpha {
+        if !(a > 0.0 && a <= 1.0) {
+            return Err(PyValueError::new_err(format!(
+                "alpha must be in (0, 1], got {a}"
+            )));
+        }
+        pc.cem.alpha = a;
+    }
+    if let Some(b) = beta {
+        if !(b.is_finite() && b >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "beta must be finite and >= 0, got {b}"
+            )));
+        }
+        pc.cem.beta = b;
+    }
+    pc.cem.seed = seed;
+    Ok(pc)
+}
+
+/// A caller's scene as the task's cell: its first two objects must be the task's.
+fn task_cell(task: Task, cell: &Workcell) -> PyResult<Workcell> {
+    let want = task_kinds(task);
+    let got: Vec<_> = cell.objects.iter().map(|o| o.kind).collect();
+    if got.len() < 2 || got[..2] != want {
+        return Err(PyValueError::new_err(format!(
+            "scene: {} needs a {:?} and a {:?} as its first two objects, got {got:?}",
+            task_name(task),
+            want[0],
+            want[1]
+        )));
+    }
+    Ok(cell.clone())
+}
+
+fn array2(py: Python<'_>, n: usize, m: usize, v: Vec<f64>) -> PyResult<Bound<'_, PyAny>> {
+    Ok(Array2::from_shape_vec((n, m), v)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?
+        .into_pyarray(py)
+        .into_any())
+}
+
+fn array3(py: Python<'_>, n: usize, v: Vec<f64>) -> PyResult<Bound<'_, PyAny>> {
+    Ok(Array3::from_shape_vec((n, 4, 4), v)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?
+        .into_pyarray(py)
+        .into_any())
+}
+
+/// A skill's start as Python gives it back: `(q, gripper_closed, objects (n, 4, 4), grasp
+/// (4, 4) or None, mated, jaw)`.
+#[derive(FromPyObject)]
+struct StartArgs<'py>(
+    Vec<f64>,
+    bool,
+    PyReadonlyArray3<'py, f64>,
+    Option<PyReadonlyArray2<'py, f64>>,
+    bool,
+    f64,
+);
+
+impl StartArgs<'_> {
+    fn state(&self, robot: &Robot, cell: &Workcell) -> PyResult<ArmState> {
+        let StartArgs(q, closed, objects, grasp, mated, jaw) = self;
+        if q.len() != robot.dof() || q.iter().any(|x| !x.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "start: q must be {} finite joint values, got {}",
+                robot.dof(),
+                q.len()
+            )));
+        }
+        let o = objects.as_array();
+        if o.shape() != [cell.objects.len(), 4, 4] {
+            return Err(PyValueError::new_err(format!(
+                "start: objects must have shape ({}, 4, 4), got {:?}",
+                cell.objects.len(),
+                o.shape()
+            )));
+        }
+        let mut poses = Vec::with_capacity(cell.objects.len());
+        for i in 0..cell.objects.len() {
+            poses.push(pose_from_view(
+                o.index_axis(numpy::ndarray::Axis(0), i),
+                &format!("start: objects[{i}]"),
+            )?);
+        }
+        let grasp = grasp
+            .as_ref()
+            .map(|g| pose_from_py(g, "start: grasp"))
+            .transpose()?;
+        if !jaw.is_finite() {
+            return Err(PyValueError::new_err(format!("start: jaw must be finite, got {jaw}")));
+        }
+        Ok(ArmState {
+            q: q.clone(),
+            gripper: if *closed { Gripper::Close } else { Gripper::Open },
+            world: WorldState {
+                objects: poses,
+                grasp,
+                mated: *mated,
+                jaw: *jaw,
+            },
+        })
+    }
+}
+
+fn end_tuple<'py>(py: Python<'py>, end: &ArmState) -> PyResult<Bound<'py, PyAny>> {
+    let n = end.world.objects.len();
+    let objects: Vec<f64> = end.world.objects.iter().flat_map(homogeneous).collect();
+    let objects = array3(py, n, objects)?;
+    let grasp = match &end.world.grasp {
+        Some(g) => Some(
+            Array2::from_shape_vec((4, 4), homogeneous(g).to_vec())
+                .map_err(|e| PyValueError::new_err(e.to_string()))?
+                .into_pyarray(py),
+        ),
+        None => None,
+    };
+    Ok((
+        end.q.clone(),
+        end.gripper == Gripper::Close,
+        objects,
+        grasp,
+        end.world.mated,
+        end.world.jaw,
+    )
+        .into_pyobject(py)?
+        .into_any())
 }
 
 /// The skills of `task`, in order.

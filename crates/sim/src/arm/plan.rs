@@ -806,6 +806,78 @@ impl TaskRun {
     }
 }
 
+/// Deepest overlap (m) of two objects, or of the robot's start pose with the scene, that a
+/// placement may have: touching is fine, interpenetrating bodies are not a scene.
+pub const PLACEMENT_PENETRATION: f64 = 0.001;
+
+/// Why a placement cannot be a trial, if it cannot: an object whose centre is off the
+/// table, two objects that interpenetrate (deeper than [`PLACEMENT_PENETRATION`]), or the
+/// robot at its start configuration `q` touching the scene. An unreachable placement is
+/// not caught here; the planner finds it out within its rejection budget.
+pub fn placement_problem(
+    robot: &Robot,
+    collider: &RobotCollider,
+    cell: &Workcell,
+    q: &[f64],
+) -> Result<Option<String>> {
+    let table = &cell.table.pose.translation;
+    for o in &cell.objects {
+        let c = o.pose.translation.vector;
+        let dx = (c.x - table.x).abs() - 0.5 * super::scene::TABLE_SIZE[0];
+        let dy = (c.y - table.y).abs() - 0.5 * super::scene::TABLE_SIZE[1];
+        if dx > 0.0 || dy > 0.0 {
+            return Ok(Some(format!(
+                "the {} at ({:.3}, {:.3}) is off the table",
+                o.name, c.x, c.y
+            )));
+        }
+    }
+    for (i, a) in cell.objects.iter().enumerate() {
+        for b in &cell.objects[i + 1..] {
+            for (sa, la) in shapes_of(a.kind) {
+                for (sb, lb) in shapes_of(b.kind) {
+                    let c = query::contact(
+                        &convert::pose(&(a.pose * la)),
+                        &*sa,
+                        &convert::pose(&(b.pose * lb)),
+                        &*sb,
+                        0.0,
+                    )
+                    .ok()
+                    .flatten();
+                    if let Some(c) = c.filter(|c| convert::real64(c.dist) < -PLACEMENT_PENETRATION)
+                    {
+                        return Ok(Some(format!(
+                            "the {} and the {} overlap by {:.1} mm",
+                            a.name,
+                            b.name,
+                            -1e3 * convert::real64(c.dist)
+                        )));
+                    }
+                }
+            }
+        }
+    }
+    let scene = cell.static_scene()?;
+    let mut poses = vec![Isometry3::identity(); robot.num_links()];
+    fk_unchecked(robot, q, &mut poses);
+    if let Some((link, body)) = collider.colliding_pairs(&poses, &scene).first() {
+        let other = match body {
+            super::collision::Body::Obstacle(k) => scene
+                .obstacles()
+                .get(*k)
+                .map(|o| o.name.clone())
+                .unwrap_or_default(),
+            super::collision::Body::Link(l) => robot.link_name(*l).to_string(),
+        };
+        return Ok(Some(format!(
+            "the robot's start pose touches the {other} (link {})",
+            robot.link_name(*link)
+        )));
+    }
+    Ok(None)
+}
+
 /// Whether `skill` did its job, judged on the replica's end state with the grasp frame at
 /// `ee`: APPROACH `near`; GRASP grasped; ALIGN grasped, lifted and a link end within 15 cm
 /// of a node face; PLACE mated and held; RELEASE mated and let go; DISENGAGE mated, jaw open
@@ -854,7 +926,7 @@ pub fn skill_done(
 /// away before the lock; [`PlanConfig::place_node_free`] when infeasible otherwise). If
 /// ALIGN or PLACE then cannot be planned, the trial is planned again with the replica's
 /// grasp (`replica_grasp`; the planning times add up). Errors: a start pose IK cannot reach, a missing model; a placement out of
-/// reach is a failed trial, not an error.
+/// reach or in collision ([`placement_problem`]) is a failed trial, not an error.
 pub fn run_task(
     task: Task,
     robot: &Robot,
@@ -910,6 +982,33 @@ fn run_skills(
         })?
         .q;
     let mut state = ArmState::new(robot, task, cell, q0)?;
+    if let Some(why) = placement_problem(robot, collider, cell, &state.q)? {
+        return Ok(TaskRun {
+            task,
+            skills: vec![SkillOutcome {
+                skill: task.skills()[0],
+                planned: false,
+                success: false,
+                position_error: None,
+                angle_error: None,
+                planning_time: Duration::ZERO,
+                costs: Vec::new(),
+                rejected: BTreeMap::new(),
+                steps: 0,
+                end: None,
+                failure: Some(format!("placement: {why}")),
+            }],
+            success: false,
+            collisions: 0,
+            knocked_over: false,
+            report: None,
+            replica_gap: None,
+            q: state.q.clone(),
+            gripper: vec![state.gripper],
+            end: state,
+            planning_time: Duration::ZERO,
+        });
+    }
     let dof = robot.dof();
     let mut q_all = state.q.clone();
     let mut gripper_all = vec![state.gripper];

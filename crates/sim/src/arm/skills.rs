@@ -1370,7 +1370,18 @@ pub struct LearnConfig {
     pub min_len: usize,
     /// Seed of EM.
     pub seed: u64,
+    /// Smallest standardiser scale per feature ([`FEATURE_RESOLUTION`] by default).
+    pub resolution: [f64; N_FEATURES],
 }
+
+/// The resolution of each arm feature, the smallest spread a skill model gives it: a
+/// planning step in time (s), the gripper command as it is, 2 mm in position, 0.01 in a
+/// quaternion component (about 1 degree), 1 cm/s in speed. The demonstrator holds still
+/// while the gripper opens and its hand is exactly where the IK put it, so without a floor
+/// RELEASE's spreads are micrometres and every plan costs 1e18.
+pub const FEATURE_RESOLUTION: [f64; N_FEATURES] = [
+    0.05, 0.0, 0.001, 0.001, 0.001, 0.001, 0.002, 0.002, 0.002, 0.002, 0.005,
+];
 
 impl Default for LearnConfig {
     fn default() -> Self {
@@ -1380,6 +1391,7 @@ impl Default for LearnConfig {
             reg_covar: 1e-3,
             min_len: 3,
             seed: 0,
+            resolution: FEATURE_RESOLUTION,
         }
     }
 }
@@ -1417,10 +1429,11 @@ pub fn learn(demos: &[Demonstration], cfg: &LearnConfig) -> Result<SkillLibrary>
             .n_init(cfg.n_init)
             .reg_covar(cfg.reg_covar)
             .seed(cfg.seed);
-        lib.insert(SkillModel::fit(
+        lib.insert(SkillModel::fit_with_floor(
             skill.name(),
             skill.feature_names(task),
             &x,
+            &cfg.resolution,
             &gmm,
         )?)?;
     }
