@@ -278,3 +278,30 @@ fn random_placements_are_seeded_and_apart() {
         Workcell::random_assembly(2).unwrap()
     );
 }
+
+#[test]
+fn a_link_left_alone_stays_where_it_lies() {
+    // On its round end discs the link is in neutral balance; without rolling resistance
+    // rapier's contact impulses rolled it off the table at yaws near 1.4 rad.
+    let robot = ur5();
+    let q = vec![0.0, -1.2, 1.5, -1.9, -1.57, 0.0, 0.0425];
+    let steps = 500; // 5 s
+    let rows: Vec<f64> = (0..steps).flat_map(|_| q.iter().copied()).collect();
+    let grip = vec![Gripper::Open; steps];
+    for k in 0..8 {
+        let yaw = k as f64 * PI / 8.0;
+        let cell = Workcell::new(vec![SceneObject::resting(
+            "link",
+            ObjectKind::Link,
+            0.39,
+            0.24,
+            yaw,
+        )]);
+        let report = execute(&robot, &cell, &rows, &grip, DT, &ExecuteConfig::default()).unwrap();
+        let moved = (report.final_poses[0].translation.vector
+            - cell.objects[0].pose.translation.vector)
+            .norm();
+        assert!(moved < 0.005, "yaw {yaw:.2}: moved {moved:.4} m");
+        assert!(!report.knocked_over(), "yaw {yaw:.2}: {report:?}");
+    }
+}

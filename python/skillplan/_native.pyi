@@ -398,6 +398,7 @@ def execute(
     tip_threshold: Optional[float] = None,
     contact_tolerance: Optional[float] = None,
     release_grace_steps: Optional[int] = None,
+    rolling_damping: Optional[float] = None,
 ) -> Dict[str, Any]: ...
 def robots_dir() -> str: ...
 

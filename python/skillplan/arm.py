@@ -546,7 +546,9 @@ def execute(
 
     ``config``: ``substeps`` (4), ``grasp_tolerance`` (0.002 m), ``lock_distance`` (0.005
     m), ``lock_angle`` (0.05 rad), ``displacement_threshold`` (0.02 m), ``tip_threshold``
-    (30 degrees), ``contact_tolerance`` (1e-3 m), ``release_grace_steps`` (25).
+    (30 degrees), ``contact_tolerance`` (1e-3 m), ``release_grace_steps`` (25),
+    ``rolling_damping`` (50 1/s: the link's angular damping, standing in for the rolling
+    resistance the physics engine lacks, so that a link on its round end discs stays put).
 
     Returns a dict: ``steps``; ``contacts`` (``[{"link", "other", "first_step",
     "steps"}]``, robot-to-scene contacts, not counting fingers on the object they grasp nor
@@ -565,6 +567,7 @@ def execute(
         "tip_threshold",
         "contact_tolerance",
         "release_grace_steps",
+        "rolling_damping",
     )
     unknown = sorted(set(config) - set(known))
     if unknown:

@@ -161,9 +161,10 @@ def test_the_cost_falls_over_the_papers_thirty_iterations_for_every_skill(task, 
     for s in r["skills"]:
         c = np.asarray(s["costs"])
         assert c.shape == (30,) and np.all(np.isfinite(c)), s["name"]
-        # Lower at the end than at the start, and the end is within 1% of the lowest.
+        # Lower at the end than at the start, and within 2% of the whole fall of the lowest
+        # (the curve settles; later iterations do not climb back).
         assert c[-1] < c[0], (s["name"], c)
-        assert c[-1] <= c.min() + 0.01 * abs(c.min()), (s["name"], c)
+        assert c[-1] - c.min() <= 0.02 * (c[0] - c.min()), (s["name"], c)
 
 
 def test_without_the_goal_term_fewer_workshop_trials_succeed():

@@ -905,7 +905,8 @@ pub(crate) fn distance<'py>(
 #[pyfunction]
 #[pyo3(signature = (robot, scene, trajectory, close, dt, *, substeps=None,
     grasp_tolerance=None, lock_distance=None, lock_angle=None, displacement_threshold=None,
-    tip_threshold=None, contact_tolerance=None, release_grace_steps=None))]
+    tip_threshold=None, contact_tolerance=None, release_grace_steps=None,
+    rolling_damping=None))]
 pub(crate) fn execute<'py>(
     py: Python<'py>,
     robot: &PyRobot,
@@ -921,6 +922,7 @@ pub(crate) fn execute<'py>(
     tip_threshold: Option<f64>,
     contact_tolerance: Option<f64>,
     release_grace_steps: Option<usize>,
+    rolling_damping: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let r = &*robot.inner;
     let steps = trajectory.shape()[0];
@@ -971,6 +973,9 @@ pub(crate) fn execute<'py>(
     }
     if let Some(v) = release_grace_steps {
         c.release_grace_steps = v;
+    }
+    if let Some(v) = nonneg(rolling_damping, "rolling_damping")? {
+        c.rolling_damping = v;
     }
     let grip: Vec<Gripper> = close
         .iter()

@@ -16,8 +16,8 @@
 use std::sync::{Arc, OnceLock};
 
 use nalgebra::Isometry3;
-use numpy::{IntoPyArray, PyReadonlyArray2, PyReadonlyArray3};
 use numpy::ndarray::{Array1, Array2, Array3, Array4};
+use numpy::{IntoPyArray, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -54,7 +54,6 @@ fn task_name(task: Task) -> &'static str {
         Task::Workshop => "workshop",
     }
 }
-
 
 /// Seeded demonstrations of one task, with the task's robot (immutable).
 #[pyclass(module = "skillplan._native", name = "NativeArmDemonstrations", frozen)]
@@ -314,7 +313,11 @@ impl PyArmDemonstrations {
                 ))
             })?;
         let arm_skill = skills[k];
-        let goal_skill = if goal { skills.get(k + 1).copied() } else { None };
+        let goal_skill = if goal {
+            skills.get(k + 1).copied()
+        } else {
+            None
+        };
         let mut pc = plan_config(n_samples, n_iter, alpha, beta, plan_seed)?;
         pc.cem.action_index = k as u64;
         let cell = match scene {
@@ -541,11 +544,17 @@ impl StartArgs<'_> {
             .map(|g| pose_from_py(g, "start: grasp"))
             .transpose()?;
         if !jaw.is_finite() {
-            return Err(PyValueError::new_err(format!("start: jaw must be finite, got {jaw}")));
+            return Err(PyValueError::new_err(format!(
+                "start: jaw must be finite, got {jaw}"
+            )));
         }
         Ok(ArmState {
             q: q.clone(),
-            gripper: if *closed { Gripper::Close } else { Gripper::Open },
+            gripper: if *closed {
+                Gripper::Close
+            } else {
+                Gripper::Open
+            },
             world: WorldState {
                 objects: poses,
                 grasp,

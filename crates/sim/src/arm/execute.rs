@@ -85,6 +85,11 @@ pub struct ExecuteConfig {
     /// Record every object's pose after each trajectory step
     /// ([`ExecutionReport::trace`]).
     pub trace: bool,
+    /// Angular damping (1/s) of the link, in place of the rolling resistance rapier does
+    /// not model: lying on its round end discs the link is in neutral balance, and without
+    /// it the contact solver's small lateral impulses roll it across the table by itself
+    /// (several centimetres a second at some yaws).
+    pub rolling_damping: f64,
 }
 
 impl Default for ExecuteConfig {
@@ -99,6 +104,7 @@ impl Default for ExecuteConfig {
             release_grace_steps: 25,
             contact_tolerance: 1e-3,
             trace: false,
+            rolling_damping: 50.0,
         }
     }
 }
@@ -263,7 +269,14 @@ pub fn execute(
     let mut object_colliders: Vec<Vec<ColliderHandle>> = Vec::new();
     for (i, o) in cell.objects.iter().enumerate() {
         let builder = if o.kind.is_dynamic() {
-            RigidBodyBuilder::dynamic().ccd_enabled(true)
+            let rolls = o.kind == ObjectKind::Link;
+            RigidBodyBuilder::dynamic()
+                .ccd_enabled(true)
+                .angular_damping(convert::real(if rolls {
+                    config.rolling_damping
+                } else {
+                    0.0
+                }))
         } else {
             RigidBodyBuilder::fixed()
         };

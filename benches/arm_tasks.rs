@@ -1,0 +1,89 @@
+//! Planning time of the arm tasks, per skill and per whole task, with the planner that meets
+//! the success targets (the defaults: 60 samples, 8 iterations per skill) on the novel
+//! placements of seeds 1000.. (skills from 6 demonstrations, seed 11, as the CLI learns them).
+//!
+//! `cargo bench --bench arm_tasks [-- TRIALS]` (default 20 trials per task) prints, per
+//! skill, the median, 90th percentile and largest planning time, and the rollouts per
+//! second (accepted and rejected samples, each an IK-per-step trajectory with collision
+//! checks); per task the median planning time of a whole task and the trials that
+//! succeeded. Planning only: the rapier runs that judge a trial are not timed.
+//!
+//! Results, 2026-12-13, 2 vCPUs, release profile, 20 trials per task:
+//! see the README's benchmark table.
+
+use std::time::Duration;
+
+use skillplan::sim::arm::collision::RobotCollider;
+use skillplan::sim::arm::plan::{DemoEnds, TaskConfig, run_task};
+use skillplan::sim::arm::skills::{DemoConfig, LearnConfig, Task, demonstrations, learn};
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() - 1) as f64 * q).round() as usize;
+    v[i]
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // `cargo bench` passes `--bench`; the first plain number is the trial count.
+    let trials: u64 = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(20);
+    for task in [Task::Workshop, Task::Assembly] {
+        let robot = task.robot()?;
+        let collider = RobotCollider::new(&robot)?;
+        let demos = demonstrations(task, &robot, 6, 11, &DemoConfig::default())?;
+        let lib = learn(&demos, &LearnConfig::default())?;
+        let cfg = TaskConfig {
+            ends: Some(DemoEnds::from_demos(
+                &demos,
+                LearnConfig::default().min_len,
+            )?),
+            ..TaskConfig::default()
+        };
+        let per_iter = cfg.plan.cem.n_samples;
+        let skills = task.skills();
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); skills.len()];
+        let mut rollouts = vec![0usize; skills.len()];
+        let mut task_times = Vec::new();
+        let mut ok = 0;
+        for seed in 1000..1000 + trials {
+            let run = run_task(
+                task,
+                &robot,
+                &collider,
+                &task.random_cell(seed)?,
+                &lib,
+                &cfg,
+            )?;
+            ok += usize::from(run.success);
+            task_times.push(run.planning_time.as_secs_f64());
+            for (k, s) in run.skills.iter().enumerate() {
+                times[k].push(s.planning_time.as_secs_f64());
+                rollouts[k] += s.costs.len() * per_iter + s.rejected.values().sum::<usize>();
+            }
+        }
+        println!(
+            "{task:?}: {trials} trials, {ok} succeeded; whole task median {:.3} s, 90% {:.3} s",
+            quantile(&mut task_times.clone(), 0.5),
+            quantile(&mut task_times, 0.9)
+        );
+        for (k, skill) in skills.iter().enumerate() {
+            let t = &mut times[k];
+            if t.is_empty() {
+                continue;
+            }
+            let total: f64 = t.iter().sum();
+            println!(
+                "  {:<10} planned {:>3}x: median {:.3} s, 90% {:.3} s, max {:.3} s; {:.0} rollouts/s",
+                skill.name(),
+                t.len(),
+                quantile(t, 0.5),
+                quantile(t, 0.9),
+                quantile(t, 1.0),
+                rollouts[k] as f64 / Duration::from_secs_f64(total).as_secs_f64()
+            );
+        }
+    }
+    Ok(())
+}
