@@ -1,6 +1,6 @@
 //! Planning time of the arm tasks, per skill and per whole task, with the planner that meets
 //! the success targets (the defaults: 60 samples, 8 iterations per skill) on the novel
-//! placements of seeds 1000.. (skills from 6 demonstrations, seed 11, as the CLI learns them).
+//! placements of seeds 1000.. (skills from 4 demonstrations, seed 11, as the CLI learns them).
 //!
 //! `cargo bench --bench arm_tasks [-- TRIALS]` (default 20 trials per task) prints, per
 //! skill, the median, 90th percentile and largest planning time, and the rollouts per
@@ -32,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for task in [Task::Workshop, Task::Assembly] {
         let robot = task.robot()?;
         let collider = RobotCollider::new(&robot)?;
-        let demos = demonstrations(task, &robot, 6, 11, &DemoConfig::default())?;
+        let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default())?;
         let lib = learn(&demos, &LearnConfig::default())?;
         let cfg = TaskConfig {
             ends: Some(DemoEnds::from_demos(

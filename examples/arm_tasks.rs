@@ -4,7 +4,7 @@
 //! ```text
 //! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both] [BETA]
 //! ```
-//! Defaults: 10 trials, seeds 1000.., 6 demonstrations (seed 11), both tasks, goal weight 1
+//! Defaults: 10 trials, seeds 1000.., 4 demonstrations (seed 11), both tasks, goal weight 1
 //! (0 plans without the goal term).
 
 use std::time::Duration;
@@ -30,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let trials: u64 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(10);
     let first: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(1000);
-    let n_demos: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(6);
+    let n_demos: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(4);
     let which = args.get(4).map(String::as_str).unwrap_or("both");
     // Goal weight: 1 plans each skill with the next skill's model as goal, 0 without.
     let beta: f64 = args.get(5).map(|s| s.parse()).transpose()?.unwrap_or(1.0);

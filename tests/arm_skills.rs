@@ -252,7 +252,7 @@ fn out_of_reach_is_an_honest_failure() {
     ));
 }
 
-/// Demonstrations (6, seed 11), the library and a task configuration with their ends.
+/// Demonstrations (4, seed 11, as the CLI learns from), the library and a task configuration with their ends.
 fn learned(
     task: Task,
 ) -> (
@@ -263,7 +263,7 @@ fn learned(
 ) {
     let robot = task.robot().unwrap();
     let collider = RobotCollider::new(&robot).unwrap();
-    let demos = demonstrations(task, &robot, 6, 11, &DemoConfig::default()).unwrap();
+    let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default()).unwrap();
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
     let cfg = TaskConfig {
         ends: Some(DemoEnds::from_demos(&demos, 3).unwrap()),

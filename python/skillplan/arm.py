@@ -595,7 +595,7 @@ def execute(
 TASKS: Tuple[str, ...] = ("assembly", "workshop")
 
 #: The built-in demonstrations :func:`learn` uses when given none: this many, from this seed.
-BUILTIN_DEMONSTRATIONS: Tuple[int, int] = (6, 11)
+BUILTIN_DEMONSTRATIONS: Tuple[int, int] = (4, 11)
 
 #: The keys of a trial (:func:`run_task`) and of each of its skills.
 TRIAL_KEYS: Tuple[str, ...] = (
