@@ -284,7 +284,7 @@ fn a_link_left_alone_stays_where_it_lies() {
     // On its round end discs the link is in neutral balance; without rolling resistance
     // rapier's contact impulses rolled it off the table at yaws near 1.4 rad.
     let robot = ur5();
-    let q = vec![0.0, -1.2, 1.5, -1.9, -1.57, 0.0, 0.0425];
+    let q = [0.0, -1.2, 1.5, -1.9, -1.57, 0.0, 0.0425];
     let steps = 500; // 5 s
     let rows: Vec<f64> = (0..steps).flat_map(|_| q.iter().copied()).collect();
     let grip = vec![Gripper::Open; steps];

@@ -330,7 +330,9 @@ fn workshop_task_succeeds_on_novel_placements() {
 
 #[test]
 fn assembly_task_succeeds_on_novel_placements() {
-    task_succeeds(Task::Assembly, &[1000, 1001]);
+    // 1015: the node face toward the link is on the robot's side, where the hand has no
+    // room to line the link up; ALIGN aims for the next face the arm reaches.
+    task_succeeds(Task::Assembly, &[1000, 1001, 1015]);
 }
 
 #[test]

@@ -44,8 +44,8 @@ use super::model::Robot;
 use super::scene::{ObjectKind, SANDER_BODY, VISE_SIZE, Workcell};
 use super::skills::{
     ArmSkill, DEMO_DT, Demonstration, N_FEATURES, Replica, Task, WorldState, end_to_face,
-    mate_check, mated_link_pose, nearest_grasp, push_features, sander_above_vise, segment,
-    segment_features, task_kinds,
+    mate_check, mated_link_pose, mated_link_pose_on, nearest_grasp, node_side_faces, push_features,
+    sander_above_vise, segment, segment_features, task_kinds,
 };
 use crate::error::{Error, Result};
 
@@ -239,8 +239,13 @@ impl<'a> SkillProblem<'a> {
         let mut poses = vec![Isometry3::identity(); robot.num_links()];
         fk_unchecked(robot, &start.q, &mut poses);
         let start_pose = poses[grasp_link];
-        let init = initial_surrogate(task, skill, &start, &start_pose);
-        let precise = hint_waypoints(task, skill, &start, &start_pose).1;
+        let face = if task == Task::Assembly && skill == ArmSkill::Align {
+            reachable_face(robot, collider, grasp_link, &scene, &start, &start_pose)
+        } else {
+            None
+        };
+        let init = initial_surrogate(task, skill, &start, &start_pose, face);
+        let precise = hint_waypoints(task, skill, &start, &start_pose, face).1;
         Ok(SkillProblem {
             robot,
             collider,
@@ -306,6 +311,7 @@ fn hint_waypoints(
     skill: ArmSkill,
     start: &ArmState,
     ee: &Isometry3<f64>,
+    face: Option<Vector3<f64>>,
 ) -> ([Isometry3<f64>; WAYPOINTS], bool) {
     let objects = &start.world.objects;
     let rel = start
@@ -330,13 +336,8 @@ fn hint_waypoints(
             ([ee.lerp_slerp(&above, 0.5), above, g], true)
         }
         (Task::Assembly, ArmSkill::Align) => {
-            let (mated, n) = mated_link_pose(&objects[0], &objects[1]);
-            let align = Isometry3::from_parts(
-                Translation3::from(
-                    mated.translation.vector + n * 0.065 + Vector3::new(0.0, 0.0, 0.027),
-                ),
-                mated.rotation,
-            ) * rel.inverse();
+            let n = face.unwrap_or_else(|| node_side_faces(&objects[0], &objects[1])[0]);
+            let align = align_pose(&objects[0], &objects[1], &n) * rel.inverse();
             ([raised(ee, 0.08), raised(&align, 0.05), align], false)
         }
         (Task::Assembly, ArmSkill::Place) => {
@@ -379,6 +380,50 @@ fn hint_waypoints(
     }
 }
 
+/// ALIGN's target: the held link 6.5 cm out from the node face `n` and 2.7 cm up, lined up
+/// for PLACE.
+fn align_pose(link: &Isometry3<f64>, node: &Isometry3<f64>, n: &Vector3<f64>) -> Isometry3<f64> {
+    let mated = mated_link_pose_on(link, node, n);
+    Isometry3::from_parts(
+        Translation3::from(mated.translation.vector + n * 0.065 + Vector3::new(0.0, 0.0, 0.027)),
+        mated.rotation,
+    )
+}
+
+/// The node face ALIGN aims for: of the four, the first toward the link
+/// ([`node_side_faces`]) whose ALIGN pose the arm reaches (IK from the start) without
+/// touching the scene or itself; `None` if none is (the nearest face then). The skill model
+/// does not mind which face (its features are symmetric under the node's rotations); the
+/// arm does: a face on the robot's side can leave no room for the hand.
+fn reachable_face(
+    robot: &Robot,
+    collider: &RobotCollider,
+    grasp_link: usize,
+    scene: &StaticScene,
+    start: &ArmState,
+    ee: &Isometry3<f64>,
+) -> Option<Vector3<f64>> {
+    let objects = &start.world.objects;
+    let rel = start
+        .world
+        .grasp
+        .unwrap_or_else(|| ee.inverse() * objects[0]);
+    let cfg = IkConfig {
+        restarts: 4,
+        ..IkConfig::default()
+    };
+    let mut poses = vec![Isometry3::identity(); robot.num_links()];
+    node_side_faces(&objects[0], &objects[1])
+        .into_iter()
+        .find(|n| {
+            let target = align_pose(&objects[0], &objects[1], n) * rel.inverse();
+            ik(robot, grasp_link, &target, &start.q, &cfg).is_ok_and(|sol| {
+                fk_unchecked(robot, &sol.q, &mut poses);
+                !collider.in_collision(&poses, scene)
+            })
+        })
+}
+
 /// Where the search starts: the hint waypoints ([`hint_waypoints`]) as offsets from the
 /// start pose, with segment durations for about 0.15 m/s and 0.6 rad/s (at least 0.3 s;
 /// RELEASE 0.2 s each, the jaw opening); position spread 2 cm (2 mm at a precise last
@@ -389,8 +434,9 @@ fn initial_surrogate(
     skill: ArmSkill,
     start: &ArmState,
     ee: &Isometry3<f64>,
+    face: Option<Vector3<f64>>,
 ) -> Surrogate {
-    let (wps, precise) = hint_waypoints(task, skill, start, ee);
+    let (wps, precise) = hint_waypoints(task, skill, start, ee, face);
     let mut mean = Vec::with_capacity(DIM);
     let mut var = Vec::with_capacity(DIM);
     let mut durations = Vec::with_capacity(WAYPOINTS);

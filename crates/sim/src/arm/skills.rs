@@ -584,12 +584,28 @@ pub fn mated_link_pose(
     link: &Isometry3<f64>,
     node: &Isometry3<f64>,
 ) -> (Isometry3<f64>, Vector3<f64>) {
+    let n = node_side_faces(link, node)[0];
+    (mated_link_pose_on(link, node, &n), n)
+}
+
+/// The outward normals (base frame) of the node's four horizontal faces, the one most
+/// toward the link first, then in decreasing order of that.
+pub fn node_side_faces(link: &Isometry3<f64>, node: &Isometry3<f64>) -> [Vector3<f64>; 4] {
     let to_link = (link.translation.vector - node.translation.vector).xy();
-    let n = [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()]
-        .iter()
-        .map(|a| node.rotation * a)
-        .max_by(|a, b| a.xy().dot(&to_link).total_cmp(&b.xy().dot(&to_link)))
-        .expect("faces");
+    let mut faces =
+        [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()].map(|a| node.rotation * a);
+    faces.sort_by(|a, b| b.xy().dot(&to_link).total_cmp(&a.xy().dot(&to_link)));
+    faces
+}
+
+/// Where a link at `link` lies when mated to the node at `node` on the horizontal face with
+/// outward normal `n`: level on the table, with the end that needs the least turn about z.
+pub fn mated_link_pose_on(
+    link: &Isometry3<f64>,
+    node: &Isometry3<f64>,
+    n: &Vector3<f64>,
+) -> Isometry3<f64> {
+    let n = *n;
     let axis = link.rotation * Vector3::y();
     let (mut best_delta, mut best_abs) = (0.0, f64::INFINITY);
     for e in [axis, -axis] {
@@ -605,16 +621,13 @@ pub fn mated_link_pose(
     let y = y.normalize();
     let z = Vector3::z();
     let centre = node.translation.vector + n * (0.5 * NODE_SIZE + LINK_END);
-    (
-        Isometry3::from_parts(
-            Translation3::new(
-                centre.x,
-                centre.y,
-                TABLE_TOP + ObjectKind::Link.rest_height(),
-            ),
-            rot_from_columns(y.cross(&z), y, z),
+    Isometry3::from_parts(
+        Translation3::new(
+            centre.x,
+            centre.y,
+            TABLE_TOP + ObjectKind::Link.rest_height(),
         ),
-        n,
+        rot_from_columns(y.cross(&z), y, z),
     )
 }
 
