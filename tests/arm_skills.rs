@@ -310,6 +310,27 @@ fn task_succeeds(task: Task, seeds: &[u64]) {
         assert!(!run.knocked_over);
         let rep = run.report.as_ref().unwrap();
         assert_eq!(rep.steps, run.gripper.len());
+        // The run's steps, labelled by planned skill, with the replica's predicates: each
+        // skill ends with what it is for.
+        assert_eq!(run.steps.len(), run.gripper.len());
+        assert_eq!(run.labels.len(), run.steps.len());
+        let mut order = run.labels.clone();
+        order.dedup();
+        assert_eq!(order, task.skills(), "seed {seed}");
+        for (k, st) in run.steps.iter().enumerate() {
+            let last = run.labels.get(k + 1) != Some(&run.labels[k]);
+            let p = &st.predicates;
+            if last {
+                match run.labels[k] {
+                    ArmSkill::Approach => assert!(p.near, "seed {seed} step {k}"),
+                    ArmSkill::Grasp | ArmSkill::Lift => assert!(p.grasped && p.closed),
+                    ArmSkill::Place => assert!(p.mated && p.grasped),
+                    ArmSkill::Release | ArmSkill::Disengage => assert!(p.mated && !p.grasped),
+                    ArmSkill::Align => assert!(p.grasped && p.lifted && !p.mated),
+                }
+            }
+            assert_eq!(st.q, run.q[k * robot.dof()..(k + 1) * robot.dof()]);
+        }
         match task {
             Task::Assembly => assert_eq!(rep.mated, vec![(0, 1)]),
             Task::Workshop => {

@@ -146,7 +146,7 @@ pub struct GraspRecord {
 }
 
 /// What happened in a run.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct ExecutionReport {
     /// Trajectory steps run.
     pub steps: usize,

@@ -39,11 +39,11 @@ use skillplan_core::task::ActionProblem;
 use super::collision::{RobotCollider, StaticScene};
 use super::convert;
 use super::execute::{ExecuteConfig, ExecutionReport, Gripper, execute};
-use super::kinematics::{IkConfig, fk_unchecked, ik};
+use super::kinematics::{IkConfig, fk_link, fk_unchecked, ik};
 use super::model::Robot;
 use super::scene::{ObjectKind, SANDER_BODY, VISE_SIZE, Workcell};
 use super::skills::{
-    ArmSkill, DEMO_DT, Demonstration, N_FEATURES, Replica, Task, WorldState, end_to_face,
+    ArmSkill, DEMO_DT, DemoStep, Demonstration, N_FEATURES, Replica, Task, WorldState, end_to_face,
     mate_check, mated_link_pose, mated_link_pose_on, nearest_grasp, node_side_faces, push_features,
     sander_above_vise, segment, segment_features, task_kinds,
 };
@@ -843,9 +843,27 @@ pub struct TaskRun {
     pub gripper: Vec<Gripper>,
     /// Sum of the skills' planning times.
     pub planning_time: Duration,
+    /// The planned trajectory step by step as the planner's replica sees it (time, joints,
+    /// grasp frame, gripper, objects, predicates), `plan.dt` apart: a demonstration's steps,
+    /// so that a run is logged and inspected like one.
+    pub steps: Vec<DemoStep>,
+    /// The skill each step belongs to (the start counts to the first skill).
+    pub labels: Vec<ArmSkill>,
 }
 
 impl TaskRun {
+    /// The run as a demonstration of its task in `cell` (the workcell it ran in), with the
+    /// rapier report when it was executed.
+    pub fn demonstration(&self, cell: &Workcell) -> Demonstration {
+        Demonstration {
+            task: self.task,
+            cell: cell.clone(),
+            steps: self.steps.clone(),
+            report: self.report.clone().unwrap_or_default(),
+            attempts: 1,
+        }
+    }
+
     /// Number of skills that succeeded.
     pub fn skills_done(&self) -> usize {
         self.skills.iter().filter(|s| s.success).count()
@@ -1053,11 +1071,24 @@ fn run_skills(
             gripper: vec![state.gripper],
             end: state,
             planning_time: Duration::ZERO,
+            steps: Vec::new(),
+            labels: Vec::new(),
         });
     }
     let dof = robot.dof();
     let mut q_all = state.q.clone();
     let mut gripper_all = vec![state.gripper];
+    let replica = Replica::new(task, robot)?;
+    let start_ee = fk_link(robot, &state.q, grasp_link)?;
+    let mut steps_all = vec![DemoStep {
+        time: 0.0,
+        q: state.q.clone(),
+        ee: start_ee,
+        gripper: state.gripper,
+        objects: state.world.objects.clone(),
+        predicates: replica.predicates(&state.world, state.gripper, &start_ee),
+    }];
+    let mut labels_all = vec![task.skills()[0]];
     let skills = task.skills();
     let mut outcomes = Vec::with_capacity(skills.len());
     let mut planning_time = Duration::ZERO;
@@ -1131,6 +1162,21 @@ fn run_skills(
             .and_then(|e| e.errors(task, skill, &ee, &r.objects[n - 1]));
         q_all.extend_from_slice(&r.q[dof..]);
         gripper_all.extend_from_slice(&r.gripper[1..]);
+        // Replay the replica along the plan for each step's predicates (the rollout keeps
+        // only the objects).
+        let mut w = state.world.clone();
+        for i in 1..n {
+            replica.step(&mut w, r.gripper[i], &r.ee[i], cfg.plan.dt);
+            steps_all.push(DemoStep {
+                time: steps_all.len() as f64 * cfg.plan.dt,
+                q: r.q[i * dof..(i + 1) * dof].to_vec(),
+                ee: r.ee[i],
+                gripper: r.gripper[i],
+                objects: r.objects[i].clone(),
+                predicates: replica.predicates(&w, r.gripper[i], &r.ee[i]),
+            });
+            labels_all.push(skill);
+        }
         outcomes.push(SkillOutcome {
             skill,
             planned: true,
@@ -1206,5 +1252,7 @@ fn run_skills(
         q: q_all,
         gripper: gripper_all,
         planning_time,
+        steps: steps_all,
+        labels: labels_all,
     })
 }
