@@ -187,6 +187,54 @@ pub enum Error {
         /// The shape, as debug text.
         shape: String,
     },
+    /// An MCAP log is not one we can read (not MCAP, damaged before any message, a
+    /// record mcap cannot parse), or a log could not be written.
+    #[error("{}: MCAP: {message}", .path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A channel of an MCAP log has a schema (name or encoding) or a message encoding we
+    /// do not read.
+    #[error("{}: channel '{topic}' has {found}; expected {expected}", .path.display())]
+    UnknownSchema {
+        /// The file.
+        path: PathBuf,
+        /// The channel's topic.
+        topic: String,
+        /// What it has: schema name, schema encoding, message encoding.
+        found: String,
+        /// What was expected there.
+        expected: String,
+    },
+    /// An MCAP log lacks a channel its kind of log needs.
+    #[error("{}: no channel '{topic}' ({schema}) in the log{}", .path.display(), if .topics.is_empty() { String::new() } else { format!("; it has {}", .topics.join(", ")) })]
+    MissingChannel {
+        /// The file.
+        path: PathBuf,
+        /// The topic needed.
+        topic: String,
+        /// Its schema.
+        schema: String,
+        /// The topics the log has.
+        topics: Vec<String>,
+    },
+    /// A message of an MCAP log does not decode as its schema says.
+    #[error("{}: message {index} on '{topic}' ({schema}): {message}", .path.display())]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// The schema.
+        schema: String,
+        /// Index of the message on its topic.
+        index: usize,
+        /// What is wrong.
+        message: String,
+    },
     /// Random object placements kept overlapping.
     #[error("no non-overlapping placement of {} in {attempts} attempts", .objects.join(", "))]
     Placement {
@@ -195,6 +243,16 @@ pub enum Error {
         /// Attempts made.
         attempts: u64,
     },
+}
+
+impl Error {
+    /// An MCAP log error of `path`.
+    pub(crate) fn mcap(path: &std::path::Path, message: impl Into<String>) -> Self {
+        Error::Mcap {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
+    }
 }
 
 /// Reads a whole file, naming it on failure.

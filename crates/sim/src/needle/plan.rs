@@ -107,6 +107,10 @@ pub struct PlannedAction {
     pub costs: Vec<f64>,
     /// Rejected samples by reason.
     pub rejected: std::collections::BTreeMap<String, usize>,
+    /// The planner's trace, one entry per CEM iteration (with every sample when
+    /// `PlanConfig::cem.record_samples` is set); not part of the JSON.
+    #[serde(skip)]
+    pub trace: Vec<skillplan_core::cem::IterationTrace>,
 }
 
 /// A plan and what playing it did.
@@ -391,6 +395,7 @@ fn plan_chain<'w>(
             ticks: rows.len() - start_tick,
             costs: a.cem.costs(),
             rejected: a.cem.rejected.clone(),
+            trace: a.cem.trace.clone(),
         });
         game = a.end_state.clone();
     }
@@ -440,6 +445,7 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
                 ticks: 0,
                 costs: vec![],
                 rejected: Default::default(),
+                trace: Vec::new(),
             });
         }
         let prev = a.prev_gate(next, n_gates);

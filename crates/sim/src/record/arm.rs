@@ -1,0 +1,1 @@
+//! Arm demonstrations as MCAP logs.

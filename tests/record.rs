@@ -1,0 +1,288 @@
+//! MCAP logs: round trips of the shared human trials bit for bit, damaged and foreign files,
+//! and logging that does not change a plan.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use skillplan::sim::Error;
+use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_start};
+use skillplan::sim::needle::plan::{PlanConfig, plan};
+use skillplan::sim::needle::skills::{LearnConfig, builtin_demonstrations, learn};
+use skillplan::sim::needle::{Level, Trial, World};
+use skillplan::sim::record::msgs::{NeedleStep, PlannerIteration, PlannerSamples, StringMsg};
+use skillplan::sim::record::needle::{read_trial, save_plan, save_trial};
+use skillplan::sim::record::{Durability, Log, LogWriter};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("skillplan-record-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn assert_same_rows(a: &Trial, b: &Trial) {
+    assert_eq!(a.rows.len(), b.rows.len());
+    for (r, s) in a.rows.iter().zip(&b.rows) {
+        assert_eq!(r.t_ms, s.t_ms);
+        for (u, v) in [
+            (r.x, s.x),
+            (r.y, s.y),
+            (r.w, s.w),
+            (r.movement, s.movement),
+            (r.rotation, s.rotation),
+        ] {
+            assert_eq!(u.to_bits(), v.to_bits());
+        }
+    }
+}
+
+/// The shared trials as (level, trial, trial path).
+fn human_trials(dir: &Path) -> Vec<(Level, Trial, PathBuf)> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| Trial::level_of(p).is_some())
+        .collect();
+    paths.sort();
+    paths
+        .into_iter()
+        .map(|p| {
+            let l = Trial::level_of(&p).unwrap();
+            let level = Level::load(dir.join(format!("environment_{l}.txt"))).unwrap();
+            (level, Trial::load(&p).unwrap(), p)
+        })
+        .collect()
+}
+
+#[test]
+fn every_human_trial_round_trips_bit_for_bit() {
+    let Some(dir) = common::needle_data() else {
+        return;
+    };
+    let trials = human_trials(&dir);
+    assert_eq!(trials.len(), 40);
+    for (level, trial, p) in &trials {
+        let out = tmp(&format!(
+            "{}.mcap",
+            p.file_stem().unwrap().to_str().unwrap()
+        ));
+        let stats = save_trial(&out, level, trial).unwrap();
+        assert_eq!(stats.steps, trial.rows.len());
+        let back = read_trial(&out).unwrap();
+        assert!(back.damage.is_none());
+        assert_same_rows(trial, &back.trial);
+        assert_eq!(&back.level, level);
+        assert_eq!(back.labels.len(), trial.rows.len());
+        assert_eq!(back.steps_expected, Some(trial.rows.len()));
+        // And the CSV written from the MCAP is the CSV of the original rows.
+        assert_eq!(back.trial.to_text(), trial.to_text());
+        std::fs::remove_file(&out).unwrap();
+    }
+}
+
+/// A demonstration of the built-in demonstrator, long enough for several chunks.
+fn demo() -> (Level, Trial) {
+    let mut data = builtin_demonstrations(3, 1, 5).unwrap();
+    let (level, mut trials) = data.remove(2);
+    (level, trials.remove(0))
+}
+
+/// Top-level records of an MCAP file: (offset, opcode, length).
+fn records(b: &[u8]) -> Vec<(usize, u8, usize)> {
+    let mut v = Vec::new();
+    let mut pos = 8;
+    while pos + 9 <= b.len() {
+        let len = u64::from_le_bytes(b[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        v.push((pos, b[pos], len));
+        pos += 9 + len;
+    }
+    v
+}
+
+#[test]
+fn a_file_cut_short_is_read_up_to_the_damage_with_a_warning() {
+    let (level, trial) = demo();
+    let p = tmp("cut.mcap");
+    save_trial(&p, &level, &trial).unwrap();
+    let full = std::fs::read(&p).unwrap();
+    let chunks = records(&full).iter().filter(|r| r.1 == 0x06).count();
+    assert!(chunks >= 3, "{chunks} chunks");
+    let cut = tmp("cut-short.mcap");
+    std::fs::write(&cut, &full[..full.len() * 6 / 10]).unwrap();
+    let d = read_trial(&cut).unwrap();
+    let damage = d.damage.as_ref().expect("damage reported");
+    assert_eq!(damage.file_len, (full.len() * 6 / 10) as u64);
+    assert!(damage.bytes_dropped > 0 && damage.messages_lost.is_none());
+    assert!(damage.cause.contains("chunk"), "{}", damage.cause);
+    let n = d.trial.rows.len();
+    assert!(n > 0 && n < trial.rows.len(), "{n} of {}", trial.rows.len());
+    assert_same_rows(
+        &Trial {
+            rows: trial.rows[..n].to_vec(),
+        },
+        &d.trial,
+    );
+    let w = d.warning(&cut).unwrap();
+    assert!(
+        w.contains(&format!("kept {n} of {} steps", trial.rows.len())),
+        "{w}"
+    );
+    assert!(w.contains("cut-short.mcap"), "{w}");
+    // Cut inside the magic: not MCAP at all.
+    std::fs::write(&cut, &full[..5]).unwrap();
+    let e = read_trial(&cut).unwrap_err();
+    assert!(
+        matches!(e, Error::Mcap { .. }) && e.to_string().contains("magic"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_corrupted_chunk_fails_its_crc_and_what_precedes_it_is_kept() {
+    let (level, trial) = demo();
+    let p = tmp("crc.mcap");
+    save_trial(&p, &level, &trial).unwrap();
+    let mut b = std::fs::read(&p).unwrap();
+    let total = Log::read(&p).unwrap().messages.len() as u64;
+    let chunks: Vec<_> = records(&b).into_iter().filter(|r| r.1 == 0x06).collect();
+    let (at, _, len) = chunks[1];
+    // A byte near the end of the second chunk's compressed data.
+    b[at + 9 + len - 20] ^= 0x55;
+    std::fs::write(&p, &b).unwrap();
+    let d = read_trial(&p).unwrap();
+    let damage = d.damage.as_ref().expect("damage reported");
+    assert_eq!(damage.offset, at as u64);
+    assert!(damage.cause.contains("corrupted chunk"), "{}", damage.cause);
+    // The summary is intact, so the count of lost messages is known exactly.
+    assert!(damage.messages_lost.unwrap() > 0);
+    assert_eq!(
+        damage.messages_read as u64 + damage.messages_lost.unwrap(),
+        total
+    );
+    let n = d.trial.rows.len();
+    assert!(n > 0 && n < trial.rows.len());
+    assert_same_rows(
+        &Trial {
+            rows: trial.rows[..n].to_vec(),
+        },
+        &d.trial,
+    );
+    assert!(d.warning(&p).unwrap().contains("messages lost"));
+}
+
+#[test]
+fn an_unknown_schema_and_a_missing_channel_are_clear_errors() {
+    let (level, _) = demo();
+    // /needle/step with another message type.
+    let p = tmp("schema.mcap");
+    let mut w = LogWriter::create(&p).unwrap();
+    w.add_topic::<StringMsg>("/needle/level", Durability::TransientLocal, &[])
+        .unwrap();
+    w.write(
+        "/needle/level",
+        0,
+        &StringMsg {
+            data: level.to_text(),
+        },
+    )
+    .unwrap();
+    w.write(
+        "/needle/step",
+        0,
+        &StringMsg {
+            data: "1,2,3".into(),
+        },
+    )
+    .unwrap();
+    w.finish().unwrap();
+    let e = read_trial(&p).unwrap_err();
+    assert!(matches!(e, Error::UnknownSchema { .. }), "{e}");
+    let m = e.to_string();
+    assert!(
+        m.contains("schema.mcap")
+            && m.contains("'/needle/step'")
+            && m.contains("std_msgs/msg/String")
+            && m.contains("skillplan_msgs/msg/NeedleStep"),
+        "{m}"
+    );
+    // No /needle/level.
+    let p = tmp("missing.mcap");
+    let mut w = LogWriter::create(&p).unwrap();
+    w.write("/needle/step", 0, &NeedleStep::default()).unwrap();
+    w.finish().unwrap();
+    let e = read_trial(&p).unwrap_err();
+    assert!(matches!(e, Error::MissingChannel { .. }), "{e}");
+    let m = e.to_string();
+    assert!(
+        m.contains("missing.mcap") && m.contains("'/needle/level'") && m.contains("/needle/step"),
+        "{m}"
+    );
+    // A trial CSV is not MCAP.
+    let p = tmp("trial_1_1.csv");
+    std::fs::write(&p, "0,1,2,3,4,5\n").unwrap();
+    let e = read_trial(&p).unwrap_err();
+    assert!(e.to_string().contains("trial_1_1.csv") && e.to_string().contains("not an MCAP"));
+}
+
+#[test]
+fn logging_a_plan_and_its_samples_does_not_change_it_and_the_trace_reads_back() {
+    let data = builtin_demonstrations(6, 2, 3).unwrap();
+    let demos: Vec<(&Level, &Trial)> = data
+        .iter()
+        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
+        .collect();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    let world = World::new(random_level(&RandomLevelConfig::default(), 4).unwrap());
+    let mut cfg = PlanConfig {
+        seed: 9,
+        ..PlanConfig::default()
+    };
+    cfg.cem.n_iter = 4;
+    cfg.cem.n_samples = 40;
+    let start = random_start(1920.0, 1080.0);
+    let plain = plan(&world, start, &lib, &cfg).unwrap();
+    cfg.cem.record_samples = true;
+    let traced = plan(&world, start, &lib, &cfg).unwrap();
+    assert_same_rows(&plain.trial, &traced.trial);
+    assert_eq!(plain.outcome, traced.outcome);
+    assert_eq!(plain.labels, traced.labels);
+    let p = tmp("plan.mcap");
+    save_plan(&p, &world.level, &traced).unwrap();
+    let back = read_trial(&p).unwrap();
+    assert_same_rows(&traced.trial, &back.trial);
+    assert_eq!(back.labels, traced.labels);
+    let log = Log::read(&p).unwrap();
+    let its = log
+        .decode::<PlannerIteration>("/planner/iteration")
+        .unwrap();
+    let samples = log.decode::<PlannerSamples>("/planner/samples").unwrap();
+    let traces: Vec<_> = traced
+        .actions
+        .iter()
+        .flat_map(|a| a.trace.iter().map(move |t| (a, t)))
+        .collect();
+    assert_eq!(its.len(), traces.len());
+    assert_eq!(samples.len(), traces.len());
+    for ((_, it), ((_, s), (a, t))) in its.iter().zip(samples.iter().zip(&traces)) {
+        assert_eq!(it.action, a.action);
+        assert_eq!(it.cost.to_bits(), t.cost.to_bits());
+        assert_eq!(it.mean, t.mean);
+        assert_eq!(it.accepted as usize, t.accepted);
+        let recs = t.samples.as_ref().unwrap();
+        assert_eq!(s.accepted.len(), recs.len());
+        assert_eq!(s.params.len(), recs.len() * s.dim as usize);
+        for (k, r) in recs.iter().enumerate() {
+            assert_eq!(s.accepted[k], r.rejection.is_none());
+            assert_eq!(
+                &s.params[k * s.dim as usize..(k + 1) * s.dim as usize],
+                r.xi.as_slice()
+            );
+            match r.log_weight {
+                Some(lw) => assert_eq!(s.log_weights[k].to_bits(), lw.to_bits()),
+                None => assert!(s.log_weights[k].is_nan()),
+            }
+        }
+    }
+    // Iterations are 20 ms apart on the log's clock.
+    assert_eq!(its[1].0 - its[0].0, 20_000_000);
+}
