@@ -286,3 +286,75 @@ fn logging_a_plan_and_its_samples_does_not_change_it_and_the_trace_reads_back() 
     // Iterations are 20 ms apart on the log's clock.
     assert_eq!(its[1].0 - its[0].0, 20_000_000);
 }
+
+#[test]
+fn convert_turns_csv_into_mcap_and_back_losing_nothing() {
+    use skillplan::sim::record::needle::convert;
+    let (level, trial) = demo();
+    let (csv, lv, mcap) = (
+        tmp("trial_2_5.csv"),
+        tmp("environment_2.txt"),
+        tmp("trial_2_5.mcap"),
+    );
+    trial.save(&csv).unwrap();
+    level.save(&lv).unwrap();
+    let e = convert(&csv, &mcap, None).unwrap_err();
+    assert!(e.to_string().contains("--level"), "{e}");
+    assert_eq!(
+        convert(&csv, &mcap, Some(&lv)).unwrap().steps,
+        trial.rows.len()
+    );
+    let (csv2, lv2) = (tmp("back.csv"), tmp("back_level.txt"));
+    let c = convert(&mcap, &csv2, Some(&lv2)).unwrap();
+    assert!(c.warning.is_none());
+    assert_eq!(std::fs::read(&csv).unwrap(), std::fs::read(&csv2).unwrap());
+    assert_eq!(Level::load(&lv2).unwrap(), level);
+    let e = convert(&csv, &csv2, None).unwrap_err();
+    assert!(e.to_string().contains(".mcap"), "{e}");
+    // The learner reads a folder of MCAP demonstrations like one of CSVs.
+    use skillplan::sim::needle::skills::load_demonstrations;
+    let dir = tmp("mcap-demos");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(&mcap, dir.join("trial_2_5.mcap")).unwrap();
+    save_trial(dir.join("other.mcap"), &level, &trial).unwrap();
+    let demos = load_demonstrations(&dir, |l| l == 2).unwrap();
+    assert_eq!(demos.len(), 2);
+    assert_eq!(demos[0].0, level);
+    assert_same_rows(&demos[0].1[0], &trial);
+    assert!(load_demonstrations(&dir, |l| l == 3).unwrap().len() == 1);
+}
+
+#[test]
+fn an_arm_demonstration_round_trips_with_its_robot_and_scene() {
+    use skillplan::sim::arm::skills::{DemoConfig, Task, demonstrate, segment};
+    use skillplan::sim::record::arm::{read_demonstration, save_demonstration};
+    use skillplan::sim::record::msgs::{JointState, MarkerArray, TfMessage};
+    for task in [Task::Assembly, Task::Workshop] {
+        let robot = task.robot().unwrap();
+        let demo = demonstrate(task, &robot, 7, 0, &DemoConfig::default()).unwrap();
+        let p = tmp(&format!("arm-{task:?}.mcap"));
+        let (messages, bytes) = save_demonstration(&p, &robot, &demo).unwrap();
+        assert!(bytes > 0 && messages as usize >= 5 * demo.steps.len());
+        let back = read_demonstration(&p).unwrap();
+        assert!(back.damage.is_none());
+        assert_eq!(back.task, task);
+        assert_eq!(back.cell, demo.cell);
+        assert_eq!(back.steps, demo.steps);
+        assert_eq!(back.urdf, std::fs::read_to_string(robot.source()).unwrap());
+        let segs = segment(&demo, 2).unwrap();
+        assert_eq!(back.labels[segs[0].start], segs[0].skill.name());
+        let log = Log::read(&p).unwrap();
+        let js = log.decode::<JointState>("/joint_states").unwrap();
+        assert_eq!(js.len(), demo.steps.len());
+        assert_eq!(js[3].1.position, demo.steps[3].q);
+        let tf = log.decode::<TfMessage>("/tf").unwrap();
+        // Every link but the root, the grasp frame and both objects.
+        assert_eq!(tf[0].1.transforms.len(), robot.num_links() - 1 + 1 + 2);
+        let scene = log.decode::<MarkerArray>("/scene").unwrap();
+        assert!(scene[0].1.markers.iter().any(|m| m.ns == "table"));
+        assert!(
+            log.channel("/tf_static").unwrap().metadata["offered_qos_profiles"]
+                .contains("durability: 1")
+        );
+    }
+}

@@ -25,6 +25,7 @@ mod errors;
 mod gmm;
 mod needle;
 mod plan;
+mod record;
 mod skill;
 
 /// The extension module.
@@ -38,6 +39,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     arm::register(m)?;
     arm_tasks::register(m)?;
     plan::register(m)?;
+    record::register(m)?;
     m.add(
         "InfeasibleError",
         m.py().get_type::<errors::InfeasibleError>(),

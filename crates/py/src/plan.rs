@@ -21,7 +21,7 @@ use skillplan_sim::needle::plan::{
 };
 use skillplan_sim::needle::skills::{
     Action, LearnConfig, builtin_demonstrations as sim_builtin, demo_steps, features_by_action,
-    learn as sim_learn, load_demonstrations as sim_load, segment,
+    learn as sim_learn, load_demonstrations_reporting, segment,
 };
 use skillplan_sim::needle::{Level, Needle, Trial, World};
 
@@ -189,7 +189,8 @@ fn demos_to_py<'py>(py: Python<'py>, demos: &Demos) -> PyResult<Bound<'py, PyLis
 }
 
 /// Reads the levels and trials of a data folder (`environment_<L>.txt`,
-/// `trial_<L>_<ms>.csv`), only levels in `levels` if given: a list of
+/// `trial_<L>_<ms>.csv`, `*.mcap`), only levels in `levels` if given (a damaged MCAP file
+/// is read up to the damage with a `UserWarning` saying how much was lost): a list of
 /// `(NativeLevel, [trial, ...])` in level order.
 #[pyfunction]
 #[pyo3(signature = (dir, levels=None))]
@@ -198,9 +199,24 @@ pub(crate) fn needle_load_demonstrations<'py>(
     dir: PathBuf,
     levels: Option<Vec<usize>>,
 ) -> PyResult<Bound<'py, PyList>> {
-    let demos = detached_sim(py, || {
-        sim_load(&dir, |l| levels.as_ref().is_none_or(|v| v.contains(&l)))
+    let (demos, warnings) = detached_sim(py, || {
+        let mut warnings = Vec::new();
+        let d = load_demonstrations_reporting(
+            &dir,
+            |l| levels.as_ref().is_none_or(|v| v.contains(&l)),
+            &mut |w| warnings.push(w),
+        )?;
+        Ok((d, warnings))
     })?;
+    for w in warnings {
+        let msg = std::ffi::CString::new(w.replace('\0', " ")).unwrap_or_default();
+        PyErr::warn(
+            py,
+            &py.get_type::<pyo3::exceptions::PyUserWarning>(),
+            &msg,
+            1,
+        )?;
+    }
     demos_to_py(py, &demos)
 }
 
@@ -267,8 +283,11 @@ pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> P
 /// (GIL released). Returns a dict: `outcome` (dict), `trial` (`(n, 6)` array), `labels`
 /// (action per row), `actions` (dicts `action, start_tick, ticks, costs, rejected`),
 /// `failure` (str or None), `attempts`.
+///
+/// With `mcap`, the plan (trajectory, labels, and the planner's trace with every sample)
+/// is also written to that MCAP file; recording the samples does not change the plan.
 #[pyfunction]
-#[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None))]
+#[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None, mcap=None))]
 pub(crate) fn needle_plan<'py>(
     py: Python<'py>,
     level: &PyLevel,
@@ -277,6 +296,7 @@ pub(crate) fn needle_plan<'py>(
     method: &str,
     seed: u64,
     retries: Option<usize>,
+    mcap: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (x, y, w) = start;
     if ![x, y, w].iter().all(|v| v.is_finite()) {
@@ -285,17 +305,22 @@ pub(crate) fn needle_plan<'py>(
         )));
     }
     let defaults = PlanConfig::default();
-    let cfg = PlanConfig {
+    let mut cfg = PlanConfig {
         method: method_of(method)?,
         seed,
         retries: retries.unwrap_or(defaults.retries),
         ..defaults
     };
+    cfg.cem.record_samples = mcap.is_some();
     let lv = &level.inner;
     let lib = &skills.inner;
     let r = detached_sim(py, || {
         let world = World::new(lv.clone());
-        sim_plan(&world, Needle { x, y, w }, lib, &cfg)
+        let r = sim_plan(&world, Needle { x, y, w }, lib, &cfg)?;
+        if let Some(p) = &mcap {
+            skillplan_sim::record::needle::save_plan(p, lv, &r)?;
+        }
+        Ok(r)
     })?;
     let d = PyDict::new(py);
     d.set_item(

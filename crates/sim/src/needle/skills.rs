@@ -570,10 +570,27 @@ pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibra
 }
 
 /// Reads the level and trial files of a data folder (`environment_<L>.txt`,
-/// `trial_<L>_<ms>.csv`) for the levels `keep` accepts.
+/// `trial_<L>_<ms>.csv`) and the MCAP demonstrations in it (`*.mcap`, see
+/// [`crate::record::needle`]) for the levels `keep` accepts; a damaged MCAP file's warning
+/// goes to stderr (see [`load_demonstrations_reporting`]).
 pub fn load_demonstrations(
     dir: &Path,
     keep: impl Fn(usize) -> bool,
+) -> Result<Vec<(Level, Vec<Trial>)>> {
+    load_demonstrations_reporting(dir, keep, &mut |w| eprintln!("warning: {w}"))
+}
+
+/// [`load_demonstrations`], handing each warning (a damaged MCAP file read up to the
+/// damage: how much was lost) to `warn`.
+///
+/// An MCAP file carries its own level (`/needle/level`). One named `trial_<L>_<ms>.mcap`
+/// counts as level `L` for `keep` and joins the trials of `environment_<L>.txt` when its
+/// level is the same; any other `.mcap` file is always read, as a level of its own. Levels
+/// come in level-number order, then the other MCAP files by name.
+pub fn load_demonstrations_reporting(
+    dir: &Path,
+    keep: impl Fn(usize) -> bool,
+    warn: &mut dyn FnMut(String),
 ) -> Result<Vec<(Level, Vec<Trial>)>> {
     let entries = std::fs::read_dir(dir).map_err(|source| Error::Io {
         path: dir.to_path_buf(),
@@ -581,6 +598,7 @@ pub fn load_demonstrations(
     })?;
     let mut by_level: std::collections::BTreeMap<usize, Vec<std::path::PathBuf>> =
         Default::default();
+    let mut mcaps: Vec<(Option<usize>, std::path::PathBuf)> = Vec::new();
     for e in entries {
         let p = e
             .map_err(|source| Error::Io {
@@ -588,29 +606,59 @@ pub fn load_demonstrations(
                 source,
             })?
             .path();
-        if let Some(l) = Trial::level_of(&p)
+        let level = Trial::level_of(&p);
+        if crate::record::is_mcap(&p) {
+            if level.is_none_or(&keep) {
+                mcaps.push((level, p));
+            }
+        } else if p.extension().is_some_and(|e| e == "csv")
+            && let Some(l) = level
             && keep(l)
         {
             by_level.entry(l).or_default().push(p);
         }
     }
-    let mut out = Vec::new();
+    let mut out: Vec<(Option<usize>, Level, Vec<Trial>)> = Vec::new();
     for (l, mut paths) in by_level {
         paths.sort();
         let level = Level::load(dir.join(format!("environment_{l}.txt")))?;
         let trials = paths.iter().map(Trial::load).collect::<Result<Vec<_>>>()?;
-        out.push((level, trials));
+        out.push((Some(l), level, trials));
+    }
+    mcaps.sort_by(|a, b| a.1.cmp(&b.1));
+    for (l, p) in mcaps {
+        let demo = crate::record::needle::read_trial(&p)?;
+        if let Some(w) = demo.warning(&p) {
+            warn(w);
+        }
+        match out
+            .iter_mut()
+            .find(|(n, lv, _)| l.is_some() && *n == l && *lv == demo.level)
+        {
+            Some((_, _, ts)) => ts.push(demo.trial),
+            None => {
+                let at = out
+                    .iter()
+                    .position(|(n, _, _)| match (l, n) {
+                        (Some(l), Some(n)) => *n > l,
+                        (Some(_), None) => true,
+                        (None, _) => false,
+                    })
+                    .unwrap_or(out.len());
+                out.insert(at, (l, demo.level, vec![demo.trial]));
+            }
+        }
     }
     if out.is_empty() {
         return Err(Error::Invalid {
             field: "data folder",
             reason: format!(
-                "{} holds no trial_<L>_<ms>.csv files for the levels asked",
+                "{} holds no trial_<L>_<ms>.csv or .mcap files for the levels asked",
                 dir.display()
             ),
         });
     }
-    Ok(out)
+    Ok(out.into_iter().map(|(_, l, t)| (l, t)).collect())
 }
 
 /// Second word of the streams that pick the built-in training levels.

@@ -36,6 +36,13 @@ pub const CHUNK_SIZE: u64 = 64 * 1024;
 /// The MCAP profile of our files.
 pub const PROFILE: &str = "ros2";
 
+/// Whether `path` names an MCAP file (extension `.mcap`, any case).
+pub fn is_mcap(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
 /// How a topic is published: `Volatile` for streams, `TransientLocal` for latched topics
 /// (a late subscriber still gets the last message).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -768,6 +768,58 @@ impl RosMessage for PlannerSamples {
     }
 }
 
+/// `skillplan_msgs/msg/ArmStep`: one step of an arm demonstration, exactly.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ArmStep {
+    /// Step index.
+    pub index: u32,
+    /// Time since the start (s).
+    pub time: f64,
+    /// Joint values.
+    pub q: Vec<f64>,
+    /// Grasp frame pose in the base frame: `[x, y, z, qx, qy, qz, qw]`.
+    pub ee: Vec<f64>,
+    /// Gripper command: closed.
+    pub gripper_closed: bool,
+    /// Object poses in the base frame, 7 values each (as `ee`), in workcell order.
+    pub objects: Vec<f64>,
+    /// Predicate values, in the order of the channel's `predicates` metadata.
+    pub predicates: Vec<bool>,
+}
+
+impl Cdr for ArmStep {
+    fn enc(&self, w: &mut CdrWriter) {
+        w.u32(self.index);
+        w.f64(self.time);
+        w.f64_seq(&self.q);
+        w.f64_seq(&self.ee);
+        w.bool(self.gripper_closed);
+        w.f64_seq(&self.objects);
+        w.bool_seq(&self.predicates);
+    }
+    fn dec(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self {
+            index: r.u32()?,
+            time: r.f64()?,
+            q: r.f64_seq()?,
+            ee: r.f64_seq()?,
+            gripper_closed: r.bool()?,
+            objects: r.f64_seq()?,
+            predicates: r.bool_seq()?,
+        })
+    }
+}
+
+impl RosMessage for ArmStep {
+    const TYPE: &'static str = "skillplan_msgs/msg/ArmStep";
+    fn definition() -> String {
+        schema(
+            "uint32 index\nfloat64 time\nfloat64[] q\nfloat64[] ee\nbool gripper_closed\nfloat64[] objects\nbool[] predicates",
+            &[],
+        )
+    }
+}
+
 /// The schema names this crate writes and reads, with their definitions.
 pub fn known_schemas() -> Vec<(&'static str, String)> {
     vec![
@@ -780,6 +832,7 @@ pub fn known_schemas() -> Vec<(&'static str, String)> {
         (Features::TYPE, Features::definition()),
         (PlannerIteration::TYPE, PlannerIteration::definition()),
         (PlannerSamples::TYPE, PlannerSamples::definition()),
+        (ArmStep::TYPE, ArmStep::definition()),
     ]
 }
 

@@ -599,3 +599,61 @@ pub fn demo_from_log(log: &Log) -> Result<NeedleDemo> {
 impl NeedleStep {
     const TYPE_NAME: &'static str = <NeedleStep as super::msgs::RosMessage>::TYPE;
 }
+
+/// What [`convert`] did.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Converted {
+    /// Rows converted.
+    pub steps: usize,
+    /// The warning of a damaged input (read up to the damage), if any.
+    pub warning: Option<String>,
+}
+
+/// Converts a trial between the game's CSV and MCAP, by the files' extensions.
+///
+/// - `.csv` to `.mcap`: the trial and its level (`level`, the level file; required);
+/// - `.mcap` to `.csv`: the trial's rows, bit for bit; when `level` is given, the level
+///   text stored in the log is written there too.
+pub fn convert(input: &Path, output: &Path, level: Option<&Path>) -> Result<Converted> {
+    let (from_mcap, to_mcap) = (super::is_mcap(input), super::is_mcap(output));
+    let is_csv = |p: &Path| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    match (from_mcap, to_mcap) {
+        (false, true) if is_csv(input) => {
+            let Some(lp) = level else {
+                return Err(Error::Invalid {
+                    field: "level",
+                    reason: format!(
+                        "{}: converting a trial CSV to MCAP needs its level file (--level environment_<L>.txt)",
+                        input.display()
+                    ),
+                });
+            };
+            let lv = Level::load(lp)?;
+            let trial = Trial::load(input)?;
+            save_trial(output, &lv, &trial)?;
+            Ok(Converted {
+                steps: trial.rows.len(),
+                warning: None,
+            })
+        }
+        (true, false) if is_csv(output) => {
+            let demo = read_trial(input)?;
+            demo.trial.save(output)?;
+            if let Some(lp) = level {
+                demo.level.save(lp)?;
+            }
+            Ok(Converted {
+                steps: demo.trial.rows.len(),
+                warning: demo.warning(input),
+            })
+        }
+        _ => Err(Error::Invalid {
+            field: "convert",
+            reason: format!(
+                "{} -> {}: convert turns a trial .csv into .mcap or an .mcap into .csv",
+                input.display(),
+                output.display()
+            ),
+        }),
+    }
+}
