@@ -25,7 +25,7 @@ Randomness: every random choice takes an int seed (``random_state``), ``None`` m
 the same seed gives the same bits on any number of threads.
 """
 
-from . import arm, cem, needle
+from . import arm, cem, needle, record
 from ._checks import NotFittedError
 from ._gmm import GaussianMixture
 from ._skill import SkillLibrary, SkillModel, Standardizer
@@ -42,4 +42,5 @@ __all__ = [
     "arm",
     "cem",
     "needle",
+    "record",
 ]

@@ -270,9 +270,11 @@ def needle_plan(
     method: str = "full",
     seed: int = 0,
     retries: Optional[int] = None,
+    mcap: Optional[_Path] = None,
 ) -> Dict[str, Any]:
     """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
-    start_tick, ticks, costs, rejected``), ``failure``, ``attempts``."""
+    start_tick, ticks, costs, rejected``), ``failure``, ``attempts``. With ``mcap``, also
+    writes the plan and its planner trace (every sample) to that MCAP file."""
 
 # --- arm (crates/py/src/arm.rs) -------------------------------------------------------------
 # Poses are (4, 4) row-major homogeneous transforms in the robot's base frame; q is (dof,)
@@ -417,3 +419,16 @@ class NativeArmDemonstrations:
     ) -> Dict[str, Any]: ...
 
 def arm_task_skills(task: str) -> List[str]: ...
+
+# --- record (crates/py/src/record.rs) -------------------------------------------------------
+
+def record_write_needle_trial(
+    path: _Path, level: NativeLevel, rows: _F64, labels: Optional[List[str]] = None
+) -> Dict[str, int]: ...
+def record_read_needle(path: _Path) -> Dict[str, Any]: ...
+def record_convert(input: _Path, output: _Path, level: Optional[_Path] = None) -> Dict[str, Any]: ...
+def record_write_arm_demonstration(
+    path: _Path, task: str, seed: int = 0, index: int = 0
+) -> Dict[str, int]: ...
+def record_read_arm(path: _Path) -> Dict[str, Any]: ...
+def record_channels(path: _Path) -> Dict[str, Any]: ...

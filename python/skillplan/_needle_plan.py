@@ -362,6 +362,7 @@ def plan(
     method: str = "full",
     seed: int = 0,
     start=None,
+    mcap: Optional[PathLike] = None,
 ) -> Dict[str, Any]:
     """Plans a level with learned skills and plays the plan in the simulator.
 
@@ -380,6 +381,10 @@ def plan(
         The needle's start (screen pixels, y down): given, the first row of a trial of
         this level, :func:`random_start` (what random levels are made for), or the
         level's own start (``None``).
+    mcap : path, optional
+        Also write the plan as an MCAP log (:mod:`skillplan.record`): the trajectory with
+        its action labels and the planner's trace (per action and iteration the cost,
+        mean and rejections, and every sample). Logging does not change the plan.
 
     Returns
     -------
@@ -404,7 +409,10 @@ def plan(
     seed = check_int(seed, "seed", 0)
     s = _as_start(lv, start)
     t0 = time.perf_counter()
-    r = _native.needle_plan(lv.native, lib._native, s, method=method, seed=seed)
+    r = _native.needle_plan(
+        lv.native, lib._native, s, method=method, seed=seed,
+        mcap=None if mcap is None else os.fspath(mcap),
+    )  # fmt: skip
     seconds = time.perf_counter() - t0
     o = r["outcome"]
     return {
@@ -493,6 +501,7 @@ def table(
     *,
     plots: Optional[PathLike] = None,
     skills_source: Optional[str] = None,
+    mcap: Optional[PathLike] = None,
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -518,6 +527,9 @@ def table(
         Folder for pictures: ``level_<seed>_<method>.png`` (the path coloured by action)
         for every level and method, ``costs_<seed>_<method>.png`` (cost per CEM iteration,
         one line per action) for the CEM methods. Needs matplotlib.
+    mcap : path, optional
+        Folder for MCAP logs: ``level_<seed>_<method>.mcap`` for every level and method
+        (see :func:`plan`).
     skills_source : str, optional
         How to name the skills in the result (default: the path, or ``"builtin"``).
 
@@ -548,6 +560,8 @@ def table(
         )
     if plots is not None:
         os.makedirs(os.fspath(plots), exist_ok=True)
+    if mcap is not None:
+        os.makedirs(os.fspath(mcap), exist_ok=True)
     seeds = [seed + i for i in range(n_levels)]
     per: Dict[str, List[Dict[str, Any]]] = {m: [] for m in methods}
     secs = {m: 0.0 for m in methods}
@@ -559,7 +573,8 @@ def table(
             for m in methods:
                 if bar is not None:
                     bar.set_description(f"level {s} {m}")
-                r = plan(lv, lib, method=m, seed=s, start=start)
+                log = None if mcap is None else os.path.join(os.fspath(mcap), f"level_{s}_{m}.mcap")
+                r = plan(lv, lib, method=m, seed=s, start=start, mcap=log)
                 secs[m] += r["seconds"]
                 rec = {"seed": s, **r["outcome"]}
                 rec.update(failure=r["failure"], attempts=r["attempts"], seconds=r["seconds"])

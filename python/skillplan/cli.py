@@ -7,10 +7,13 @@ Commands (see the design notes; their JSON is a contract)::
     skillplan needle learn DATA_DIR|builtin [--levels 0-11] [-k 3|bic] [--seed N] -o SKILLS.json
     skillplan needle plan LEVEL --skills SKILLS.json [--method full|no-goals|naive] [--seed N]
                           [--random-start] [--json] [--trial OUT.csv] [--png OUT.png]
+                          [--mcap OUT.mcap]
     skillplan needle table [--skills SKILLS.json | --data DATA_DIR] [--levels 10]
                            [--obstacles 2] [--seed N] [--methods ...] [--json] [--plots DIR]
     skillplan arm assembly [--trials N] [--seed N] [--json] [--plots DIR]
     skillplan arm workshop [--trials N] [--seed N] [--json] [--plots DIR]
+    skillplan record convert IN OUT [--level LEVEL_FILE]     trial CSV <-> MCAP
+    skillplan record arm-demos TASK OUT_DIR [-n N] [--seed N]
 
 ``LEVEL`` is a level file or ``random:SEED[:OBSTACLES[:GATES]]`` (a generated level, planned
 from the random start).
@@ -84,8 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     ln.add_argument(
-        "data_dir", metavar="DATA_DIR", help="folder of environment_<L>.txt and trial_<L>_<ms>.csv, or 'builtin'"
-    )
+        "data_dir", metavar="DATA_DIR",
+        help="folder of environment_<L>.txt and trial_<L>_<ms>.csv (and/or .mcap logs), or 'builtin'",
+    )  # fmt: skip
     ln.add_argument(
         "--levels", metavar="LIST", default=None,
         help="level numbers to learn from, e.g. 0-11 or 0,2,5-7 (default: all; ignored for builtin)",
@@ -121,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
     pl.add_argument("--trial", metavar="OUT.csv", help="write the played commands as a trial file")
     pl.add_argument("--png", metavar="OUT.png", help="draw the level and the path coloured by action")
+    pl.add_argument(
+        "--mcap", metavar="OUT.mcap",
+        help="write the plan and the planner's trace (every sample) as an MCAP log",
+    )  # fmt: skip
     pl.set_defaults(func=_needle_plan)
 
     tb = sub.add_parser(
@@ -147,6 +155,10 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     tb.add_argument("--json", action="store_true", help="print the result as JSON")
     tb.add_argument("--plots", metavar="DIR", help="write a picture per level and method, and cost curves")
+    tb.add_argument(
+        "--mcap", metavar="DIR",
+        help="write an MCAP log per level and method (level_<seed>_<method>.mcap) to DIR",
+    )  # fmt: skip
     tb.set_defaults(func=_needle_table)
 
     arm = commands.add_parser(
@@ -174,7 +186,62 @@ def build_parser() -> argparse.ArgumentParser:
         tp.add_argument("--json", action="store_true", help="print the result as JSON")
         tp.add_argument("--plots", metavar="DIR", help="write cost-per-iteration and distance figures (first trial)")
         tp.set_defaults(func=_arm_task, task=task)
+
+    record = commands.add_parser(
+        "record",
+        help="MCAP logs: convert trials, save demonstrations",
+        description="MCAP logs with ROS 2 messages (Foxglove, ros2 bag).",
+    )
+    record.set_defaults(func=lambda args: _help(record))
+    record_sub = record.add_subparsers(dest="record_command", metavar="COMMAND")
+    cv = record_sub.add_parser(
+        "convert",
+        help="trial CSV <-> MCAP",
+        description=(
+            "Convert a trial between the game's CSV and MCAP, by the extensions: .csv -> "
+            ".mcap needs --level (the trial's level file); .mcap -> .csv writes the rows bit "
+            "for bit and, with --level, the level stored in the log to that file."
+        ),
+    )
+    cv.add_argument("input", metavar="IN", help="trial_<L>_<ms>.csv or .mcap")
+    cv.add_argument("output", metavar="OUT", help=".mcap or .csv")
+    cv.add_argument("--level", metavar="LEVEL_FILE", help="the level file (read for .csv -> .mcap, written for .mcap -> .csv)")
+    cv.set_defaults(func=_record_convert)
+    ad = record_sub.add_parser(
+        "arm-demos",
+        help="save the arm's scripted demonstrations as MCAP logs",
+        description="Run the scripted demonstrator of TASK and save each demonstration as OUT_DIR/<task>_<seed>_<i>.mcap.",
+    )
+    ad.add_argument("task", choices=("assembly", "workshop"), metavar="TASK", help="assembly or workshop")
+    ad.add_argument("output", metavar="OUT_DIR", help="folder to write")
+    ad.add_argument("-n", type=_pos_int, default=4, metavar="N", help="demonstrations (default 4)")
+    ad.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
+    ad.set_defaults(func=_record_arm_demos)
     return parser
+
+
+def _record_convert(args: argparse.Namespace) -> int:
+    import warnings
+
+    from . import record
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = record.convert(args.input, args.output, level=args.level)
+    for w in caught:
+        print(f"skillplan: warning: {w.message}", file=sys.stderr)
+    print(f"wrote {args.output} ({r['steps']} steps)")
+    if args.level and args.input.lower().endswith(".mcap"):
+        print(f"wrote level {args.level}")
+    return 0
+
+
+def _record_arm_demos(args: argparse.Namespace) -> int:
+    from . import record
+
+    for p in record.write_arm_demonstrations(args.output, args.task, n=args.n, seed=args.seed):
+        print(f"wrote {p}")
+    return 0
 
 
 _METHODS = ("full", "no-goals", "naive")
@@ -319,7 +386,7 @@ def _needle_plan(args: argparse.Namespace) -> int:
     level, is_random = _level_arg(args.level)
     lib = _load_skills(args.skills, len(level.gates))
     start = "random" if (is_random or args.random_start) else None
-    r = needle.plan(level, lib, method=args.method, seed=args.seed, start=start)
+    r = needle.plan(level, lib, method=args.method, seed=args.seed, start=start, mcap=args.mcap)
     if args.trial:
         if len(r["trial"]) == 0:
             raise ValueError(f"{args.trial}: the plan played no tick; there is no trial to write")
@@ -354,7 +421,7 @@ def _needle_plan(args: argparse.Namespace) -> int:
     if r["failure"]:
         print(f"  failure: {r['failure']}")
     print(f"  {r['attempts']} attempt(s), {r['seconds']:.2f} s")
-    for what, p in (("trial", args.trial), ("picture", args.png)):
+    for what, p in (("trial", args.trial), ("picture", args.png), ("log", args.mcap)):
         if p:
             print(f"wrote {what} {p}")
     return 0
@@ -415,6 +482,7 @@ def _needle_table(args: argparse.Namespace) -> int:
         progress=progress,
         plots=args.plots,
         skills_source=source,
+        mcap=args.mcap,
     )
     if args.json:
         print(json.dumps(result, indent=2))
@@ -430,6 +498,8 @@ def _needle_table(args: argparse.Namespace) -> int:
     print(f"time: {result['seconds']:.1f} s in all (planning: {per})")
     if args.plots:
         print(f"wrote pictures to {args.plots}")
+    if args.mcap:
+        print(f"wrote MCAP logs to {args.mcap}")
     return 0
 
 

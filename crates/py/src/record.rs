@@ -83,10 +83,189 @@ pub(crate) fn record_convert<'py>(
     Ok(d)
 }
 
+fn task_of(name: &str) -> PyResult<skillplan_sim::arm::skills::Task> {
+    use skillplan_sim::arm::skills::Task;
+    match name {
+        "assembly" => Ok(Task::Assembly),
+        "workshop" => Ok(Task::Workshop),
+        _ => Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "unknown task {name:?}: expected 'assembly' or 'workshop'"
+        ))),
+    }
+}
+
+/// Runs the scripted demonstrator for demonstration `index` of `task` from `seed` (the
+/// same demonstration as `skillplan.arm.demonstrate(task, n, seed)[index]`) and writes it
+/// as an MCAP log (GIL released). Returns `{messages, steps, bytes}`.
+#[pyfunction]
+#[pyo3(signature = (path, task, seed=0, index=0))]
+pub(crate) fn record_write_arm_demonstration<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    task: &str,
+    seed: u64,
+    index: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let task = task_of(task)?;
+    let (messages, bytes, steps) = detached_sim(py, || {
+        use skillplan_sim::arm::skills::{DemoConfig, demonstrate};
+        let robot = task.robot()?;
+        let demo = demonstrate(task, &robot, seed, index, &DemoConfig::default())?;
+        let (m, b) = skillplan_sim::record::arm::save_demonstration(&path, &robot, &demo)?;
+        Ok((m, b, demo.steps.len()))
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("messages", messages)?;
+    d.set_item("steps", steps)?;
+    d.set_item("bytes", bytes)?;
+    Ok(d)
+}
+
+/// Reads an arm demonstration: `{task, urdf, objects: [(name, kind)], time (n,), q (n,
+/// dof), ee (n, 7), gripper_closed (n,) bool, object_poses (n, k, 7), predicates (n, 7)
+/// bool, predicate_names, labels, warning}`; poses are `[x, y, z, qx, qy, qz, qw]` in the
+/// base frame.
+#[pyfunction]
+pub(crate) fn record_read_arm<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    use numpy::IntoPyArray;
+    use numpy::ndarray::{Array1, Array2, Array3};
+    let demo = detached_sim(py, || skillplan_sim::record::arm::read_demonstration(&path))?;
+    let shape = |e: numpy::ndarray::ShapeError| {
+        pyo3::exceptions::PyValueError::new_err(format!("{}: {e}", path.display()))
+    };
+    let n = demo.steps.len();
+    let dof = demo.steps.first().map_or(0, |s| s.q.len());
+    let k = demo.cell.objects.len();
+    let pose = |p: &nalgebra::Isometry3<f64>| {
+        let t = p.translation.vector;
+        let q = p.rotation.coords;
+        [t.x, t.y, t.z, q[0], q[1], q[2], q[3]]
+    };
+    let d = PyDict::new(py);
+    d.set_item(
+        "task",
+        match demo.task {
+            skillplan_sim::arm::skills::Task::Assembly => "assembly",
+            skillplan_sim::arm::skills::Task::Workshop => "workshop",
+        },
+    )?;
+    d.set_item("urdf", &demo.urdf)?;
+    let objs: Vec<(String, String)> = demo
+        .cell
+        .objects
+        .iter()
+        .map(|o| (o.name.clone(), format!("{:?}", o.kind).to_lowercase()))
+        .collect();
+    d.set_item("objects", objs)?;
+    d.set_item(
+        "time",
+        Array1::from_iter(demo.steps.iter().map(|s| s.time)).into_pyarray(py),
+    )?;
+    let q: Vec<f64> = demo
+        .steps
+        .iter()
+        .flat_map(|s| s.q.iter().copied())
+        .collect();
+    d.set_item(
+        "q",
+        Array2::from_shape_vec((n, dof), q)
+            .map_err(shape)?
+            .into_pyarray(py),
+    )?;
+    let ee: Vec<f64> = demo.steps.iter().flat_map(|s| pose(&s.ee)).collect();
+    d.set_item(
+        "ee",
+        Array2::from_shape_vec((n, 7), ee)
+            .map_err(shape)?
+            .into_pyarray(py),
+    )?;
+    d.set_item(
+        "gripper_closed",
+        Array1::from_iter(
+            demo.steps
+                .iter()
+                .map(|s| s.gripper == skillplan_sim::arm::execute::Gripper::Close),
+        )
+        .into_pyarray(py),
+    )?;
+    let op: Vec<f64> = demo
+        .steps
+        .iter()
+        .flat_map(|s| s.objects.iter().flat_map(pose))
+        .collect();
+    d.set_item(
+        "object_poses",
+        Array3::from_shape_vec((n, k, 7), op)
+            .map_err(shape)?
+            .into_pyarray(py),
+    )?;
+    let pr: Vec<bool> = demo
+        .steps
+        .iter()
+        .flat_map(|s| s.predicates.values())
+        .collect();
+    d.set_item(
+        "predicates",
+        Array2::from_shape_vec((n, 7), pr)
+            .map_err(shape)?
+            .into_pyarray(py),
+    )?;
+    d.set_item(
+        "predicate_names",
+        skillplan_sim::arm::skills::PREDICATES.to_vec(),
+    )?;
+    d.set_item("labels", &demo.labels)?;
+    d.set_item(
+        "warning",
+        demo.damage
+            .as_ref()
+            .map(|dm| format!("{}: {dm}", path.display())),
+    )?;
+    Ok(d)
+}
+
+/// The channels of an MCAP log: `{channels: [(topic, schema, schema_encoding,
+/// message_encoding, n_messages)], profile, warning}`.
+#[pyfunction]
+pub(crate) fn record_channels<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let log = detached_sim(py, || skillplan_sim::record::Log::read(&path))?;
+    let mut counts = vec![0usize; log.channels.len()];
+    for m in &log.messages {
+        counts[m.channel] += 1;
+    }
+    let ch: Vec<(String, String, String, String, usize)> = log
+        .channels
+        .iter()
+        .zip(counts)
+        .map(|(c, n)| {
+            (
+                c.topic.clone(),
+                c.schema_name.clone(),
+                c.schema_encoding.clone(),
+                c.message_encoding.clone(),
+                n,
+            )
+        })
+        .collect();
+    let d = PyDict::new(py);
+    d.set_item("channels", ch)?;
+    d.set_item("profile", &log.profile)?;
+    d.set_item(
+        "warning",
+        log.damage
+            .as_ref()
+            .map(|dm| format!("{}: {dm}", path.display())),
+    )?;
+    Ok(d)
+}
+
 /// Registers this module's functions.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(record_write_needle_trial, m)?)?;
     m.add_function(wrap_pyfunction!(record_read_needle, m)?)?;
     m.add_function(wrap_pyfunction!(record_convert, m)?)?;
+    m.add_function(wrap_pyfunction!(record_write_arm_demonstration, m)?)?;
+    m.add_function(wrap_pyfunction!(record_read_arm, m)?)?;
+    m.add_function(wrap_pyfunction!(record_channels, m)?)?;
     Ok(())
 }

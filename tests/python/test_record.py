@@ -1,0 +1,302 @@
+"""MCAP logs decoded with readers we did not write (``mcap``, ``mcap-ros2-support``), field
+values checked against what was logged; round trips, damaged files, logging that does not
+change a plan."""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+mcap_reader = pytest.importorskip("mcap.reader")
+ros2_decoder = pytest.importorskip("mcap_ros2.decoder")
+
+from skillplan import cli, needle, record  # noqa: E402
+
+ACTIONS = {"APPROACH", "PASS", "CONNECT", "EXIT", "DONE"}
+
+
+def decode_all(path):
+    """Every message of the file, decoded by mcap_ros2, by topic; plus the channels."""
+    by_topic = defaultdict(list)
+    with open(path, "rb") as f:
+        r = mcap_reader.make_reader(f, decoder_factories=[ros2_decoder.DecoderFactory()])
+        header = r.get_header()
+        summary = r.get_summary()
+        for schema, channel, message, msg in r.iter_decoded_messages(log_time_order=False):
+            by_topic[channel.topic].append((message.log_time, msg))
+    assert header.profile == "ros2"
+    channels = list(summary.channels.values())
+    for c in channels:
+        s = summary.schemas[c.schema_id]
+        assert c.message_encoding == "cdr"
+        assert s.encoding == "ros2msg"
+        assert "offered_qos_profiles" in c.metadata
+        assert "reliability: 1" in c.metadata["offered_qos_profiles"]
+    n = sum(len(v) for v in by_topic.values())
+    assert n == summary.statistics.message_count
+    return by_topic, {c.topic: (c, summary.schemas[c.schema_id]) for c in channels}
+
+
+@pytest.fixture(scope="module")
+def human(needle_data):
+    level = needle.load_level(needle_data / "environment_3.txt")
+    path = sorted(needle_data.glob("trial_3_*.csv"))[0]
+    return level, needle.load_trial(path)
+
+
+def test_needle_trial_every_message_decodes_to_what_was_logged(human, tmp_path):
+    level, trial = human
+    p = tmp_path / "t.mcap"
+    stats = record.write_needle_trial(p, level, trial)
+    n = len(trial)
+    assert stats["steps"] == n
+    topics, channels = decode_all(p)
+    assert stats["messages"] == sum(len(v) for v in topics.values())
+    assert set(topics) == {
+        "/needle/level", "/needle/step", "/tf", "/tf_static", "/scene", "/needle/path",
+        "/skill", "/features",
+    }  # fmt: skip
+    assert channels["/needle/step"][0].metadata["steps"] == str(n)
+    assert "durability: 1" in channels["/tf_static"][0].metadata["offered_qos_profiles"]
+    assert "durability: 2" in channels["/tf"][0].metadata["offered_qos_profiles"]
+    assert channels["/scene"][1].name == "visualization_msgs/msg/MarkerArray"
+    # The level text and the exact rows.
+    assert topics["/needle/level"][0][1].data == level.to_text()
+    steps = topics["/needle/step"]
+    assert len(steps) == n
+    for k, (t, s) in enumerate(steps):
+        row = trial[k]
+        assert s.index == k
+        assert s.t_ms == int(row[0]) and t == int(row[0]) * 1_000_000
+        got = np.array([s.x, s.y, s.w, s.movement, s.rotation])
+        assert np.array_equal(got.view(np.uint64), row[1:].view(np.uint64))
+    # The tip in metres, y up, yaw = pi - w.
+    H = level.height
+    for k, (_, tf) in enumerate(topics["/tf"]):
+        (ts,) = tf.transforms
+        assert ts.header.frame_id == "map" and ts.child_frame_id == "needle_tip"
+        x, y, w = trial[k, 1:4]
+        assert ts.transform.translation.x == pytest.approx(x * 0.001, abs=1e-12)
+        assert ts.transform.translation.y == pytest.approx((H - y) * 0.001, abs=1e-12)
+        q = ts.transform.rotation
+        yaw = 2 * math.atan2(q.z, q.w)
+        assert math.cos(yaw - (math.pi - w)) == pytest.approx(1.0, abs=1e-12)
+    # Static frames: a gate frame per gate.
+    (_, st), = topics["/tf_static"]
+    names = [t.child_frame_id for t in st.transforms]
+    assert names[: len(level.gates)] == [f"gate_{i}" for i in range(len(level.gates))]
+    # The scene: screen, tissue, gates with bars; gates coloured by status.
+    first = topics["/scene"][0][1]
+    ns = [m.ns for m in first.markers]
+    assert ns.count("gates") == len(level.gates) and ns.count("gate_bars") == len(level.gates)
+    assert ns.count("tissue") + ns.count("deep_tissue") == len(level.surfaces)
+    gate0 = next(m for m in first.markers if m.ns == "gates" and m.id == 0)
+    assert gate0.type == 4 and len(gate0.points) == 5  # a closed LINE_STRIP
+    assert (gate0.color.r, gate0.color.g) == pytest.approx((1.0, 0.85))  # next: yellow
+    bars = next(m for m in first.markers if m.ns == "gate_bars")
+    assert bars.type == 11 and len(bars.points) == 12
+    cx = np.mean([p.x for p in gate0.points[:4]])
+    assert cx == pytest.approx(np.mean(level.gates[0].corners[:, 0]) * 0.001)
+    last = topics["/scene"][-1][1]
+    colours = {(round(m.color.r, 2), round(m.color.g, 2)) for m in last.markers if m.ns == "gates"}
+    assert colours <= {(0.1, 0.8), (1.0, 0.1), (0.0, 0.7), (1.0, 0.85), (0.6, 0.6)}
+    # The path so far.
+    for k, (_, m) in enumerate(topics["/needle/path"]):
+        assert m.type == 4 and len(m.points) == k + 1
+    assert topics["/needle/path"][-1][1].points[-1].x == pytest.approx(trial[-1, 1] * 0.001)
+    # Skills and features.
+    skills = [s.data for _, s in topics["/skill"]]
+    assert set(skills) <= ACTIONS and skills[0] == "APPROACH"
+    seg = needle.segment(level, trial)
+    for sgm in seg:
+        if sgm["start"] < n:
+            assert skills[sgm["start"]] == sgm["action"]
+    for (_, f), a in zip(topics["/features"], skills):
+        assert f.action == a
+        assert tuple(f.names) == needle.FEATURE_NAMES[a]
+        assert len(f.values) == len(f.names)
+    # And our own reader gives the rows bit for bit.
+    (d,) = record.read_demonstrations(p)
+    assert d["kind"] == "needle" and d["warning"] is None
+    assert np.array_equal(d["trial"].view(np.uint64), trial.view(np.uint64))
+    assert d["level"].to_text() == level.to_text()
+    assert d["labels"] == skills
+
+
+@pytest.fixture(scope="module")
+def skills():
+    return needle.learn(builtin=True, builtin_levels=6, per_level=2)
+
+
+def test_plan_log_traces_every_iteration_and_logging_does_not_change_the_plan(skills, tmp_path):
+    level = needle.random_level(3, 2, 2)
+    start = needle.random_start(level.width, level.height)
+    plain = needle.plan(level, skills, seed=5, start=start)
+    p = tmp_path / "plan.mcap"
+    logged = needle.plan(level, skills, seed=5, start=start, mcap=p)
+    assert np.array_equal(plain["trial"], logged["trial"])
+    assert plain["outcome"] == logged["outcome"] and plain["labels"] == logged["labels"]
+    assert [a["costs"] for a in plain["actions"]] == [a["costs"] for a in logged["actions"]]
+    topics, _ = decode_all(p)
+    its = [m for _, m in topics["/planner/iteration"]]
+    costs = [a["costs"] for a in logged["actions"]]
+    assert len(its) == sum(len(c) for c in costs)
+    k = 0
+    for ai, (a, c) in enumerate(zip(logged["actions"], costs)):
+        for i, cost in enumerate(c):
+            m = its[k]
+            assert (m.action, m.action_index, m.iteration) == (a["name"], ai, i)
+            assert m.cost == cost
+            assert m.rejected == sum(m.rejected_counts)
+            k += 1
+    rejected = defaultdict(int)
+    for m in its:
+        for reason, count in zip(m.rejected_reasons, m.rejected_counts):
+            rejected[(m.action_index, reason)] += count
+    for ai, a in enumerate(logged["actions"]):
+        for reason, count in a["rejected"].items():
+            assert rejected[(ai, reason)] == count
+    samples = [m for _, m in topics["/planner/samples"]]
+    assert len(samples) == len(its)
+    for s, it in zip(samples, its):
+        n = len(s.accepted)
+        assert len(s.params) == n * s.dim and len(s.log_weights) == n == len(s.reasons)
+        assert sum(s.accepted) == it.accepted
+        assert sum(not a for a in s.accepted) == it.rejected
+        for acc, lw, why in zip(s.accepted, s.log_weights, s.reasons):
+            assert acc == (why == "") and acc == (not math.isnan(lw))
+        assert len(it.mean) == s.dim
+        best = max(lw for lw in s.log_weights if not math.isnan(lw))
+        assert best == it.best_log_weight
+    # The trajectory of the plan is there too, bit for bit.
+    (d,) = record.read_demonstrations(p)
+    assert np.array_equal(d["trial"], logged["trial"]) and d["labels"] == logged["labels"]
+
+
+def test_cli_plan_with_mcap_prints_the_same_outcome(skills, tmp_path, capsys):
+    sk = tmp_path / "skills.json"
+    skills.save(sk)
+    args = ["needle", "plan", "random:4:2", "--skills", str(sk), "--seed", "2", "--json"]
+    assert cli.main(args) == 0
+    import json
+
+    a = json.loads(capsys.readouterr().out)
+    out = tmp_path / "p.mcap"
+    assert cli.main(args + ["--mcap", str(out)]) == 0
+    b = json.loads(capsys.readouterr().out)
+    for key in needle.OUTCOME_FIELDS:
+        assert a[key] == b[key]
+    assert [x["costs"] for x in a["actions"]] == [x["costs"] for x in b["actions"]]
+    assert out.stat().st_size > 0
+    topics, _ = decode_all(out)
+    assert len(topics["/needle/step"]) == sum(x["ticks"] for x in b["actions"])
+
+
+def test_arm_demonstration_every_message_decodes_to_what_was_logged(tmp_path):
+    p = tmp_path / "arm.mcap"
+    stats = record.write_arm_demonstration(p, "workshop", seed=7, index=0)
+    (d,) = record.read_demonstrations(p)
+    assert d["kind"] == "arm" and d["task"] == "workshop"
+    n = stats["steps"]
+    assert d["q"].shape[0] == n and d["ee"].shape == (n, 7)
+    assert d["object_poses"].shape == (n, 2, 7)
+    topics, channels = decode_all(p)
+    assert stats["messages"] == sum(len(v) for v in topics.values())
+    desc = topics["/robot_description"][0][1].data
+    assert "<robot" in desc and desc == d["urdf"]
+    assert "durability: 1" in channels["/robot_description"][0].metadata["offered_qos_profiles"]
+    js = topics["/joint_states"]
+    assert len(js) == n
+    for k, (t, m) in enumerate(js):
+        assert np.array_equal(np.array(m.position), d["q"][k])
+        assert t == round(d["time"][k] * 1e9)
+        assert len(m.name) == d["q"].shape[1]
+    steps = topics["/arm/step"]
+    for k, (_, s) in enumerate(steps):
+        assert np.array_equal(np.array(s.ee), d["ee"][k])
+        assert np.array_equal(np.array(s.objects), d["object_poses"][k].ravel())
+        assert list(s.predicates) == list(d["predicates"][k])
+        assert s.gripper_closed == d["gripper_closed"][k]
+    # /tf: every link in its parent, the grasp frame and both objects in the base.
+    names = [o[0] for o in d["objects"]]
+    for k, (_, tf) in enumerate(topics["/tf"]):
+        by_child = {t.child_frame_id: t for t in tf.transforms}
+        assert {"ee", *names} <= set(by_child)
+        sander = by_child[names[0]].transform
+        pose = d["object_poses"][k, 0]
+        assert [sander.translation.x, sander.translation.y, sander.translation.z] == pytest.approx(pose[:3], abs=1e-12)
+        ee = by_child["ee"].transform
+        assert [ee.rotation.x, ee.rotation.y, ee.rotation.z, ee.rotation.w] == pytest.approx(d["ee"][k, 3:], abs=1e-12)
+    static = topics["/tf_static"][0][1]
+    assert static.transforms[0].header.frame_id == "world"
+    scene = topics["/scene"][0][1]
+    ns = {m.ns for m in scene.markers}
+    assert {"table", *names} <= ns
+    table = next(m for m in scene.markers if m.ns == "table")
+    assert table.type == 1 and table.scale.x > 0.5
+    skills_ = [m.data for _, m in topics["/skill"]]
+    assert skills_ == d["labels"] and {"APPROACH", "GRASP", "LIFT"} <= set(skills_)
+    for (_, f), s in zip(topics["/features"], skills_):
+        assert f.action == s and len(f.values) == len(f.names) == (0 if s == "NONE" else 11)
+
+
+def test_damaged_and_foreign_files_give_clear_errors_or_a_warning(human, tmp_path):
+    level, trial = human
+    p = tmp_path / "t.mcap"
+    record.write_needle_trial(p, level, trial)
+    b = p.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(b[: len(b) // 2])
+    with pytest.warns(UserWarning, match=r"cut\.mcap: damaged at byte .* kept \d+ of %d steps" % len(trial)):
+        (d,) = record.read_demonstrations(cut)
+    k = len(d["trial"])
+    assert 0 < k < len(trial)
+    assert np.array_equal(d["trial"], trial[:k])
+    # A learner folder with a cut-short log still learns, with the warning.
+    folder = tmp_path / "demos"
+    folder.mkdir()
+    (folder / "trial_3_1.mcap").write_bytes(b)
+    (folder / "trial_3_2.mcap").write_bytes(b[: len(b) // 2])
+    with pytest.warns(UserWarning, match="trial_3_2.mcap: damaged"):
+        demos = needle.load_demonstrations(folder)
+    assert len(demos) == 1 and len(demos[0][1]) == 2
+    # Not MCAP; no such channel.
+    csv = tmp_path / "trial_3_1.csv"
+    needle.save_trial(csv, trial)
+    with pytest.raises(ValueError, match="trial_3_1.csv: MCAP: not an MCAP file"):
+        record.read_demonstrations(csv)
+    with pytest.raises(FileNotFoundError):
+        record.read_demonstrations(tmp_path / "absent.mcap")
+    arm = tmp_path / "arm.mcap"
+    record.write_arm_demonstration(arm, "workshop", seed=7)
+    with pytest.raises(ValueError, match=r"arm\.mcap: no channel '/needle/step' \(skillplan_msgs/msg/NeedleStep\)"):
+        needle.load_demonstrations(_only(tmp_path, arm))
+
+
+def _only(tmp_path, f):
+    d = tmp_path / "only"
+    d.mkdir()
+    os.replace(f, d / f.name)
+    return d
+
+
+def test_convert_round_trip_through_the_cli(human, tmp_path, needle_data, capsys):
+    level, trial = human
+    src = sorted(needle_data.glob("trial_3_*.csv"))[0]
+    m = tmp_path / "t.mcap"
+    assert cli.main(["record", "convert", str(src), str(m)]) == 2
+    assert "--level" in capsys.readouterr().err
+    assert cli.main(["record", "convert", str(src), str(m), "--level", str(needle_data / "environment_3.txt")]) == 0
+    back = tmp_path / "back.csv"
+    lv = tmp_path / "level.txt"
+    assert cli.main(["record", "convert", str(m), str(back), "--level", str(lv)]) == 0
+    assert np.array_equal(needle.load_trial(back).view(np.uint64), trial.view(np.uint64))
+    assert needle.load_level(lv).to_text() == level.to_text()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        record.convert(m, tmp_path / "again.csv")
