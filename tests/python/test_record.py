@@ -300,3 +300,23 @@ def test_convert_round_trip_through_the_cli(human, tmp_path, needle_data, capsys
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         record.convert(m, tmp_path / "again.csv")
+
+
+def test_cli_table_writes_a_log_per_level_and_method(skills, tmp_path, capsys):
+    import json
+
+    sk = tmp_path / "skills.json"
+    skills.save(sk)
+    args = ["needle", "table", "--skills", str(sk), "--levels", "1", "--methods", "full,naive", "--json"]
+    assert cli.main(args) == 0
+    a = json.loads(capsys.readouterr().out)
+    logs = tmp_path / "logs"
+    assert cli.main(args + ["--mcap", str(logs)]) == 0
+    b = json.loads(capsys.readouterr().out)
+    for m in ("full", "naive"):
+        assert a[m]["levels"][0]["score"] == b[m]["levels"][0]["score"]
+    assert sorted(os.listdir(logs)) == ["level_0_full.mcap", "level_0_naive.mcap"]
+    full, _ = decode_all(logs / "level_0_full.mcap")
+    naive, _ = decode_all(logs / "level_0_naive.mcap")
+    assert "/planner/iteration" in full and "/planner/iteration" not in naive
+    assert {s.data for _, s in naive["/skill"]} <= ACTIONS
