@@ -358,3 +358,54 @@ fn an_arm_demonstration_round_trips_with_its_robot_and_scene() {
         );
     }
 }
+
+#[test]
+fn an_executed_arm_task_run_is_logged_with_its_skills_and_costs() {
+    use skillplan::sim::arm::collision::RobotCollider;
+    use skillplan::sim::arm::plan::{TaskConfig, run_task};
+    use skillplan::sim::arm::skills::{DemoConfig, LearnConfig, Task, demonstrations, learn};
+    use skillplan::sim::record::arm::{read_demonstration, save_run};
+    let task = Task::Workshop;
+    let robot = task.robot().unwrap();
+    let collider = RobotCollider::new(&robot).unwrap();
+    let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default()).unwrap();
+    let lib = learn(&demos, &LearnConfig::default()).unwrap();
+    let mut cfg = TaskConfig::default();
+    cfg.execute.trace = true;
+    let cell = task.random_cell(1000).unwrap();
+    let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+    let p = tmp("run.mcap");
+    save_run(&p, &robot, &cell, &run, cfg.plan.dt).unwrap();
+    let back = read_demonstration(&p).unwrap();
+    let dof = robot.dof();
+    assert_eq!(back.steps.len(), run.q.len() / dof);
+    for (k, s) in back.steps.iter().enumerate() {
+        assert_eq!(s.q, run.q[k * dof..(k + 1) * dof]);
+        assert_eq!(s.gripper, run.gripper[k]);
+    }
+    if let Some(rep) = &run.report {
+        assert_eq!(
+            back.steps.last().unwrap().objects,
+            *rep.trace.last().unwrap()
+        );
+    }
+    // Labels follow the skills in order, each for its steps.
+    assert_eq!(back.labels[0], run.skills[0].skill.name());
+    let mut at = 1;
+    for s in &run.skills {
+        assert!(
+            back.labels[at..at + s.steps]
+                .iter()
+                .all(|l| l == s.skill.name())
+        );
+        at += s.steps;
+    }
+    let log = Log::read(&p).unwrap();
+    let its = log
+        .decode::<PlannerIteration>("/planner/iteration")
+        .unwrap();
+    let costs: Vec<f64> = run.skills.iter().flat_map(|s| s.costs.clone()).collect();
+    assert_eq!(its.iter().map(|(_, m)| m.cost).collect::<Vec<_>>(), costs);
+    let meta = log.metadata("task_run").unwrap();
+    assert_eq!(meta["success"], run.success.to_string());
+}

@@ -14,7 +14,9 @@
 //! | `/skill` | `std_msgs/msg/String` | the skill segmentation assigns to the step (`NONE` in dropped short runs) |
 //! | `/features` | `skillplan_msgs/msg/Features` | the step's features under that skill |
 //!
-//! A step at time `t` seconds is logged at `t` (nanoseconds, rounded).
+//! A step at time `t` seconds is logged at `t` (nanoseconds, rounded). Executed task runs
+//! ([`write_run`], [`save_run`]) use the same topics plus `/planner/iteration` (each
+//! skill's CEM cost per iteration); their `ArmStep.predicates` are empty.
 
 use std::io::{Seek, Write};
 use std::path::Path;
@@ -244,17 +246,48 @@ pub fn write_demonstration<W: Write + Seek>(
     urdf: &str,
     demo: &Demonstration,
 ) -> Result<()> {
+    let labels = labels(demo)?;
+    write_steps(
+        w,
+        robot,
+        urdf,
+        demo.task,
+        &demo.cell,
+        &demo.steps,
+        &labels,
+        true,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_steps<W: Write + Seek>(
+    w: &mut LogWriter<W>,
+    robot: &Robot,
+    urdf: &str,
+    task: Task,
+    cell: &Workcell,
+    steps: &[DemoStep],
+    labels: &[Option<(ArmSkill, usize)>],
+    predicates: bool,
+) -> Result<()> {
     let root = robot.link_name(0).to_string();
     let names: Vec<String> = robot.q_names().map(String::from).collect();
-    let t0 = demo.steps.first().map_or(0, |s| ns(s.time));
+    let t0 = steps.first().map_or(0, |s| ns(s.time));
     w.add_topic::<StringMsg>("/robot_description", Durability::TransientLocal, &[])?;
     w.add_topic::<StringMsg>(TASK_TOPIC, Durability::TransientLocal, &[])?;
     w.add_topic::<ArmStep>(
         STEP_TOPIC,
         Durability::Volatile,
         &[
-            ("steps", demo.steps.len().to_string()),
-            ("predicates", PREDICATES.join(",")),
+            ("steps", steps.len().to_string()),
+            (
+                "predicates",
+                if predicates {
+                    PREDICATES.join(",")
+                } else {
+                    String::new()
+                },
+            ),
             ("robot", robot.name().to_string()),
         ],
     )?;
@@ -265,7 +298,7 @@ pub fn write_demonstration<W: Write + Seek>(
         TASK_TOPIC,
         t0,
         &StringMsg {
-            data: task_text(demo.task, &demo.cell),
+            data: task_text(task, cell),
         },
     )?;
     w.write(
@@ -281,21 +314,20 @@ pub fn write_demonstration<W: Write + Seek>(
                 TransformStamped {
                     header: Header::new(t0, &root),
                     child_frame_id: "table".into(),
-                    transform: iso_to_tf(&demo.cell.table.pose),
+                    transform: iso_to_tf(&cell.table.pose),
                 },
             ],
         },
     )?;
-    let mut scene = scene_markers(&demo.cell, &root);
+    let mut scene = scene_markers(cell, &root);
     for m in &mut scene.markers {
         m.header.stamp = super::msgs::Time::from_nanos(t0);
     }
     w.write("/scene", t0, &scene)?;
-    let labels = labels(demo)?;
     let mut poses = vec![Isometry3::identity(); robot.num_links()];
     let parents = robot.parents();
     let mut feats = Vec::new();
-    for (k, s) in demo.steps.iter().enumerate() {
+    for (k, s) in steps.iter().enumerate() {
         let t = ns(s.time);
         let mut ee = Vec::with_capacity(7);
         iso_to_vec(&s.ee, &mut ee);
@@ -313,7 +345,11 @@ pub fn write_demonstration<W: Write + Seek>(
                 ee,
                 gripper_closed: s.gripper == Gripper::Close,
                 objects,
-                predicates: s.predicates.values().to_vec(),
+                predicates: if predicates {
+                    s.predicates.values().to_vec()
+                } else {
+                    Vec::new()
+                },
             },
         )?;
         w.write(
@@ -342,7 +378,7 @@ pub fn write_demonstration<W: Write + Seek>(
             child_frame_id: EE_FRAME.into(),
             transform: iso_to_tf(&(poses[0].inv_mul(&s.ee))),
         });
-        for (o, p) in demo.cell.objects.iter().zip(&s.objects) {
+        for (o, p) in cell.objects.iter().zip(&s.objects) {
             transforms.push(TransformStamped {
                 header: Header::new(t, &root),
                 child_frame_id: o.name.clone(),
@@ -350,9 +386,9 @@ pub fn write_demonstration<W: Write + Seek>(
             });
         }
         w.write("/tf", t, &TfMessage { transforms })?;
-        let (skill, names, values) = match labels[k] {
+        let (skill, names, values) = match labels.get(k).copied().flatten() {
             Some((skill, start)) => {
-                let prev = &demo.steps[k.saturating_sub(1).max(start)];
+                let prev = &steps[k.saturating_sub(1).max(start)];
                 let dt = s.time - prev.time;
                 let speed = if dt > 0.0 {
                     (s.ee.translation.vector - prev.ee.translation.vector).norm() / dt
@@ -361,16 +397,16 @@ pub fn write_demonstration<W: Write + Seek>(
                 };
                 feats.clear();
                 push_features(
-                    demo.task,
+                    task,
                     skill,
-                    s.time - demo.steps[start].time,
+                    s.time - steps[start].time,
                     s.gripper,
                     &s.ee,
                     speed,
                     &s.objects,
                     &mut feats,
                 );
-                (skill.name(), skill.feature_names(demo.task), feats.clone())
+                (skill.name(), skill.feature_names(task), feats.clone())
             }
             None => ("NONE", Vec::new(), Vec::new()),
         };
@@ -386,6 +422,113 @@ pub fn write_demonstration<W: Write + Seek>(
         )?;
     }
     Ok(())
+}
+
+/// Writes an executed task run on `w`: the planned trajectory `run.q` (one step per `dt`
+/// seconds) with its gripper commands, each step labelled with the skill that planned it,
+/// the grasp frame from FK of `grasp_link`, object poses from rapier's trace when
+/// `run.report` has one (`ExecuteConfig::trace`; else the workcell's start poses), and
+/// `/planner/iteration` with each skill's CEM cost per iteration. `ArmStep.predicates` is
+/// empty (a run has no demonstrator's predicates). The run's outcome goes into a
+/// metadata record `task_run` (`success`, `collisions`, `knocked_over`).
+pub fn write_run<W: Write + Seek>(
+    w: &mut LogWriter<W>,
+    robot: &Robot,
+    urdf: &str,
+    cell: &Workcell,
+    run: &crate::arm::plan::TaskRun,
+    dt: f64,
+) -> Result<()> {
+    let dof = robot.dof();
+    if dof == 0 || run.q.len() % dof != 0 || run.q.len() / dof != run.gripper.len() {
+        return Err(Error::Invalid {
+            field: "task run",
+            reason: format!(
+                "{} joint values and {} gripper commands for a robot of {dof} joints",
+                run.q.len(),
+                run.gripper.len()
+            ),
+        });
+    }
+    let n = run.q.len() / dof;
+    let grasp = robot.link_index("grasp_link")?;
+    let trace = run
+        .report
+        .as_ref()
+        .map(|r| &r.trace)
+        .filter(|t| t.len() == n);
+    let start: Vec<Isometry3<f64>> = cell.objects.iter().map(|o| o.pose).collect();
+    let mut steps = Vec::with_capacity(n);
+    for k in 0..n {
+        let q = run.q[k * dof..(k + 1) * dof].to_vec();
+        let ee = crate::arm::fk_link(robot, &q, grasp)?;
+        steps.push(DemoStep {
+            time: k as f64 * dt,
+            q,
+            ee,
+            gripper: run.gripper[k],
+            objects: trace.map_or_else(|| start.clone(), |t| t[k].clone()),
+            predicates: Predicates::default(),
+        });
+    }
+    // Row 0 is the start, then each skill's steps in turn.
+    let mut labels = vec![None; n];
+    let mut at = 1usize.min(n);
+    if let (Some(first), Some(l)) = (run.skills.first(), labels.first_mut()) {
+        *l = Some((first.skill, 0));
+    }
+    for s in &run.skills {
+        let start = if at == 1 { 0 } else { at };
+        for l in labels.iter_mut().take((at + s.steps).min(n)).skip(at) {
+            *l = Some((s.skill, start));
+        }
+        at += s.steps;
+    }
+    write_steps(w, robot, urdf, run.task, cell, &steps, &labels, false)?;
+    let mut g = 0u64;
+    for (ai, s) in run.skills.iter().enumerate() {
+        for (i, &cost) in s.costs.iter().enumerate() {
+            w.write(
+                super::needle::ITERATION_TOPIC,
+                g * 20_000_000,
+                &super::msgs::PlannerIteration {
+                    action: s.skill.name().into(),
+                    action_index: ai as u32,
+                    iteration: i as u32,
+                    cost,
+                    ..Default::default()
+                },
+            )?;
+            g += 1;
+        }
+    }
+    w.metadata(
+        "task_run",
+        &[
+            ("success", run.success.to_string()),
+            ("collisions", run.collisions.to_string()),
+            ("knocked_over", run.knocked_over.to_string()),
+        ],
+    )
+}
+
+/// Writes an executed task run to the file `path` (see [`write_run`]), the URDF read from
+/// `robot.source()`. Returns `(messages, bytes)`.
+pub fn save_run(
+    path: impl AsRef<Path>,
+    robot: &Robot,
+    cell: &Workcell,
+    run: &crate::arm::plan::TaskRun,
+    dt: f64,
+) -> Result<(u64, u64)> {
+    let path = path.as_ref();
+    let urdf = crate::error::read_text(robot.source())?;
+    let mut w = LogWriter::create(path)?;
+    write_run(&mut w, robot, &urdf, cell, run, dt)?;
+    let n = w.messages();
+    w.finish()?;
+    let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    Ok((n, bytes))
 }
 
 /// Writes an arm demonstration to the file `path`, the robot's URDF read from
@@ -434,7 +577,8 @@ pub fn read_demonstration(path: impl AsRef<Path>) -> Result<ArmDemo> {
         .get("predicates")
         .map(|s| s.split(',').map(String::from).collect())
         .unwrap_or_default();
-    if order != PREDICATES {
+    let has_predicates = !(order.len() == 1 && order[0].is_empty());
+    if has_predicates && order != PREDICATES {
         return Err(Error::mcap(
             p,
             format!("'{STEP_TOPIC}' has predicates {order:?}; this build's are {PREDICATES:?}"),
@@ -460,7 +604,11 @@ pub fn read_demonstration(path: impl AsRef<Path>) -> Result<ArmDemo> {
             index: i,
             message: m,
         };
-        if s.ee.len() != 7 || s.objects.len() != 7 * cell.objects.len() || s.predicates.len() != 7 {
+        let n_pred = if has_predicates { 7 } else { 0 };
+        if s.ee.len() != 7
+            || s.objects.len() != 7 * cell.objects.len()
+            || s.predicates.len() != n_pred
+        {
             return Err(bad(format!(
                 "{} ee values, {} object values for {} objects, {} predicates",
                 s.ee.len(),
@@ -469,7 +617,11 @@ pub fn read_demonstration(path: impl AsRef<Path>) -> Result<ArmDemo> {
                 s.predicates.len()
             )));
         }
-        let v = &s.predicates;
+        let v = if has_predicates {
+            s.predicates.clone()
+        } else {
+            vec![false; 7]
+        };
         steps.push(DemoStep {
             time: s.time,
             q: s.q,
