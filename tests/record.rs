@@ -409,3 +409,33 @@ fn an_executed_arm_task_run_is_logged_with_its_skills_and_costs() {
     let meta = log.metadata("task_run").unwrap();
     assert_eq!(meta["success"], run.success.to_string());
 }
+
+#[test]
+fn a_schema_in_another_encoding_is_an_unknown_schema() {
+    // A foreign writer: /needle/step as JSON schema and JSON messages.
+    let p = tmp("json.mcap");
+    let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
+    let mut w = mcap::Writer::new(f).unwrap();
+    let sid = w
+        .add_schema("skillplan_msgs/msg/NeedleStep", "jsonschema", b"{}")
+        .unwrap();
+    let cid = w
+        .add_channel(sid, "/needle/step", "json", &Default::default())
+        .unwrap();
+    let h = mcap::records::MessageHeader {
+        channel_id: cid,
+        sequence: 0,
+        log_time: 0,
+        publish_time: 0,
+    };
+    w.write_to_known_channel(&h, b"{}").unwrap();
+    w.finish().unwrap();
+    drop(w);
+    let e = read_trial(&p).unwrap_err();
+    assert!(matches!(e, Error::UnknownSchema { .. }), "{e}");
+    let m = e.to_string();
+    assert!(
+        m.contains("json.mcap") && m.contains("schema encoding 'jsonschema'"),
+        "{m}"
+    );
+}

@@ -9,7 +9,7 @@
 //! | `/needle/step` | `skillplan_msgs/msg/NeedleStep` | each trial row, its exact f64 values |
 //! | `/tf` | `tf2_msgs/msg/TFMessage` | `map -> needle_tip` each step (yaw = pi - w) |
 //! | `/tf_static` | `tf2_msgs/msg/TFMessage` | `map -> gate_<i>` (centre, crossing direction), `map -> surface_<j>` (centroid) |
-//! | `/scene` | `visualization_msgs/msg/MarkerArray` | screen border, tissue and deep tissue outlines, gates coloured by status, their bars; again whenever a status changes |
+//! | `/scene` | `visualization_msgs/msg/MarkerArray` | screen border, tissue and deep tissue (filled TRIANGLE_LIST and outline), gates coloured by status, their bars; again whenever a status changes |
 //! | `/needle/path` | `visualization_msgs/msg/Marker` | the tip's trajectory so far (LINE_STRIP) |
 //! | `/skill` | `std_msgs/msg/String` | the active action |
 //! | `/features` | `skillplan_msgs/msg/Features` | the step's features under the active action |
@@ -174,8 +174,22 @@ pub fn scene_markers(
         } else {
             ("tissue", TISSUE)
         };
+        let poly = s.screen_polygon(h);
+        let mut fill = marker(
+            t_ns,
+            &format!("{ns}_fill"),
+            j as i32,
+            marker_type::TRIANGLE_LIST,
+            1.0,
+            [c[0], c[1], c[2], if s.deep { 0.8 } else { 0.4 }],
+        );
+        for t in triangulate(&poly) {
+            fill.points
+                .extend(t.iter().map(|&i| to_m(level, poly[i], -0.001)));
+        }
+        m.push(fill);
         let mut k = marker(t_ns, ns, j as i32, marker_type::LINE_STRIP, 0.004, c);
-        k.points = closed(level, &s.screen_polygon(h), 0.0);
+        k.points = closed(level, &poly, 0.0);
         m.push(k);
     }
     for (i, g) in level.gates.iter().enumerate() {
@@ -205,6 +219,47 @@ pub fn scene_markers(
         m.push(bars);
     }
     MarkerArray { markers: m }
+}
+
+/// Triangles `[i, j, k]` (vertex indices) covering a simple polygon, by ear clipping
+/// (either orientation; a degenerate rest is left out).
+pub fn triangulate(p: &[[f64; 2]]) -> Vec<[usize; 3]> {
+    let n = p.len();
+    if n < 3 {
+        return Vec::new();
+    }
+    let area2: f64 = (0..n)
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum();
+    let sign = if area2 >= 0.0 { 1.0 } else { -1.0 };
+    let cross = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
+        (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    };
+    let inside = |q: [f64; 2], a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
+        sign * cross(a, b, q) >= 0.0 && sign * cross(b, c, q) >= 0.0 && sign * cross(c, a, q) >= 0.0
+    };
+    let mut idx: Vec<usize> = (0..n).collect();
+    let mut out = Vec::with_capacity(n - 2);
+    while idx.len() > 3 {
+        let m = idx.len();
+        let ear = (0..m).find(|&i| {
+            let (a, b, c) = (idx[(i + m - 1) % m], idx[i], idx[(i + 1) % m]);
+            sign * cross(p[a], p[b], p[c]) > 0.0
+                && !idx
+                    .iter()
+                    .any(|&j| j != a && j != b && j != c && inside(p[j], p[a], p[b], p[c]))
+        });
+        let Some(i) = ear else { break };
+        out.push([idx[(i + m - 1) % m], idx[i], idx[(i + 1) % m]]);
+        idx.remove(i);
+    }
+    if idx.len() == 3 && sign * cross(p[idx[0]], p[idx[1]], p[idx[2]]) > 0.0 {
+        out.push([idx[0], idx[1], idx[2]]);
+    }
+    out
 }
 
 fn static_frames(level: &Level, t: u64) -> TfMessage {
@@ -655,5 +710,36 @@ pub fn convert(input: &Path, output: &Path, level: Option<&Path>) -> Result<Conv
                 output.display()
             ),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ear_clipping_covers_a_concave_polygon_in_either_orientation() {
+        // An L shape of area 3.
+        let mut l = vec![
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 1.0],
+            [1.0, 1.0],
+            [1.0, 2.0],
+            [0.0, 2.0],
+        ];
+        for _ in 0..2 {
+            let t = triangulate(&l);
+            assert_eq!(t.len(), 4);
+            let area: f64 = t
+                .iter()
+                .map(|&[a, b, c]| {
+                    let (a, b, c) = (l[a], l[b], l[c]);
+                    0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).abs()
+                })
+                .sum();
+            assert!((area - 3.0).abs() < 1e-12, "{area}");
+            l.reverse();
+        }
     }
 }
