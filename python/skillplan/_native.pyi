@@ -431,4 +431,16 @@ def record_write_arm_demonstration(
     path: _Path, task: str, seed: int = 0, index: int = 0
 ) -> Dict[str, int]: ...
 def record_read_arm(path: _Path) -> Dict[str, Any]: ...
+def record_write_arm_steps(
+    path: _Path,
+    task: str,
+    objects: List[Tuple[str, str]],
+    time: _F64,
+    q: _F64,
+    ee: _F64,
+    gripper_closed: Any,
+    object_poses: Any,
+    predicates: Any = None,
+    labels: Optional[List[str]] = None,
+) -> Dict[str, int]: ...
 def record_channels(path: _Path) -> Dict[str, Any]: ...

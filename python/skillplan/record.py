@@ -31,6 +31,7 @@ __all__ = [
     "read_demonstrations",
     "write_arm_demonstration",
     "write_arm_demonstrations",
+    "write_arm_steps",
     "write_needle_trial",
 ]
 
@@ -109,6 +110,58 @@ def write_arm_demonstrations(
         write_arm_demonstration(p, task, seed, i)
         paths.append(p)
     return paths
+
+
+def write_arm_steps(
+    path: PathLike,
+    task: str,
+    objects: Sequence[Sequence[str]],
+    time: Any,
+    q: Any,
+    ee: Any,
+    gripper_closed: Any,
+    object_poses: Any,
+    predicates: Any = None,
+    labels: Optional[Sequence[str]] = None,
+) -> Dict[str, int]:
+    """Writes arm steps given as arrays as an MCAP log (the topics of
+    :func:`write_arm_demonstration`); the inverse of :func:`read_demonstrations` for arm
+    files.
+
+    Parameters
+    ----------
+    path : path
+        The ``.mcap`` file.
+    task : {"assembly", "workshop"}
+        The task (its robot: WAM or UR5).
+    objects : sequence of (name, kind)
+        The workcell's objects, kinds ``link``, ``node``, ``sander``, ``vise``.
+    time : array-like, shape (n,)
+        Seconds.
+    q : array-like, shape (n, dof)
+        Joint values.
+    ee : array-like, shape (n, 7)
+        Grasp frame poses ``[x, y, z, qx, qy, qz, qw]`` in the base frame.
+    gripper_closed : array-like of bool, shape (n,)
+        Gripper command.
+    object_poses : array-like, shape (n, k, 7)
+        Object poses; row 0 is the workcell's start.
+    predicates : array-like of bool, shape (n, 7), optional
+        The demonstrator's predicates (``read_demonstrations(...)["predicate_names"]``
+        order); omit for a planned run.
+    labels : sequence of str, optional
+        The skill of every step; by default the segmentation of ``predicates``.
+    """
+    f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    b = lambda a: np.ascontiguousarray(a, dtype=bool)  # noqa: E731
+    return dict(
+        _native.record_write_arm_steps(
+            os.fspath(path), task, [(str(n), str(k)) for n, k in objects],
+            f(time), f(q), f(ee), b(gripper_closed), f(object_poses),
+            None if predicates is None else b(predicates),
+            None if labels is None else [str(s) for s in labels],
+        )
+    )  # fmt: skip
 
 
 def channels(path: PathLike) -> Dict[str, Any]:

@@ -320,3 +320,35 @@ def test_cli_table_writes_a_log_per_level_and_method(skills, tmp_path, capsys):
     naive, _ = decode_all(logs / "level_0_naive.mcap")
     assert "/planner/iteration" in full and "/planner/iteration" not in naive
     assert {s.data for _, s in naive["/skill"]} <= ACTIONS
+
+
+def test_arm_arrays_round_trip_and_a_run_without_predicates(tmp_path):
+    p = tmp_path / "demo.mcap"
+    record.write_arm_demonstration(p, "assembly", seed=7)
+    (d,) = record.read_demonstrations(p)
+    assert d["task"] == "assembly" and d["q"].shape[1] >= 7
+    keys = ("time", "q", "ee", "gripper_closed", "object_poses")
+    again = tmp_path / "again.mcap"
+    record.write_arm_steps(again, d["task"], d["objects"], *(d[k] for k in keys), predicates=d["predicates"])
+    (e,) = record.read_demonstrations(again)
+    for k in keys + ("predicates",):
+        assert np.array_equal(d[k], e[k]), k
+    assert e["labels"] == d["labels"]
+    # A planned run: no predicates, labels given.
+    run = tmp_path / "run.mcap"
+    n = len(d["time"])
+    labels = ["APPROACH"] * (n // 2) + ["GRASP"] * (n - n // 2)
+    record.write_arm_steps(run, "assembly", d["objects"], *(d[k] for k in keys), labels=labels)
+    topics, channels = decode_all(run)
+    assert channels["/arm/step"][0].metadata["predicates"] == ""
+    assert all(len(m.predicates) == 0 for _, m in topics["/arm/step"])
+    assert [m.data for _, m in topics["/skill"]] == labels
+    feats = [m for _, m in topics["/features"]]
+    assert feats[0].values[0] == 0.0 and feats[n // 2].values[0] == 0.0  # time in the skill
+    assert feats[n // 2 + 1].values[0] == pytest.approx(d["time"][n // 2 + 1] - d["time"][n // 2])
+    (r,) = record.read_demonstrations(run)
+    assert np.array_equal(r["q"], d["q"]) and not r["predicates"].any()
+    with pytest.raises(ValueError, match=r"run2\.mcap: shapes"):
+        record.write_arm_steps(tmp_path / "run2.mcap", "assembly", d["objects"], d["time"][:-1], *(d[k] for k in keys[1:]))
+    with pytest.raises(ValueError, match="unknown kind"):
+        record.write_arm_steps(tmp_path / "run3.mcap", "assembly", [("a", "cube"), ("b", "node")], *(d[k] for k in keys))

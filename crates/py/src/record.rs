@@ -121,6 +121,161 @@ pub(crate) fn record_write_arm_demonstration<'py>(
     Ok(d)
 }
 
+/// Writes arm steps given as arrays (GIL released): `objects` `[(name, kind)]` with kinds
+/// `link|node|sander|vise`, `time` `(n,)`, `q` `(n, dof)`, `ee` `(n, 7)`,
+/// `gripper_closed` `(n,)` bool, `object_poses` `(n, k, 7)` (poses `[x, y, z, qx, qy, qz,
+/// qw]`, the workcell's start is row 0), `predicates` `(n, 7)` bool or None (a run),
+/// `labels` per step or None (from the predicates' segmentation). Returns `{messages,
+/// steps, bytes}`.
+#[pyfunction]
+#[pyo3(signature = (path, task, objects, time, q, ee, gripper_closed, object_poses, predicates=None, labels=None))]
+pub(crate) fn record_write_arm_steps<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    task: &str,
+    objects: Vec<(String, String)>,
+    time: numpy::PyReadonlyArray1<'_, f64>,
+    q: PyReadonlyArray2<'_, f64>,
+    ee: PyReadonlyArray2<'_, f64>,
+    gripper_closed: numpy::PyReadonlyArray1<'_, bool>,
+    object_poses: numpy::PyReadonlyArray3<'_, f64>,
+    predicates: Option<numpy::PyReadonlyArray2<'_, bool>>,
+    labels: Option<Vec<String>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+    use pyo3::exceptions::PyValueError;
+    use skillplan_sim::arm::execute::Gripper;
+    use skillplan_sim::arm::scene::{ObjectKind, SceneObject, Workcell};
+    use skillplan_sim::arm::skills::{DemoStep, Predicates};
+    let task = task_of(task)?;
+    let (time, q, ee, gr, op) = (
+        time.as_array(),
+        q.as_array(),
+        ee.as_array(),
+        gripper_closed.as_array(),
+        object_poses.as_array(),
+    );
+    let n = time.len();
+    let k = objects.len();
+    let bad = |what: String| PyValueError::new_err(format!("{}: {what}", path.display()));
+    if q.nrows() != n || ee.shape() != [n, 7] || gr.len() != n || op.shape() != [n, k, 7] {
+        return Err(bad(format!(
+            "shapes: time ({n},), q {:?}, ee {:?} (want ({n}, 7)), gripper_closed {:?}, object_poses {:?} (want ({n}, {k}, 7))",
+            q.shape(),
+            ee.shape(),
+            gr.shape(),
+            op.shape()
+        )));
+    }
+    if n == 0 {
+        return Err(bad("no steps".into()));
+    }
+    let pr = predicates.as_ref().map(|p| p.as_array().to_owned());
+    if let Some(p) = &pr
+        && p.shape() != [n, 7]
+    {
+        return Err(bad(format!("predicates {:?}, want ({n}, 7)", p.shape())));
+    }
+    if let Some(l) = &labels
+        && l.len() != n
+    {
+        return Err(bad(format!("{} labels for {n} steps", l.len())));
+    }
+    let pose = |v: &[f64]| {
+        Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), {
+            // Unit quaternions keep their bits; others are normalised.
+            let qn = Quaternion::new(v[6], v[3], v[4], v[5]);
+            if (qn.norm() - 1.0).abs() < 1e-12 {
+                UnitQuaternion::new_unchecked(qn)
+            } else {
+                UnitQuaternion::new_normalize(qn)
+            }
+        })
+    };
+    let mut objs = Vec::with_capacity(k);
+    for (i, (name, kind)) in objects.iter().enumerate() {
+        let kind = match kind.as_str() {
+            "link" => ObjectKind::Link,
+            "node" => ObjectKind::Node,
+            "sander" => ObjectKind::Sander,
+            "vise" => ObjectKind::Vise,
+            _ => return Err(bad(format!("object {name}: unknown kind {kind:?}"))),
+        };
+        let v: Vec<f64> = op.slice(numpy::ndarray::s![0, i, ..]).to_vec();
+        objs.push(SceneObject {
+            name: name.clone(),
+            kind,
+            pose: pose(&v),
+        });
+    }
+    let cell = Workcell::new(objs);
+    let mut steps = Vec::with_capacity(n);
+    for s in 0..n {
+        let p = pr.as_ref().map(|p| p.row(s).to_vec());
+        let p = p.unwrap_or_else(|| vec![false; 7]);
+        steps.push(DemoStep {
+            time: time[s],
+            q: q.row(s).to_vec(),
+            ee: pose(&ee.row(s).to_vec()),
+            gripper: if gr[s] { Gripper::Close } else { Gripper::Open },
+            objects: (0..k)
+                .map(|i| pose(&op.slice(numpy::ndarray::s![s, i, ..]).to_vec()))
+                .collect(),
+            predicates: Predicates {
+                closed: p[0],
+                grasped: p[1],
+                mated: p[2],
+                near: p[3],
+                jaw_open: p[4],
+                lifted: p[5],
+                near_target: p[6],
+            },
+        });
+    }
+    let with_predicates = pr.is_some();
+    let r = detached_sim(py, || {
+        use skillplan_sim::record::arm as ra;
+        let robot = task.robot()?;
+        if steps[0].q.len() != robot.dof() {
+            return Err(skillplan_sim::Error::Dimension {
+                what: "q columns",
+                expected: robot.dof(),
+                got: steps[0].q.len(),
+            });
+        }
+        let labels = match &labels {
+            Some(l) => ra::labels_from_names(l),
+            None if with_predicates => ra::step_labels(task, &steps)?,
+            None => vec![None; steps.len()],
+        };
+        let urdf =
+            std::fs::read_to_string(robot.source()).map_err(|source| skillplan_sim::Error::Io {
+                path: robot.source().to_path_buf(),
+                source,
+            })?;
+        let mut w = skillplan_sim::record::LogWriter::create(&path)?;
+        ra::write_steps(
+            &mut w,
+            &robot,
+            &urdf,
+            task,
+            &cell,
+            &steps,
+            &labels,
+            with_predicates,
+        )?;
+        let m = w.messages();
+        w.finish()?;
+        let b = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        Ok((m, b))
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("messages", r.0)?;
+    d.set_item("steps", n)?;
+    d.set_item("bytes", r.1)?;
+    Ok(d)
+}
+
 /// Reads an arm demonstration: `{task, urdf, objects: [(name, kind)], time (n,), q (n,
 /// dof), ee (n, 7), gripper_closed (n,) bool, object_poses (n, k, 7), predicates (n, 7)
 /// bool, predicate_names, labels, warning}`; poses are `[x, y, z, qx, qy, qz, qw]` in the
@@ -266,6 +421,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(record_convert, m)?)?;
     m.add_function(wrap_pyfunction!(record_write_arm_demonstration, m)?)?;
     m.add_function(wrap_pyfunction!(record_read_arm, m)?)?;
+    m.add_function(wrap_pyfunction!(record_write_arm_steps, m)?)?;
     m.add_function(wrap_pyfunction!(record_channels, m)?)?;
     Ok(())
 }

@@ -228,15 +228,58 @@ fn ns(t: f64) -> u64 {
 }
 
 /// Per step, the skill segmentation assigns (`None` in dropped short runs) and the index
-/// of its segment's first step.
-fn labels(demo: &Demonstration) -> Result<Vec<Option<(ArmSkill, usize)>>> {
-    let mut out = vec![None; demo.steps.len()];
-    for s in segment(demo, 2)? {
-        for k in s.start..s.end.min(out.len()) {
-            out[k] = Some((s.skill, s.start));
+/// of its segment's first step: [`segment`]'s rules over the steps' predicates.
+pub fn step_labels(task: Task, steps: &[DemoStep]) -> Result<Vec<Option<(ArmSkill, usize)>>> {
+    let seg = task.segmenter(2)?;
+    let values: Vec<bool> = steps.iter().flat_map(|s| s.predicates.values()).collect();
+    let table = skillplan_core::segment::PredicateTable::from_rows(PREDICATES.len(), &values)?;
+    let mut out = vec![None; steps.len()];
+    let mut prev: Option<(ArmSkill, usize, usize)> = None;
+    for s in seg.segment(&table)? {
+        let Some(skill) = ArmSkill::from_name(&s.label) else {
+            continue;
+        };
+        // Touching runs of one skill are one segment (as `segment` merges them).
+        let start = match prev {
+            Some((p, st, end)) if p == skill && end == s.start => st,
+            _ => s.start,
+        };
+        for l in out.iter_mut().take(s.end).skip(s.start) {
+            *l = Some((skill, start));
         }
+        prev = Some((skill, start, s.end));
     }
     Ok(out)
+}
+
+/// Per step, the skill of `names` (`"NONE"` or an unknown name: none) and the first step
+/// of its run.
+pub fn labels_from_names(names: &[String]) -> Vec<Option<(ArmSkill, usize)>> {
+    let mut out = Vec::with_capacity(names.len());
+    let mut start = 0;
+    for (k, n) in names.iter().enumerate() {
+        if k == 0 || names[k - 1] != *n {
+            start = k;
+        }
+        out.push(ArmSkill::from_name(n).map(|s| (s, start)));
+    }
+    out
+}
+
+fn labels(demo: &Demonstration) -> Result<Vec<Option<(ArmSkill, usize)>>> {
+    let l = step_labels(demo.task, &demo.steps)?;
+    debug_assert_eq!(
+        segment(demo, 2)?
+            .iter()
+            .map(|s| (s.skill, s.start))
+            .collect::<Vec<_>>(),
+        {
+            let mut v: Vec<(ArmSkill, usize)> = l.iter().flatten().copied().collect();
+            v.dedup();
+            v
+        }
+    );
+    Ok(l)
 }
 
 /// Writes an arm demonstration on `w` (module table); `urdf` is the robot's URDF text.
@@ -259,8 +302,11 @@ pub fn write_demonstration<W: Write + Seek>(
     )
 }
 
-#[allow(clippy::too_many_arguments)]
-fn write_steps<W: Write + Seek>(
+/// Writes arm steps of `task` in `cell` on `w` (the module's topics): `labels` per step
+/// (see [`step_labels`], [`labels_from_names`]) set `/skill` and `/features`;
+/// `predicates` says whether the steps' predicates are data (demonstrations) or not
+/// (runs: `ArmStep.predicates` is then empty).
+pub fn write_steps<W: Write + Seek>(
     w: &mut LogWriter<W>,
     robot: &Robot,
     urdf: &str,
