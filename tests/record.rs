@@ -371,9 +371,20 @@ fn an_executed_arm_task_run_is_logged_with_its_skills_and_costs() {
     let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default()).unwrap();
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
     let mut cfg = TaskConfig::default();
-    cfg.execute.trace = true;
     let cell = task.random_cell(1000).unwrap();
+    let plain = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+    // Recording rapier's object trace (what the log needs) changes nothing of the run.
+    cfg.execute.trace = true;
     let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+    assert_eq!(plain.q, run.q);
+    assert_eq!(plain.gripper, run.gripper);
+    assert_eq!(
+        (plain.success, plain.collisions, plain.knocked_over),
+        (run.success, run.collisions, run.knocked_over)
+    );
+    let final_poses =
+        |r: &skillplan::sim::arm::plan::TaskRun| r.report.as_ref().map(|r| r.final_poses.clone());
+    assert_eq!(final_poses(&plain), final_poses(&run));
     let p = tmp("run.mcap");
     save_run(&p, &robot, &cell, &run, cfg.plan.dt).unwrap();
     let back = read_demonstration(&p).unwrap();
