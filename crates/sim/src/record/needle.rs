@@ -516,7 +516,9 @@ pub fn save_trial(path: impl AsRef<Path>, level: &Level, trial: &Trial) -> Resul
 }
 
 /// Writes a plan to the file `path`: the trajectory played (with the plan's action labels)
-/// and the planner's trace of every action.
+/// and the planner's trace of every action (of the attempt that was played, when the plan
+/// was retried); samples are there when the plan was made with
+/// `PlanConfig::cem.record_samples`, which changes nothing of the plan.
 pub fn save_plan(path: impl AsRef<Path>, level: &Level, plan: &PlanResult) -> Result<WriteStats> {
     let path = path.as_ref();
     let mut w = LogWriter::create(path)?;
