@@ -9,7 +9,7 @@
 //! | `/arm/step` | `skillplan_msgs/msg/ArmStep` | each step's exact values: time, q, grasp frame, gripper, object poses, predicates |
 //! | `/joint_states` | `sensor_msgs/msg/JointState` | joint names and positions |
 //! | `/tf` | `tf2_msgs/msg/TFMessage` | every link in its parent (from FK), the grasp frame `ee` and every object in the base |
-//! | `/tf_static` | `tf2_msgs/msg/TFMessage` | `world -> <root link>`, `world -> table` |
+//! | `/tf_static` | `tf2_msgs/msg/TFMessage` | `world -> <root link>`, `<root link> -> table` |
 //! | `/scene` | `visualization_msgs/msg/MarkerArray` | table and object shapes, each in its own frame (latched) |
 //! | `/skill` | `std_msgs/msg/String` | the skill segmentation assigns to the step (`NONE` in dropped short runs) |
 //! | `/features` | `skillplan_msgs/msg/Features` | the step's features under that skill |
@@ -189,8 +189,8 @@ fn object_color(k: ObjectKind) -> Color {
     }
 }
 
-/// The workcell's markers: the table in `world`... in the base frame, each object's shapes
-/// in the object's own frame (so they follow `/tf`).
+/// The workcell's markers: the table in the base frame `base`, each object's shapes in
+/// the object's own frame (so they follow `/tf`).
 pub fn scene_markers(cell: &Workcell, base: &str) -> MarkerArray {
     let mut markers = Vec::new();
     let table: &Obstacle = &cell.table;
