@@ -757,6 +757,7 @@ def run_task(
     scene: Optional["Scene"] = None,
     demonstrations: Optional[Demonstrations] = None,
     distances: bool = False,
+    mcap: Optional[PathLike] = None,
     **planner: Any,
 ) -> Dict[str, Any]:
     """One trial of ``task`` on the novel placement of ``seed`` (or on ``scene``, whose
@@ -782,6 +783,12 @@ def run_task(
     its first skill with ``"placement: ..."``; one out of reach runs out of the planner's
     rejection budget). With ``distances`` each skill also has ``distance``: the grasp
     frame's distance (m) to the skill's object at each of its steps.
+
+    ``mcap`` (a path) receives the run as an MCAP log of ROS 2 messages (see
+    :mod:`skillplan.record`): the robot, joint states, every link's and object's frame (the
+    objects as rapier moved them), the scene, each step's skill and features, and each
+    skill's cost per planner iteration on ``/planner/iteration``. Logging changes nothing
+    of the run.
     """
     task = _task(task)
     demos = _skills_and_demos(task, skills, demonstrations)
@@ -790,6 +797,7 @@ def run_task(
         check_seed(seed),
         scene=_task_scene(scene),
         distances=bool(distances),
+        mcap=None if mcap is None else os.fspath(mcap),
         **_planner(planner),
     )
 
@@ -931,6 +939,7 @@ def trials(
     demonstrations: Optional[Demonstrations] = None,
     progress: bool = False,
     plots: Optional[PathLike] = None,
+    mcap: Optional[PathLike] = None,
     **planner: Any,
 ) -> Dict[str, Any]:
     """The paper's arm experiment: learn ``task``'s skills (unless ``skills`` is given) from
@@ -944,7 +953,8 @@ def trials(
     (:data:`FIGURE_PLANNER`: 30 iterations, alpha 0.75, each skill with its goal):
     ``<task>_costs.png`` (cost per iteration per skill) and ``<task>_distance.png`` (the
     grasp frame's distance to each skill's object over time); needs matplotlib. That run
-    is returned as ``"figure_trial"`` and does not count among the trials.
+    is returned as ``"figure_trial"`` and does not count among the trials. ``mcap`` (a
+    folder) receives each trial's log as ``<task>_<seed>.mcap`` (:func:`run_task`).
     """
     import time
 
@@ -959,7 +969,13 @@ def trials(
     runs = []
     try:
         for i in range(n_trials):
-            runs.append(run_task(task, skills, seed + i, demonstrations=demos, **planner))
+            log = None
+            if mcap is not None:
+                os.makedirs(os.fspath(mcap), exist_ok=True)
+                log = os.path.join(os.fspath(mcap), f"{task}_{seed + i}.mcap")
+            runs.append(
+                run_task(task, skills, seed + i, demonstrations=demos, mcap=log, **planner)
+            )
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(success=sum(r["success"] for r in runs))

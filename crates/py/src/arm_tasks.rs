@@ -22,7 +22,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use skillplan_sim::arm::collision::RobotCollider;
-use skillplan_sim::arm::execute::Gripper;
+use skillplan_sim::arm::execute::{ExecuteConfig, Gripper};
 use skillplan_sim::arm::plan::{
     ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, default_start, plan_skill, run_task,
     skill_done,
@@ -201,9 +201,11 @@ impl PyArmDemonstrations {
     /// One trial: the task's skills planned one after the other with `library` on the
     /// novel placement of `seed` (or on `scene`), the whole trajectory run in rapier; errors
     /// against these demonstrations' skill ends (GIL released). See the module doc for the
-    /// dict. `n_samples`, `n_iter`, `alpha`, `beta` and `plan_seed` change the planner.
+    /// dict. `n_samples`, `n_iter`, `alpha`, `beta` and `plan_seed` change the planner;
+    /// `mcap` writes the run there as an MCAP log (`record::arm::save_run`; rapier's
+    /// object trace is kept for it, which changes nothing of the run).
     #[pyo3(signature = (library, seed, *, scene=None, distances=false, n_samples=None,
-        n_iter=None, alpha=None, beta=None, plan_seed=0))]
+        n_iter=None, alpha=None, beta=None, plan_seed=0, mcap=None))]
     fn run_task<'py>(
         &self,
         py: Python<'py>,
@@ -216,6 +218,7 @@ impl PyArmDemonstrations {
         alpha: Option<f64>,
         beta: Option<f64>,
         plan_seed: u64,
+        mcap: Option<std::path::PathBuf>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let collider = self.collider(py)?;
         let robot = self.robot.clone();
@@ -232,6 +235,10 @@ impl PyArmDemonstrations {
                     LearnConfig::default().min_len,
                 )?),
                 plan,
+                execute: ExecuteConfig {
+                    trace: mcap.is_some(),
+                    ..ExecuteConfig::default()
+                },
                 ..TaskConfig::default()
             };
             let cell = match given {
@@ -239,6 +246,9 @@ impl PyArmDemonstrations {
                 None => task.random_cell(seed)?,
             };
             let run = run_task(task, &robot, &collider, &cell, &lib, &cfg)?;
+            if let Some(path) = &mcap {
+                skillplan_sim::record::arm::save_run(path, &robot, &cell, &run)?;
+            }
             let dist = if distances {
                 Some(skill_distances(&robot, &cell, &run)?)
             } else {
