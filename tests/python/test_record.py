@@ -376,9 +376,25 @@ def test_an_arm_task_run_log_decodes_and_logging_changes_nothing(tmp_path):
     steps = [m for _, m in topics["/arm/step"]]
     end_of_grasp = 1 + sum(s["steps"] for s in logged["skills"][:2]) - 1
     assert steps[end_of_grasp].predicates[order.index("grasped")]
-    # Each skill's planner cost per iteration, in order.
-    costs = [m.cost for _, m in topics["/planner/iteration"]]
-    assert costs == [c for s in logged["skills"] for c in s["costs"]]
+    # Each skill's planner trace: cost per iteration, in order, the surrogate mean (21
+    # parameters) and every sample drawn, accepted or rejected with its reason.
+    its = [m for _, m in topics["/planner/iteration"]]
+    assert [m.cost for m in its] == [c for s in logged["skills"] for c in s["costs"]]
+    assert [m.action for m in its] == [s["name"] for s in logged["skills"] for _ in s["costs"]]
+    assert all(len(m.mean) == 21 for m in its)
+    samples = [m for _, m in topics["/planner/samples"]]
+    assert len(samples) == len(its)
+    for it, sm in zip(its, samples):
+        assert (sm.action, sm.iteration, sm.dim) == (it.action, it.iteration, 21)
+        assert len(sm.params) == 21 * len(sm.accepted) and sum(sm.accepted) == it.accepted == 60
+        assert len(sm.accepted) - sum(sm.accepted) == it.rejected == sum(it.rejected_counts)
+        lw = np.asarray(sm.log_weights)
+        acc = np.asarray(sm.accepted)
+        assert np.all(np.isfinite(lw[acc])) and np.all(np.isnan(lw[~acc]))
+        assert max(lw[acc]) == it.best_log_weight
+        assert {r for r, a in zip(sm.reasons, acc) if not a} <= set(it.rejected_reasons)
+        # The cost is minus the mean log-weight of the accepted samples.
+        assert it.cost == pytest.approx(-lw[acc].mean(), rel=1e-12)
     (d,) = record.read_demonstrations(p)
     assert d["task"] == "workshop" and d["q"].shape[0] == n
 

@@ -202,8 +202,9 @@ impl PyArmDemonstrations {
     /// novel placement of `seed` (or on `scene`), the whole trajectory run in rapier; errors
     /// against these demonstrations' skill ends (GIL released). See the module doc for the
     /// dict. `n_samples`, `n_iter`, `alpha`, `beta` and `plan_seed` change the planner;
-    /// `mcap` writes the run there as an MCAP log (`record::arm::save_run`; rapier's
-    /// object trace is kept for it, which changes nothing of the run).
+    /// `mcap` writes the run there as an MCAP log (`record::arm::save_run`, with the
+    /// planner's samples; rapier's object trace and the samples are kept for it, which
+    /// changes nothing of the run).
     #[pyo3(signature = (library, seed, *, scene=None, distances=false, n_samples=None,
         n_iter=None, alpha=None, beta=None, plan_seed=0, mcap=None))]
     fn run_task<'py>(
@@ -225,7 +226,9 @@ impl PyArmDemonstrations {
         let demos = self.demos.clone();
         let lib = library.inner.clone();
         let task = self.task;
-        let plan = plan_config(n_samples, n_iter, alpha, beta, plan_seed)?;
+        let mut plan = plan_config(n_samples, n_iter, alpha, beta, plan_seed)?;
+        // The log carries every sample of every iteration (recording changes no draw).
+        plan.cem.record_samples = mcap.is_some();
         let dt = plan.dt;
         let given = scene.map(|s| task_cell(task, &s.cell)).transpose()?;
         let (run, dist) = detached_sim(py, || {

@@ -31,8 +31,9 @@ use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector
 use parry3d::query;
 use parry3d::shape::SharedShape;
 use skillplan_core::cem::{
-    CemConfig, CemResult, Objective, Problem, Rejection, Surrogate, optimize,
+    CemConfig, CemResult, IterationTrace, Objective, Problem, Rejection, Surrogate, optimize,
 };
+
 use skillplan_core::skill::SkillLibrary;
 use skillplan_core::task::ActionProblem;
 
@@ -806,6 +807,9 @@ pub struct SkillOutcome {
     pub planning_time: Duration,
     /// Cost per CEM iteration.
     pub costs: Vec<f64>,
+    /// The planner's record per iteration (mean, rejections, and every sample when
+    /// `cem.record_samples` is set); empty when not planned.
+    pub trace: Vec<IterationTrace>,
     /// Rejections by reason.
     pub rejected: BTreeMap<String, usize>,
     /// Trajectory steps (without the start).
@@ -1057,6 +1061,7 @@ fn run_skills(
                 angle_error: None,
                 planning_time: Duration::ZERO,
                 costs: Vec::new(),
+                trace: Vec::new(),
                 rejected: BTreeMap::new(),
                 steps: 0,
                 end: None,
@@ -1143,6 +1148,7 @@ fn run_skills(
                     angle_error: None,
                     planning_time: elapsed,
                     costs: Vec::new(),
+                    trace: Vec::new(),
                     rejected: BTreeMap::new(),
                     steps: 0,
                     end: None,
@@ -1185,6 +1191,7 @@ fn run_skills(
             angle_error: errors.map(|e| e.1),
             planning_time: elapsed,
             costs: plan.cem.costs(),
+            trace: plan.cem.trace.clone(),
             rejected: plan.cem.rejected.clone(),
             steps: n - 1,
             end: Some((r.end.clone(), ee)),

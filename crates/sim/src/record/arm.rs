@@ -16,7 +16,8 @@
 //!
 //! A step at time `t` seconds is logged at `t` (nanoseconds, rounded). Executed task runs
 //! ([`write_run`], [`save_run`]) use the same topics plus `/planner/iteration` (each
-//! skill's CEM cost per iteration), each step labelled with the skill that planned it.
+//! skill's planner trace) and `/planner/samples` (with `CemConfig::record_samples`), each step
+//! labelled with the skill that planned it.
 
 use std::io::{Seek, Write};
 use std::path::Path;
@@ -473,8 +474,9 @@ pub fn write_steps<W: Write + Seek>(
 /// Writes an executed task run on `w`: its planned steps ([`TaskRun::steps`]: joints,
 /// grasp frame, gripper, the replica's predicates), each labelled with the skill that
 /// planned it, with object poses from rapier's trace when `run.report` has one
-/// (`ExecuteConfig::trace`; else the replica's), and `/planner/iteration` with each skill's
-/// CEM cost per iteration. The run's outcome goes into a metadata record `task_run`
+/// (`ExecuteConfig::trace`; else the replica's), and each skill's planner trace
+/// (`/planner/iteration`: cost, mean, rejections per iteration; `/planner/samples` when the
+/// run recorded them, `CemConfig::record_samples`). The run's outcome goes into a metadata record `task_run`
 /// (`success`, `collisions`, `knocked_over`).
 ///
 /// [`TaskRun::steps`]: crate::arm::plan::TaskRun::steps
@@ -524,23 +526,12 @@ pub fn write_run<W: Write + Seek>(
         labels.push(Some((*l, start)));
     }
     write_steps(w, robot, urdf, run.task, cell, &steps, &labels, true)?;
-    let mut g = 0u64;
-    for (ai, s) in run.skills.iter().enumerate() {
-        for (i, &cost) in s.costs.iter().enumerate() {
-            w.write(
-                super::needle::ITERATION_TOPIC,
-                g * 20_000_000,
-                &super::msgs::PlannerIteration {
-                    action: s.skill.name().into(),
-                    action_index: ai as u32,
-                    iteration: i as u32,
-                    cost,
-                    ..Default::default()
-                },
-            )?;
-            g += 1;
-        }
-    }
+    let trace: Vec<(&str, &[skillplan_core::cem::IterationTrace])> = run
+        .skills
+        .iter()
+        .map(|s| (s.skill.name(), s.trace.as_slice()))
+        .collect();
+    super::needle::write_trace(w, &trace, 0)?;
     w.metadata(
         "task_run",
         &[
