@@ -446,3 +446,28 @@ fn a_placement_in_collision_is_an_honest_failed_trial() {
         None
     );
 }
+
+#[test]
+fn the_task_robots_are_built_in_and_keep_their_urdf_text() {
+    // An installed library has no source tree: the task robots come from the URDF text
+    // built into it, the same documents as assets/robots.
+    use skillplan::sim::arm::{ur5_urdf_path, wam7_urdf_path};
+    for (task, path) in [
+        (Task::Workshop, ur5_urdf_path()),
+        (Task::Assembly, wam7_urdf_path()),
+    ] {
+        let built_in = task.robot().unwrap();
+        let from_file = skillplan::sim::arm::Robot::from_urdf_file(&path, None).unwrap();
+        assert_eq!(built_in.urdf(), std::fs::read_to_string(&path).unwrap());
+        assert_eq!(from_file.urdf(), built_in.urdf());
+        assert_eq!(built_in.link_names(), from_file.link_names());
+        let q = task.ik_seed();
+        let (mut a, mut b) = (
+            vec![Isometry3::identity(); built_in.num_links()],
+            vec![Isometry3::identity(); from_file.num_links()],
+        );
+        fk(&built_in, &q, &mut a).unwrap();
+        fk(&from_file, &q, &mut b).unwrap();
+        assert_eq!(a, b);
+    }
+}

@@ -271,8 +271,8 @@ impl PyRobot {
     #[staticmethod]
     fn shipped(py: Python<'_>, name: &str) -> PyResult<Self> {
         let xml = match name {
-            "ur5" => UR5_URDF,
-            "wam7" => WAM7_URDF,
+            "ur5" => skillplan_sim::arm::UR5_URDF,
+            "wam7" => skillplan_sim::arm::WAM7_URDF,
             other => {
                 return Err(PyValueError::new_err(format!(
                     "no shipped robot {other:?}; there are \"ur5\" and \"wam7\""
@@ -1043,11 +1043,6 @@ pub(crate) fn execute<'py>(
     )?;
     Ok(d)
 }
-
-/// `assets/robots/ur5.urdf`, built in.
-const UR5_URDF: &str = include_str!("../../../assets/robots/ur5.urdf");
-/// `assets/robots/wam7.urdf`, built in.
-const WAM7_URDF: &str = include_str!("../../../assets/robots/wam7.urdf");
 
 /// The folder of the shipped robot descriptions (`assets/robots` of the source tree the
 /// extension was built from).

@@ -248,16 +248,12 @@ pub(crate) fn record_write_arm_steps<'py>(
             None if with_predicates => ra::step_labels(task, &steps)?,
             None => vec![None; steps.len()],
         };
-        let urdf =
-            std::fs::read_to_string(robot.source()).map_err(|source| skillplan_sim::Error::Io {
-                path: robot.source().to_path_buf(),
-                source,
-            })?;
+        let urdf = robot.urdf();
         let mut w = skillplan_sim::record::LogWriter::create(&path)?;
         ra::write_steps(
             &mut w,
             &robot,
-            &urdf,
+            urdf,
             task,
             &cell,
             &steps,

@@ -44,6 +44,21 @@ pub fn wam7_urdf_path() -> PathBuf {
     robots_dir().join("wam7.urdf")
 }
 
+/// The text of `assets/robots/ur5.urdf`, built in: an installed library needs no source tree.
+pub const UR5_URDF: &str = include_str!("../../../../assets/robots/ur5.urdf");
+/// The text of `assets/robots/wam7.urdf`, built in.
+pub const WAM7_URDF: &str = include_str!("../../../../assets/robots/wam7.urdf");
+
+/// The shipped UR5 with its gripper, from the built-in URDF text.
+pub fn ur5() -> crate::Result<Robot> {
+    Robot::from_urdf_str(UR5_URDF, robots_dir(), None)
+}
+
+/// The shipped 7-DOF WAM with its hand, from the built-in URDF text.
+pub fn wam7() -> crate::Result<Robot> {
+    Robot::from_urdf_str(WAM7_URDF, robots_dir(), None)
+}
+
 pub mod collision;
 pub mod convert;
 pub mod execute;

@@ -153,6 +153,7 @@ pub struct Inertial {
 pub struct Robot {
     name: String,
     source: PathBuf,
+    urdf: std::sync::Arc<str>,
     link_names: Vec<String>,
     parents: Vec<Option<usize>>,
     joint_names: Vec<Option<String>>,
@@ -206,7 +207,14 @@ impl Robot {
 
     fn load(xml: &str, path: &Path, base: &Path, package_root: Option<&Path>) -> Result<Robot> {
         let urdf = parse_urdf(xml, path)?;
-        build(&urdf, path, base, package_root)
+        let mut robot = build(&urdf, path, base, package_root)?;
+        robot.urdf = xml.into();
+        Ok(robot)
+    }
+
+    /// The URDF document it was built from, as given (for `/robot_description` in logs).
+    pub fn urdf(&self) -> &str {
+        &self.urdf
     }
 
     /// The robot's name (URDF `<robot name>`).
@@ -675,6 +683,7 @@ fn build(
     Ok(Robot {
         name: urdf.name.clone(),
         source: path.to_path_buf(),
+        urdf: "".into(),
         link_names,
         parents,
         joint_names,

@@ -202,11 +202,10 @@ impl Task {
 
     /// The robot of the task (WAM for assembly, UR5 for the workshop).
     pub fn robot(self) -> Result<Robot> {
-        let path = match self {
-            Task::Assembly => super::wam7_urdf_path(),
-            Task::Workshop => super::ur5_urdf_path(),
-        };
-        Robot::from_urdf_file(path, None)
+        match self {
+            Task::Assembly => super::wam7(),
+            Task::Workshop => super::ur5(),
+        }
     }
 
     /// A random workcell of the task.

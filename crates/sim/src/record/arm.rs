@@ -542,8 +542,8 @@ pub fn write_run<W: Write + Seek>(
     )
 }
 
-/// Writes an executed task run to the file `path` (see [`write_run`]), the URDF read from
-/// `robot.source()`. Returns `(messages, bytes)`.
+/// Writes an executed task run to the file `path` (see [`write_run`]), with the robot's
+/// URDF text ([`Robot::urdf`]). Returns `(messages, bytes)`.
 pub fn save_run(
     path: impl AsRef<Path>,
     robot: &Robot,
@@ -551,26 +551,26 @@ pub fn save_run(
     run: &crate::arm::plan::TaskRun,
 ) -> Result<(u64, u64)> {
     let path = path.as_ref();
-    let urdf = crate::error::read_text(robot.source())?;
+    let urdf = robot.urdf();
     let mut w = LogWriter::create(path)?;
-    write_run(&mut w, robot, &urdf, cell, run)?;
+    write_run(&mut w, robot, urdf, cell, run)?;
     let n = w.messages();
     w.finish()?;
     let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
     Ok((n, bytes))
 }
 
-/// Writes an arm demonstration to the file `path`, the robot's URDF read from
-/// `robot.source()`. Returns `(messages, bytes)`.
+/// Writes an arm demonstration to the file `path`, with the robot's URDF text
+/// ([`Robot::urdf`]). Returns `(messages, bytes)`.
 pub fn save_demonstration(
     path: impl AsRef<Path>,
     robot: &Robot,
     demo: &Demonstration,
 ) -> Result<(u64, u64)> {
     let path = path.as_ref();
-    let urdf = crate::error::read_text(robot.source())?;
+    let urdf = robot.urdf();
     let mut w = LogWriter::create(path)?;
-    write_demonstration(&mut w, robot, &urdf, demo)?;
+    write_demonstration(&mut w, robot, urdf, demo)?;
     let n = w.messages();
     w.finish()?;
     let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
