@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use skillplan::sim::arm::collision::RobotCollider;
 use skillplan::sim::arm::plan::{
     ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, default_start, placement_problem,
-    plan_skill, run_task,
+    plan_skill, run_task, start_state,
 };
 use skillplan::sim::arm::scene::{ObjectKind, Workcell};
 use skillplan::sim::arm::skills::{
@@ -431,16 +431,9 @@ fn a_placement_in_collision_is_an_honest_failed_trial() {
     }
     // Touching is not overlapping: a placement as the random draws make it plans as usual.
     let cell = task.random_cell(1000).unwrap();
-    let grasp = robot.link("grasp_link").unwrap();
-    let q = ik(
-        &robot,
-        grasp,
-        &default_start(task),
-        &task.ik_seed(),
-        &IkConfig::default(),
-    )
-    .unwrap()
-    .q;
+    let q = start_state(&robot, task, &cell, &default_start(task))
+        .unwrap()
+        .q;
     assert_eq!(
         placement_problem(&robot, &collider, &cell, &q).unwrap(),
         None

@@ -595,26 +595,11 @@ impl PyRobot {
 }
 
 fn kind_of(name: &str) -> PyResult<ObjectKind> {
-    Ok(match name {
-        "link" => ObjectKind::Link,
-        "node" => ObjectKind::Node,
-        "sander" => ObjectKind::Sander,
-        "vise" => ObjectKind::Vise,
-        _ => {
-            return Err(PyValueError::new_err(format!(
-                "unknown object kind '{name}' (link, node, sander, vise)"
-            )));
-        }
+    ObjectKind::from_name(name).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "unknown object kind '{name}' (link, node, sander, vise)"
+        ))
     })
-}
-
-fn kind_name(k: ObjectKind) -> &'static str {
-    match k {
-        ObjectKind::Link => "link",
-        ObjectKind::Node => "node",
-        ObjectKind::Sander => "sander",
-        ObjectKind::Vise => "vise",
-    }
 }
 
 /// `(kind, x range, y range, yaw range)` of a random placement.
@@ -743,7 +728,11 @@ impl PyScene {
     fn objects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let list = PyList::empty(py);
         for o in &self.cell.objects {
-            list.append((o.name.clone(), kind_name(o.kind), pose_to_py(py, &o.pose)?))?;
+            list.append((
+                o.name.clone(),
+                ObjectKind::name(o.kind),
+                pose_to_py(py, &o.pose)?,
+            ))?;
         }
         Ok(list)
     }

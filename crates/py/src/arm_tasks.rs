@@ -25,34 +25,25 @@ use skillplan_sim::arm::collision::RobotCollider;
 use skillplan_sim::arm::execute::{ExecuteConfig, Gripper};
 use skillplan_sim::arm::plan::{
     ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, default_start, plan_skill, run_task,
-    skill_done,
+    skill_done, start_state as task_start,
 };
 use skillplan_sim::arm::scene::Workcell;
 use skillplan_sim::arm::skills::{
     DemoConfig, Demonstration, LearnConfig, Task, WorldState, demonstrations, learn, segment,
     task_kinds,
 };
-use skillplan_sim::arm::{IkConfig, Robot, fk_link, ik};
+use skillplan_sim::arm::{Robot, fk_link};
 
 use crate::arm::{PyScene, homogeneous, pose_from_py, pose_from_view};
 use crate::errors::detached_sim;
 use crate::skill::PySkillLibrary;
 
-fn task_of(name: &str) -> PyResult<Task> {
-    match name {
-        "assembly" => Ok(Task::Assembly),
-        "workshop" => Ok(Task::Workshop),
-        _ => Err(PyValueError::new_err(format!(
+pub(crate) fn task_of(name: &str) -> PyResult<Task> {
+    Task::from_name(name).ok_or_else(|| {
+        PyValueError::new_err(format!(
             "unknown task {name:?}: expected 'assembly' or 'workshop'"
-        ))),
-    }
-}
-
-fn task_name(task: Task) -> &'static str {
-    match task {
-        Task::Assembly => "assembly",
-        Task::Workshop => "workshop",
-    }
+        ))
+    })
 }
 
 /// Seeded demonstrations of one task, with the task's robot (immutable).
@@ -103,7 +94,7 @@ impl PyArmDemonstrations {
     /// The task's name.
     #[getter]
     fn task(&self) -> &'static str {
-        task_name(self.task)
+        Task::name(self.task)
     }
 
     /// The seed they were drawn from.
@@ -171,7 +162,7 @@ impl PyArmDemonstrations {
                 .cell
                 .objects
                 .iter()
-                .map(|o| format!("{:?}", o.kind).to_lowercase())
+                .map(|o| o.kind.name().to_string())
                 .collect();
             dict.set_item("object_kinds", kinds)?;
             let segs = PyList::empty(py);
@@ -260,7 +251,7 @@ impl PyArmDemonstrations {
             Ok((run, dist))
         })?;
         let out = PyDict::new(py);
-        out.set_item("task", task_name(task))?;
+        out.set_item("task", Task::name(task))?;
         out.set_item("seed", seed)?;
         out.set_item("success", run.success)?;
         out.set_item("collisions", run.collisions)?;
@@ -321,7 +312,7 @@ impl PyArmDemonstrations {
             .ok_or_else(|| {
                 PyValueError::new_err(format!(
                     "skill {skill:?} is not one of {}'s skills {:?}",
-                    task_name(task),
+                    Task::name(task),
                     skills.iter().map(|s| s.name()).collect::<Vec<_>>()
                 ))
             })?;
@@ -349,18 +340,7 @@ impl PyArmDemonstrations {
         let (plan, success) = detached_sim(py, || {
             let state = match start_state {
                 Some(s) => s,
-                None => {
-                    let grasp = robot.link_index("grasp_link")?;
-                    let q = ik(
-                        &robot,
-                        grasp,
-                        &default_start(task),
-                        &task.ik_seed(),
-                        &IkConfig::default(),
-                    )?
-                    .q;
-                    ArmState::new(&robot, task, &cell, q)?
-                }
+                None => task_start(&robot, task, &cell, &default_start(task))?,
             };
             let plan = plan_skill(
                 &robot, &collider, task, &cell, &lib, arm_skill, goal_skill, &state, &pc,
@@ -403,7 +383,7 @@ impl PyArmDemonstrations {
     fn __repr__(&self) -> String {
         format!(
             "NativeArmDemonstrations(task={:?}, n={}, seed={})",
-            task_name(self.task),
+            Task::name(self.task),
             self.demos.len(),
             self.seed
         )
@@ -493,7 +473,7 @@ fn task_cell(task: Task, cell: &Workcell) -> PyResult<Workcell> {
     if got.len() < 2 || got[..2] != want {
         return Err(PyValueError::new_err(format!(
             "scene: {} needs a {:?} and a {:?} as its first two objects, got {got:?}",
-            task_name(task),
+            Task::name(task),
             want[0],
             want[1]
         )));

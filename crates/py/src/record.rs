@@ -83,17 +83,6 @@ pub(crate) fn record_convert<'py>(
     Ok(d)
 }
 
-fn task_of(name: &str) -> PyResult<skillplan_sim::arm::skills::Task> {
-    use skillplan_sim::arm::skills::Task;
-    match name {
-        "assembly" => Ok(Task::Assembly),
-        "workshop" => Ok(Task::Workshop),
-        _ => Err(pyo3::exceptions::PyValueError::new_err(format!(
-            "unknown task {name:?}: expected 'assembly' or 'workshop'"
-        ))),
-    }
-}
-
 /// Runs the scripted demonstrator for demonstration `index` of `task` from `seed` (the
 /// same demonstration as `skillplan.arm.demonstrate(task, n, seed)[index]`) and writes it
 /// as an MCAP log (GIL released). Returns `{messages, steps, bytes}`.
@@ -106,7 +95,7 @@ pub(crate) fn record_write_arm_demonstration<'py>(
     seed: u64,
     index: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let task = task_of(task)?;
+    let task = crate::arm_tasks::task_of(task)?;
     let (messages, bytes, steps) = detached_sim(py, || {
         use skillplan_sim::arm::skills::{DemoConfig, demonstrate};
         let robot = task.robot()?;
@@ -147,7 +136,7 @@ pub(crate) fn record_write_arm_steps<'py>(
     use skillplan_sim::arm::execute::Gripper;
     use skillplan_sim::arm::scene::{ObjectKind, SceneObject, Workcell};
     use skillplan_sim::arm::skills::{DemoStep, Predicates};
-    let task = task_of(task)?;
+    let task = crate::arm_tasks::task_of(task)?;
     let (time, q, ee, gr, op) = (
         time.as_array(),
         q.as_array(),
@@ -305,7 +294,7 @@ pub(crate) fn record_read_arm<'py>(py: Python<'py>, path: PathBuf) -> PyResult<B
         .cell
         .objects
         .iter()
-        .map(|o| (o.name.clone(), format!("{:?}", o.kind).to_lowercase()))
+        .map(|o| (o.name.clone(), o.kind.name().to_string()))
         .collect();
     d.set_item("objects", objs)?;
     d.set_item(

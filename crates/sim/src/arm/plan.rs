@@ -769,6 +769,33 @@ pub fn default_start(task: Task) -> Isometry3<f64> {
     }
 }
 
+/// The state a task starts from: the arm at the grasp-frame pose `start` (IK from
+/// [`Task::ik_seed`], straight down the seed's branch first, then with restarts), the
+/// gripper open, the objects of `cell` where they rest. Errors: a pose IK cannot reach.
+pub fn start_state(
+    robot: &Robot,
+    task: Task,
+    cell: &Workcell,
+    start: &Isometry3<f64>,
+) -> Result<ArmState> {
+    let grasp_link = robot.link_index("grasp_link")?;
+    let direct = IkConfig {
+        restarts: 0,
+        null_space_gain: 0.0,
+        ..IkConfig::default()
+    };
+    let q = ik(robot, grasp_link, start, &task.ik_seed(), &direct)
+        .or_else(|_| {
+            let retried = IkConfig {
+                restarts: 30,
+                ..IkConfig::default()
+            };
+            ik(robot, grasp_link, start, &task.ik_seed(), &retried)
+        })?
+        .q;
+    ArmState::new(robot, task, cell, q)
+}
+
 /// Settings of [`run_task`].
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TaskConfig {
@@ -1029,27 +1056,8 @@ fn run_skills(
     cfg: &TaskConfig,
 ) -> Result<TaskRun> {
     let grasp_link = robot.link_index("grasp_link")?;
-    let ik_start = IkConfig {
-        restarts: 0,
-        null_space_gain: 0.0,
-        ..IkConfig::default()
-    };
     let start = cfg.start.unwrap_or_else(|| default_start(task));
-    let q0 = ik(robot, grasp_link, &start, &task.ik_seed(), &ik_start)
-        .or_else(|_| {
-            ik(
-                robot,
-                grasp_link,
-                &start,
-                &task.ik_seed(),
-                &IkConfig {
-                    restarts: 30,
-                    ..IkConfig::default()
-                },
-            )
-        })?
-        .q;
-    let mut state = ArmState::new(robot, task, cell, q0)?;
+    let mut state = start_state(robot, task, cell, &start)?;
     if let Some(why) = placement_problem(robot, collider, cell, &state.q)? {
         return Ok(TaskRun {
             task,

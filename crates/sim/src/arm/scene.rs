@@ -93,6 +93,29 @@ pub enum ObjectKind {
 }
 
 impl ObjectKind {
+    /// Every kind.
+    pub const ALL: [ObjectKind; 4] = [
+        ObjectKind::Link,
+        ObjectKind::Node,
+        ObjectKind::Sander,
+        ObjectKind::Vise,
+    ];
+
+    /// Its lower-case name (`link`, `node`, `sander`, `vise`), as files and Python use it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObjectKind::Link => "link",
+            ObjectKind::Node => "node",
+            ObjectKind::Sander => "sander",
+            ObjectKind::Vise => "vise",
+        }
+    }
+
+    /// The kind of that name ([`ObjectKind::name`]).
+    pub fn from_name(name: &str) -> Option<ObjectKind> {
+        ObjectKind::ALL.into_iter().find(|k| k.name() == name)
+    }
+
     /// Height of the centre above the table top when resting upright.
     pub fn rest_height(self) -> f64 {
         match self {

@@ -177,6 +177,21 @@ impl ArmSkill {
 pub const N_FEATURES: usize = 11;
 
 impl Task {
+    /// Its name (`assembly`, `workshop`), as the CLI, files and Python use it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Task::Assembly => "assembly",
+            Task::Workshop => "workshop",
+        }
+    }
+
+    /// The task of that name ([`Task::name`]).
+    pub fn from_name(name: &str) -> Option<Task> {
+        [Task::Assembly, Task::Workshop]
+            .into_iter()
+            .find(|t| t.name() == name)
+    }
+
     /// The skills in order.
     pub fn skills(self) -> &'static [ArmSkill] {
         match self {

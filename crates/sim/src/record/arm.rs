@@ -69,37 +69,10 @@ fn iso_from(v: &[f64]) -> Isometry3<f64> {
     )
 }
 
-fn task_name(t: Task) -> &'static str {
-    match t {
-        Task::Assembly => "assembly",
-        Task::Workshop => "workshop",
-    }
-}
-
-fn kind_name(k: ObjectKind) -> &'static str {
-    match k {
-        ObjectKind::Link => "link",
-        ObjectKind::Node => "node",
-        ObjectKind::Sander => "sander",
-        ObjectKind::Vise => "vise",
-    }
-}
-
-fn kind_of(s: &str) -> Option<ObjectKind> {
-    [
-        ObjectKind::Link,
-        ObjectKind::Node,
-        ObjectKind::Sander,
-        ObjectKind::Vise,
-    ]
-    .into_iter()
-    .find(|k| kind_name(*k) == s)
-}
-
 /// The `/arm/task` text: `task <name>`, then `object <name> <kind> x y z qx qy qz qw` per
 /// object (floats in shortest round-trip form).
 pub fn task_text(task: Task, cell: &Workcell) -> String {
-    let mut s = format!("task {}\n", task_name(task));
+    let mut s = format!("task {}\n", Task::name(task));
     for o in &cell.objects {
         let mut v = Vec::new();
         iso_to_vec(&o.pose, &mut v);
@@ -107,7 +80,7 @@ pub fn task_text(task: Task, cell: &Workcell) -> String {
         s.push_str(&format!(
             "object {} {} {}\n",
             o.name,
-            kind_name(o.kind),
+            ObjectKind::name(o.kind),
             nums.join(" ")
         ));
     }
@@ -129,7 +102,7 @@ fn parse_task_text(text: &str, path: &Path) -> Result<(Task, Workcell)> {
             ["task", "assembly"] => task = Some(Task::Assembly),
             ["task", "workshop"] => task = Some(Task::Workshop),
             ["object", name, kind, nums @ ..] if nums.len() == 7 => {
-                let kind = kind_of(kind)
+                let kind = ObjectKind::from_name(kind)
                     .ok_or_else(|| err(i + 1, format!("unknown object kind {kind:?}")))?;
                 let v = nums
                     .iter()
