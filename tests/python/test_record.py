@@ -405,3 +405,60 @@ def test_cli_arm_with_mcap_writes_a_log_per_trial(tmp_path, capsys):
     for seed in (1000, 1001):
         (d,) = record.read_demonstrations(tmp_path / f"workshop_{seed}.mcap")
         assert d["labels"][-1] == "LIFT"
+
+
+def _same(a, b, where):
+    """``a`` (rosbags, from ROS 2's own definitions) equals ``b`` (mcap_ros2, from the file's
+    schema), field by field."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(a):
+        for f in dataclasses.fields(a):
+            if f.name == "__msgtype__" or f.name.isupper():  # ROS constants are UPPER_CASE
+                continue
+            _same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+    elif isinstance(a, np.ndarray) or isinstance(a, (list, tuple)):
+        a_list, b_list = list(a), list(b)
+        assert len(a_list) == len(b_list), where
+        for i, (x, y) in enumerate(zip(a_list, b_list)):
+            _same(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and math.isnan(a):
+        assert math.isnan(b), where
+    else:
+        assert a == b, (where, a, b)
+
+
+def test_standard_messages_decode_with_ros2_humbles_own_definitions(human, tmp_path):
+    """The standard types (std_msgs, sensor_msgs, tf2_msgs, visualization_msgs) decode with
+    ROS 2 Humble's definitions as shipped by rosbags, not our schema text, to the same values;
+    our own types' schema text parses as ROS 2 .msg and decodes the same way."""
+    typesys = pytest.importorskip("rosbags.typesys")
+    from skillplan import arm
+
+    store = typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
+    level, trial = human
+    files = [tmp_path / n for n in ("trial.mcap", "arm.mcap", "run.mcap")]
+    record.write_needle_trial(files[0], level, trial)
+    record.write_arm_demonstration(files[1], "workshop", seed=7, index=0)
+    arm.run_task("workshop", arm.learn("workshop"), 1003, mcap=files[2])
+    standard = {"std_msgs/msg/String", "sensor_msgs/msg/JointState", "tf2_msgs/msg/TFMessage",
+                "visualization_msgs/msg/MarkerArray", "visualization_msgs/msg/Marker"}
+    seen = set()
+    for path in files:
+        ours = typesys.get_typestore(typesys.Stores.EMPTY)
+        with open(path, "rb") as f:
+            r = mcap_reader.make_reader(f, decoder_factories=[ros2_decoder.DecoderFactory()])
+            for schema, channel, message, decoded in r.iter_decoded_messages(log_time_order=False):
+                if schema.name in standard:
+                    msg = store.deserialize_cdr(message.data, schema.name)
+                    # And back: ROS 2's serialisation of it is our bytes.
+                    assert bytes(store.serialize_cdr(msg, schema.name)) == message.data, channel.topic
+                else:
+                    if schema.name not in ours.types:
+                        ours.register(typesys.get_types_from_msg(schema.data.decode().split("\n====")[0], schema.name))
+                    msg = ours.deserialize_cdr(message.data, schema.name)
+                _same(msg, decoded, f"{path.name}:{channel.topic}")
+                seen.add(schema.name)
+    assert standard <= seen | {"visualization_msgs/msg/Marker"}
+    assert {"skillplan_msgs/msg/NeedleStep", "skillplan_msgs/msg/ArmStep", "skillplan_msgs/msg/Features",
+            "skillplan_msgs/msg/PlannerIteration", "skillplan_msgs/msg/PlannerSamples"} <= seen
