@@ -2,10 +2,10 @@
 //! end of the previous one in novel seeded placements, the whole trajectory run in rapier.
 //!
 //! ```text
-//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both] [BETA]
+//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both] [BETA] [RETRIES]
 //! ```
 //! Defaults: 10 trials, seeds 1000.., 4 demonstrations (seed 11), both tasks, goal weight 1
-//! (0 plans without the goal term).
+//! (0 plans without the goal term), no retries.
 
 use std::time::Duration;
 
@@ -34,6 +34,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let which = args.get(4).map(String::as_str).unwrap_or("both");
     // Goal weight: 1 plans each skill with the next skill's model as goal, 0 without.
     let beta: f64 = args.get(5).map(|s| s.parse()).transpose()?.unwrap_or(1.0);
+    // Re-plans of a skill whose plan does not do its job.
+    let retries: usize = args.get(6).map(|s| s.parse()).transpose()?.unwrap_or(0);
     let tasks: Vec<Task> = match which {
         "workshop" => vec![Task::Workshop],
         "assembly" => vec![Task::Assembly],
@@ -53,6 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let mut cfg = cfg;
         cfg.plan.cem.beta = beta;
+        cfg.retries = retries;
         println!(
             "== {task:?}: {n_demos} demonstrations, seeds {first}..{}",
             first + trials

@@ -464,3 +464,22 @@ fn the_task_robots_are_built_in_and_keep_their_urdf_text() {
         assert_eq!(a, b);
     }
 }
+
+#[test]
+fn a_skill_that_misses_its_job_is_planned_again_with_retries() {
+    // Workshop seed 1038: APPROACH's plan ends 6 cm beside the grasp (not near); another
+    // draw of the planner's streams ends near it.
+    let task = Task::Workshop;
+    let (robot, collider, lib, mut cfg) = learned(task);
+    let cell = task.random_cell(1038).unwrap();
+    let once = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+    assert!(!once.success && once.skills.len() == 1 && once.skills[0].planned);
+    cfg.retries = 2;
+    let again = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+    show(1038, &again);
+    assert!(again.success);
+    assert_ne!(
+        again.skills[0].position_error,
+        once.skills[0].position_error
+    );
+}

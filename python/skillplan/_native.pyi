@@ -428,6 +428,7 @@ class NativeArmDemonstrations:
         beta: Optional[float] = None,
         plan_seed: int = 0,
         mcap: Optional[str] = None,
+        retries: int = 0,
     ) -> Dict[str, Any]: ...
     def plan_skill(
         self,

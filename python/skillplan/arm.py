@@ -758,6 +758,7 @@ def run_task(
     demonstrations: Optional[Demonstrations] = None,
     distances: bool = False,
     mcap: Optional[PathLike] = None,
+    retries: int = 0,
     **planner: Any,
 ) -> Dict[str, Any]:
     """One trial of ``task`` on the novel placement of ``seed`` (or on ``scene``, whose
@@ -766,7 +767,9 @@ def run_task(
     previous one (the next skill's model as goal), the whole trajectory run in rapier.
 
     ``planner``: any of :data:`PLANNER_KEYS` (e.g. ``beta=0`` plans without the goal
-    term, ``**FIGURE_PLANNER`` as in the paper's cost figure).
+    term, ``**FIGURE_PLANNER`` as in the paper's cost figure). ``retries``: a skill whose
+    plan does not do its job is planned again on fresh random streams up to this many times
+    (0, the default, plans each skill once, as the paper does).
 
     The per-skill errors are against the demonstrated skill ends of ``demonstrations``
     (default: those ``skills`` were learned from by :func:`learn`, else the built-in ones).
@@ -798,6 +801,7 @@ def run_task(
         scene=_task_scene(scene),
         distances=bool(distances),
         mcap=None if mcap is None else os.fspath(mcap),
+        retries=check_int(retries, "retries", 0),
         **_planner(planner),
     )
 
@@ -940,12 +944,13 @@ def trials(
     progress: bool = False,
     plots: Optional[PathLike] = None,
     mcap: Optional[PathLike] = None,
+    retries: int = 0,
     **planner: Any,
 ) -> Dict[str, Any]:
     """The paper's arm experiment: learn ``task``'s skills (unless ``skills`` is given) from
     ``demonstrations`` (default: the built-in ones), then ``n_trials`` trials on the novel
-    placements of seeds ``seed, seed + 1, ...`` (:func:`run_task`, with ``planner``'s
-    settings, e.g. ``beta=0``).
+    placements of seeds ``seed, seed + 1, ...`` (:func:`run_task`, with ``retries`` and
+    ``planner``'s settings, e.g. ``beta=0``).
 
     Returns ``{"task", "trials": [...], "success_rate", "skills": summarize(...),
     "seconds"}``. ``progress`` shows a tqdm bar on stderr. ``plots`` (a folder) receives the
@@ -974,7 +979,15 @@ def trials(
                 os.makedirs(os.fspath(mcap), exist_ok=True)
                 log = os.path.join(os.fspath(mcap), f"{task}_{seed + i}.mcap")
             runs.append(
-                run_task(task, skills, seed + i, demonstrations=demos, mcap=log, **planner)
+                run_task(
+                    task,
+                    skills,
+                    seed + i,
+                    demonstrations=demos,
+                    mcap=log,
+                    retries=retries,
+                    **planner,
+                )
             )
             if bar is not None:
                 bar.update(1)

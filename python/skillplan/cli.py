@@ -10,8 +10,10 @@ Commands (see the design notes; their JSON is a contract)::
                           [--mcap OUT.mcap]
     skillplan needle table [--skills SKILLS.json | --data DATA_DIR] [--levels 10]
                            [--obstacles 2] [--seed N] [--methods ...] [--json] [--plots DIR]
-    skillplan arm assembly [--trials N] [--seed N] [--beta B] [--json] [--plots DIR] [--mcap DIR]
-    skillplan arm workshop [--trials N] [--seed N] [--beta B] [--json] [--plots DIR] [--mcap DIR]
+    skillplan arm assembly [--trials N] [--seed N] [--beta B] [--retries N] [--json]
+                           [--plots DIR] [--mcap DIR]
+    skillplan arm workshop [--trials N] [--seed N] [--beta B] [--retries N] [--json]
+                           [--plots DIR] [--mcap DIR]
     skillplan record convert IN OUT [--level LEVEL_FILE]     trial CSV <-> MCAP
     skillplan record arm-demos TASK OUT_DIR [-n N] [--seed N]
 
@@ -195,6 +197,14 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="DIR",
             help="write the paper's figures (cost per iteration over 30 iterations with alpha "
             "0.75; grasp frame to object over time), from the first placement",
+        )
+        tp.add_argument(
+            "--retries",
+            type=_nonneg_int,
+            default=0,
+            metavar="N",
+            help="plan a skill again (fresh random streams) up to N times when its plan does not "
+            "do its job (default 0: once, as in the paper)",
         )
         tp.add_argument(
             "--mcap",
@@ -619,6 +629,7 @@ def _arm_task(args: argparse.Namespace) -> int:
         progress=progress,
         plots=args.plots,
         mcap=args.mcap,
+        retries=args.retries,
         beta=args.beta,
     )
     if args.json:
@@ -631,6 +642,7 @@ def _arm_task(args: argparse.Namespace) -> int:
         f"{args.task}: {n} trial(s) on novel placements (seeds {args.seed}..{last}); "
         f"skills learned from {n_demos} built-in demonstrations (seed {demo_seed})"
         + ("" if args.beta == 1.0 else f"; goal weight {args.beta:g}")
+        + (f"; up to {args.retries} retries per skill" if args.retries else "")
     )
     for t in result["trials"]:
         print(format_arm_trial(t))

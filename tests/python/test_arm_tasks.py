@@ -210,3 +210,18 @@ def test_learning_and_an_assembly_run_do_not_depend_on_the_thread_count():
         )
         digests.add(out.stdout.strip())
     assert len(digests) == 1, digests
+
+
+def test_retries_replan_a_skill_that_misses_its_job(capsys):
+    from skillplan.cli import main as cli_main
+
+    skills = arm.learn("workshop")
+    once = arm.run_task("workshop", skills, 1038)
+    assert not once["success"] and once["skills"][0]["failure"] is None  # planned, not near
+    again = arm.run_task("workshop", skills, 1038, retries=2)
+    assert again["success"]
+    with pytest.raises(ValueError, match="retries must be an int >= 0"):
+        arm.run_task("workshop", skills, 1038, retries=-1)
+    assert cli_main(["arm", "workshop", "--trials", "1", "--seed", "1038", "--retries", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "up to 2 retries per skill" in out and "task success: 1/1" in out

@@ -193,11 +193,12 @@ impl PyArmDemonstrations {
     /// novel placement of `seed` (or on `scene`), the whole trajectory run in rapier; errors
     /// against these demonstrations' skill ends (GIL released). See the module doc for the
     /// dict. `n_samples`, `n_iter`, `alpha`, `beta` and `plan_seed` change the planner;
+    /// `retries` re-plans a skill whose plan does not do its job up to that many times;
     /// `mcap` writes the run there as an MCAP log (`record::arm::save_run`, with the
     /// planner's samples; rapier's object trace and the samples are kept for it, which
     /// changes nothing of the run).
     #[pyo3(signature = (library, seed, *, scene=None, distances=false, n_samples=None,
-        n_iter=None, alpha=None, beta=None, plan_seed=0, mcap=None))]
+        n_iter=None, alpha=None, beta=None, plan_seed=0, mcap=None, retries=0))]
     fn run_task<'py>(
         &self,
         py: Python<'py>,
@@ -211,6 +212,7 @@ impl PyArmDemonstrations {
         beta: Option<f64>,
         plan_seed: u64,
         mcap: Option<std::path::PathBuf>,
+        retries: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
         let collider = self.collider(py)?;
         let robot = self.robot.clone();
@@ -233,6 +235,7 @@ impl PyArmDemonstrations {
                     trace: mcap.is_some(),
                     ..ExecuteConfig::default()
                 },
+                retries,
                 ..TaskConfig::default()
             };
             let cell = match given {

@@ -796,6 +796,9 @@ pub fn start_state(
     ArmState::new(robot, task, cell, q)
 }
 
+/// Second word of the streams that seed a skill's retries.
+const RETRY_STREAM: u64 = (1 << 63) + 0x5254;
+
 /// Settings of [`run_task`].
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TaskConfig {
@@ -811,6 +814,10 @@ pub struct TaskConfig {
     pub ends: Option<DemoEnds>,
     /// Do not look before GRASP (see [`run_task`]): plan on the replica's state alone.
     pub blind: bool,
+    /// Times a skill is planned again, on fresh random streams, when its plan does not do
+    /// its job ([`skill_done`]); an infeasible skill is not retried (its rejection budget
+    /// already spoke). 0 (the default) plans each skill once, as the paper does.
+    pub retries: usize,
     /// Do not feel the grasp after GRASP (see [`run_task`]): ALIGN and PLACE aim with the
     /// replica's grasp (and PLACE's link may run into its node).
     pub replica_grasp: bool,
@@ -1122,25 +1129,47 @@ fn run_skills(
                 }
             }
         }
-        let mut pc = cfg.plan.clone();
-        pc.cem.action_index = k as u64;
-        let t = Instant::now();
-        let mut planned = plan_skill(
-            robot, collider, task, cell, library, skill, goal, &state, &pc,
-        );
-        if skill == ArmSkill::Place
-            && !pc.place_node_free
-            && matches!(
-                planned,
-                Err(Error::Core(skillplan_core::Error::Infeasible { .. }))
-            )
-        {
-            pc.place_node_free = true;
-            planned = plan_skill(
+        // A plan that does not do the skill's job is tried again on fresh streams (up to
+        // `cfg.retries` times): another draw often does; more iterations of one do not.
+        let mut elapsed = Duration::ZERO;
+        let mut attempt = 0;
+        let planned = loop {
+            let mut pc = cfg.plan.clone();
+            pc.cem.action_index = k as u64;
+            if attempt > 0 {
+                let mut r =
+                    skillplan_core::rng::stream(cfg.plan.cem.seed, RETRY_STREAM, attempt, 0);
+                pc.cem.seed = rand::Rng::random::<u64>(&mut r);
+            }
+            let t = Instant::now();
+            let mut planned = plan_skill(
                 robot, collider, task, cell, library, skill, goal, &state, &pc,
             );
-        }
-        let elapsed = t.elapsed();
+            if skill == ArmSkill::Place
+                && !pc.place_node_free
+                && matches!(
+                    planned,
+                    Err(Error::Core(skillplan_core::Error::Infeasible { .. }))
+                )
+            {
+                pc.place_node_free = true;
+                planned = plan_skill(
+                    robot, collider, task, cell, library, skill, goal, &state, &pc,
+                );
+            }
+            elapsed += t.elapsed();
+            let done = match &planned {
+                Ok(p) => {
+                    let r = &p.rollout;
+                    skill_done(task, robot, cell, skill, &r.end, &r.ee[r.steps() - 1])?
+                }
+                Err(_) => true,
+            };
+            if done || attempt >= cfg.retries as u64 {
+                break planned;
+            }
+            attempt += 1;
+        };
         planning_time += elapsed;
         let plan = match planned {
             Ok(p) => p,
