@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -615,6 +616,12 @@ def _arm_json(result: Dict[str, Any]) -> Dict[str, Any]:
             for t in result["trials"]
         ],
         "success_rate": result["success_rate"],
+        # Totals: per skill (attempted, succeeded, median errors and planning time) and
+        # over the trials.
+        "skills": result["skills"],
+        "trials_with_collisions": sum(t["collisions"] > 0 for t in result["trials"]),
+        "trials_knocked_over": sum(bool(t["knocked_over"]) for t in result["trials"]),
+        "median_plan_seconds": statistics.median(t["plan_seconds"] for t in result["trials"]),
     }
 
 

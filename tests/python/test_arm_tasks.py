@@ -89,7 +89,21 @@ def test_cli_workshop_json_contract():
     p = run("arm", "workshop", "--trials", 2, "--json")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
-    assert set(out) == {"trials", "success_rate"} and len(out["trials"]) == 2
+    assert set(out) == {
+        "trials",
+        "success_rate",
+        "skills",
+        "trials_with_collisions",
+        "trials_knocked_over",
+        "median_plan_seconds",
+    } and len(out["trials"]) == 2
+    assert [s["name"] for s in out["skills"]] == arm.task_skills("workshop")
+    for s in out["skills"]:
+        done = [x for t in out["trials"] for x in t["skills"] if x["name"] == s["name"]]
+        assert s["attempted"] == len(done) and s["succeeded"] == sum(x["success"] for x in done)
+    assert out["trials_with_collisions"] == sum(t["collisions"] > 0 for t in out["trials"])
+    times = sorted(t["plan_seconds"] for t in out["trials"])
+    assert out["median_plan_seconds"] == pytest.approx(sum(times) / 2)
     for t in out["trials"]:
         assert {"success", "collisions", "knocked_over", "skills"} <= set(t)
         for s in t["skills"]:
