@@ -340,7 +340,8 @@ fn an_arm_demonstration_round_trips_with_its_robot_and_scene() {
         assert_eq!(back.task, task);
         assert_eq!(back.cell, demo.cell);
         assert_eq!(back.steps, demo.steps);
-        assert_eq!(back.urdf, std::fs::read_to_string(robot.source()).unwrap());
+        assert_eq!(back.urdf, robot.urdf());
+        assert!(back.urdf.contains("<robot") && back.urdf.contains("grasp_link"));
         let segs = segment(&demo, 2).unwrap();
         assert_eq!(back.labels[segs[0].start], segs[0].skill.name());
         let log = Log::read(&p).unwrap();
