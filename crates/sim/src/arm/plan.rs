@@ -1161,17 +1161,24 @@ fn run_skills(
             let done = match &planned {
                 Ok(p) => {
                     let r = &p.rollout;
-                    skill_done(task, robot, cell, skill, &r.end, &r.ee[r.steps() - 1])?
+                    Some(skill_done(
+                        task,
+                        robot,
+                        cell,
+                        skill,
+                        &r.end,
+                        &r.ee[r.steps() - 1],
+                    )?)
                 }
-                Err(_) => true,
+                Err(_) => None,
             };
-            if done || attempt >= cfg.retries as u64 {
-                break planned;
+            if done != Some(false) || attempt >= cfg.retries as u64 {
+                break planned.map(|p| (p, done == Some(true)));
             }
             attempt += 1;
         };
         planning_time += elapsed;
-        let plan = match planned {
+        let (plan, success) = match planned {
             Ok(p) => p,
             Err(Error::Core(
                 e @ (skillplan_core::Error::Infeasible { .. }
@@ -1198,7 +1205,6 @@ fn run_skills(
         let r = &plan.rollout;
         let n = r.steps();
         let ee = r.ee[n - 1];
-        let success = skill_done(task, robot, cell, skill, &r.end, &ee)?;
         let errors = cfg
             .ends
             .as_ref()
