@@ -13,7 +13,7 @@ use skillplan::sim::needle::demo::{DemoConfig, demonstrate};
 use skillplan::sim::needle::generate::{RANDOM_START, RandomLevelConfig, random_level};
 use skillplan::sim::needle::plan::{PlanConfig, plan};
 use skillplan::sim::needle::replay::replay;
-use skillplan::sim::needle::skills::{LearnConfig, builtin_demonstrations, learn};
+use skillplan::sim::needle::skills::{LearnConfig, builtin_demonstrations, learn, pairs};
 use skillplan::sim::needle::{Game, Gate, Level, Needle, Surface, Trial, World};
 
 const ROLLOUT_TICKS: u64 = 3000;
@@ -151,10 +151,7 @@ criterion_main!(benches);
 /// built-in demonstrations; also prints the samples rolled out per second.
 fn plan_level(c: &mut Criterion) {
     let data = builtin_demonstrations(12, 3, 1).expect("demonstrations");
-    let demos: Vec<(&Level, &Trial)> = data
-        .iter()
-        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
-        .collect();
+    let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).expect("skills");
     let cfg = RandomLevelConfig {
         n_obstacles: 2,

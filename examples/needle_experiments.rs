@@ -14,7 +14,7 @@ use skillplan::core::skill::SkillLibrary;
 use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_start};
 use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
 use skillplan::sim::needle::skills::{
-    LearnConfig, builtin_demonstrations, learn, load_demonstrations,
+    LearnConfig, builtin_demonstrations, learn, load_demonstrations, pairs,
 };
 use skillplan::sim::needle::{Level, Needle, Trial, World};
 
@@ -25,10 +25,7 @@ fn data_dir() -> PathBuf {
 }
 
 fn learn_from(data: &[(Level, Vec<Trial>)]) -> SkillLibrary {
-    let demos: Vec<(&Level, &Trial)> = data
-        .iter()
-        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
-        .collect();
+    let demos = pairs(data);
     learn(&demos, &LearnConfig::default()).expect("learning")
 }
 

@@ -8,7 +8,7 @@ use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
 use skillplan::sim::needle::replay::replay;
 use skillplan::sim::needle::skills::{
     Action, GateFrame, LearnConfig, builtin_demonstrations, chain, demo_steps, learn,
-    load_demonstrations, segment,
+    load_demonstrations, pairs, segment,
 };
 use skillplan::sim::needle::{Gate, Level, Outcome, Trial, World};
 
@@ -101,10 +101,7 @@ fn skills_from_human_trials_beat_table_one() {
         return;
     };
     let data = load_demonstrations(&dir, |l| l <= 11).unwrap();
-    let demos: Vec<(&Level, &Trial)> = data
-        .iter()
-        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
-        .collect();
+    let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
     check_table(&lib, "human skills", true);
 }
@@ -112,10 +109,7 @@ fn skills_from_human_trials_beat_table_one() {
 #[test]
 fn skills_from_the_scripted_demonstrator_beat_table_one() {
     let data = builtin_demonstrations(12, 3, 1).unwrap();
-    let demos: Vec<(&Level, &Trial)> = data
-        .iter()
-        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
-        .collect();
+    let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
     // The scripted demonstrator is far more regular than people: without the goal term its
     // skills still reach the gates, but stop short of the right edge.
@@ -190,10 +184,7 @@ fn gate_features_are_offsets_in_the_crossing_frame() {
 #[test]
 fn a_library_without_an_action_and_a_level_without_gates_are_clear_errors() {
     let data = builtin_demonstrations(6, 2, 3).unwrap();
-    let demos: Vec<(&Level, &Trial)> = data
-        .iter()
-        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
-        .collect();
+    let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
     let mut partial = SkillLibrary::new();
     for s in lib.skills().iter().filter(|s| s.action() != "CONNECT") {

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use skillplan::sim::Error;
 use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_start};
 use skillplan::sim::needle::plan::{PlanConfig, plan};
-use skillplan::sim::needle::skills::{LearnConfig, builtin_demonstrations, learn};
+use skillplan::sim::needle::skills::{LearnConfig, builtin_demonstrations, learn, pairs};
 use skillplan::sim::needle::{Level, Trial, World};
 use skillplan::sim::record::msgs::{NeedleStep, PlannerIteration, PlannerSamples, StringMsg};
 use skillplan::sim::record::needle::{read_trial, save_plan, save_trial};
@@ -227,10 +227,7 @@ fn an_unknown_schema_and_a_missing_channel_are_clear_errors() {
 #[test]
 fn logging_a_plan_and_its_samples_does_not_change_it_and_the_trace_reads_back() {
     let data = builtin_demonstrations(6, 2, 3).unwrap();
-    let demos: Vec<(&Level, &Trial)> = data
-        .iter()
-        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
-        .collect();
+    let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
     let world = World::new(random_level(&RandomLevelConfig::default(), 4).unwrap());
     let mut cfg = PlanConfig {

@@ -21,7 +21,7 @@ use skillplan_sim::needle::plan::{
 };
 use skillplan_sim::needle::skills::{
     Action, LearnConfig, builtin_demonstrations as sim_builtin, demo_steps, features_by_action,
-    learn as sim_learn, load_demonstrations_reporting, segment,
+    learn as sim_learn, load_demonstrations_reporting, pairs, segment,
 };
 use skillplan_sim::needle::{Level, Needle, Trial, World};
 
@@ -262,14 +262,7 @@ pub(crate) fn needle_learn(
         min_len,
         seed,
     };
-    detached_sim(py, || {
-        let pairs: Vec<(&Level, &Trial)> = owned
-            .iter()
-            .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
-            .collect();
-        sim_learn(&pairs, &cfg)
-    })
-    .map(|inner| PySkillLibrary { inner })
+    detached_sim(py, || sim_learn(&pairs(&owned), &cfg)).map(|inner| PySkillLibrary { inner })
 }
 
 /// Checks that `skills` has every action a level with `n_gates` gates needs, with this

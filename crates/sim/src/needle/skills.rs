@@ -569,6 +569,14 @@ pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibra
     Ok(lib)
 }
 
+/// Demonstrations grouped by level (as [`load_demonstrations`] and
+/// [`builtin_demonstrations`] give them) as the `(level, trial)` pairs [`learn`] takes.
+pub fn pairs(data: &[(Level, Vec<Trial>)]) -> Vec<(&Level, &Trial)> {
+    data.iter()
+        .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
+        .collect()
+}
+
 /// Reads the level and trial files of a data folder (`environment_<L>.txt`,
 /// `trial_<L>_<ms>.csv`) and the MCAP demonstrations in it (`*.mcap`, see
 /// [`crate::record::needle`]) for the levels `keep` accepts; a damaged MCAP file's warning
