@@ -13,7 +13,9 @@ use skillplan::sim::needle::demo::{DemoConfig, demonstrate};
 use skillplan::sim::needle::generate::{RANDOM_START, RandomLevelConfig, random_level};
 use skillplan::sim::needle::plan::{PlanConfig, plan};
 use skillplan::sim::needle::replay::replay;
-use skillplan::sim::needle::skills::{LearnConfig, builtin_demonstrations, learn, pairs};
+use skillplan::sim::needle::skills::{
+    BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig, builtin_demonstrations, learn, pairs,
+};
 use skillplan::sim::needle::{Game, Gate, Level, Needle, Surface, Trial, World};
 
 const ROLLOUT_TICKS: u64 = 3000;
@@ -150,7 +152,8 @@ criterion_main!(benches);
 /// Planning one random 2-gate level with 2 blobs by the full method, skills learned from the
 /// built-in demonstrations; also prints the samples rolled out per second.
 fn plan_level(c: &mut Criterion) {
-    let data = builtin_demonstrations(12, 3, 1).expect("demonstrations");
+    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 1)
+        .expect("demonstrations");
     let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).expect("skills");
     let cfg = RandomLevelConfig {

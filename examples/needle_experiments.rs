@@ -5,7 +5,8 @@
 //! human trials (levels 0-11) and from the built-in scripted demonstrations, and prints the
 //! rates with 95% Wilson intervals. `... -- lolo` plans each real level 0-12 with skills
 //! learned from the other levels' trials only. Both read the shared data from
-//! `$SKILLPLAN_DATA` (default `../shared/data`).
+//! `$SKILLPLAN_DATA` (default `../shared/data`). `... -- demo-seeds 16` plays the two
+//! 10-level sets of the tests with skills from the built-in demonstrations of seeds 0-15.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -14,7 +15,8 @@ use skillplan::core::skill::SkillLibrary;
 use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_start};
 use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
 use skillplan::sim::needle::skills::{
-    LearnConfig, builtin_demonstrations, learn, load_demonstrations, pairs,
+    BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig, builtin_demonstrations, learn,
+    load_demonstrations, pairs,
 };
 use skillplan::sim::needle::{Level, Needle, Trial, World};
 
@@ -48,6 +50,86 @@ fn rate(k: usize, n: usize) -> String {
     )
 }
 
+/// What one method did on a set of random 2-gate levels.
+#[derive(Default)]
+struct Totals {
+    cleared: usize,
+    broken: usize,
+    finished: usize,
+    deep: usize,
+    score: f64,
+}
+
+/// Plans the random levels of `seeds` (plan seed = level seed) with `n_obstacles` blobs.
+fn totals(
+    lib: &SkillLibrary,
+    method: Method,
+    n_obstacles: usize,
+    seeds: std::ops::Range<u64>,
+) -> Totals {
+    let mut t = Totals::default();
+    for seed in seeds {
+        let cfg = RandomLevelConfig {
+            n_obstacles,
+            ..RandomLevelConfig::default()
+        };
+        let world = World::new(random_level(&cfg, seed).expect("level"));
+        let r = plan(
+            &world,
+            random_start(1920.0, 1080.0),
+            lib,
+            &PlanConfig {
+                method,
+                seed,
+                ..PlanConfig::default()
+            },
+        )
+        .expect("plan");
+        t.cleared += r.outcome.gates_cleared;
+        t.broken += r.outcome.gates_broken;
+        t.finished += usize::from(r.outcome.finished);
+        t.deep += usize::from(r.outcome.deep_tissue);
+        t.score += r.outcome.score;
+    }
+    t
+}
+
+/// The 10-level sets (level seeds 0-9, with and without blobs) with skills learned from
+/// the built-in demonstrations of each seed in `0..n`: how much the table depends on the
+/// draw of demonstrations.
+fn demo_seeds(n: u64) {
+    println!(
+        "gates cleared of 20 on level seeds 0-9, skills from the built-in demonstrations \
+         ({BUILTIN_LEVELS} levels x {BUILTIN_TRIALS_PER_LEVEL}) of each seed"
+    );
+    println!(
+        "{:>4} | {:>12} {:>8} | {:>12} {:>8}",
+        "seed", "0 blobs full", "no-goals", "2 blobs full", "no-goals"
+    );
+    let (mut met, mut beat) = (0, 0);
+    for seed in 0..n {
+        let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, seed)
+            .expect("demonstrations");
+        let lib = learn_from(&data);
+        let mut row = format!("{seed:>4} |");
+        for n_obstacles in [0, 2] {
+            let full = totals(&lib, Method::Full, n_obstacles, 0..10);
+            let no_goals = totals(&lib, Method::NoGoals, n_obstacles, 0..10);
+            met += usize::from(
+                full.cleared >= 19 && full.broken <= 1 && full.finished == 10 && full.deep == 0,
+            );
+            beat += usize::from(full.cleared > no_goals.cleared);
+            row += &format!(" {:>12} {:>8} |", full.cleared, no_goals.cleared);
+        }
+        println!("{}", row.trim_end_matches(" |"));
+    }
+    println!(
+        "full met the targets (>= 19 cleared, <= 1 broken, 10 finished, no deep tissue) on \
+         {met} of {} sets and cleared more gates than no-goals on {beat}",
+        2 * n
+    );
+}
+
 fn random(n: usize) {
     let sources: Vec<(&str, SkillLibrary)> = vec![
         (
@@ -56,7 +138,10 @@ fn random(n: usize) {
         ),
         (
             "scripted demonstrator",
-            learn_from(&builtin_demonstrations(12, 3, 1).expect("demonstrations")),
+            learn_from(
+                &builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 1)
+                    .expect("demonstrations"),
+            ),
         ),
     ];
     println!(
@@ -75,40 +160,17 @@ fn random(n: usize) {
             "s/level"
         );
         for method in [Method::Full, Method::NoGoals, Method::Naive] {
-            let (mut cleared, mut broken, mut finished, mut deep, mut score) = (0, 0, 0, 0, 0.0);
             let t0 = Instant::now();
-            for seed in 0..n as u64 {
-                let cfg = RandomLevelConfig {
-                    n_obstacles: 2,
-                    ..RandomLevelConfig::default()
-                };
-                let world = World::new(random_level(&cfg, seed).expect("level"));
-                let r = plan(
-                    &world,
-                    random_start(1920.0, 1080.0),
-                    lib,
-                    &PlanConfig {
-                        method,
-                        seed,
-                        ..PlanConfig::default()
-                    },
-                )
-                .expect("plan");
-                cleared += r.outcome.gates_cleared;
-                broken += r.outcome.gates_broken;
-                finished += usize::from(r.outcome.finished);
-                deep += usize::from(r.outcome.deep_tissue);
-                score += r.outcome.score;
-            }
+            let t = totals(lib, method, 2, 0..n as u64);
             let secs = t0.elapsed().as_secs_f64() / n as f64;
             println!(
                 "{:<9} {:>24} {:>24} {:>24} {:>6} {:>9.1} {:>8.3}",
                 method.name(),
-                rate(cleared, 2 * n),
-                rate(broken, 2 * n),
-                rate(finished, n),
-                deep,
-                score / n as f64,
+                rate(t.cleared, 2 * n),
+                rate(t.broken, 2 * n),
+                rate(t.finished, n),
+                t.deep,
+                t.score / n as f64,
                 secs
             );
         }
@@ -168,6 +230,10 @@ fn main() {
                 .map_or(100, |s| s.parse().expect("a number of levels")),
         ),
         Some("lolo") => lolo(),
-        _ => eprintln!("usage: needle_experiments random [N] | lolo"),
+        Some("demo-seeds") => demo_seeds(
+            args.get(2)
+                .map_or(16, |s| s.parse().expect("a number of seeds")),
+        ),
+        _ => eprintln!("usage: needle_experiments random [N] | lolo | demo-seeds [N]"),
     }
 }

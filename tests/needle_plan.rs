@@ -7,8 +7,8 @@ use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_s
 use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
 use skillplan::sim::needle::replay::replay;
 use skillplan::sim::needle::skills::{
-    Action, GateFrame, LearnConfig, builtin_demonstrations, chain, demo_steps, learn,
-    load_demonstrations, pairs, segment,
+    Action, BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, GateFrame, LearnConfig,
+    builtin_demonstrations, chain, demo_steps, learn, load_demonstrations, pairs, segment,
 };
 use skillplan::sim::needle::{Gate, Level, Outcome, Trial, World};
 
@@ -71,9 +71,9 @@ fn replay_outcome(world: &World, trial: &Trial, original: &Trial) -> Outcome {
 }
 
 /// Full clears at least 19 of 20 gates, breaks at most 1, finishes every level and never
-/// touches deep tissue, with and without obstacles; it beats naive on gates cleared, and
-/// no-goals on gates cleared (`strict`) or at least on levels finished.
-fn check_table(lib: &SkillLibrary, what: &str, strict: bool) {
+/// touches deep tissue, with and without obstacles; it beats naive and no-goals on gates
+/// cleared.
+fn check_table(lib: &SkillLibrary, what: &str) {
     for obstacles in [0, 2] {
         let full = run(lib, Method::Full, obstacles, 0..10);
         let no_goals = run(lib, Method::NoGoals, obstacles, 0..10);
@@ -84,14 +84,7 @@ fn check_table(lib: &SkillLibrary, what: &str, strict: bool) {
         assert!(full.cleared >= 19 && full.broken <= 1, "{ctx}");
         assert_eq!((full.finished, full.deep), (10, 0), "{ctx}");
         assert!(full.cleared > naive.cleared, "{ctx}");
-        if strict {
-            assert!(full.cleared > no_goals.cleared, "{ctx}");
-        } else {
-            assert!(
-                full.cleared >= no_goals.cleared && full.finished > no_goals.finished,
-                "{ctx}"
-            );
-        }
+        assert!(full.cleared > no_goals.cleared, "{ctx}");
     }
 }
 
@@ -103,17 +96,15 @@ fn skills_from_human_trials_beat_table_one() {
     let data = load_demonstrations(&dir, |l| l <= 11).unwrap();
     let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
-    check_table(&lib, "human skills", true);
+    check_table(&lib, "human skills");
 }
 
 #[test]
 fn skills_from_the_scripted_demonstrator_beat_table_one() {
-    let data = builtin_demonstrations(12, 3, 1).unwrap();
+    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 1).unwrap();
     let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
-    // The scripted demonstrator is far more regular than people: without the goal term its
-    // skills still reach the gates, but stop short of the right edge.
-    check_table(&lib, "demonstrator skills", false);
+    check_table(&lib, "demonstrator skills");
 }
 
 #[test]

@@ -251,8 +251,12 @@ def needle_load_demonstrations(
     dir: _Path, levels: Optional[List[int]] = None
 ) -> List[Tuple[NativeLevel, List[_F64]]]: ...
 def needle_builtin_demonstrations(
-    n_levels: int = 12, per_level: int = 3, seed: int = 0
+    n_levels: int = 40, per_level: int = 1, seed: int = 0
 ) -> List[Tuple[NativeLevel, List[_F64]]]: ...
+
+NEEDLE_BUILTIN_LEVELS: int
+NEEDLE_BUILTIN_TRIALS_PER_LEVEL: int
+
 def needle_learn(
     demos: List[Tuple[NativeLevel, List[_F64]]],
     n_components: Optional[int] = 3,

@@ -192,16 +192,19 @@ def load_demonstrations(
 
 
 def builtin_demonstrations(
-    n_levels: int = 12, per_level: int = 3, seed: int = 0
+    n_levels: int = _native.NEEDLE_BUILTIN_LEVELS,
+    per_level: int = _native.NEEDLE_BUILTIN_TRIALS_PER_LEVEL,
+    seed: int = 0,
 ) -> Demonstrations:
     """The built-in demonstrations: the scripted demonstrator on random training levels.
 
     Parameters
     ----------
-    n_levels : int, default 12
+    n_levels : int, default 40
         Random training levels (1 to 3 gates, 0 to 2 deep-tissue blobs, cycled).
-    per_level : int, default 3
-        Trials per level.
+    per_level : int, default 1
+        Trials per level. The default is as many trials as the shared human data has,
+        each on a level of its own, so that they cover many gate placements.
     seed : int, default 0
         Seed of the levels and the trials.
 
@@ -251,8 +254,8 @@ def learn(
     levels: Optional[Iterable[int]] = None,
     n_components: Union[int, str, None] = 3,
     seed: int = 0,
-    builtin_levels: int = 12,
-    per_level: int = 3,
+    builtin_levels: int = _native.NEEDLE_BUILTIN_LEVELS,
+    per_level: int = _native.NEEDLE_BUILTIN_TRIALS_PER_LEVEL,
     n_init: int = 3,
     reg_covar: float = 1e-5,
     min_len: int = 2,
@@ -276,7 +279,7 @@ def learn(
         Mixture components per skill; ``"bic"`` (or ``None``) picks k in 1..3 by BIC.
     seed : int, default 0
         Seed of EM's initialisation (and of the built-in data).
-    builtin_levels, per_level : int
+    builtin_levels, per_level : int, default 40 and 1
         Size of the built-in data.
     n_init : int, default 3
         EM restarts.

@@ -32,7 +32,7 @@ import statistics
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
-from . import __version__
+from . import __version__, _native
 
 __all__ = ["build_parser", "main"]
 
@@ -103,8 +103,12 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     ln.add_argument("--seed", type=_nonneg_int, default=0, help="seed of EM (and of builtin data)")
     ln.add_argument(
-        "--builtin-levels", type=_pos_int, default=12, metavar="N",
-        help="random training levels of the built-in data (default 12)",
+        "--builtin-levels", type=_pos_int, default=_native.NEEDLE_BUILTIN_LEVELS, metavar="N",
+        help=f"random training levels of the built-in data (default {_native.NEEDLE_BUILTIN_LEVELS})",
+    )  # fmt: skip
+    ln.add_argument(
+        "--builtin-trials", type=_pos_int, default=_native.NEEDLE_BUILTIN_TRIALS_PER_LEVEL, metavar="N",
+        help=f"demonstrations per built-in level (default {_native.NEEDLE_BUILTIN_TRIALS_PER_LEVEL})",
     )  # fmt: skip
     ln.add_argument("-o", "--output", metavar="SKILLS.json", required=True, help="skill library to write")
     ln.set_defaults(func=_needle_learn)
@@ -383,8 +387,11 @@ def _needle_learn(args: argparse.Namespace) -> int:
         if n_components < 1:
             raise ValueError(f"-k: expected an int >= 1 or 'bic', got {k!r}")
     if args.data_dir == "builtin":
-        demos = needle.builtin_demonstrations(args.builtin_levels, 3, args.seed)
-        source = f"built-in demonstrations ({args.builtin_levels} levels, 3 trials each)"
+        demos = needle.builtin_demonstrations(args.builtin_levels, args.builtin_trials, args.seed)
+        source = (
+            f"built-in demonstrations ({args.builtin_levels} levels, "
+            f"{args.builtin_trials} trial(s) each)"
+        )
     else:
         levels = parse_levels(args.levels) if args.levels is not None else None
         demos = needle.load_demonstrations(args.data_dir, levels)

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from skillplan import SkillLibrary, needle
@@ -42,6 +43,25 @@ def test_learn_prints_steps_and_k(skills_file, tmp_path):
     for a in needle.ACTIONS:
         steps, k = map(int, lines[a])
         assert steps > 0 and k == lib[a].gmm.n_components
+
+
+def test_learn_builtin_size_is_what_was_asked(tmp_path):
+    p = tmp_path / "s.json"
+    out = run("needle", "learn", "builtin", "--builtin-levels", 3, "--builtin-trials", 2, "-o", p)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("learned from 6 trials of built-in demonstrations (3 levels, 2 trial(s) each)")
+    # The same data as the Python call with the same size and seed: the same models.
+    ref = needle.learn(builtin=True, builtin_levels=3, per_level=2)
+    lib = SkillLibrary.load(p)
+    for a in needle.ACTIONS:
+        np.testing.assert_array_equal(lib[a].gmm.means_, ref[a].gmm.means_)
+
+
+def test_builtin_default_is_forty_levels_of_one_trial():
+    demos = needle.builtin_demonstrations()
+    assert [len(t) for _, t in demos] == [1] * 40
+    # Level i has 1 + i % 3 gates (every action gets data).
+    assert [len(lv.gates) for lv, _ in demos[:6]] == [1, 2, 3, 1, 2, 3]
 
 
 def test_learn_from_shared_levels(needle_data, tmp_path):

@@ -20,8 +20,9 @@ use skillplan_sim::needle::plan::{
     Method, PlanConfig, check_library as sim_check_library, plan as sim_plan,
 };
 use skillplan_sim::needle::skills::{
-    Action, LearnConfig, builtin_demonstrations as sim_builtin, demo_steps, features_by_action,
-    learn as sim_learn, load_demonstrations_reporting, pairs, segment,
+    Action, BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig,
+    builtin_demonstrations as sim_builtin, demo_steps, features_by_action, learn as sim_learn,
+    load_demonstrations_reporting, pairs, segment,
 };
 use skillplan_sim::needle::{Level, Needle, Trial, World};
 
@@ -223,7 +224,7 @@ pub(crate) fn needle_load_demonstrations<'py>(
 /// The scripted demonstrator's trials on `n_levels` random training levels, `per_level`
 /// each, from `seed` (the built-in data): a list of `(NativeLevel, [trial, ...])`.
 #[pyfunction]
-#[pyo3(signature = (n_levels=12, per_level=3, seed=0))]
+#[pyo3(signature = (n_levels=BUILTIN_LEVELS, per_level=BUILTIN_TRIALS_PER_LEVEL, seed=0))]
 pub(crate) fn needle_builtin_demonstrations<'py>(
     py: Python<'py>,
     n_levels: usize,
@@ -340,6 +341,8 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(needle_features, m)?)?;
     m.add_function(wrap_pyfunction!(needle_load_demonstrations, m)?)?;
     m.add_function(wrap_pyfunction!(needle_builtin_demonstrations, m)?)?;
+    m.add("NEEDLE_BUILTIN_LEVELS", BUILTIN_LEVELS)?;
+    m.add("NEEDLE_BUILTIN_TRIALS_PER_LEVEL", BUILTIN_TRIALS_PER_LEVEL)?;
     m.add_function(wrap_pyfunction!(needle_learn, m)?)?;
     m.add_function(wrap_pyfunction!(needle_check_library, m)?)?;
     m.add_function(wrap_pyfunction!(needle_plan, m)?)?;

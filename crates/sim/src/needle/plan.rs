@@ -178,8 +178,12 @@ impl<'w> ArcProblem<'w> {
         };
         let per = (total / arcs as f64).max(1.0);
         let mean: Vec<f64> = (0..arcs).flat_map(|_| [0.0, speed, per]).collect();
+        // Wide enough that turning at the finger's limit (1/15) at half the speed (a tight
+        // turn) is within reach of the first draws: a first gate far below the start
+        // and close in x is only entered that way, and narrower draws found it for some
+        // demonstration sets and not others.
         let sd: Vec<f64> = (0..arcs)
-            .flat_map(|_| [0.03, 2.0, 0.5 * per + 2.0])
+            .flat_map(|_| [0.05, 3.0, 0.5 * per + 2.0])
             .collect();
         let init = Surrogate::gaussian(
             DVector::from_vec(mean),

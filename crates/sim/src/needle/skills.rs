@@ -672,6 +672,17 @@ pub fn load_demonstrations_reporting(
 /// Second word of the streams that pick the built-in training levels.
 const TRAINING_STREAM: u64 = skillplan_core::rng::domain::NEEDLE_LEVEL + 0x100;
 
+/// Training levels of the default built-in demonstrations (see [`builtin_demonstrations`]).
+///
+/// As many trials as the shared human data has (40), each on a level of its own: what the
+/// skills must cover is the variety of gate placements. With 12 levels of 3 trials, `full`
+/// cleared 96-100% of the gates of 100 test levels over eight demonstration seeds (the
+/// misses on first gates low and close to the start), with 40 levels of one 98-100%.
+pub const BUILTIN_LEVELS: usize = 40;
+
+/// Trials per level of the default built-in demonstrations.
+pub const BUILTIN_TRIALS_PER_LEVEL: usize = 1;
+
 /// Built-in demonstrations: the scripted demonstrator's trials on `n_levels` random
 /// training levels (1 to 3 gates, 0 to 2 deep-tissue blobs), `per_level` trials each, all
 /// from the seed `seed`. No shared data is needed.
