@@ -152,7 +152,7 @@ criterion_main!(benches);
 /// Planning one random 2-gate level with 2 blobs by the full method, skills learned from the
 /// built-in demonstrations; also prints the samples rolled out per second.
 fn plan_level(c: &mut Criterion) {
-    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 1)
+    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
         .expect("demonstrations");
     let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).expect("skills");

@@ -139,7 +139,7 @@ fn random(n: usize) {
         (
             "scripted demonstrator",
             learn_from(
-                &builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 1)
+                &builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
                     .expect("demonstrations"),
             ),
         ),

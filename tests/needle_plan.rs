@@ -101,7 +101,7 @@ fn skills_from_human_trials_beat_table_one() {
 
 #[test]
 fn skills_from_the_scripted_demonstrator_beat_table_one() {
-    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 1).unwrap();
+    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0).unwrap();
     let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
     check_table(&lib, "demonstrator skills");

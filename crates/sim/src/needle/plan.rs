@@ -77,7 +77,10 @@ impl Default for PlanConfig {
         Self {
             method: Method::Full,
             cem: CemConfig {
-                n_samples: 100,
+                // The paper drew 100; with 100 the tight turn into a first gate low and close
+                // to the start was missed for 2 of 32 draws of demonstrations, with 200 for
+                // none, at about 0.1 s a level.
+                n_samples: 200,
                 n_iter: 12,
                 alpha: 0.75,
                 max_rejections: 20_000,

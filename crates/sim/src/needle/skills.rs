@@ -675,9 +675,10 @@ const TRAINING_STREAM: u64 = skillplan_core::rng::domain::NEEDLE_LEVEL + 0x100;
 /// Training levels of the default built-in demonstrations (see [`builtin_demonstrations`]).
 ///
 /// As many trials as the shared human data has (40), each on a level of its own: what the
-/// skills must cover is the variety of gate placements. With 12 levels of 3 trials, `full`
-/// cleared 96-100% of the gates of 100 test levels over eight demonstration seeds (the
-/// misses on first gates low and close to the start), with 40 levels of one 98-100%.
+/// skills must cover is the variety of gate placements. At 100 samples per iteration,
+/// with 12 levels of 3 trials `full` cleared 96-100% of the gates of 100 test levels over
+/// eight demonstration seeds (the misses on first gates low and close to the start), with
+/// 40 levels of one 98-100%.
 pub const BUILTIN_LEVELS: usize = 40;
 
 /// Trials per level of the default built-in demonstrations.
