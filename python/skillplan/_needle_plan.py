@@ -14,6 +14,7 @@ import numpy as np
 
 from . import _native
 from ._checks import check_int
+from ._progress import progress_bar
 from ._skill import SkillLibrary
 from .needle import (
     OUTCOME_FIELDS,
@@ -482,18 +483,6 @@ def _totals(levels: List[Dict[str, Any]]) -> Dict[str, Any]:
     }
 
 
-def _progress(total: int, enabled: bool):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return None
-    import sys
-
-    return tqdm(total=total, file=sys.stderr, unit="plan", leave=False, dynamic_ncols=True)
-
-
 def table(
     skills=None,
     n_levels: int = 10,
@@ -568,7 +557,7 @@ def table(
     seeds = [seed + i for i in range(n_levels)]
     per: Dict[str, List[Dict[str, Any]]] = {m: [] for m in methods}
     secs = {m: 0.0 for m in methods}
-    bar = _progress(n_levels * len(methods), progress)
+    bar = progress_bar(n_levels * len(methods), progress, "plan")
     try:
         for s in seeds:
             lv = random_level(s, 2, n_obstacles)

@@ -32,6 +32,7 @@ import numpy as np
 
 from . import _native
 from ._checks import check_int, check_seed
+from ._progress import progress_bar
 
 __all__ = [
     "OBJECT_KINDS",
@@ -891,18 +892,6 @@ def plan_skill(
     return out
 
 
-def _progress(total: int, enabled: bool):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return None
-    import sys
-
-    return tqdm(total=total, file=sys.stderr, unit="trial", leave=False, dynamic_ncols=True)
-
-
 def _median(values: Sequence[float]) -> Optional[float]:
     v = [x for x in values if x is not None]
     return float(np.median(v)) if v else None
@@ -970,7 +959,7 @@ def trials(
     if skills is None:
         skills = learn(task, demos)
     t0 = time.perf_counter()
-    bar = _progress(n_trials, progress)
+    bar = progress_bar(n_trials, progress, "trial")
     runs = []
     try:
         for i in range(n_trials):
