@@ -14,7 +14,7 @@
 use std::time::Duration;
 
 use skillplan::sim::arm::collision::RobotCollider;
-use skillplan::sim::arm::plan::{DemoEnds, TaskConfig, run_task};
+use skillplan::sim::arm::plan::{TaskConfig, run_task};
 use skillplan::sim::arm::skills::{DemoConfig, LearnConfig, Task, demonstrations, learn};
 
 fn quantile(v: &mut [f64], q: f64) -> f64 {
@@ -34,13 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let collider = RobotCollider::new(&robot)?;
         let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default())?;
         let lib = learn(&demos, &LearnConfig::default())?;
-        let cfg = TaskConfig {
-            ends: Some(DemoEnds::from_demos(
-                &demos,
-                LearnConfig::default().min_len,
-            )?),
-            ..TaskConfig::default()
-        };
+        let cfg = TaskConfig::from_demos(&demos, &LearnConfig::default())?;
         let per_iter = cfg.plan.cem.n_samples;
         let skills = task.skills();
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); skills.len()];

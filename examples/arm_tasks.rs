@@ -10,7 +10,7 @@
 use std::time::Duration;
 
 use skillplan::sim::arm::collision::RobotCollider;
-use skillplan::sim::arm::plan::{DemoEnds, TaskConfig, TaskRun, run_task};
+use skillplan::sim::arm::plan::{TaskConfig, TaskRun, run_task};
 use skillplan::sim::arm::skills::{DemoConfig, LearnConfig, Task, demonstrations, learn};
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -46,14 +46,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let collider = RobotCollider::new(&robot)?;
         let demos = demonstrations(task, &robot, n_demos, 11, &DemoConfig::default())?;
         let lib = learn(&demos, &LearnConfig::default())?;
-        let cfg = TaskConfig {
-            ends: Some(DemoEnds::from_demos(
-                &demos,
-                LearnConfig::default().min_len,
-            )?),
-            ..TaskConfig::default()
-        };
-        let mut cfg = cfg;
+        let mut cfg = TaskConfig::from_demos(&demos, &LearnConfig::default())?;
         cfg.plan.cem.beta = beta;
         cfg.retries = retries;
         println!(

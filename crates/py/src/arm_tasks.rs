@@ -24,8 +24,8 @@ use pyo3::types::{PyDict, PyList};
 use skillplan_sim::arm::collision::RobotCollider;
 use skillplan_sim::arm::execute::{ExecuteConfig, Gripper};
 use skillplan_sim::arm::plan::{
-    ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, default_start, plan_skill, run_task,
-    skill_done, start_state as task_start,
+    ArmState, PlanConfig, TaskConfig, TaskRun, default_start, plan_skill, run_task, skill_done,
+    start_state as task_start,
 };
 use skillplan_sim::arm::scene::Workcell;
 use skillplan_sim::arm::skills::{
@@ -226,17 +226,13 @@ impl PyArmDemonstrations {
         let given = scene.map(|s| task_cell(task, &s.cell)).transpose()?;
         let (run, dist) = detached_sim(py, || {
             let cfg = TaskConfig {
-                ends: Some(DemoEnds::from_demos(
-                    &demos,
-                    LearnConfig::default().min_len,
-                )?),
                 plan,
                 execute: ExecuteConfig {
                     trace: mcap.is_some(),
                     ..ExecuteConfig::default()
                 },
                 retries,
-                ..TaskConfig::default()
+                ..TaskConfig::from_demos(&demos, &LearnConfig::default())?
             };
             let cell = match given {
                 Some(c) => c,

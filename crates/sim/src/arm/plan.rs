@@ -44,9 +44,9 @@ use super::kinematics::{IkConfig, fk_link, fk_unchecked, ik};
 use super::model::Robot;
 use super::scene::{ObjectKind, SANDER_BODY, VISE_SIZE, Workcell};
 use super::skills::{
-    ArmSkill, DEMO_DT, DemoStep, Demonstration, N_FEATURES, Replica, Task, WorldState, end_to_face,
-    mate_check, mated_link_pose, mated_link_pose_on, nearest_grasp, node_side_faces, push_features,
-    sander_above_vise, segment, segment_features, task_kinds,
+    ArmSkill, DEMO_DT, DemoStep, Demonstration, LearnConfig, N_FEATURES, Replica, Task, WorldState,
+    end_to_face, mate_check, mated_link_pose, mated_link_pose_on, nearest_grasp, node_side_faces,
+    push_features, sander_above_vise, segment, segment_features, task_kinds,
 };
 use crate::error::{Error, Result};
 
@@ -821,6 +821,18 @@ pub struct TaskConfig {
     /// Do not feel the grasp after GRASP (see [`run_task`]): ALIGN and PLACE aim with the
     /// replica's grasp (and PLACE's link may run into its node).
     pub replica_grasp: bool,
+}
+
+impl TaskConfig {
+    /// The default settings, with the skill ends of `demos` segmented as `learn` segments
+    /// them (so that the per-skill errors compare against what the skills were learned
+    /// from).
+    pub fn from_demos(demos: &[Demonstration], learn: &LearnConfig) -> Result<Self> {
+        Ok(Self {
+            ends: Some(DemoEnds::from_demos(demos, learn.min_len)?),
+            ..Self::default()
+        })
+    }
 }
 
 /// One skill of a task run.
