@@ -25,8 +25,10 @@ IK that does not converge) raise ``ValueError`` naming the problem; a missing fi
 
 from __future__ import annotations
 
+import json
+import math
 import os
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -36,6 +38,7 @@ from ._progress import progress_bar
 
 __all__ = [
     "OBJECT_KINDS",
+    "Task",
     "Robot",
     "Scene",
     "colliding_pairs",
@@ -79,6 +82,136 @@ _IK_KEYS = (
     "point",
     "seed",
 )
+
+
+def _nonfinite_key(value: Any, key: str = "") -> Optional[str]:
+    """The key path of the first NaN or infinite number in plain data, if any."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return key or "(the document)"
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            found = _nonfinite_key(v, f"{key}.{k}" if key else str(k))
+            if found:
+                return found
+    elif isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            found = _nonfinite_key(v, f"{key}[{i}]")
+            if found:
+                return found
+    elif isinstance(value, np.ndarray):
+        return _nonfinite_key(value.tolist(), key)
+    return None
+
+
+def _plain(value: Any) -> Any:
+    """Numpy scalars and arrays as Python numbers and lists (for JSON)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not task-spec data")
+
+
+class Task:
+    """A manipulation task as data: robot, objects, predicates, skills and their chain.
+
+    A task is one document (TOML or JSON, schema 1; the shipped ones are in
+    ``assets/tasks``) that is also plain Python data: :meth:`load` reads a file,
+    :meth:`from_dict` a dict of the same shape, :meth:`to_dict` gives that dict back
+    unchanged. Reading checks everything: unknown keys, objects, predicates, skills or
+    features a part names but nobody declares, symmetries that are not groups of rotations,
+    a home configuration of the wrong length, a chain whose first skill cannot start. Every
+    error is a ``ValueError`` that names the file (``<dict>`` for a dict) and the key path,
+    e.g. ``<dict>: skills[2].object: unknown object 'nod' (declared: link, node)``; a
+    missing file is a ``FileNotFoundError``.
+
+    >>> task = Task.builtin("workshop")
+    >>> task.chain
+    ['APPROACH', 'GRASP', 'LIFT']
+    >>> d = task.to_dict(); d["objects"][0]["mass"] = 1.2
+    >>> Task.from_dict(d).to_dict()["objects"][0]["mass"]
+    1.2
+    """
+
+    def __init__(self, native: "_native.NativeTaskSpec"):
+        self._native = native
+
+    @classmethod
+    def load(cls, path: PathLike) -> "Task":
+        """Reads a ``.toml`` or ``.json`` task file (relative paths in it are resolved
+        against its folder)."""
+        return cls(_native.NativeTaskSpec.load(os.fspath(path)))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], origin: str = "<dict>") -> "Task":
+        """A task from plain data (the shape of the TOML document); ``origin`` names it in
+        errors. Relative paths in it are resolved against the current folder."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"{origin}: a task is a dict, not {type(data).__name__}")
+        bad = _nonfinite_key(data)
+        if bad:
+            raise ValueError(f"{origin}: {bad}: NaN and infinite numbers are not task data")
+        try:
+            text = json.dumps(data, default=_plain, allow_nan=False)
+        except TypeError as e:
+            raise ValueError(f"{origin}: {e}") from None
+        return cls(_native.NativeTaskSpec.from_json(text, origin))
+
+    @classmethod
+    def builtin(cls, name: str) -> "Task":
+        """A shipped task: ``assembly`` or ``workshop``."""
+        return cls(_native.NativeTaskSpec.builtin(name))
+
+    @staticmethod
+    def builtin_names() -> List[str]:
+        """The names of the shipped tasks."""
+        return list(_native.NativeTaskSpec.builtin_names())
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The document as plain data (what :meth:`from_dict` reads back)."""
+        return json.loads(self._native.to_json())
+
+    @property
+    def native(self) -> "_native.NativeTaskSpec":
+        """The native spec."""
+        return self._native
+
+    @property
+    def name(self) -> str:
+        """The task's name."""
+        return self._native.name
+
+    @property
+    def path(self) -> str:
+        """The file it was read from (``<dict>``, ``<builtin:NAME>`` otherwise)."""
+        return self._native.path
+
+    @property
+    def chain(self) -> List[str]:
+        """The skills, in the order they run."""
+        return list(self._native.chain)
+
+    @property
+    def objects(self) -> List[str]:
+        """Object names, in scene order."""
+        return list(self._native.object_names)
+
+    @property
+    def skills(self) -> List[str]:
+        """Skill names, as declared."""
+        return list(self._native.skill_names)
+
+    @property
+    def predicates(self) -> List[str]:
+        """Predicate names."""
+        return list(self._native.predicate_names)
+
+    def feature_names(self, skill: str) -> List[str]:
+        """The feature columns of ``skill``'s model."""
+        return list(self._native.feature_names(skill))
+
+    def __repr__(self) -> str:
+        return f"Task({self.name!r}, objects={self.objects}, chain={self.chain})"
 
 
 def robots_dir() -> str:

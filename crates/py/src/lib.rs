@@ -18,6 +18,7 @@
 use pyo3::prelude::*;
 
 mod arm;
+mod arm_spec;
 mod arm_tasks;
 mod arrays;
 mod cem;
@@ -37,6 +38,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cem::cem_optimize, m)?)?;
     needle::register(m)?;
     arm::register(m)?;
+    arm_spec::register(m)?;
     arm_tasks::register(m)?;
     plan::register(m)?;
     record::register(m)?;

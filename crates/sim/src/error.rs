@@ -36,6 +36,17 @@ pub enum Error {
         /// Why.
         reason: String,
     },
+    /// A task specification is malformed or inconsistent: the file and the key path (such as
+    /// `objects[1].shapes[0].box`) at fault.
+    #[error("{}: {key}: {message}", .path.display())]
+    Spec {
+        /// The file (or `<dict>`, `<string>`).
+        path: PathBuf,
+        /// The key path at fault (`""` for the document as a whole).
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
     /// An error of the core library.
     #[error(transparent)]
     Core(#[from] skillplan_core::Error),

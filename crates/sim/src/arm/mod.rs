@@ -65,3 +65,5 @@ pub mod execute;
 pub mod plan;
 pub mod scene;
 pub mod skills;
+pub mod spec;
+pub mod world;

@@ -1,0 +1,138 @@
+//! Object frames under symmetry: the equivalent frame a feature is measured in, and the
+//! grasp of an object nearest the end frame.
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
+
+use crate::arm::spec::FrameChoice;
+
+/// What the frame functions need of an object: its symmetry, its reference grasp and how
+/// its frame is chosen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectFrames {
+    /// Rotations that leave the object unchanged, identity first.
+    pub symmetry: Vec<UnitQuaternion<f64>>,
+    /// The reference grasp in the object's frame (identity when it declares none).
+    pub grasp: Isometry3<f64>,
+    /// How a feature picks one of the equivalent frames.
+    pub choose: FrameChoice,
+}
+
+fn rot_from_columns(x: Vector3<f64>, y: Vector3<f64>, z: Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(
+        &[x, y, z],
+    )))
+}
+
+fn closeness(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
+    (a.inverse() * b).to_rotation_matrix().matrix().trace()
+}
+
+impl ObjectFrames {
+    /// The object's canonical frame for a measured frame `ee` (both in the base frame) and
+    /// the gripper-symmetric variant of `ee` to measure: `(object frame, measured frame)`.
+    /// Of the candidates (the object's equivalent frames, or the one [`FrameChoice::FaceToward`]
+    /// picks, times `gripper`'s variants of `ee`), the pair whose relative rotation is
+    /// closest to the reference grasp wins.
+    pub fn canonical(
+        &self,
+        object: &Isometry3<f64>,
+        ee: &Isometry3<f64>,
+        gripper: &[UnitQuaternion<f64>],
+    ) -> (Isometry3<f64>, Isometry3<f64>) {
+        let frames: Vec<Isometry3<f64>> = match self.choose {
+            FrameChoice::NearestRotation => self
+                .symmetry
+                .iter()
+                .map(|s| Isometry3::from_parts(object.translation, object.rotation * s))
+                .collect(),
+            FrameChoice::FaceToward => vec![face_toward(object, ee)],
+        };
+        let reference = self.grasp.rotation;
+        let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
+        for f in &frames {
+            for g in gripper {
+                let e = ee * Isometry3::from_parts(Default::default(), *g);
+                let rel = f.rotation.inverse() * e.rotation;
+                let score = closeness(&reference, &rel);
+                if best.as_ref().is_none_or(|(b, _, _)| score > *b + 1e-12) {
+                    best = Some((score, *f, e));
+                }
+            }
+        }
+        let (_, f, e) = best.expect("at least one candidate");
+        (f, e)
+    }
+
+    /// `dx, dy, dz, dist, qx, qy, qz, qw` of `ee` in the object's canonical frame, the
+    /// rotation taken from the reference grasp, `qw >= 0`.
+    pub fn pose_features(
+        &self,
+        object: &Isometry3<f64>,
+        ee: &Isometry3<f64>,
+        gripper: &[UnitQuaternion<f64>],
+    ) -> [f64; 8] {
+        let (f, e) = self.canonical(object, ee, gripper);
+        let rel = f.inverse() * e;
+        let p = rel.translation.vector;
+        let q = self.grasp.rotation.inverse() * rel.rotation;
+        let mut c = q.coords; // (x, y, z, w)
+        if c.w < 0.0 {
+            c = -c;
+        }
+        [p.x, p.y, p.z, p.norm(), c.x, c.y, c.z, c.w]
+    }
+
+    /// The grasp of the object at `object` nearest `ee` in rotation: the reference grasp
+    /// under the object's symmetries that keep its up axis (turns about the vertical keep a
+    /// top-down grasp top down), times the gripper's.
+    pub fn nearest_grasp(
+        &self,
+        object: &Isometry3<f64>,
+        ee: &Isometry3<f64>,
+        gripper: &[UnitQuaternion<f64>],
+    ) -> Isometry3<f64> {
+        let mut best: Option<(f64, Isometry3<f64>)> = None;
+        let p = object * nalgebra::Point3::from(self.grasp.translation.vector);
+        for s in self
+            .symmetry
+            .iter()
+            .filter(|s| (*s * Vector3::z() - Vector3::z()).norm() < 1e-9)
+        {
+            for g in gripper {
+                let r = object.rotation * s * self.grasp.rotation * g;
+                let score = closeness(&r, &ee.rotation);
+                if best.as_ref().is_none_or(|(b, _)| score > *b + 1e-12) {
+                    best = Some((score, Isometry3::from_parts(p.coords.into(), r)));
+                }
+            }
+        }
+        best.expect("the identity keeps the up axis").1
+    }
+}
+
+/// [`FrameChoice::FaceToward`]: the object axis nearest the world's up is z, the horizontal
+/// axis pointing most toward `ee` is x.
+fn face_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Isometry3<f64> {
+    let axes: Vec<Vector3<f64>> = (0..6)
+        .map(|k| {
+            let mut a = Vector3::zeros();
+            a[k / 2] = if k % 2 == 0 { 1.0 } else { -1.0 };
+            object.rotation * a
+        })
+        .collect();
+    let up = *axes
+        .iter()
+        .max_by(|a, b| a.z.total_cmp(&b.z))
+        .expect("six axes");
+    let mut to = ee.translation.vector - object.translation.vector;
+    to -= up * up.dot(&to);
+    if to.norm() < 1e-9 {
+        to = axes[0] - up * up.dot(&axes[0]);
+    }
+    let x = *axes
+        .iter()
+        .filter(|a| a.dot(&up).abs() < 0.5)
+        .max_by(|a, b| a.dot(&to).total_cmp(&b.dot(&to)))
+        .expect("four horizontal axes");
+    Isometry3::from_parts(object.translation, rot_from_columns(x, up.cross(&x), up))
+}
