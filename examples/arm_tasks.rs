@@ -2,15 +2,15 @@
 //! end of the previous one in novel seeded placements, the whole trajectory run in rapier.
 //!
 //! ```text
-//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both] [BETA] [RETRIES]
+//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both] [BETA] [RETRIES] [hint|learned|broad] [effects|no-effects]
 //! ```
 //! Defaults: 10 trials, seeds 1000.., 4 demonstrations (seed 11), both tasks, goal weight 1
-//! (0 plans without the goal term), no retries.
+//! (0 plans without the goal term), no retries, the hint start, declared effects on.
 
 use std::time::Duration;
 
 use skillplan::sim::arm::collision::RobotCollider;
-use skillplan::sim::arm::plan::{TaskConfig, TaskRun, run_task};
+use skillplan::sim::arm::plan::{SearchStart, TaskConfig, TaskRun, run_task};
 use skillplan::sim::arm::skills::{DemoConfig, LearnConfig, Task, demonstrations, learn};
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -36,6 +36,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let beta: f64 = args.get(5).map(|s| s.parse()).transpose()?.unwrap_or(1.0);
     // Re-plans of a skill whose plan does not do its job.
     let retries: usize = args.get(6).map(|s| s.parse()).transpose()?.unwrap_or(0);
+    // Where each skill's search starts.
+    let start = args.get(7).map(String::as_str).unwrap_or("hint");
+    // Whether samples that miss a skill's declared effects are rejected.
+    let effects = args.get(8).map(String::as_str) != Some("no-effects");
     let tasks: Vec<Task> = match which {
         "workshop" => vec![Task::Workshop],
         "assembly" => vec![Task::Assembly],
@@ -49,9 +53,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut cfg = TaskConfig::from_demos(&demos, &LearnConfig::default())?;
         cfg.plan.cem.beta = beta;
         cfg.retries = retries;
+        cfg.plan.start = match start {
+            "learned" => SearchStart::learned_from(task, &demos, LearnConfig::default().min_len)?,
+            "broad" => SearchStart::Broad {
+                position: 0.15,
+                angle: 0.5,
+            },
+            _ => SearchStart::Hint,
+        };
+        if !effects {
+            cfg.plan.effect_margin = None;
+        }
         println!(
-            "== {task:?}: {n_demos} demonstrations, seeds {first}..{}",
-            first + trials
+            "== {task:?}: {n_demos} demonstrations, seeds {first}..{}, {start} start, effects {}",
+            first + trials,
+            if effects { "on" } else { "off" }
         );
         let mut runs: Vec<TaskRun> = Vec::new();
         for seed in first..first + trials {

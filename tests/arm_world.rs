@@ -131,3 +131,113 @@ fn spec_predicates_segments_and_features_equal_the_hand_coded_task() {
         let _ = Gripper::Open;
     }
 }
+
+#[test]
+fn learning_through_the_spec_equals_the_built_in_learning() {
+    use skillplan::sim::arm::skills::{LearnConfig, learn};
+    use skillplan::sim::arm::world::{Recording, learn as learn_spec};
+    for task in [Task::Workshop, Task::Assembly] {
+        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+        let robot = task.robot().unwrap();
+        let demos = demonstrations(task, &robot, 3, 4, &DemoConfig::default()).unwrap();
+        let recs: Vec<Recording> = demos
+            .iter()
+            .map(|d| Recording::from_demonstration(&model, d).unwrap())
+            .collect();
+        let cfg = LearnConfig::default();
+        let ours = learn_spec(&model, &recs, &cfg).unwrap();
+        let coded = learn(&demos, &cfg).unwrap();
+        let a: serde_json::Value = serde_json::from_str(&ours.to_json_string()).unwrap();
+        let b: serde_json::Value = serde_json::from_str(&coded.to_json_string()).unwrap();
+        let mut worst = 0.0f64;
+        assert!(
+            close(&a, &b, &mut worst),
+            "{task:?}: the libraries differ in shape"
+        );
+        // The features agree to 1e-12 (not to the bit: the spec's rotations are parsed
+        // numbers, the code's are computed), and EM carries that into the fitted values.
+        assert!(worst < 1e-6, "{task:?}: largest difference {worst}");
+    }
+}
+
+/// Whether two JSON values have the same shape and strings; the largest difference of their
+/// numbers (relative to 1 + |b|) goes into `worst`.
+fn close(a: &serde_json::Value, b: &serde_json::Value, worst: &mut f64) -> bool {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            *worst = worst.max((x - y).abs() / (1.0 + y.abs()));
+            true
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(x, y)| close(x, y, worst))
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            x.len() == y.len()
+                && x.iter()
+                    .all(|(k, v)| y.get(k).is_some_and(|w| close(v, w, worst)))
+        }
+        _ => a == b,
+    }
+}
+
+#[test]
+fn learned_starts_map_a_demonstration_onto_its_own_end() {
+    use skillplan::sim::arm::world::{Recording, learn_starts};
+    // Learned from three demonstrations and mapped into a fourth's scene. Mapped from the
+    // end of a segment (the objects and the hand where they were then), the start is that
+    // segment's own end up to the demonstrations' spread: exact where they agree (GRASP
+    // ends with the same hold on the link every time). Mapped from where the segment
+    // began, as the planner uses it, the skills that end at a precise pose land within
+    // millimetres of where the demonstration ended (GRASP's segment ends as the lift
+    // begins, up to 5 mm above the grasp).
+    let task = Task::Assembly;
+    let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+    let robot = task.robot().unwrap();
+    let demos = demonstrations(task, &robot, 4, 9, &DemoConfig::default()).unwrap();
+    let recs: Vec<Recording> = demos
+        .iter()
+        .map(|d| Recording::from_demonstration(&model, d).unwrap())
+        .collect();
+    let starts = learn_starts(&model, &recs[..3], 3).unwrap();
+    assert_eq!(starts.skills.len(), 6);
+    let held_out = &recs[3];
+    let end_of = |label: &str, from: usize| {
+        starts
+            .map(&model, label, &held_out.ee[from], &held_out.objects[from])
+            .unwrap()
+            .waypoints
+            .last()
+            .unwrap()
+            .0
+    };
+    for (label, start, end) in held_out.segments(&model, 3).unwrap() {
+        let s = starts.get(&label).unwrap();
+        assert_eq!(s.count, 3, "{label}");
+        let actual = held_out.ee[end - 1];
+        let off = |p: &nalgebra::Isometry3<f64>| {
+            (
+                (p.translation.vector - actual.translation.vector).norm(),
+                p.rotation.angle_to(&actual.rotation),
+            )
+        };
+        let spread = s.end_std[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
+        let turn = s.end_std[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
+        let (e, a) = off(&end_of(&label, end - 1));
+        assert!(
+            e <= 1e-9 + 4.0 * spread,
+            "{label}: {e} m off, spread {spread}"
+        );
+        assert!(
+            a <= 1e-9 + 4.0 * turn,
+            "{label}: {a} rad off, spread {turn}"
+        );
+        let (e, a) = off(&end_of(&label, start));
+        match label.as_str() {
+            "GRASP" => assert!(e < 0.006 && a < 0.1, "{label}: {e} m, {a} rad off"),
+            "PLACE" => assert!(e < 0.006 && a < 0.05, "{label}: {e} m, {a} rad off"),
+            _ => {}
+        }
+    }
+}

@@ -25,6 +25,7 @@
 //! state under the goal skill's map (time 0, the goal's starting gripper command).
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -48,6 +49,8 @@ use super::skills::{
     end_to_face, mate_check, mated_link_pose, mated_link_pose_on, nearest_grasp, node_side_faces,
     push_features, sander_above_vise, segment, segment_features, task_kinds,
 };
+use super::spec::TaskSpec;
+use super::world::{LearnedStarts, Recording, TaskModel, learn_starts};
 use crate::error::{Error, Result};
 
 /// Waypoints per skill.
@@ -89,6 +92,60 @@ pub struct PlanConfig {
     /// like the others: rapier's node, pushed before the lock, would slide away; `run_task`
     /// falls back to this when PLACE is infeasible otherwise).
     pub place_node_free: bool,
+    /// Where each skill's search starts ([`SearchStart`]).
+    pub start: SearchStart,
+}
+
+/// Where a skill's search starts.
+#[derive(Clone, Debug, Default)]
+pub enum SearchStart {
+    /// Hand-computed geometry of the two built-in tasks ([`hint_waypoints`]): what the
+    /// planner knew before skills were learned from data; kept as an ablation.
+    #[default]
+    Hint,
+    /// From the demonstrations alone: where each skill's demonstrated segments ended, in
+    /// the frame of its object, mapped into the scene, with their spread
+    /// ([`LearnedStarts::map`]); the planner's diagonal term takes the same spread.
+    Learned(Arc<(TaskModel, LearnedStarts)>),
+    /// Stay at the skill's start pose, position spread `position` (m), angle spread `angle`
+    /// (rad), segments of 0.5 s (spread 0.2 s): what the planner does knowing nothing.
+    Broad {
+        /// Position spread (m).
+        position: f64,
+        /// Angle spread (rad).
+        angle: f64,
+    },
+}
+
+impl PartialEq for SearchStart {
+    fn eq(&self, other: &Self) -> bool {
+        match (self, other) {
+            (SearchStart::Hint, SearchStart::Hint) => true,
+            (SearchStart::Learned(a), SearchStart::Learned(b)) => Arc::ptr_eq(a, b),
+            (
+                SearchStart::Broad { position, angle },
+                SearchStart::Broad {
+                    position: p,
+                    angle: a,
+                },
+            ) => position == p && angle == a,
+            _ => false,
+        }
+    }
+}
+
+impl SearchStart {
+    /// Learned from scripted demonstrations of a built-in task, through that task's spec
+    /// (`assets/tasks/<task>.toml`) and segmented with segments of at least `min_len` steps.
+    pub fn learned_from(task: Task, demos: &[Demonstration], min_len: usize) -> Result<Self> {
+        let model = TaskModel::new(TaskSpec::builtin(task.name())?)?;
+        let recs = demos
+            .iter()
+            .map(|d| Recording::from_demonstration(&model, d))
+            .collect::<Result<Vec<_>>>()?;
+        let starts = learn_starts(&model, &recs, min_len)?;
+        Ok(SearchStart::Learned(Arc::new((model, starts))))
+    }
 }
 
 impl Default for PlanConfig {
@@ -111,6 +168,7 @@ impl Default for PlanConfig {
             effect_margin: Some((0.0025, 0.025)),
             grasp_clearance: 0.0015,
             place_node_free: false,
+            start: SearchStart::Hint,
         }
     }
 }
@@ -184,7 +242,7 @@ pub struct SkillProblem<'a> {
     grasp_link: usize,
     cfg: PlanConfig,
     init: Surrogate,
-    precise: bool,
+    scale: Vec<f64>,
 }
 
 fn shapes_of(kind: ObjectKind) -> Vec<(SharedShape, Isometry3<f64>)> {
@@ -240,13 +298,26 @@ impl<'a> SkillProblem<'a> {
         let mut poses = vec![Isometry3::identity(); robot.num_links()];
         fk_unchecked(robot, &start.q, &mut poses);
         let start_pose = poses[grasp_link];
-        let face = if task == Task::Assembly && skill == ArmSkill::Align {
-            reachable_face(robot, collider, grasp_link, &scene, &start, &start_pose)
-        } else {
-            None
+        let (init, scale) = match &cfg.start {
+            SearchStart::Hint => {
+                let face = if task == Task::Assembly && skill == ArmSkill::Align {
+                    reachable_face(robot, collider, grasp_link, &scene, &start, &start_pose)
+                } else {
+                    None
+                };
+                let precise = hint_waypoints(task, skill, &start, &start_pose, face).1;
+                (
+                    initial_surrogate(task, skill, &start, &start_pose, face),
+                    hint_scale(precise),
+                )
+            }
+            SearchStart::Learned(learned) => {
+                let (model, starts) = &**learned;
+                let dist = starts.map(model, skill.name(), &start_pose, &start.world.objects)?;
+                learned_surrogate(&dist, &start_pose, cfg)?
+            }
+            SearchStart::Broad { position, angle } => broad_surrogate(*position, *angle),
         };
-        let init = initial_surrogate(task, skill, &start, &start_pose, face);
-        let precise = hint_waypoints(task, skill, &start, &start_pose, face).1;
         Ok(SkillProblem {
             robot,
             collider,
@@ -262,7 +333,7 @@ impl<'a> SkillProblem<'a> {
             grasp_link,
             cfg: cfg.clone(),
             init,
-            precise,
+            scale,
         })
     }
 
@@ -472,6 +543,79 @@ fn initial_surrogate(
     .expect("a positive diagonal")
 }
 
+/// The diagonal term's scale of the hint start: positions 1 cm, angles 0.03 rad (the last
+/// waypoint of GRASP and PLACE: 1 mm, 0.01 rad), durations 0.1 s.
+fn hint_scale(precise: bool) -> Vec<f64> {
+    let mut v = Vec::with_capacity(DIM);
+    for k in 0..WAYPOINTS {
+        if precise && k == WAYPOINTS - 1 {
+            v.extend([0.001, 0.001, 0.001, 0.01, 0.01, 0.01]);
+        } else {
+            v.extend([0.01, 0.01, 0.01, 0.03, 0.03, 0.03]);
+        }
+    }
+    v.extend([0.1; WAYPOINTS]);
+    v
+}
+
+/// A learned start distribution ([`LearnedStarts::map`]) as the planner's parameters: each
+/// waypoint as an offset from the start pose (position, and the rotation's roll, pitch,
+/// yaw; its rotation-vector covariance taken for theirs), each duration within the timing
+/// bounds. The diagonal term's scale is the distribution's own spread.
+fn learned_surrogate(
+    dist: &super::world::StartDistribution,
+    ee: &Isometry3<f64>,
+    cfg: &PlanConfig,
+) -> Result<(Surrogate, Vec<f64>)> {
+    if dist.waypoints.len() != WAYPOINTS {
+        return Err(Error::Invalid {
+            field: "waypoints",
+            reason: format!(
+                "the planner moves through {WAYPOINTS} waypoints, the skill has {}",
+                dist.waypoints.len()
+            ),
+        });
+    }
+    let mut mean = Vec::with_capacity(DIM);
+    let mut cov = DMatrix::zeros(DIM, DIM);
+    for (k, (wp, pc, rc)) in dist.waypoints.iter().enumerate() {
+        let dp = wp.translation.vector - ee.translation.vector;
+        let (r, p, y) = (wp.rotation * ee.rotation.inverse()).euler_angles();
+        mean.extend([dp.x, dp.y, dp.z, r, p, y]);
+        for a in 0..3 {
+            for b in 0..3 {
+                cov[(6 * k + a, 6 * k + b)] = pc[(a, b)];
+                cov[(6 * k + 3 + a, 6 * k + 3 + b)] = rc[(a, b)];
+            }
+        }
+    }
+    for (k, (t, sd)) in dist.durations.iter().enumerate() {
+        mean.push(t.clamp(cfg.min_segment, cfg.max_segment));
+        cov[(6 * WAYPOINTS + k, 6 * WAYPOINTS + k)] = sd * sd;
+    }
+    let scale = (0..DIM).map(|i| cov[(i, i)].sqrt()).collect();
+    Ok((Surrogate::gaussian(DVector::from_vec(mean), cov)?, scale))
+}
+
+/// [`SearchStart::Broad`]: every waypoint at the start pose.
+fn broad_surrogate(position: f64, angle: f64) -> (Surrogate, Vec<f64>) {
+    let mut mean = vec![0.0; DIM];
+    let mut sd = Vec::with_capacity(DIM);
+    for _ in 0..WAYPOINTS {
+        sd.extend([position, position, position, angle, angle, angle]);
+    }
+    for k in 0..WAYPOINTS {
+        mean[6 * WAYPOINTS + k] = 0.5;
+        sd.push(0.2);
+    }
+    let var = DVector::from_iterator(DIM, sd.iter().map(|s| s * s));
+    (
+        Surrogate::gaussian(DVector::from_vec(mean), DMatrix::from_diagonal(&var))
+            .expect("a positive diagonal"),
+        sd,
+    )
+}
+
 impl Problem for SkillProblem<'_> {
     type Rollout = SkillRollout;
 
@@ -631,19 +775,9 @@ impl ActionProblem for SkillProblem<'_> {
         r.end.clone()
     }
 
-    /// Positions 1 cm, angles 0.03 rad (the last waypoint of GRASP and PLACE: 1 mm,
-    /// 0.01 rad), durations 0.1 s.
+    /// The search start's own scale ([`SearchStart`]).
     fn param_scale(&self) -> Option<Vec<f64>> {
-        let mut v = Vec::with_capacity(DIM);
-        for k in 0..WAYPOINTS {
-            if self.precise && k == WAYPOINTS - 1 {
-                v.extend([0.001, 0.001, 0.001, 0.01, 0.01, 0.01]);
-            } else {
-                v.extend([0.01, 0.01, 0.01, 0.03, 0.03, 0.03]);
-            }
-        }
-        v.extend([0.1; WAYPOINTS]);
-        Some(v)
+        Some(self.scale.clone())
     }
 }
 

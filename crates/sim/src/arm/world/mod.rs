@@ -16,13 +16,20 @@
 
 mod features;
 mod frames;
+mod learn;
 mod predicates;
+mod recording;
 
 use nalgebra::{Isometry3, UnitQuaternion};
 
 pub use features::FeatureMap;
 pub use frames::ObjectFrames;
+pub use learn::{
+    LearnedStarts, START_FLOOR, SkillStart, StartDistribution, feature_resolution, learn,
+    learn_starts, segment_features,
+};
 pub use predicates::Predicate;
+pub use recording::Recording;
 
 use crate::arm::execute::Gripper;
 use crate::arm::model::Robot;
