@@ -426,17 +426,14 @@ fn cycles_and_several_roots() {
 
 #[test]
 fn joint_definition_errors() {
-    for kind in ["revolute", "prismatic"] {
-        let e = expect_err(&two_links(&format!(
-            r#"<joint name="j1" type="{kind}"><parent link="a"/><child link="b"/>
-               <axis xyz="0 0 1"/></joint>"#
-        )));
-        assert!(
-            matches!(&e, Error::MissingLimits { joint, .. } if joint == "j1"),
-            "{e}"
-        );
-        assert!(e.to_string().contains("'j1'"), "{e}");
-    }
+    // A revolute or prismatic joint without <limit> is unbounded, with a warning (see
+    // tests/arm_thirdparty.rs); lower above upper is an error.
+    let e = expect_err(&two_links(
+        r#"<joint name="j1" type="revolute"><parent link="a"/><child link="b"/>
+           <axis xyz="0 0 1"/><limit lower="1" upper="-1" velocity="1" effort="1"/></joint>"#,
+    ));
+    assert!(matches!(&e, Error::Urdf { .. }), "{e}");
+    assert!(e.to_string().contains("'j1'"), "{e}");
     // A continuous joint needs no limits.
     let r = load(&two_links(
         r#"<joint name="j" type="continuous"><parent link="a"/><child link="b"/>
@@ -546,9 +543,13 @@ fn missing_mesh_names_the_mesh() {
     let e = Robot::from_urdf_str(&mesh_robot("package://p/x.stl"), &dir, None).unwrap_err();
     assert!(matches!(&e, Error::Mesh { .. }), "{e}");
     assert!(e.to_string().contains("package root"), "{e}");
-    // Unsupported format.
+    // A COLLADA file without geometry.
     std::fs::write(dir.join("x.dae"), "<COLLADA/>").unwrap();
     let e = Robot::from_urdf_str(&mesh_robot("x.dae"), &dir, None).unwrap_err();
+    assert!(matches!(&e, Error::Mesh { .. }), "{e}");
+    // Unsupported format.
+    std::fs::write(dir.join("x.ply"), "ply").unwrap();
+    let e = Robot::from_urdf_str(&mesh_robot("x.ply"), &dir, None).unwrap_err();
     assert!(matches!(&e, Error::Mesh { .. }), "{e}");
 }
 

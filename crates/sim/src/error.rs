@@ -96,16 +96,6 @@ pub enum Error {
         /// The roots.
         roots: Vec<String>,
     },
-    /// A revolute or prismatic joint has no `<limit>` (or an all-zero one).
-    #[error("{}: {kind} joint '{joint}' has no <limit lower upper velocity effort>", .path.display())]
-    MissingLimits {
-        /// The file (or `<string>`).
-        path: PathBuf,
-        /// The joint.
-        joint: String,
-        /// `"revolute"` or `"prismatic"`.
-        kind: &'static str,
-    },
     /// A movable joint's axis is zero (or not finite).
     #[error("{}: joint '{joint}' has a zero axis {axis:?}", .path.display())]
     ZeroAxis {
@@ -117,7 +107,7 @@ pub enum Error {
         axis: [f64; 3],
     },
     /// A joint type or feature the model does not support (floating, planar, spherical; a
-    /// mimic of an unknown or fixed joint).
+    /// mimic of a fixed joint or of another mimic).
     #[error("{}: joint '{joint}': {what}", .path.display())]
     UnsupportedJoint {
         /// The file (or `<string>`).

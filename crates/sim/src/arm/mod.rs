@@ -2,7 +2,9 @@
 //!
 //! - [`model`]: [`Robot`], a URDF file (urdf-rs) flattened into immutable arrays in
 //!   topological order: parents, joint origins, axes, types, limits, `q` indices, masses and
-//!   collision geometry as plain f64 shapes.
+//!   collision geometry as plain f64 shapes; what a third-party file bends is read and
+//!   recorded in [`Robot::warnings`].
+//! - [`mesh`]: collision mesh paths and files (STL, OBJ, COLLADA).
 //! - [`kinematics`]: pure functions on a `&Robot`: [`fk`], [`fk_link`], [`jacobian`],
 //!   [`jacobian_at`], [`ik`], [`fk_batch`].
 //!
@@ -20,7 +22,9 @@
 //! ```
 
 pub mod kinematics;
+pub mod mesh;
 pub mod model;
+mod urdf_text;
 
 pub use kinematics::{
     IkConfig, IkSolution, fk, fk_batch, fk_link, fk_unchecked, ik, jacobian, jacobian_at,

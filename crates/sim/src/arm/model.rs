@@ -11,21 +11,37 @@
 //! Loading is done on urdf-rs (plain URDF, no xacro). `package://pkg/rest` mesh paths are
 //! resolved as `<package_root>/pkg/rest` without ROS; relative paths against the URDF file's
 //! folder; `file://` paths as absolute paths. Only *collision* geometry is kept (visual
-//! elements are ignored, so a missing visual mesh is no error). Collision meshes in STL or OBJ
-//! are read and their vertices and triangles kept (f64, scale applied); other mesh formats are
-//! an error naming the mesh.
+//! elements are ignored, so a missing visual mesh is no error). Collision meshes in STL, OBJ
+//! or COLLADA are read and their vertices and triangles kept (f64, scale applied; see
+//! [`super::mesh`]); other mesh formats are an error naming the mesh.
 //!
 //! Supported joint types: revolute, continuous, prismatic, fixed; `<mimic>` on a revolute,
 //! continuous or prismatic joint of another movable, non-mimic joint (value =
 //! `multiplier * q[j] + offset`). Floating, planar and spherical joints are rejected.
+//!
+//! Third-party files often bend the format in ways other URDF readers (urdfdom, and so
+//! Pinocchio) accept. These are read, and each is recorded in [`Robot::warnings`]; nothing
+//! else is changed silently:
+//! - a revolute or prismatic joint without `<limit>`, or with an all-zero one (urdf-rs
+//!   cannot tell the two apart): unbounded position limits (velocity and effort 0);
+//! - a movable joint whose limits are `lower == upper`: kept as written, with a warning that
+//!   the joint cannot move within its limits;
+//! - a `<mimic>` of a joint the document does not have: the mimic is ignored and the joint
+//!   is an independent entry of `q` (Pinocchio's default build reads no `<mimic>` at all, so
+//!   it is independent there too; with `mimic=True` Pinocchio refuses the file);
+//! - a `package:///pkg/...` mesh path (three slashes): read as `package://pkg/...`;
+//! - a `<texture/>` without `filename` (urdf-rs refuses the document): cut out before
+//!   parsing (textures are visual only).
 
 use std::collections::HashMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 
+pub use super::mesh::{Mesh, resolve_mesh_path};
+use super::mesh::{MeshSite, load_mesh};
 use crate::error::{Error, Result};
 
 /// The kind of the joint above a link.
@@ -74,18 +90,6 @@ impl JointLimits {
     pub fn is_bounded(&self) -> bool {
         self.lower.is_finite() && self.upper.is_finite()
     }
-}
-
-/// A triangle mesh read from an STL or OBJ file, in the collision element's frame (the
-/// URDF `scale` already applied).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Mesh {
-    /// The file it was read from.
-    pub source: PathBuf,
-    /// Vertices (metres).
-    pub vertices: Vec<Point3<f64>>,
-    /// Triangles as vertex indices.
-    pub triangles: Vec<[u32; 3]>,
 }
 
 /// A collision shape in its own frame (f64; the collision layer turns these into parry
@@ -170,6 +174,7 @@ pub struct Robot {
     collision_ranges: Vec<Range<usize>>,
     link_lookup: HashMap<String, usize>,
     joint_lookup: HashMap<String, usize>,
+    warnings: Vec<String>,
 }
 
 /// An URDF `<origin>` as an isometry (rpy = fixed-axis roll about x, pitch about y, yaw
@@ -206,10 +211,30 @@ impl Robot {
     }
 
     fn load(xml: &str, path: &Path, base: &Path, package_root: Option<&Path>) -> Result<Robot> {
-        let urdf = parse_urdf(xml, path)?;
-        let mut robot = build(&urdf, path, base, package_root)?;
+        let mut warnings = Vec::new();
+        let urdf = match parse_urdf(xml, path) {
+            Ok(u) => u,
+            Err(e) => {
+                // A second try without the elements urdf-rs refuses but the model never uses;
+                // if that fails too, urdf-rs's first error stands.
+                let Some((cut, notes)) = super::urdf_text::without_refused_elements(xml) else {
+                    return Err(e);
+                };
+                let u = parse_urdf(&cut, path).map_err(|_| e)?;
+                warnings.extend(notes);
+                u
+            }
+        };
+        let mut robot = build(&urdf, path, base, package_root, &mut warnings)?;
         robot.urdf = xml.into();
+        robot.warnings = warnings;
         Ok(robot)
+    }
+
+    /// What was tolerated rather than read exactly while loading (see the module doc), one
+    /// sentence each naming the joint, link or mesh; empty for a document read as written.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     /// The URDF document it was built from, as given (for `/robot_description` in logs).
@@ -414,12 +439,18 @@ fn build(
     path: &Path,
     base: &Path,
     package_root: Option<&Path>,
+    warnings: &mut Vec<String>,
 ) -> Result<Robot> {
     let p = || path.to_path_buf();
     if urdf.links.is_empty() {
+        let robot = if urdf.name.is_empty() {
+            "<robot> (which has no name either)".to_string()
+        } else {
+            format!("robot '{}'", urdf.name)
+        };
         return Err(Error::Urdf {
             path: p(),
-            message: format!("robot '{}' has no <link>", urdf.name),
+            message: format!("{robot} has no <link>"),
         });
     }
     // Names.
@@ -567,52 +598,18 @@ fn build(
         } else {
             axes.push(Vector3::z_axis());
         }
-        // Limits. urdf-rs gives all zeros for a missing <limit> (URDF 1.0/1.1 and 1.2 alike).
-        let lim = &joint.limit;
-        let l = match kind {
-            JointKind::Fixed => JointLimits::NONE,
-            JointKind::Continuous => JointLimits {
-                lower: f64::NEG_INFINITY,
-                upper: f64::INFINITY,
-                velocity: lim.velocity,
-                effort: lim.effort,
-            },
-            JointKind::Revolute | JointKind::Prismatic => {
-                let all_zero = lim.lower == 0.0
-                    && lim.upper == 0.0
-                    && lim.velocity == 0.0
-                    && lim.effort == 0.0;
-                if all_zero {
-                    return Err(Error::MissingLimits {
-                        path: p(),
-                        joint: joint.name.clone(),
-                        kind: if kind == JointKind::Revolute {
-                            "revolute"
-                        } else {
-                            "prismatic"
-                        },
-                    });
-                }
-                if lim.lower.is_nan() || lim.upper.is_nan() || lim.lower > lim.upper {
-                    return Err(Error::Urdf {
-                        path: p(),
-                        message: format!(
-                            "joint '{}': lower limit {} above upper limit {}",
-                            joint.name, lim.lower, lim.upper
-                        ),
-                    });
-                }
-                JointLimits {
-                    lower: lim.lower,
-                    upper: lim.upper,
-                    velocity: lim.velocity,
-                    effort: lim.effort,
-                }
-            }
-        };
+        let l = joint_limits(joint, kind, path, warnings)?;
         limits.push(l);
         if kind.is_movable() {
-            if let Some(m) = &joint.mimic {
+            let known = |m: &&urdf_rs::Mimic| joint_by_name.contains_key(m.joint.as_str());
+            if let Some(m) = joint.mimic.as_ref().filter(|m| !known(m)) {
+                warnings.push(format!(
+                    "joint '{}' mimics '{}', which the document does not have: the mimic is \
+                     ignored and the joint is independent",
+                    joint.name, m.joint
+                ));
+            }
+            if let Some(m) = joint.mimic.as_ref().filter(known) {
                 mimics_pending.push((k, joint, m));
             } else {
                 q_index[k] = Some(q_links.len());
@@ -620,17 +617,12 @@ fn build(
             }
         }
     }
+    // Only the independent joints have a `q` index so far.
+    let independent = q_index.clone();
     for (k, joint, m) in mimics_pending {
-        let Some(&tj) = joint_by_name.get(m.joint.as_str()) else {
-            return Err(Error::UnsupportedJoint {
-                path: p(),
-                joint: joint.name.clone(),
-                what: format!("mimics unknown joint '{}'", m.joint),
-            });
-        };
+        let tj = joint_by_name[m.joint.as_str()];
         let t = new_index[by_name[urdf.joints[tj].child.link.as_str()]];
-        let qi = q_index[t].filter(|_| urdf.joints[tj].mimic.is_none());
-        let Some(qi) = qi else {
+        let Some(qi) = independent[t] else {
             return Err(Error::UnsupportedJoint {
                 path: p(),
                 joint: joint.name.clone(),
@@ -645,6 +637,7 @@ fn build(
     let mut inertials = Vec::with_capacity(n);
     let mut collisions = Vec::new();
     let mut collision_ranges = Vec::with_capacity(n);
+    let mut mesh_notes = Vec::new();
     for (k, &l) in order.iter().enumerate() {
         let link = &urdf.links[l];
         let i = &link.inertial;
@@ -658,7 +651,14 @@ fn build(
         });
         let start = collisions.len();
         for c in &link.collision {
-            let shape = shape_of(&c.geometry, &link.name, path, base, package_root)?;
+            let shape = shape_of(
+                &c.geometry,
+                &link.name,
+                path,
+                base,
+                package_root,
+                &mut mesh_notes,
+            )?;
             collisions.push(Collision {
                 link: k,
                 name: c.name.clone(),
@@ -667,6 +667,16 @@ fn build(
             });
         }
         collision_ranges.push(start..collisions.len());
+    }
+    // One warning for all mesh paths read the same tolerant way (a file has hundreds).
+    match mesh_notes.len() {
+        0 => {}
+        1 => warnings.push(format!("collision mesh {}", mesh_notes[0])),
+        k => warnings.push(format!(
+            "{k} collision mesh paths have three slashes after 'package:' and are read as \
+             package://pkg/...; the first: {}",
+            mesh_notes[0]
+        )),
     }
 
     let link_names: Vec<String> = order.iter().map(|&l| urdf.links[l].name.clone()).collect();
@@ -699,15 +709,80 @@ fn build(
         collision_ranges,
         link_lookup,
         joint_lookup,
+        warnings: Vec::new(),
     })
 }
 
+/// The limits of a joint of `kind`. urdf-rs gives all zeros for a missing `<limit>` (URDF
+/// 1.0/1.1 and 1.2 alike), so a revolute or prismatic joint with an all-zero one is taken as
+/// unbounded, with a warning; a zero range (`lower == upper`) is kept, with a warning.
+fn joint_limits(
+    joint: &urdf_rs::Joint,
+    kind: JointKind,
+    path: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<JointLimits> {
+    let lim = &joint.limit;
+    let kind_name = match kind {
+        JointKind::Fixed => return Ok(JointLimits::NONE),
+        JointKind::Continuous => {
+            return Ok(JointLimits {
+                lower: f64::NEG_INFINITY,
+                upper: f64::INFINITY,
+                velocity: lim.velocity,
+                effort: lim.effort,
+            });
+        }
+        JointKind::Revolute => "revolute",
+        JointKind::Prismatic => "prismatic",
+    };
+    let all_zero = lim.lower == 0.0 && lim.upper == 0.0 && lim.velocity == 0.0 && lim.effort == 0.0;
+    if all_zero {
+        warnings.push(format!(
+            "{kind_name} joint '{}' has no <limit> (or an all-zero one): its position is taken \
+             as unbounded",
+            joint.name
+        ));
+        return Ok(JointLimits {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            velocity: 0.0,
+            effort: 0.0,
+        });
+    }
+    if lim.lower.is_nan() || lim.upper.is_nan() || lim.lower > lim.upper {
+        return Err(Error::Urdf {
+            path: path.to_path_buf(),
+            message: format!(
+                "joint '{}': lower limit {} above upper limit {}",
+                joint.name, lim.lower, lim.upper
+            ),
+        });
+    }
+    if lim.lower == lim.upper {
+        warnings.push(format!(
+            "{kind_name} joint '{}' has the position range {}..{} (a <limit> without lower and \
+             upper reads as 0..0): it cannot move within its limits",
+            joint.name, lim.lower, lim.upper
+        ));
+    }
+    Ok(JointLimits {
+        lower: lim.lower,
+        upper: lim.upper,
+        velocity: lim.velocity,
+        effort: lim.effort,
+    })
+}
+
+/// The shape of a collision element of `link`; a mesh path read with a tolerance adds its
+/// note to `mesh_notes`.
 fn shape_of(
     g: &urdf_rs::Geometry,
     link: &str,
     path: &Path,
     base: &Path,
     package_root: Option<&Path>,
+    mesh_notes: &mut Vec<String>,
 ) -> Result<Shape> {
     let bad = |what: String| Error::Urdf {
         path: path.to_path_buf(),
@@ -754,127 +829,17 @@ fn shape_of(
         }
         urdf_rs::Geometry::Mesh { filename, scale } => {
             let scale = scale.map(|s| s.0).unwrap_or([1.0; 3]);
-            Shape::Mesh(Arc::new(load_mesh(
-                filename,
-                scale,
-                link,
-                path,
-                base,
-                package_root,
-            )?))
+            let (resolved, note) =
+                resolve_mesh_path(filename, base, package_root).map_err(|message| Error::Mesh {
+                    path: path.to_path_buf(),
+                    link: link.to_string(),
+                    filename: filename.clone(),
+                    resolved: PathBuf::from(filename),
+                    message,
+                })?;
+            mesh_notes.extend(note);
+            let site = MeshSite { urdf: path, link };
+            Shape::Mesh(Arc::new(load_mesh(site, filename, &resolved, scale)?))
         }
-    })
-}
-
-/// Where a mesh filename points: `package://pkg/rest` -> `<root>/pkg/rest`,
-/// `file:///abs` -> `/abs`, relative -> `<base>/rel`, absolute as is.
-pub fn resolve_mesh_path(
-    filename: &str,
-    base: &Path,
-    package_root: Option<&Path>,
-) -> std::result::Result<PathBuf, String> {
-    if let Some(rest) = filename.strip_prefix("package://") {
-        let root = package_root
-            .ok_or_else(|| "a package:// path needs a package root (none was given)".to_string())?;
-        if rest.is_empty() || rest.starts_with('/') {
-            return Err("package:// path without a package name".to_string());
-        }
-        Ok(root.join(rest))
-    } else if let Some(rest) = filename.strip_prefix("file://") {
-        Ok(PathBuf::from(rest))
-    } else if filename.contains("://") {
-        Err("only package://, file:// and plain paths are supported".to_string())
-    } else {
-        let p = Path::new(filename);
-        Ok(if p.is_absolute() {
-            p.to_path_buf()
-        } else {
-            base.join(p)
-        })
-    }
-}
-
-fn load_mesh(
-    filename: &str,
-    scale: [f64; 3],
-    link: &str,
-    path: &Path,
-    base: &Path,
-    package_root: Option<&Path>,
-) -> Result<Mesh> {
-    let err = |resolved: PathBuf, message: String| Error::Mesh {
-        path: path.to_path_buf(),
-        link: link.to_string(),
-        filename: filename.to_string(),
-        resolved,
-        message,
-    };
-    let resolved = resolve_mesh_path(filename, base, package_root)
-        .map_err(|m| err(PathBuf::from(filename), m))?;
-    let bytes = std::fs::read(&resolved).map_err(|e| err(resolved.clone(), e.to_string()))?;
-    let ext = resolved
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .unwrap_or_default();
-    let sc = |v: [f64; 3]| Point3::new(v[0] * scale[0], v[1] * scale[1], v[2] * scale[2]);
-    let (vertices, triangles) = match ext.as_str() {
-        "stl" => {
-            let mut cursor = std::io::Cursor::new(&bytes);
-            let m = std::panic::catch_unwind(move || stl_io::read_stl(&mut cursor))
-                .map_err(|_| err(resolved.clone(), "STL reader panicked".to_string()))?
-                .map_err(|e| err(resolved.clone(), format!("invalid STL: {e}")))?;
-            let vertices: Vec<_> = m.vertices.iter().map(|v| sc(v.0.map(f64::from))).collect();
-            let triangles = m
-                .faces
-                .iter()
-                .map(|f| f.vertices.map(|i| i as u32))
-                .collect();
-            (vertices, triangles)
-        }
-        "obj" => {
-            let opts = tobj::LoadOptions {
-                single_index: true,
-                triangulate: true,
-                ..Default::default()
-            };
-            let mut reader = std::io::BufReader::new(std::io::Cursor::new(&bytes));
-            let (models, _) =
-                tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
-                    .map_err(|e| err(resolved.clone(), format!("invalid OBJ: {e}")))?;
-            let mut vertices = Vec::new();
-            let mut triangles = Vec::new();
-            for m in &models {
-                let offset = vertices.len() as u32;
-                for v in m.mesh.positions.chunks_exact(3) {
-                    vertices.push(sc([v[0] as f64, v[1] as f64, v[2] as f64]));
-                }
-                for t in m.mesh.indices.chunks_exact(3) {
-                    triangles.push([t[0] + offset, t[1] + offset, t[2] + offset]);
-                }
-            }
-            (vertices, triangles)
-        }
-        _ => {
-            return Err(err(
-                resolved.clone(),
-                format!("unsupported mesh format '{ext}' (STL and OBJ are read)"),
-            ));
-        }
-    };
-    if vertices.is_empty() {
-        return Err(err(resolved, "mesh has no vertices".to_string()));
-    }
-    if let Some(bad) = triangles
-        .iter()
-        .flatten()
-        .find(|&&i| i as usize >= vertices.len())
-    {
-        return Err(err(resolved, format!("triangle index {bad} out of range")));
-    }
-    Ok(Mesh {
-        source: resolved,
-        vertices,
-        triangles,
     })
 }
