@@ -296,3 +296,30 @@ fn a_document_without_links_is_an_error() {
         assert!(e.to_string().contains("has no <link>"), "{e}");
     }
 }
+
+#[test]
+fn binary_stl_whose_header_says_solid_is_read_as_binary() {
+    let dir = scratch_dir("binary_solid");
+    let mut b = Vec::new();
+    b.extend_from_slice(&[b' '; 80]);
+    b[..16].copy_from_slice(b"solid exported  ");
+    b.extend_from_slice(&1u32.to_le_bytes());
+    for v in [
+        [0.0f32, 0.0, 1.0],
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+    ] {
+        for x in v {
+            b.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    b.extend_from_slice(&[0, 0]);
+    std::fs::write(dir.join("tri.stl"), &b).unwrap();
+    let r = Robot::from_urdf_str(&mesh_robot(&["tri.stl"]), &dir, None).unwrap();
+    let Shape::Mesh(m) = &r.collisions()[0].shape else {
+        panic!()
+    };
+    assert_eq!((m.vertices.len(), m.triangles.len()), (3, 1));
+    assert!(m.vertices.iter().any(|p| p.x == 2.0));
+}

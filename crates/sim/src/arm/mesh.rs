@@ -104,6 +104,12 @@ pub(crate) fn load_mesh(
         )));
     }
     let bytes = std::fs::read(resolved).map_err(|e| err(e.to_string()))?;
+    // A binary STL whose 80-byte header begins with "solid" would be read as ASCII.
+    let bytes = if ext == "stl" {
+        binary_stl_with_neutral_header(&bytes).unwrap_or(bytes)
+    } else {
+        bytes
+    };
     // The reader decides the format by the extension, which is one of ours; lower-case it
     // so that `.DAE` and `.STL` are read as well.
     let as_named = resolved.with_extension(&ext);
@@ -149,9 +155,39 @@ pub(crate) fn load_mesh(
     })
 }
 
+/// A binary STL (its size is exactly 84 bytes plus 50 per triangle, the count at bytes
+/// 80..84) whose header begins with `solid`, with that header zeroed; `None` otherwise.
+/// Exporters often write `solid` there, and mesh-loader then takes the file for ASCII;
+/// the header carries nothing the model uses.
+fn binary_stl_with_neutral_header(bytes: &[u8]) -> Option<Vec<u8>> {
+    let count = u32::from_le_bytes(bytes.get(80..84)?.try_into().ok()?) as u64;
+    let binary_size = 84 + 50 * count == bytes.len() as u64;
+    let says_solid = bytes[..80].trim_ascii_start().starts_with(b"solid");
+    (binary_size && says_solid).then(|| {
+        let mut b = bytes.to_vec();
+        b[..80].fill(0);
+        b
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn binary_stl_headers_that_say_solid_are_neutralised() {
+        let mut b = vec![0u8; 84 + 50];
+        b[..11].copy_from_slice(b"solid thing");
+        b[80] = 1;
+        let fixed = binary_stl_with_neutral_header(&b).expect("binary");
+        assert!(fixed[..80].iter().all(|&c| c == 0));
+        assert_eq!(fixed[80..], b[80..]);
+        // ASCII files and short or odd-sized buffers are left alone.
+        assert!(binary_stl_with_neutral_header(b"solid t\nendsolid t\n").is_none());
+        assert!(binary_stl_with_neutral_header(&b[..100]).is_none());
+        b[..11].copy_from_slice(b"binary file");
+        assert!(binary_stl_with_neutral_header(&b).is_none());
+    }
 
     #[test]
     fn three_slashes_are_read_as_two_with_a_note() {
