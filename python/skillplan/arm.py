@@ -26,6 +26,7 @@ IK that does not converge) raise ``ValueError`` naming the problem; a missing fi
 from __future__ import annotations
 
 import os
+import warnings
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -126,8 +127,14 @@ class Robot:
 
     Load one with :meth:`from_urdf`, :meth:`from_urdf_string`, :meth:`ur5` or :meth:`wam7`.
     Supported: revolute, continuous, prismatic and fixed joints, ``<mimic>`` joints; collision
-    geometry of boxes, cylinders, capsules, spheres and STL/OBJ meshes (visual elements are
-    ignored). ``package://pkg/...`` paths resolve to ``<package_root>/pkg/...`` without ROS.
+    geometry of boxes, cylinders, capsules, spheres and STL, OBJ and COLLADA meshes (visual
+    elements are ignored). ``package://pkg/...`` paths resolve to ``<package_root>/pkg/...``
+    without ROS.
+
+    What third-party files bend and other URDF readers accept (a revolute or prismatic joint
+    without ``<limit>``, read as unbounded; a ``<mimic>`` of a joint the file does not have,
+    ignored; ``package:///`` with three slashes; a ``<texture/>`` without a file name) is read,
+    listed in :attr:`warnings` and reported with :func:`warnings.warn` when loading.
     """
 
     __slots__ = ("_native", "_lower", "_upper", "_velocity")
@@ -147,7 +154,7 @@ class Robot:
     def from_urdf(cls, path: PathLike, package_root: Optional[PathLike] = None) -> "Robot":
         """Reads a URDF file (plain URDF, no xacro)."""
         root = None if package_root is None else os.fspath(package_root)
-        return cls(_native.NativeRobot.from_urdf_file(os.fspath(path), root))
+        return cls._warned(_native.NativeRobot.from_urdf_file(os.fspath(path), root))
 
     @classmethod
     def from_urdf_string(
@@ -162,7 +169,15 @@ class Robot:
             raise ValueError(f"xml must be a str, got {type(xml).__name__}")
         base = "." if base_dir is None else os.fspath(base_dir)
         root = None if package_root is None else os.fspath(package_root)
-        return cls(_native.NativeRobot.from_urdf_str(xml, base, root))
+        return cls._warned(_native.NativeRobot.from_urdf_str(xml, base, root))
+
+    @classmethod
+    def _warned(cls, native: "_native.NativeRobot") -> "Robot":
+        """The robot, each of its load warnings issued as a ``UserWarning`` (at the caller of
+        ``from_urdf``/``from_urdf_string``)."""
+        for w in native.warnings:
+            warnings.warn(f"{os.fspath(native.source)}: {w}", UserWarning, stacklevel=3)
+        return cls(native)
 
     @classmethod
     def ur5(cls) -> "Robot":
@@ -190,6 +205,12 @@ class Robot:
     def source(self) -> str:
         """The file it was read from (``<string>`` for a string)."""
         return os.fspath(self._native.source)
+
+    @property
+    def warnings(self) -> List[str]:
+        """What loading tolerated rather than read exactly, one sentence each naming the
+        joint, link or mesh (empty for a file read as written)."""
+        return list(self._native.warnings)
 
     @property
     def dof(self) -> int:

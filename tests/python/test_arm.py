@@ -352,7 +352,6 @@ TWO_LINKS = """<robot name="two">
         ("not xml at all", "invalid URDF"),
         (TWO_LINKS.format(parent="nowhere", limit='<limit lower="-1" upper="1" effort="1" velocity="1"/>'),
          "joint 'j' names unknown parent link 'nowhere'"),
-        (TWO_LINKS.format(parent="a", limit=""), "revolute joint 'j' has no <limit"),
         (TWO_LINKS.format(parent="a", limit='<limit lower="1" upper="-1" effort="1" velocity="1"/>'),
          "lower limit 1 above upper limit -1"),
         ("<robot name='x'><link name='a'/><link name='a'/></robot>", "duplicate link name 'a'"),
@@ -363,6 +362,16 @@ def test_malformed_urdf_string(xml, message):
     with pytest.raises(ValueError, match=message) as e:
         arm.Robot.from_urdf_string(xml)
     assert "<string>" in str(e.value) or "URDF" in str(e.value)
+
+
+def test_tolerated_urdf_warns():
+    """A revolute joint without <limit> loads as unbounded, with a warning naming it (more
+    cases in test_arm_thirdparty.py)."""
+    with pytest.warns(UserWarning, match="<string>: revolute joint 'j' has no <limit>"):
+        r = arm.Robot.from_urdf_string(TWO_LINKS.format(parent="a", limit=""))
+    assert (r.lower[0], r.upper[0]) == (-math.inf, math.inf)
+    assert len(r.warnings) == 1 and "unbounded" in r.warnings[0]
+    assert arm.Robot.ur5().warnings == []
 
 
 def test_malformed_urdf_file(tmp_path):

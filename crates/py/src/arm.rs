@@ -314,6 +314,13 @@ impl PyRobot {
         self.inner.source().to_path_buf()
     }
 
+    /// What loading tolerated rather than read exactly, one sentence each (empty for a
+    /// document read as written).
+    #[getter]
+    fn warnings(&self) -> Vec<String> {
+        self.inner.warnings().to_vec()
+    }
+
     /// Degrees of freedom (the length of `q`).
     #[getter]
     fn dof(&self) -> usize {
