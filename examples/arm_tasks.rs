@@ -61,9 +61,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             },
             _ => SearchStart::Hint,
         };
-        if !effects {
-            cfg.plan.effect_margin = None;
+        if let (Ok(_), SearchStart::Learned(l)) = (std::env::var("SHOW_STARTS"), &cfg.plan.start) {
+            for s in &l.1.skills {
+                println!("{s:?}");
+            }
         }
+        cfg.plan.effects = effects;
         println!(
             "== {task:?}: {n_demos} demonstrations, seeds {first}..{}, {start} start, effects {}",
             first + trials,

@@ -459,6 +459,8 @@ class NativeArmDemonstrations:
         plan_seed: int = 0,
         mcap: Optional[str] = None,
         retries: int = 0,
+        search_start: str = "hint",
+        effects: bool = True,
     ) -> Dict[str, Any]: ...
     def plan_skill(
         self,
@@ -474,6 +476,8 @@ class NativeArmDemonstrations:
         alpha: Optional[float] = None,
         beta: Optional[float] = None,
         plan_seed: int = 0,
+        search_start: str = "hint",
+        effects: bool = True,
     ) -> Dict[str, Any]: ...
 
 def arm_task_skills(task: str) -> List[str]: ...

@@ -56,6 +56,7 @@ __all__ = [
     "learn",
     "FIGURE_PLANNER",
     "PLANNER_KEYS",
+    "SEARCH_STARTS",
     "PLAN_KEYS",
     "plan_skill",
     "plot_costs",
@@ -873,12 +874,40 @@ def _planner(planner: Dict[str, Any]) -> Dict[str, Any]:
             out[k] = float(planner[k])
     if planner.get("plan_seed") is not None:
         out["plan_seed"] = check_seed(planner["plan_seed"])
+    if planner.get("search_start") is not None:
+        if planner["search_start"] not in SEARCH_STARTS:
+            raise ValueError(
+                f"search_start must be one of {list(SEARCH_STARTS)}, "
+                f"got {planner['search_start']!r}"
+            )
+        out["search_start"] = planner["search_start"]
+    if planner.get("effects") is not None:
+        if not isinstance(planner["effects"], (bool, np.bool_)):
+            raise ValueError(f"effects must be True or False, got {planner['effects']!r}")
+        out["effects"] = bool(planner["effects"])
     return out
 
 
 #: Planner settings :func:`run_task` and :func:`plan_skill` accept as keywords (``None``
-#: keeps the default: 60 samples, 8 iterations, alpha 0.7, beta 1, planner seed 0).
-PLANNER_KEYS: Tuple[str, ...] = ("n_samples", "n_iter", "alpha", "beta", "plan_seed")
+#: keeps the default: 60 samples, 8 iterations, alpha 0.7, beta 1, planner seed 0, the
+#: ``hint`` start, declared effects on).
+PLANNER_KEYS: Tuple[str, ...] = (
+    "n_samples",
+    "n_iter",
+    "alpha",
+    "beta",
+    "plan_seed",
+    "search_start",
+    "effects",
+)
+
+#: Where each skill's search starts (planner setting ``search_start``): ``learned`` from the
+#: demonstrations (where each skill's demonstrated segments ended, in its object's frame,
+#: mapped into the scene with their spread), ``hint`` (hand-computed geometry of the two
+#: built-in tasks, the old default), ``broad`` (the skill's start pose, spread 0.15 m and
+#: 0.5 rad: knowing nothing). ``effects=False`` stops rejecting samples that miss a skill's
+#: declared effects.
+SEARCH_STARTS: Tuple[str, ...] = ("learned", "hint", "broad")
 
 #: The planner of the paper's cost figure: 30 iterations with alpha 0.75.
 FIGURE_PLANNER: Dict[str, Any] = {"n_iter": 30, "alpha": 0.75}

@@ -10,9 +10,9 @@ Commands (see the design notes; their JSON is a contract)::
                           [--mcap OUT.mcap]
     skillplan needle table [--skills SKILLS.json | --data DATA_DIR] [--levels 10]
                            [--obstacles 2] [--seed N] [--methods ...] [--json] [--plots DIR]
-    skillplan arm assembly [--trials N] [--seed N] [--beta B] [--retries N] [--json]
+    skillplan arm assembly [--trials N] [--seed N] [--beta B] [--retries N] [--start S] [--no-effects] [--json]
                            [--plots DIR] [--mcap DIR]
-    skillplan arm workshop [--trials N] [--seed N] [--beta B] [--retries N] [--json]
+    skillplan arm workshop [--trials N] [--seed N] [--beta B] [--retries N] [--start S] [--no-effects] [--json]
                            [--plots DIR] [--mcap DIR]
     skillplan record convert IN OUT [--level LEVEL_FILE]     trial CSV <-> MCAP
     skillplan record arm-demos TASK OUT_DIR [-n N] [--seed N]
@@ -216,6 +216,19 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="DIR",
             help="write each trial's run as an MCAP log (ROS 2 messages; opens in Foxglove): "
             f"DIR/{task}_<seed>.mcap",
+        )
+        tp.add_argument(
+            "--start",
+            choices=("learned", "hint", "broad"),
+            default="learned",
+            help="where each skill's search starts: learned from the demonstrations (default), "
+            "hint (hand-computed geometry, the old start), broad (the skill's start pose, wide)",
+        )
+        tp.add_argument(
+            "--no-effects",
+            dest="effects",
+            action="store_false",
+            help="do not reject samples that miss a skill's declared effects",
         )
         tp.set_defaults(func=_arm_task, task=task)
 
@@ -645,6 +658,8 @@ def _arm_task(args: argparse.Namespace) -> int:
         mcap=args.mcap,
         retries=args.retries,
         beta=args.beta,
+        search_start=args.start,
+        effects=args.effects,
     )
     if args.json:
         print(json.dumps(_arm_json(result), indent=2))
@@ -657,6 +672,8 @@ def _arm_task(args: argparse.Namespace) -> int:
         f"skills learned from {n_demos} built-in demonstrations (seed {demo_seed})"
         + ("" if args.beta == 1.0 else f"; goal weight {args.beta:g}")
         + (f"; up to {args.retries} retries per skill" if args.retries else "")
+        + f"; {args.start} search start"
+        + ("" if args.effects else "; declared effects off")
     )
     for t in result["trials"]:
         print(format_arm_trial(t))

@@ -24,8 +24,8 @@ use pyo3::types::{PyDict, PyList};
 use skillplan_sim::arm::collision::RobotCollider;
 use skillplan_sim::arm::execute::{ExecuteConfig, Gripper};
 use skillplan_sim::arm::plan::{
-    ArmState, PlanConfig, TaskConfig, TaskRun, default_start, plan_skill, run_task, skill_done,
-    start_state as task_start,
+    ArmState, PlanConfig, SearchStart, TaskConfig, TaskRun, default_start, plan_skill, run_task,
+    skill_done, start_state as task_start,
 };
 use skillplan_sim::arm::scene::Workcell;
 use skillplan_sim::arm::skills::{
@@ -53,10 +53,36 @@ pub(crate) struct PyArmDemonstrations {
     seed: u64,
     robot: Arc<Robot>,
     collider: OnceLock<Arc<RobotCollider>>,
+    learned: OnceLock<SearchStart>,
     demos: Arc<Vec<Demonstration>>,
 }
 
 impl PyArmDemonstrations {
+    /// The search start named `start` (`hint`, `learned` from these demonstrations, `broad`).
+    fn search_start(&self, py: Python<'_>, start: &str) -> PyResult<SearchStart> {
+        match start {
+            "hint" => Ok(SearchStart::Hint),
+            "broad" => Ok(SearchStart::Broad {
+                position: 0.15,
+                angle: 0.5,
+            }),
+            "learned" => {
+                if let Some(l) = self.learned.get() {
+                    return Ok(l.clone());
+                }
+                let demos = self.demos.clone();
+                let task = self.task;
+                let l = detached_sim(py, || {
+                    SearchStart::learned_from(task, &demos, LearnConfig::default().min_len)
+                })?;
+                Ok(self.learned.get_or_init(|| l).clone())
+            }
+            other => Err(PyValueError::new_err(format!(
+                "search_start must be 'learned', 'hint' or 'broad', got {other:?}"
+            ))),
+        }
+    }
+
     fn collider(&self, py: Python<'_>) -> PyResult<Arc<RobotCollider>> {
         if let Some(c) = self.collider.get() {
             return Ok(c.clone());
@@ -87,6 +113,7 @@ impl PyArmDemonstrations {
             seed,
             robot: Arc::new(robot),
             collider: OnceLock::new(),
+            learned: OnceLock::new(),
             demos: Arc::new(demos),
         })
     }
@@ -198,7 +225,8 @@ impl PyArmDemonstrations {
     /// planner's samples; rapier's object trace and the samples are kept for it, which
     /// changes nothing of the run).
     #[pyo3(signature = (library, seed, *, scene=None, distances=false, n_samples=None,
-        n_iter=None, alpha=None, beta=None, plan_seed=0, mcap=None, retries=0))]
+        n_iter=None, alpha=None, beta=None, plan_seed=0, mcap=None, retries=0,
+        search_start="hint", effects=true))]
     fn run_task<'py>(
         &self,
         py: Python<'py>,
@@ -213,6 +241,8 @@ impl PyArmDemonstrations {
         plan_seed: u64,
         mcap: Option<std::path::PathBuf>,
         retries: usize,
+        search_start: &str,
+        effects: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
         let collider = self.collider(py)?;
         let robot = self.robot.clone();
@@ -220,6 +250,8 @@ impl PyArmDemonstrations {
         let lib = library.inner.clone();
         let task = self.task;
         let mut plan = plan_config(n_samples, n_iter, alpha, beta, plan_seed)?;
+        plan.start = self.search_start(py, search_start)?;
+        plan.effects = effects;
         // The log carries every sample of every iteration (recording changes no draw).
         plan.cem.record_samples = mcap.is_some();
         let dt = plan.dt;
@@ -287,7 +319,8 @@ impl PyArmDemonstrations {
     /// "gripper" (n,) bool, "ee" (n, 4, 4), "objects" (n, n_objects, 4, 4), "end"}`, where
     /// `end` is the start tuple of the next skill.
     #[pyo3(signature = (library, skill, seed, *, scene=None, start=None, goal=true,
-        n_samples=None, n_iter=None, alpha=None, beta=None, plan_seed=0))]
+        n_samples=None, n_iter=None, alpha=None, beta=None, plan_seed=0,
+        search_start="hint", effects=true))]
     fn plan_skill<'py>(
         &self,
         py: Python<'py>,
@@ -302,6 +335,8 @@ impl PyArmDemonstrations {
         alpha: Option<f64>,
         beta: Option<f64>,
         plan_seed: u64,
+        search_start: &str,
+        effects: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
         let task = self.task;
         let skills = task.skills();
@@ -322,6 +357,8 @@ impl PyArmDemonstrations {
             None
         };
         let mut pc = plan_config(n_samples, n_iter, alpha, beta, plan_seed)?;
+        pc.start = self.search_start(py, search_start)?;
+        pc.effects = effects;
         pc.cem.action_index = k as u64;
         let cell = match scene {
             Some(s) => task_cell(task, &s.cell)?,

@@ -94,6 +94,13 @@ pub struct PlanConfig {
     pub place_node_free: bool,
     /// Where each skill's search starts ([`SearchStart`]).
     pub start: SearchStart,
+    /// With a learned start: which of the equivalent frames of the skill's object it maps
+    /// through (0: the nearest; [`run_task`] falls back to the next ones when a skill is
+    /// infeasible).
+    pub frame_rank: usize,
+    /// Reject samples whose rollout misses the skill's declared effects (with a learned
+    /// start, the spec's `effects`; otherwise [`PlanConfig::effect_margin`]'s two rules).
+    pub effects: bool,
 }
 
 /// Where a skill's search starts.
@@ -169,6 +176,8 @@ impl Default for PlanConfig {
             grasp_clearance: 0.0015,
             place_node_free: false,
             start: SearchStart::Hint,
+            frame_rank: 0,
+            effects: true,
         }
     }
 }
@@ -313,7 +322,22 @@ impl<'a> SkillProblem<'a> {
             }
             SearchStart::Learned(learned) => {
                 let (model, starts) = &**learned;
-                let dist = starts.map(model, skill.name(), &start_pose, &start.world.objects)?;
+                let dist = starts
+                    .map_ranked(
+                        model,
+                        skill.name(),
+                        &start_pose,
+                        &start.world.objects,
+                        cfg.frame_rank,
+                    )?
+                    .ok_or_else(|| Error::Invalid {
+                        field: "frame_rank",
+                        reason: format!(
+                            "{}'s object has no equivalent frame of rank {}",
+                            skill.name(),
+                            cfg.frame_rank
+                        ),
+                    })?;
                 learned_surrogate(&dist, &start_pose, cfg)?
             }
             SearchStart::Broad { position, angle } => broad_surrogate(*position, *angle),
@@ -703,7 +727,18 @@ impl Problem for SkillProblem<'_> {
             out.ee.push(ee);
             out.objects.push(state.world.objects.clone());
         }
-        if let Some((d, a)) = self.cfg.effect_margin {
+        if let (true, SearchStart::Learned(learned)) = (self.cfg.effects, &self.cfg.start) {
+            let model = &learned.0;
+            let spec = model
+                .skill(self.skill.name())
+                .map_err(|_| Rejection::new("effects"))?;
+            let ee = *out.ee.last().expect("the start is a step");
+            if !spec.spec.effects.is_empty()
+                && !model.holds(&spec.spec.effects, &world_view(&state, &ee).view())
+            {
+                return Err(Rejection::new("effects"));
+            }
+        } else if let Some((d, a)) = self.cfg.effect_margin.filter(|_| self.cfg.effects) {
             let w = &state.world;
             match self.skill {
                 ArmSkill::Grasp if w.grasp.is_none() => return Err(Rejection::new("no_grasp")),
@@ -778,6 +813,41 @@ impl ActionProblem for SkillProblem<'_> {
     /// The search start's own scale ([`SearchStart`]).
     fn param_scale(&self) -> Option<Vec<f64>> {
         Some(self.scale.clone())
+    }
+}
+
+/// An arm state as the task spec's predicates see it (object 0 the held one, objects 0 and 1
+/// the mated pair: the built-in tasks' order).
+struct StateView<'a> {
+    state: &'a ArmState,
+    ee: Isometry3<f64>,
+    jaw: [f64; 1],
+    mates: Vec<(usize, usize)>,
+}
+
+fn world_view<'a>(state: &'a ArmState, ee: &Isometry3<f64>) -> StateView<'a> {
+    StateView {
+        state,
+        ee: *ee,
+        jaw: [state.world.jaw],
+        mates: if state.world.mated {
+            vec![(0, 1)]
+        } else {
+            Vec::new()
+        },
+    }
+}
+
+impl StateView<'_> {
+    fn view(&self) -> super::world::View<'_> {
+        super::world::View {
+            ee: &self.ee,
+            gripper: self.state.gripper,
+            jaw: &self.jaw,
+            objects: &self.state.world.objects,
+            held: self.state.world.grasp.map(|g| (0, g)),
+            mates: &self.mates,
+        }
     }
 }
 
@@ -929,6 +999,10 @@ pub fn start_state(
         .q;
     ArmState::new(robot, task, cell, q)
 }
+
+/// How many further equivalent frames an infeasible skill with a learned start is planned
+/// through.
+pub const FRAME_FALLBACKS: usize = 3;
 
 /// Second word of the streams that seed a skill's retries.
 const RETRY_STREAM: u64 = (1 << 63) + 0x5254;
@@ -1302,6 +1376,29 @@ fn run_skills(
                 planned = plan_skill(
                     robot, collider, task, cell, library, skill, goal, &state, &pc,
                 );
+            }
+            // With a learned start, an infeasible skill is planned again through the next
+            // equivalent frames of its object (the same learned distribution, mapped onto
+            // another face of a cube, say).
+            let mut rank = 1;
+            while rank <= FRAME_FALLBACKS
+                && matches!(pc.start, SearchStart::Learned(_))
+                && matches!(
+                    planned,
+                    Err(Error::Core(skillplan_core::Error::Infeasible { .. }))
+                )
+            {
+                pc.frame_rank = rank;
+                match plan_skill(
+                    robot, collider, task, cell, library, skill, goal, &state, &pc,
+                ) {
+                    Err(Error::Invalid {
+                        field: "frame_rank",
+                        ..
+                    }) => break,
+                    other => planned = other,
+                }
+                rank += 1;
             }
             elapsed += t.elapsed();
             let done = match &planned {

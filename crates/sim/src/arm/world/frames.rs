@@ -39,28 +39,62 @@ impl ObjectFrames {
         ee: &Isometry3<f64>,
         gripper: &[UnitQuaternion<f64>],
     ) -> (Isometry3<f64>, Isometry3<f64>) {
+        self.ranked(object, ee, gripper, 0)
+            .expect("rank 0 always exists")
+    }
+
+    /// The `rank`-th nearest of the object's equivalent frames (0: [`ObjectFrames::canonical`]),
+    /// each with its best gripper variant of `ee`; `None` past the last. For
+    /// [`FrameChoice::FaceToward`] the candidates are the horizontal axes as x, the one
+    /// pointing most toward `ee` first.
+    pub fn ranked(
+        &self,
+        object: &Isometry3<f64>,
+        ee: &Isometry3<f64>,
+        gripper: &[UnitQuaternion<f64>],
+        rank: usize,
+    ) -> Option<(Isometry3<f64>, Isometry3<f64>)> {
         let frames: Vec<Isometry3<f64>> = match self.choose {
             FrameChoice::NearestRotation => self
                 .symmetry
                 .iter()
                 .map(|s| Isometry3::from_parts(object.translation, object.rotation * s))
                 .collect(),
-            FrameChoice::FaceToward => vec![face_toward(object, ee)],
+            FrameChoice::FaceToward => faces_toward(object, ee),
         };
         let reference = self.grasp.rotation;
-        let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
-        for f in &frames {
-            for g in gripper {
-                let e = ee * Isometry3::from_parts(Default::default(), *g);
-                let rel = f.rotation.inverse() * e.rotation;
-                let score = closeness(&reference, &rel);
-                if best.as_ref().is_none_or(|(b, _, _)| score > *b + 1e-12) {
-                    best = Some((score, *f, e));
+        // Per frame its best gripper variant; for FaceToward the frames keep their order.
+        let mut scored: Vec<(f64, Isometry3<f64>, Isometry3<f64>)> = frames
+            .iter()
+            .map(|f| {
+                let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
+                for g in gripper {
+                    let e = ee * Isometry3::from_parts(Default::default(), *g);
+                    let rel = f.rotation.inverse() * e.rotation;
+                    let score = closeness(&reference, &rel);
+                    if best.as_ref().is_none_or(|(b, _, _)| score > *b + 1e-12) {
+                        best = Some((score, *f, e));
+                    }
                 }
+                best.expect("the gripper group has the identity")
+            })
+            .collect();
+        if self.choose == FrameChoice::NearestRotation {
+            // Stable: equal scores keep the group's order, as the first-best rule does.
+            let mut order: Vec<usize> = (0..scored.len()).collect();
+            let mut chosen = Vec::with_capacity(scored.len());
+            while !order.is_empty() {
+                let mut bi = 0;
+                for (k, &i) in order.iter().enumerate() {
+                    if scored[i].0 > scored[order[bi]].0 + 1e-12 {
+                        bi = k;
+                    }
+                }
+                chosen.push(scored[order.remove(bi)]);
             }
+            scored = chosen;
         }
-        let (_, f, e) = best.expect("at least one candidate");
-        (f, e)
+        scored.get(rank).map(|(_, f, e)| (*f, *e))
     }
 
     /// `dx, dy, dz, dist, qx, qy, qz, qw` of `ee` in the object's canonical frame, the
@@ -110,9 +144,9 @@ impl ObjectFrames {
     }
 }
 
-/// [`FrameChoice::FaceToward`]: the object axis nearest the world's up is z, the horizontal
-/// axis pointing most toward `ee` is x.
-fn face_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Isometry3<f64> {
+/// [`FrameChoice::FaceToward`]: the object axis nearest the world's up is z and a horizontal
+/// axis is x; the four frames, the one whose x points most toward `ee` first.
+fn faces_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
     let axes: Vec<Vector3<f64>> = (0..6)
         .map(|k| {
             let mut a = Vector3::zeros();
@@ -129,10 +163,15 @@ fn face_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Isometry3<f64> {
     if to.norm() < 1e-9 {
         to = axes[0] - up * up.dot(&axes[0]);
     }
-    let x = *axes
+    let mut xs: Vec<Vector3<f64>> = axes
         .iter()
         .filter(|a| a.dot(&up).abs() < 0.5)
-        .max_by(|a, b| a.dot(&to).total_cmp(&b.dot(&to)))
-        .expect("four horizontal axes");
-    Isometry3::from_parts(object.translation, rot_from_columns(x, up.cross(&x), up))
+        .copied()
+        .collect();
+    // Ties go to the later axis, as `max_by` (which keeps the last maximum) chose before.
+    xs.reverse();
+    xs.sort_by(|a, b| b.dot(&to).total_cmp(&a.dot(&to)));
+    xs.iter()
+        .map(|x| Isometry3::from_parts(object.translation, rot_from_columns(*x, up.cross(x), up)))
+        .collect()
 }

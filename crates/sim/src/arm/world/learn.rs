@@ -123,14 +123,40 @@ pub struct SkillStart {
     /// Spread of the end: the standard deviation of the position (m) and of the rotation
     /// vector about the mean (rad), along the object frame's axes.
     pub end_std: [f64; 6],
-    /// For each waypoint before the last: the mean and standard deviation (m, base frame)
-    /// of the position's deviation from the straight line between the segment's start and
-    /// end, at that waypoint's share of the segment's time.
-    pub via: Vec<([f64; 3], [f64; 3])>,
+    /// For each waypoint before the last: where the measured frame was at that waypoint's
+    /// share of the segment's time, in the frame in which the demonstrations agree more
+    /// ([`Via`]), with the mean and standard deviation (m) along that frame's axes.
+    pub via: Vec<(Via, [f64; 3], [f64; 3])>,
     /// Mean and standard deviation of the segments' durations (s).
     pub duration: (f64, f64),
+    /// The shortest segment (s).
+    pub shortest: f64,
+    /// The demonstrations' mean pace: the measured frame's straight-line distance (m/s) and
+    /// turn (rad/s) from start to end over the segment's duration.
+    pub pace: [f64; 2],
     /// Number of segments.
     pub count: usize,
+}
+
+/// How a via waypoint is learned: whichever of these predicts each demonstration's via
+/// best from the other demonstrations (leave one out; a descent onto an object agrees in
+/// the object's frame, a lift from wherever the object lay as a deviation from the line).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Via {
+    /// The deviation (m, base frame) from the straight line between the segment's start and
+    /// end, at the waypoint's share of the way.
+    Line,
+    /// The position (m) in the canonical frame of the skill's object (chosen at the end).
+    Object,
+    /// The progress along the straight line (`progress` of its length, with its standard
+    /// deviation) and the deviation from it in units of its length (base frame): a path of
+    /// the same shape, scaled to the line the skill has in a new scene.
+    Scaled {
+        /// Share of the line.
+        progress: f64,
+        /// Its standard deviation.
+        progress_std: f64,
+    },
 }
 
 /// The learned start of every skill of a chain.
@@ -207,8 +233,11 @@ pub fn learn_starts(
         let w = skill.spec.waypoints;
         let mut ends_p: Vec<Vector3<f64>> = Vec::new();
         let mut ends_q: Vec<UnitQuaternion<f64>> = Vec::new();
-        let mut via: Vec<Vec<Vector3<f64>>> = vec![Vec::new(); w.saturating_sub(1)];
+        // Per via waypoint and segment: the start, the end and the via (measured frame,
+        // base frame) and the object's canonical frame at the end.
+        let mut samples: Vec<Vec<ViaSample>> = vec![Vec::new(); w.saturating_sub(1)];
         let mut durations = Vec::new();
+        let mut paces = Vec::new();
         for &(r, start, end) in segs {
             let rec = &recordings[r];
             let last = end - 1;
@@ -223,15 +252,26 @@ pub fn learn_starts(
             let m0 = measured(model, skill, &rec.ee[start], &rec.objects[start]);
             let (t0, t1) = (rec.time[start], rec.time[last]);
             durations.push(t1 - t0);
-            for (j, v) in via.iter_mut().enumerate() {
+            if t1 > t0 {
+                paces.push([
+                    (m.translation.vector - m0.translation.vector).norm() / (t1 - t0),
+                    m.rotation.angle_to(&m0.rotation) / (t1 - t0),
+                ]);
+            }
+            for (j, v) in samples.iter_mut().enumerate() {
                 let s = (j + 1) as f64 / w as f64;
                 let t = t0 + s * (t1 - t0);
                 let i = (start..=last)
                     .min_by(|&a, &b| (rec.time[a] - t).abs().total_cmp(&(rec.time[b] - t).abs()))
                     .expect("a segment has steps");
                 let mi = measured(model, skill, &rec.ee[i], &rec.objects[i]);
-                let line = m0.translation.vector.lerp(&m.translation.vector, s);
-                v.push(mi.translation.vector - line);
+                v.push(ViaSample {
+                    share: s,
+                    start: m0.translation.vector,
+                    end: m.translation.vector,
+                    via: mi.translation.vector,
+                    frame: f,
+                });
             }
         }
         let mean_q = mean_rotation(&ends_q);
@@ -247,29 +287,144 @@ pub fn learn_starts(
             .1;
         }
         let mean_p = ends_p.iter().sum::<Vector3<f64>>() / ends_p.len() as f64;
-        let via = via
-            .iter()
-            .map(|devs| {
-                let mut mean = [0.0; 3];
-                let mut std = [0.0; 3];
-                for a in 0..3 {
-                    let (m, s) = mean_std(&devs.iter().map(|d| d[a]).collect::<Vec<_>>());
-                    mean[a] = m;
-                    std[a] = s;
-                }
-                (mean, std)
-            })
-            .collect();
+        let via = samples.iter().map(|v| learn_via(v)).collect();
         skills.push(SkillStart {
             skill: name.clone(),
             end: Isometry3::from_parts(mean_p.into(), mean_q),
             end_std,
             via,
             duration: mean_std(&durations),
+            shortest: durations.iter().copied().fold(f64::INFINITY, f64::min),
+            pace: [0, 1]
+                .map(|a| paces.iter().map(|p| p[a]).sum::<f64>() / paces.len().max(1) as f64),
             count: segs.len(),
         });
     }
     Ok(LearnedStarts { skills })
+}
+
+/// One demonstrated via waypoint: its share of the segment's time, the measured frame's
+/// positions at the start, at the end and there, and the object's frame at the end.
+#[derive(Clone, Copy, Debug)]
+struct ViaSample {
+    share: f64,
+    start: Vector3<f64>,
+    end: Vector3<f64>,
+    via: Vector3<f64>,
+    frame: Isometry3<f64>,
+}
+
+/// The coordinates of a via under a representation (`None` where it is undefined: a
+/// scaled via on a line shorter than a centimetre).
+fn via_coords(kind: Via, s: &ViaSample) -> Option<[f64; 4]> {
+    let d = s.end - s.start;
+    match kind {
+        Via::Line => {
+            let v = s.via - s.start.lerp(&s.end, s.share);
+            Some([v.x, v.y, v.z, 0.0])
+        }
+        Via::Object => {
+            let v = s.frame.inverse() * nalgebra::Point3::from(s.via);
+            Some([v.x, v.y, v.z, 0.0])
+        }
+        Via::Scaled { .. } => {
+            let len = d.norm();
+            if len < 0.01 {
+                return None;
+            }
+            let v = s.via - s.start;
+            let progress = v.dot(&d) / (len * len);
+            let perp = (v - d * progress) / len;
+            Some([perp.x, perp.y, perp.z, progress])
+        }
+    }
+}
+
+/// The via position a representation's mean coordinates give for a segment from `start`
+/// to `end` with the object's frame at `frame` (base frame).
+fn via_position(
+    kind: Via,
+    c: &[f64; 4],
+    share: f64,
+    start: &Vector3<f64>,
+    end: &Vector3<f64>,
+    frame: &Isometry3<f64>,
+) -> Vector3<f64> {
+    let v = Vector3::new(c[0], c[1], c[2]);
+    match kind {
+        Via::Line => start.lerp(end, share) + v,
+        Via::Object => (frame * nalgebra::Point3::from(v)).coords,
+        Via::Scaled { .. } => {
+            let d = end - start;
+            start + d * c[3] + v * d.norm()
+        }
+    }
+}
+
+/// Mean and standard deviation of each coordinate.
+fn coord_stats(cs: &[[f64; 4]]) -> ([f64; 4], [f64; 4]) {
+    let mut mean = [0.0; 4];
+    let mut std = [0.0; 4];
+    for a in 0..4 {
+        (mean[a], std[a]) = mean_std(&cs.iter().map(|c| c[a]).collect::<Vec<_>>());
+    }
+    (mean, std)
+}
+
+/// The representation of a via waypoint that predicts each demonstration's via best from the
+/// others (mean distance, leave one out; with one demonstration, the line), with its mean
+/// and standard deviation.
+fn learn_via(samples: &[ViaSample]) -> (Via, [f64; 3], [f64; 3]) {
+    let kinds = [
+        Via::Line,
+        Via::Object,
+        Via::Scaled {
+            progress: 0.0,
+            progress_std: 0.0,
+        },
+    ];
+    let mut best: Option<(f64, Via)> = None;
+    for kind in kinds {
+        let Some(cs) = samples
+            .iter()
+            .map(|s| via_coords(kind, s))
+            .collect::<Option<Vec<_>>>()
+        else {
+            continue;
+        };
+        let n = cs.len();
+        let err = if n < 2 {
+            if kind == Via::Line {
+                0.0
+            } else {
+                f64::INFINITY
+            }
+        } else {
+            (0..n)
+                .map(|i| {
+                    let others: Vec<[f64; 4]> = (0..n).filter(|&j| j != i).map(|j| cs[j]).collect();
+                    let (m, _) = coord_stats(&others);
+                    let s = &samples[i];
+                    (via_position(kind, &m, s.share, &s.start, &s.end, &s.frame) - s.via).norm()
+                })
+                .sum::<f64>()
+                / n as f64
+        };
+        if best.is_none_or(|(b, _)| err < b) {
+            best = Some((err, kind));
+        }
+    }
+    let kind = best.map(|(_, k)| k).unwrap_or(Via::Line);
+    let cs: Vec<[f64; 4]> = samples.iter().filter_map(|s| via_coords(kind, s)).collect();
+    let (m, sd) = coord_stats(&cs);
+    let kind = match kind {
+        Via::Scaled { .. } => Via::Scaled {
+            progress: m[3],
+            progress_std: sd[3],
+        },
+        k => k,
+    };
+    (kind, [m[0], m[1], m[2]], [sd[0], sd[1], sd[2]])
 }
 
 /// A skill's start distribution in a scene: each waypoint's mean pose of the end frame,
@@ -307,6 +462,22 @@ impl LearnedStarts {
         ee: &Isometry3<f64>,
         objects: &[Isometry3<f64>],
     ) -> Result<StartDistribution> {
+        Ok(self
+            .map_ranked(model, skill, ee, objects, 0)?
+            .expect("the nearest frame exists"))
+    }
+
+    /// [`LearnedStarts::map`] through the `rank`-th nearest equivalent frame of the skill's
+    /// object (0: the nearest; `None` past the last): where a fallback starts when the
+    /// nearest frame leaves no feasible motion (a cube's face on the robot's side).
+    pub fn map_ranked(
+        &self,
+        model: &TaskModel,
+        skill: &str,
+        ee: &Isometry3<f64>,
+        objects: &[Isometry3<f64>],
+        rank: usize,
+    ) -> Result<Option<StartDistribution>> {
         let start = self.get(skill).ok_or_else(|| Error::Invalid {
             field: "skill",
             reason: format!("no learned start for {skill}"),
@@ -314,9 +485,13 @@ impl LearnedStarts {
         let s = model.skill(skill)?;
         let sym = model.gripper_symmetry();
         let m0 = measured(model, s, ee, objects);
-        let (f, e0) = model.objects()[s.object]
-            .frames
-            .canonical(&objects[s.object], &m0, sym);
+        let Some((f, e0)) =
+            model.objects()[s.object]
+                .frames
+                .ranked(&objects[s.object], &m0, sym, rank)
+        else {
+            return Ok(None);
+        };
         // e0 = m0 * g for the gripper turn g the canonical frame chose; undo it at the end.
         let g = m0.inverse() * e0;
         let m_end = f * start.end * g.inverse();
@@ -335,32 +510,77 @@ impl LearnedStarts {
         let end_rot = obj_cov(&start.end_std[3..], START_FLOOR[1]);
         let w = s.spec.waypoints;
         let mut waypoints = Vec::with_capacity(w);
+        let hold = ee.inverse() * m0; // the measured frame in the end frame, rigid
+        let m_start = m0;
         for k in 1..=w {
             let share = k as f64 / w as f64;
-            let mut pose = ee.lerp_slerp(&ee_end, share);
+            let pose;
             if k < w {
-                let (mean, std) = start.via[k - 1];
-                pose.translation.vector += Vector3::from(mean);
-                let dev = Matrix3::from_diagonal(&Vector3::new(
-                    floor(std[0], START_FLOOR[2]),
-                    floor(std[1], START_FLOOR[2]),
-                    floor(std[2], START_FLOOR[2]),
-                ));
+                let (kind, mean, std) = start.via[k - 1];
+                let (p_start, p_end) = (m_start.translation.vector, m_end.translation.vector);
+                let c = match kind {
+                    Via::Scaled { progress, .. } => [mean[0], mean[1], mean[2], progress],
+                    _ => [mean[0], mean[1], mean[2], 0.0],
+                };
+                // The measured frame there, turned as on the way from its start to its end;
+                // the end frame follows rigidly.
+                let m = nalgebra::Isometry3::from_parts(
+                    via_position(kind, &c, share, &p_start, &p_end, &f).into(),
+                    m_start.rotation.slerp(&m_end.rotation, share),
+                );
+                pose = m * hold.inverse();
+                let len = (p_end - p_start).norm();
+                let (axes, unit) = match kind {
+                    Via::Object => (*r.matrix(), 1.0),
+                    Via::Line => (Matrix3::identity(), 1.0),
+                    Via::Scaled { .. } => (Matrix3::identity(), len),
+                };
+                let std = [std[0] * unit, std[1] * unit, std[2] * unit];
+                let dev =
+                    axes * Matrix3::from_diagonal(&Vector3::new(
+                        floor(std[0], START_FLOOR[2]),
+                        floor(std[1], START_FLOOR[2]),
+                        floor(std[2], START_FLOOR[2]),
+                    )) * axes.transpose();
                 let rot = Matrix3::from_diagonal_element(START_FLOOR[3].powi(2));
-                waypoints.push((
-                    pose,
-                    end_pos * share * share + dev,
-                    end_rot * share * share + rot,
-                ));
+                let pos_cov = match kind {
+                    Via::Line => end_pos * share * share + dev,
+                    Via::Object => dev,
+                    Via::Scaled {
+                        progress,
+                        progress_std,
+                    } => {
+                        let d = (p_end - p_start).normalize();
+                        end_pos * progress * progress
+                            + dev
+                            + d * d.transpose() * (progress_std * len).powi(2)
+                    }
+                };
+                let rot_cov = end_rot * share * share + rot;
+                waypoints.push((pose, pos_cov, rot_cov));
             } else {
-                waypoints.push((pose, end_pos, end_rot));
+                waypoints.push((ee_end, end_pos, end_rot));
             }
         }
-        let (mean, std) = start.duration;
-        let per = (mean / w as f64, (std / w as f64).max(START_FLOOR[4]));
-        Ok(StartDistribution {
+        // As long as the demonstrations took for this far and this much turn at their pace,
+        // and no shorter than their shortest.
+        let (d, a) = (
+            (m_end.translation.vector - m0.translation.vector).norm(),
+            m_end.rotation.angle_to(&m0.rotation),
+        );
+        let mut total = start.shortest;
+        for (need, pace) in [(d, start.pace[0]), (a, start.pace[1])] {
+            if pace > 0.0 {
+                total = total.max(need / pace);
+            }
+        }
+        let per = (
+            total / w as f64,
+            (start.duration.1 / w as f64).max(START_FLOOR[4]),
+        );
+        Ok(Some(StartDistribution {
             waypoints,
             durations: vec![per; w],
-        })
+        }))
     }
 }

@@ -25,7 +25,7 @@ use nalgebra::{Isometry3, UnitQuaternion};
 pub use features::FeatureMap;
 pub use frames::ObjectFrames;
 pub use learn::{
-    LearnedStarts, START_FLOOR, SkillStart, StartDistribution, feature_resolution, learn,
+    LearnedStarts, START_FLOOR, SkillStart, StartDistribution, Via, feature_resolution, learn,
     learn_starts, segment_features,
 };
 pub use predicates::Predicate;
