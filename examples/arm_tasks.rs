@@ -6,6 +6,13 @@
 //! ```
 //! Defaults: 10 trials, seeds 1000.., 4 demonstrations (seed 11), both tasks, goal weight 1
 //! (0 plans without the goal term), no retries, the hint start, declared effects on.
+//!
+//! ```text
+//! cargo run --release --example arm_tasks -- ablations [TRIALS] [FIRST_SEED]
+//! ```
+//! The README's ablation table: both tasks with the learned start, then without the goal
+//! term (beta = 0), without the declared effects, without both, with the broad start and
+//! with the hand-computed hint start (defaults: 20 trials from seed 1000).
 
 use std::time::Duration;
 
@@ -26,8 +33,82 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
+}
+
+/// One configuration of the ablation table: its name, the goal weight, effects, start.
+type Variant = (&'static str, f64, bool, &'static str);
+
+fn ablations(trials: u64, first: u64) -> Result<(), Box<dyn std::error::Error>> {
+    let variants: [Variant; 6] = [
+        ("learned start (full)", 1.0, true, "learned"),
+        ("learned, beta = 0", 0.0, true, "learned"),
+        ("learned, declared effects off", 1.0, false, "learned"),
+        ("learned, beta = 0 and effects off", 0.0, false, "learned"),
+        ("broad start (0.15 m, 0.5 rad)", 1.0, true, "broad"),
+        ("hint start (hand geometry)", 1.0, true, "hint"),
+    ];
+    let mut rows: Vec<(String, Vec<String>)> = variants
+        .iter()
+        .map(|v| (v.0.to_string(), Vec::new()))
+        .collect();
+    for task in [Task::Assembly, Task::Workshop] {
+        let robot = task.robot()?;
+        let collider = RobotCollider::new(&robot)?;
+        let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default())?;
+        let lib = learn(&demos, &LearnConfig::default())?;
+        let learned = SearchStart::learned_from(task, &demos, LearnConfig::default().min_len)?;
+        for (row, (name, beta, effects, start)) in rows.iter_mut().zip(&variants) {
+            let mut cfg = TaskConfig::from_demos(&demos, &LearnConfig::default())?;
+            cfg.plan.cem.beta = *beta;
+            cfg.plan.effects = *effects;
+            cfg.plan.start = match *start {
+                "learned" => learned.clone(),
+                "broad" => SearchStart::Broad {
+                    position: 0.15,
+                    angle: 0.5,
+                },
+                _ => SearchStart::Hint,
+            };
+            let mut ok = 0;
+            let mut per_skill = Vec::new();
+            for seed in first..first + trials {
+                let cell = task.random_cell(seed)?;
+                let run = run_task(task, &robot, &collider, &cell, &lib, &cfg)?;
+                ok += usize::from(run.success);
+                per_skill.extend(run.skills.iter().map(|s| s.planning_time.as_secs_f64()));
+            }
+            eprintln!("{task:?} / {name}: {ok}/{trials}");
+            row.1.push(format!(
+                "{ok}/{trials} ({:.2} / {:.2} s)",
+                median(per_skill.clone()),
+                percentile(per_skill, 0.9)
+            ));
+        }
+    }
+    println!(
+        "| seeds {first}-{} | assembly | workshop |\n|---|---|---|",
+        first + trials - 1
+    );
+    for (name, cells) in rows {
+        println!("| {name} | {} |", cells.join(" | "));
+    }
+    println!("(successes; median / 90th percentile planning time per skill)");
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("ablations") {
+        let trials = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(20);
+        let first = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(1000);
+        return ablations(trials, first);
+    }
     let trials: u64 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(10);
     let first: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(1000);
     let n_demos: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(4);

@@ -9,8 +9,8 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use skillplan::sim::arm::collision::RobotCollider;
 use skillplan::sim::arm::plan::{
-    ArmState, DemoEnds, PlanConfig, TaskConfig, TaskRun, default_start, placement_problem,
-    plan_skill, run_task, start_state,
+    ArmState, DemoEnds, PlanConfig, SearchStart, TaskConfig, TaskRun, default_start,
+    placement_problem, plan_skill, run_task, start_state,
 };
 use skillplan::sim::arm::scene::{ObjectKind, Workcell};
 use skillplan::sim::arm::skills::{
@@ -482,4 +482,43 @@ fn a_skill_that_misses_its_job_is_planned_again_with_retries() {
         again.skills[0].position_error,
         once.skills[0].position_error
     );
+}
+
+/// The search started where the demonstrations ended ([`SearchStart::Learned`]), not from
+/// hand geometry: both tasks succeed on novel placements, and the same trials fail when the
+/// learned start is replaced by a broad one around the skill's start pose.
+fn learned_start_succeeds(task: Task, seeds: &[u64]) {
+    let (robot, collider, lib, mut cfg) = learned(task);
+    let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default()).unwrap();
+    cfg.plan.start = SearchStart::learned_from(task, &demos, 3).unwrap();
+    for &seed in seeds {
+        let cell = task.random_cell(seed).unwrap();
+        let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+        show(seed, &run);
+        assert!(run.success, "{task:?} seed {seed}");
+        assert_eq!(run.skills.len(), task.skills().len());
+        assert_eq!(run.collisions, 0);
+    }
+    cfg.plan.start = SearchStart::Broad {
+        position: 0.15,
+        angle: 0.5,
+    };
+    let cell = task.random_cell(seeds[0]).unwrap();
+    let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
+    show(seeds[0], &run);
+    assert!(
+        !run.success,
+        "{task:?} seed {}: the broad start succeeded",
+        seeds[0]
+    );
+}
+
+#[test]
+fn workshop_succeeds_with_the_learned_start() {
+    learned_start_succeeds(Task::Workshop, &[3000, 3001, 3002]);
+}
+
+#[test]
+fn assembly_succeeds_with_the_learned_start() {
+    learned_start_succeeds(Task::Assembly, &[3000, 3001]);
 }

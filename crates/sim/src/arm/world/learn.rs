@@ -438,10 +438,11 @@ pub struct StartDistribution {
     pub durations: Vec<(f64, f64)>,
 }
 
-/// The smallest spreads a learned start gives: 2 mm and 0.01 rad at the end, 1 cm and
-/// 0.02 rad at a via waypoint, 0.05 s in a duration (four demonstrations may agree closer
-/// than the planner can act).
-pub const START_FLOOR: [f64; 5] = [0.002, 0.01, 0.01, 0.02, 0.05];
+/// The smallest spreads a learned start gives: at the end the skill models' own resolution
+/// (1 mm, and 0.004 rad for 0.002 in a quaternion component), 1 cm and 0.02 rad at a via
+/// waypoint, 0.05 s in a duration (four demonstrations may agree closer than the planner
+/// can act).
+pub const START_FLOOR: [f64; 5] = [0.001, 0.004, 0.01, 0.02, 0.05];
 
 impl LearnedStarts {
     /// The learned start of `skill`.
