@@ -2,10 +2,10 @@
 //! end of the previous one in novel seeded placements, the whole trajectory run in rapier.
 //!
 //! ```text
-//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both] [BETA] [RETRIES] [hint|learned|broad] [effects|no-effects]
+//! cargo run --release --example arm_tasks -- [TRIALS] [FIRST_SEED] [DEMOS] [workshop|assembly|both] [BETA] [RETRIES] [learned|hint|broad] [effects|no-effects]
 //! ```
 //! Defaults: 10 trials, seeds 1000.., 4 demonstrations (seed 11), both tasks, goal weight 1
-//! (0 plans without the goal term), no retries, the hint start, declared effects on.
+//! (0 plans without the goal term), no retries, the learned start, declared effects on.
 //!
 //! ```text
 //! cargo run --release --example arm_tasks -- ablations [TRIALS] [FIRST_SEED]
@@ -118,7 +118,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Re-plans of a skill whose plan does not do its job.
     let retries: usize = args.get(6).map(|s| s.parse()).transpose()?.unwrap_or(0);
     // Where each skill's search starts.
-    let start = args.get(7).map(String::as_str).unwrap_or("hint");
+    let start = args.get(7).map(String::as_str).unwrap_or("learned");
     // Whether samples that miss a skill's declared effects are rejected.
     let effects = args.get(8).map(String::as_str) != Some("no-effects");
     let tasks: Vec<Task> = match which {

@@ -459,7 +459,7 @@ class NativeArmDemonstrations:
         plan_seed: int = 0,
         mcap: Optional[str] = None,
         retries: int = 0,
-        search_start: str = "hint",
+        search_start: str = "learned",
         effects: bool = True,
     ) -> Dict[str, Any]: ...
     def plan_skill(
@@ -476,7 +476,7 @@ class NativeArmDemonstrations:
         alpha: Optional[float] = None,
         beta: Optional[float] = None,
         plan_seed: int = 0,
-        search_start: str = "hint",
+        search_start: str = "learned",
         effects: bool = True,
     ) -> Dict[str, Any]: ...
 

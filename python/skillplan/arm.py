@@ -890,7 +890,7 @@ def _planner(planner: Dict[str, Any]) -> Dict[str, Any]:
 
 #: Planner settings :func:`run_task` and :func:`plan_skill` accept as keywords (``None``
 #: keeps the default: 60 samples, 8 iterations, alpha 0.7, beta 1, planner seed 0, the
-#: ``hint`` start, declared effects on).
+#: ``learned`` search start, declared effects on).
 PLANNER_KEYS: Tuple[str, ...] = (
     "n_samples",
     "n_iter",

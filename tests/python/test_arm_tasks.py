@@ -182,8 +182,11 @@ def test_the_cost_falls_over_the_papers_thirty_iterations_for_every_skill(task, 
 
 
 def test_without_the_goal_term_fewer_workshop_trials_succeed():
-    full = arm.trials("workshop", 10, seed=1000)
-    blind = arm.trials("workshop", 10, seed=1000, beta=0.0)
+    # From the hand-computed start, as the paper's ablation: the goal term carries where the
+    # next skill begins. (From the learned start the workshop ties without it, 10/10: the
+    # demonstrated ends already say where each skill stops; see the README's ablations.)
+    full = arm.trials("workshop", 10, seed=1000, search_start="hint")
+    blind = arm.trials("workshop", 10, seed=1000, beta=0.0, search_start="hint")
     ok = lambda r: sum(t["success"] for t in r["trials"])  # noqa: E731
     assert ok(full) >= 9
     assert ok(blind) < ok(full), (ok(blind), ok(full))
@@ -229,13 +232,19 @@ def test_learning_and_an_assembly_run_do_not_depend_on_the_thread_count():
 def test_retries_replan_a_skill_that_misses_its_job(capsys):
     from skillplan.cli import main as cli_main
 
+    # From the hint start, workshop seed 1038's APPROACH ends beside the grasp (from the
+    # learned start it does not: APPROACH's declared effect rejects such samples).
     skills = arm.learn("workshop")
-    once = arm.run_task("workshop", skills, 1038)
+    once = arm.run_task("workshop", skills, 1038, search_start="hint")
     assert not once["success"] and once["skills"][0]["failure"] is None  # planned, not near
-    again = arm.run_task("workshop", skills, 1038, retries=2)
+    again = arm.run_task("workshop", skills, 1038, retries=2, search_start="hint")
     assert again["success"]
+    assert arm.run_task("workshop", skills, 1038)["success"]
     with pytest.raises(ValueError, match="retries must be an int >= 0"):
         arm.run_task("workshop", skills, 1038, retries=-1)
-    assert cli_main(["arm", "workshop", "--trials", "1", "--seed", "1038", "--retries", "2"]) == 0
+    with pytest.raises(ValueError, match="search_start must be one of"):
+        arm.run_task("workshop", skills, 1038, search_start="hints")
+    argv = ["arm", "workshop", "--trials", "1", "--seed", "1038", "--retries", "2"]
+    assert cli_main(argv + ["--start", "hint"]) == 0
     out = capsys.readouterr().out
     assert "up to 2 retries per skill" in out and "task success: 1/1" in out

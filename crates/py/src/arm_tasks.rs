@@ -226,7 +226,7 @@ impl PyArmDemonstrations {
     /// changes nothing of the run).
     #[pyo3(signature = (library, seed, *, scene=None, distances=false, n_samples=None,
         n_iter=None, alpha=None, beta=None, plan_seed=0, mcap=None, retries=0,
-        search_start="hint", effects=true))]
+        search_start="learned", effects=true))]
     fn run_task<'py>(
         &self,
         py: Python<'py>,
@@ -320,7 +320,7 @@ impl PyArmDemonstrations {
     /// `end` is the start tuple of the next skill.
     #[pyo3(signature = (library, skill, seed, *, scene=None, start=None, goal=true,
         n_samples=None, n_iter=None, alpha=None, beta=None, plan_seed=0,
-        search_start="hint", effects=true))]
+        search_start="learned", effects=true))]
     fn plan_skill<'py>(
         &self,
         py: Python<'py>,

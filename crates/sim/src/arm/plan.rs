@@ -1032,14 +1032,21 @@ pub struct TaskConfig {
 }
 
 impl TaskConfig {
-    /// The default settings, with the skill ends of `demos` segmented as `learn` segments
-    /// them (so that the per-skill errors compare against what the skills were learned
-    /// from).
+    /// The default settings with what `demos` show: each skill's search starts where its
+    /// demonstrated segments ended ([`SearchStart::Learned`]), and the per-skill errors are
+    /// against those ends (segmented as `learn` segments them, so that they compare with
+    /// what the skills were learned from). Errors: no demonstrations.
     pub fn from_demos(demos: &[Demonstration], learn: &LearnConfig) -> Result<Self> {
-        Ok(Self {
+        let task = demos.first().map(|d| d.task).ok_or(Error::Invalid {
+            field: "demonstrations",
+            reason: "none given".into(),
+        })?;
+        let mut cfg = Self {
             ends: Some(DemoEnds::from_demos(demos, learn.min_len)?),
             ..Self::default()
-        })
+        };
+        cfg.plan.start = SearchStart::learned_from(task, demos, learn.min_len)?;
+        Ok(cfg)
     }
 }
 
