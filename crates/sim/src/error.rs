@@ -47,6 +47,17 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// A recording given as data is malformed: the field (`time`, `q`, `gripper`,
+    /// `objects`, `labels`) and, where one step is at fault, the step.
+    #[error("recording: {field}{}: {message}", .step.map(|s| format!(" at step {s}")).unwrap_or_default())]
+    Recording {
+        /// The field.
+        field: &'static str,
+        /// The step at fault, if one is.
+        step: Option<usize>,
+        /// What is wrong.
+        message: String,
+    },
     /// An error of the core library.
     #[error(transparent)]
     Core(#[from] skillplan_core::Error),

@@ -13,13 +13,16 @@
 //! - [`Log::read`] reads a whole file, checks the schema of every topic a reader needs
 //!   ([`Log::require`]) and, when the file is damaged (cut short, a chunk whose CRC fails),
 //!   keeps what precedes the damage and says in [`Log::damage`] how much was lost.
-//! - [`needle`]: trials and plans of Needle Master; [`arm`]: arm demonstrations.
+//! - [`needle`]: trials and plans of Needle Master; [`arm`]: arm demonstrations; [`ros`]:
+//!   a user's demonstrations as ROS 2 records them (`/joint_states`, `/tf`), read into a
+//!   task spec's recordings.
 //! - [`cdr`], [`msgs`]: the CDR encoding and the message types.
 
 pub mod arm;
 pub mod cdr;
 pub mod msgs;
 pub mod needle;
+pub mod ros;
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;

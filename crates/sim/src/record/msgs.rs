@@ -219,6 +219,29 @@ impl RosMessage for StringMsg {
     }
 }
 
+/// `std_msgs/msg/Bool`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BoolMsg {
+    /// The value.
+    pub data: bool,
+}
+
+impl Cdr for BoolMsg {
+    fn enc(&self, w: &mut CdrWriter) {
+        w.bool(self.data);
+    }
+    fn dec(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self { data: r.bool()? })
+    }
+}
+
+impl RosMessage for BoolMsg {
+    const TYPE: &'static str = "std_msgs/msg/Bool";
+    fn definition() -> String {
+        schema("bool data", &[])
+    }
+}
+
 /// `sensor_msgs/msg/JointState`.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct JointState {
@@ -824,6 +847,7 @@ impl RosMessage for ArmStep {
 pub fn known_schemas() -> Vec<(&'static str, String)> {
     vec![
         (StringMsg::TYPE, StringMsg::definition()),
+        (BoolMsg::TYPE, BoolMsg::definition()),
         (JointState::TYPE, JointState::definition()),
         (TfMessage::TYPE, TfMessage::definition()),
         (Marker::TYPE, Marker::definition()),

@@ -16,6 +16,7 @@
 
 mod features;
 mod frames;
+mod infer;
 mod learn;
 mod predicates;
 mod recording;
@@ -24,6 +25,7 @@ use nalgebra::{Isometry3, UnitQuaternion};
 
 pub use features::FeatureMap;
 pub use frames::ObjectFrames;
+pub use infer::{JAW_HYSTERESIS, gripper_from_jaw};
 pub use learn::{
     LearnedStarts, START_FLOOR, SkillStart, StartDistribution, feature_resolution, learn,
     learn_starts, segment_features,
