@@ -844,13 +844,27 @@ def _demos(task: str, demonstrations: Optional[Demonstrations]) -> Demonstration
     return demonstrations
 
 
-def learn(task: str, demonstrations: Optional[Demonstrations] = None, seed: int = 0):
+def learn(
+    task: Union[str, Task],
+    demonstrations: Optional[Union[Demonstrations, Sequence["Recording"]]] = None,
+    seed: int = 0,
+):
     """A :class:`~skillplan.SkillLibrary` with one skill model (a 3-component GMM over
     the end effector in the object's frame, gripper and time) per skill of ``task``, learned
     from ``demonstrations`` (default: the built-in ones, :data:`BUILTIN_DEMONSTRATIONS`),
-    EM seeded by ``seed``."""
+    EM seeded by ``seed``.
+
+    Given a :class:`Task` or a list of :class:`Recording` (a user's demonstrations), it
+    learns from those recordings through the task's spec instead: ``learn(task,
+    recordings)`` is :func:`learn_recordings`."""
     from ._skill import SkillLibrary
 
+    if isinstance(task, Task) or (
+        isinstance(demonstrations, (list, tuple))
+        and not isinstance(demonstrations, Demonstrations)
+        and all(isinstance(r, Recording) for r in demonstrations)
+    ):
+        return learn_recordings(task, demonstrations or [], seed)
     task = _task(task)
     demos = _demos(task, demonstrations)
     lib = SkillLibrary._wrap(demos._native.learn(check_seed(seed)))
@@ -1207,3 +1221,216 @@ def plot_distances(trial: Dict[str, Any], path: Optional[PathLike] = None):
     if path is not None:
         fig.savefig(os.fspath(path))
     return fig
+
+
+# ---------------------------------------------------------------------------------------
+# Demonstrations as data: a user's recordings of a task spec.
+
+
+def _spec(task: Any) -> Task:
+    if isinstance(task, Task):
+        return task
+    if isinstance(task, str):
+        return Task.builtin(task)
+    raise ValueError(f"task must be a Task or a built-in task's name, got {type(task).__name__}")
+
+
+def _float_array(x: Any, what: str, ndim: int, shape: str) -> np.ndarray:
+    a = np.asarray(x)
+    if a.dtype == np.bool_ or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+        raise ValueError(f"{what} must be a float array of shape {shape}, got dtype {a.dtype}")
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.ndim != ndim:
+        raise ValueError(f"{what} must have shape {shape}, got shape {a.shape}")
+    bad = np.argwhere(~np.isfinite(a))
+    if bad.size:
+        raise ValueError(f"{what}[{', '.join(str(int(i)) for i in bad[0])}] is not finite ({a[tuple(bad[0])]})")
+    return a
+
+
+class Recording:
+    """A demonstration of a :class:`Task` as data: per step the time, the joint values, the
+    gripper command and the object poses, and what the world did (the held object and the
+    mated pairs), inferred from the task's spec where the user did not record it.
+
+    Build one with :meth:`from_arrays` (numpy arrays) or :meth:`from_mcap` (a log as ROS 2
+    records it: ``/joint_states``, objects on ``/tf``, optionally ``/gripper/command``);
+    write one in that layout with :meth:`to_mcap`; learn from several with :func:`learn`.
+
+    Arrays: ``time`` ``(n,)`` s, increasing; ``q`` ``(n, dof)`` in the order of
+    :attr:`Robot.q_names` (the gripper joints included); ``gripper`` ``(n,)`` bool, ``True``
+    closed; ``objects`` ``(n, n_objects, 4, 4)`` homogeneous transforms in the robot's base
+    frame, in the order of :attr:`Task.objects`. An object is held from the step the command
+    is closed and every finger link is within the spec's ``grasp_tolerance`` of it until the
+    command opens; two objects are mated from the step a male mate of one is within its
+    female partner's lock tolerances. Labels (a skill name per step) given by the user take
+    precedence over the spec's segmentation.
+    """
+
+    __slots__ = ("_native", "_task")
+
+    def __init__(self, native: "_native.NativeRecording", task: Task):
+        self._native = native
+        self._task = task
+
+    @classmethod
+    def from_arrays(
+        cls,
+        task: Union[Task, str],
+        time: Any,
+        q: Any,
+        gripper: Any,
+        objects: Any,
+        labels: Optional[Sequence[str]] = None,
+    ) -> "Recording":
+        """A recording of ``task`` from arrays (class doc). Raises ``ValueError`` naming
+        the argument (and the step) on a wrong shape or dtype, a NaN, time that does not
+        increase, a pose that is not a rigid transform or a label that is not a skill."""
+        task = _spec(task)
+        t = _float_array(time, "time", 1, "(n,)")
+        n = t.shape[0]
+        qa = _float_array(q, "q", 2, "(n, dof)")
+        if qa.shape[0] != n:
+            raise ValueError(f"q has {qa.shape[0]} rows, time has {n} steps")
+        g = np.asarray(gripper)
+        if g.dtype != np.bool_:
+            raise ValueError(f"gripper must be a bool array of shape (n,) (True closed), got dtype {g.dtype}")
+        if g.shape != (n,):
+            raise ValueError(f"gripper must have shape ({n},), got {g.shape}")
+        obj = _float_array(objects, "objects", 4, "(n, n_objects, 4, 4)")
+        want = (n, len(task.objects), 4, 4)
+        if obj.shape != want:
+            raise ValueError(
+                f"objects must have shape {want} (objects {', '.join(task.objects)}), got {obj.shape}"
+            )
+        if labels is not None:
+            if isinstance(labels, str):
+                raise ValueError("labels must be a sequence of skill names, one per step")
+            labels = [str(x) for x in labels]
+        native = _native.NativeRecording.from_arrays(
+            task.native, t, qa, [bool(x) for x in g], obj, labels
+        )
+        return cls(native, task)
+
+    @classmethod
+    def from_mcap(
+        cls, task: Union[Task, str], path: PathLike, labels: Optional[Sequence[str]] = None
+    ) -> "Recording":
+        """A recording of ``task`` read from the MCAP log ``path``, recorded as ROS 2 does:
+        one step per ``/joint_states`` message (joints by name), each object the latest
+        ``/tf`` transform at or before the step whose ``child_frame_id`` is its name (in the
+        robot's base frame, or a frame ``/tf_static`` links to it), the gripper command from
+        ``/gripper/command`` (``std_msgs/msg/Bool``) or else from the jaw's motion. Raises
+        ``ValueError`` naming the file and topic (and the joint or object) when the log
+        lacks what is needed, ``FileNotFoundError`` for a missing file."""
+        task = _spec(task)
+        if labels is not None:
+            labels = [str(x) for x in labels]
+        return cls(_native.NativeRecording.from_mcap(task.native, os.fspath(path), labels), task)
+
+    def to_mcap(self, path: PathLike, gripper_command: bool = True, robot_links: bool = True) -> None:
+        """Writes the recording to ``path`` in the layout :meth:`from_mcap` reads (plus
+        ``/robot_description``; the robot's links on ``/tf`` when ``robot_links``; without
+        ``/gripper/command`` when not ``gripper_command``)."""
+        self._native.to_mcap(os.fspath(path), bool(gripper_command), bool(robot_links))
+
+    @property
+    def task(self) -> Task:
+        """The task."""
+        return self._task
+
+    @property
+    def native(self) -> "_native.NativeRecording":
+        """The native recording."""
+        return self._native
+
+    def __len__(self) -> int:
+        return len(self._native)
+
+    @property
+    def time(self) -> np.ndarray:
+        """``(n,)`` s."""
+        return self._native.time
+
+    @property
+    def q(self) -> np.ndarray:
+        """``(n, dof)``."""
+        return self._native.q
+
+    @property
+    def gripper(self) -> np.ndarray:
+        """``(n,)`` bool, ``True`` closed."""
+        return self._native.gripper
+
+    @property
+    def ee(self) -> np.ndarray:
+        """``(n, 4, 4)``: the spec's end frame (FK) in the base frame."""
+        return self._native.ee
+
+    @property
+    def objects(self) -> np.ndarray:
+        """``(n, n_objects, 4, 4)`` in the base frame."""
+        return self._native.objects
+
+    @property
+    def held(self) -> List[Optional[str]]:
+        """The held object's name per step (``None`` when nothing is held)."""
+        names = self._task.objects
+        return [names[i] if i >= 0 else None for i in self._native.held.tolist()]
+
+    @property
+    def held_pose(self) -> np.ndarray:
+        """``(n, 4, 4)``: the held object's pose in the end frame (NaN when none)."""
+        return self._native.held_pose
+
+    @property
+    def mated(self) -> List[List[Tuple[str, str]]]:
+        """The mated ``(male, female)`` object pairs per step."""
+        names = self._task.objects
+        return [[(names[a], names[b]) for a, b in step] for step in self._native.mated]
+
+    @property
+    def labels(self) -> Optional[List[str]]:
+        """The user's labels, if given."""
+        return self._native.labels
+
+    @property
+    def segments(self) -> List[Dict[str, Any]]:
+        """``[{"name", "start", "end"}]`` (steps, end exclusive): the user's labels if given,
+        else the spec's segmentation; runs shorter than 3 steps are dropped."""
+        return self.segments_of(3)
+
+    def segments_of(self, min_len: int) -> List[Dict[str, Any]]:
+        """:attr:`segments` dropping runs shorter than ``min_len`` steps."""
+        min_len = check_int(min_len, "min_len", 1)
+        return [{"name": s, "start": a, "end": b} for s, a, b in self._native.segments(min_len)]
+
+    def __repr__(self) -> str:
+        return f"Recording(task={self._task.name!r}, steps={len(self)})"
+
+
+def learn_recordings(
+    task: Union[Task, str], recordings: Sequence[Recording], seed: int = 0, n_components: int = 3
+):
+    """A :class:`~skillplan.SkillLibrary` with one skill model per skill of ``task``'s chain,
+    learned from the segments of ``recordings`` (:class:`Recording`, all of ``task``), EM
+    seeded by ``seed``."""
+    from ._skill import SkillLibrary
+
+    task = _spec(task)
+    recs = list(recordings)
+    if not recs:
+        raise ValueError("recordings: none given")
+    for i, r in enumerate(recs):
+        if not isinstance(r, Recording):
+            raise ValueError(f"recordings[{i}] must be a Recording, got {type(r).__name__}")
+    native = _native.learn_recordings(
+        task.native,
+        [r.native for r in recs],
+        check_seed(seed),
+        check_int(n_components, "n_components", 1),
+    )
+    return SkillLibrary._wrap(native)
+
+
+__all__ += ["Recording", "learn_recordings"]

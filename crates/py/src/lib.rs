@@ -18,6 +18,7 @@
 use pyo3::prelude::*;
 
 mod arm;
+mod arm_recording;
 mod arm_spec;
 mod arm_tasks;
 mod arrays;
@@ -39,6 +40,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     needle::register(m)?;
     arm::register(m)?;
     arm_spec::register(m)?;
+    arm_recording::register(m)?;
     arm_tasks::register(m)?;
     plan::register(m)?;
     record::register(m)?;

@@ -1,0 +1,282 @@
+//! Recordings of a task spec ([`skillplan_sim::arm::world::Recording`]): from arrays, from
+//! an MCAP log as ROS 2 records it ([`skillplan_sim::record::ros`]), written in that
+//! layout, and learned from ([`skillplan_sim::arm::world::learn`]). Conversions only.
+//!
+//! Arrays: `time` `(n,)`, `q` `(n, dof)`, `gripper` `(n,)` bool (closed), `objects`
+//! `(n, n_objects, 4, 4)` homogeneous transforms in the base frame.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use numpy::ndarray::{Array1, Array2, Array3, Array4, s};
+use numpy::prelude::*;
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray4};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyList;
+use skillplan_sim::arm::execute::Gripper;
+use skillplan_sim::arm::skills::LearnConfig;
+use skillplan_sim::arm::world::{Recording, TaskModel, learn};
+use skillplan_sim::record::ros::{self, RosWriteOptions};
+
+use crate::arm::{homogeneous, pose_from_view};
+use crate::arm_spec::PyTaskSpec;
+use crate::errors::{detached_sim, sim_to_py};
+use crate::skill::PySkillLibrary;
+
+/// A recording with the compiled task it belongs to.
+#[pyclass(module = "skillplan._native", name = "NativeRecording", frozen)]
+#[derive(Debug)]
+pub(crate) struct PyRecording {
+    model: Arc<TaskModel>,
+    rec: Recording,
+}
+
+fn compile(spec: &PyTaskSpec) -> PyResult<Arc<TaskModel>> {
+    TaskModel::new(spec.spec.clone())
+        .map(Arc::new)
+        .map_err(sim_to_py)
+}
+
+fn shape_err(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(format!("internal shape error: {e}"))
+}
+
+#[pymethods]
+impl PyRecording {
+    /// [`Recording::from_arrays`] (GIL released for the inference).
+    #[staticmethod]
+    #[pyo3(signature = (task, time, q, gripper, objects, labels=None))]
+    fn from_arrays(
+        py: Python<'_>,
+        task: &PyTaskSpec,
+        time: PyReadonlyArray1<'_, f64>,
+        q: PyReadonlyArray2<'_, f64>,
+        gripper: Vec<bool>,
+        objects: PyReadonlyArray4<'_, f64>,
+        labels: Option<Vec<String>>,
+    ) -> PyResult<Self> {
+        let model = compile(task)?;
+        let time = time.as_array().to_vec();
+        let q: Vec<f64> = q.as_array().iter().copied().collect();
+        let gripper: Vec<Gripper> = gripper
+            .into_iter()
+            .map(|c| if c { Gripper::Close } else { Gripper::Open })
+            .collect();
+        let v = objects.as_array();
+        let (n, m) = (v.shape()[0], v.shape()[1]);
+        let mut poses = Vec::with_capacity(n * m);
+        for i in 0..n {
+            for o in 0..m {
+                poses.push(pose_from_view(
+                    v.slice(s![i, o, .., ..]),
+                    &format!("objects[{i}, {o}]"),
+                )?);
+            }
+        }
+        let mdl = model.clone();
+        let rec = detached_sim(py, move || {
+            Recording::from_arrays(&mdl, &time, &q, &gripper, &poses, labels)
+        })?;
+        Ok(PyRecording { model, rec })
+    }
+
+    /// [`ros::read_recording`] (GIL released), with the user's `labels` if given.
+    #[staticmethod]
+    #[pyo3(signature = (task, path, labels=None))]
+    fn from_mcap(
+        py: Python<'_>,
+        task: &PyTaskSpec,
+        path: PathBuf,
+        labels: Option<Vec<String>>,
+    ) -> PyResult<Self> {
+        let model = compile(task)?;
+        let mdl = model.clone();
+        let rec = detached_sim(py, move || {
+            let rec = ros::read_recording(&mdl, &path)?;
+            match labels {
+                Some(l) => rec.with_labels(&mdl, l),
+                None => Ok(rec),
+            }
+        })?;
+        Ok(PyRecording { model, rec })
+    }
+
+    /// [`ros::save_recording`] (GIL released).
+    #[pyo3(signature = (path, gripper_command=true, robot_links=true))]
+    fn to_mcap(
+        &self,
+        py: Python<'_>,
+        path: PathBuf,
+        gripper_command: bool,
+        robot_links: bool,
+    ) -> PyResult<()> {
+        let opts = RosWriteOptions {
+            gripper_command,
+            robot_links,
+            ..RosWriteOptions::default()
+        };
+        detached_sim(py, || {
+            ros::save_recording(&path, &self.model, &self.rec, &opts)
+        })
+    }
+
+    /// The task's spec.
+    #[getter]
+    fn task(&self) -> PyTaskSpec {
+        PyTaskSpec {
+            spec: self.model.spec().clone(),
+        }
+    }
+
+    fn __len__(&self) -> usize {
+        self.rec.len()
+    }
+
+    #[getter]
+    fn time<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        Array1::from(self.rec.time.clone())
+            .into_pyarray(py)
+            .into_any()
+    }
+
+    #[getter]
+    fn q<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let dof = self.model.robot().dof();
+        let flat: Vec<f64> = self.rec.q.iter().flatten().copied().collect();
+        Ok(Array2::from_shape_vec((self.rec.len(), dof), flat)
+            .map_err(shape_err)?
+            .into_pyarray(py)
+            .into_any())
+    }
+
+    #[getter]
+    fn gripper<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        let v: Vec<bool> = self
+            .rec
+            .gripper
+            .iter()
+            .map(|g| *g == Gripper::Close)
+            .collect();
+        Array1::from(v).into_pyarray(py).into_any()
+    }
+
+    #[getter]
+    fn ee<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let flat: Vec<f64> = self.rec.ee.iter().flat_map(homogeneous).collect();
+        Ok(Array3::from_shape_vec((self.rec.len(), 4, 4), flat)
+            .map_err(shape_err)?
+            .into_pyarray(py)
+            .into_any())
+    }
+
+    #[getter]
+    fn objects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let m = self.model.objects().len();
+        let flat: Vec<f64> = self
+            .rec
+            .objects
+            .iter()
+            .flatten()
+            .flat_map(homogeneous)
+            .collect();
+        Ok(Array4::from_shape_vec((self.rec.len(), m, 4, 4), flat)
+            .map_err(shape_err)?
+            .into_pyarray(py)
+            .into_any())
+    }
+
+    /// The held object's index per step, -1 when none.
+    #[getter]
+    fn held<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        let v: Vec<i64> = self
+            .rec
+            .held
+            .iter()
+            .map(|h| h.map_or(-1, |(o, _)| o as i64))
+            .collect();
+        Array1::from(v).into_pyarray(py).into_any()
+    }
+
+    /// The held object's pose in the end frame per step, `(n, 4, 4)`, NaN when none.
+    #[getter]
+    fn held_pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let flat: Vec<f64> = self
+            .rec
+            .held
+            .iter()
+            .flat_map(|h| h.map_or([f64::NAN; 16], |(_, p)| homogeneous(&p)))
+            .collect();
+        Ok(Array3::from_shape_vec((self.rec.len(), 4, 4), flat)
+            .map_err(shape_err)?
+            .into_pyarray(py)
+            .into_any())
+    }
+
+    /// The mated `(male, female)` object index pairs per step.
+    #[getter]
+    fn mated(&self) -> Vec<Vec<(usize, usize)>> {
+        self.rec.mates.clone()
+    }
+
+    #[getter]
+    fn labels(&self) -> Option<Vec<String>> {
+        self.rec.labels.clone()
+    }
+
+    /// `[(skill, start, end)]` ([`Recording::segments`]).
+    fn segments(&self, min_len: usize) -> PyResult<Vec<(String, usize, usize)>> {
+        self.rec.segments(&self.model, min_len).map_err(sim_to_py)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "NativeRecording({:?}, {} steps)",
+            self.model.spec().name,
+            self.rec.len()
+        )
+    }
+}
+
+/// [`learn`] of `task` from `recordings` (GIL released): EM seeded by `seed`, `n_components`
+/// per skill, segments shorter than `min_len` dropped. Errors: a recording of another task.
+#[pyfunction]
+#[pyo3(signature = (task, recordings, seed=0, n_components=3, min_len=3))]
+fn learn_recordings(
+    py: Python<'_>,
+    task: &PyTaskSpec,
+    recordings: &Bound<'_, PyList>,
+    seed: u64,
+    n_components: usize,
+    min_len: usize,
+) -> PyResult<PySkillLibrary> {
+    let model = compile(task)?;
+    let mut recs = Vec::with_capacity(recordings.len());
+    for (i, r) in recordings.iter().enumerate() {
+        let r = r
+            .cast::<PyRecording>()
+            .map_err(|_| PyValueError::new_err(format!("recordings[{i}] is not a Recording")))?;
+        let r = r.get();
+        if r.model.spec() != model.spec() {
+            return Err(PyValueError::new_err(format!(
+                "recordings[{i}] is a recording of task '{}', not of '{}'",
+                r.model.spec().name,
+                model.spec().name
+            )));
+        }
+        recs.push(r.rec.clone());
+    }
+    let cfg = LearnConfig {
+        seed,
+        n_components,
+        min_len,
+        ..LearnConfig::default()
+    };
+    detached_sim(py, || learn(&model, &recs, &cfg)).map(|inner| PySkillLibrary { inner })
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyRecording>()?;
+    m.add_function(wrap_pyfunction!(learn_recordings, m)?)?;
+    Ok(())
+}
