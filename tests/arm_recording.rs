@@ -22,7 +22,9 @@ use skillplan::sim::arm::skills::{DemoConfig, Demonstration, Task, demonstration
 use skillplan::sim::arm::spec::TaskSpec;
 use skillplan::sim::arm::world::{Recording, TaskModel, gripper_from_jaw};
 use skillplan::sim::record::LogWriter;
-use skillplan::sim::record::msgs::{Header, JointState, TfMessage, Transform, TransformStamped};
+use skillplan::sim::record::msgs::{
+    Header, JointState, StringMsg, TfMessage, Transform, TransformStamped,
+};
 use skillplan::sim::record::ros::{self, RosWriteOptions};
 
 struct Arrays {
@@ -481,6 +483,44 @@ fn ros_logs_errors_and_frames() {
         "{m}"
     );
 
+    // A quaternion that is not a rotation, and a command topic of another type.
+    let mut skew = tf(&base, "vise", 10_001_000, [0.4, 0.3, 0.06]);
+    skew.transform.rotation = [0.0, 0.0, 0.0, 2.0];
+    write_log(&path, |w| {
+        steps(
+            w,
+            &[
+                tf(&base, "sander", 10_001_000, [0.4, 0.0, 0.05]),
+                skew.clone(),
+            ],
+        )
+    });
+    let m = ros::read_recording(&model, &path).unwrap_err().to_string();
+    assert!(
+        m.contains("object 'vise'") && m.contains("not a rotation"),
+        "{m}"
+    );
+    write_log(&path, |w| {
+        w.write(
+            ros::GRIPPER_COMMAND,
+            0,
+            &StringMsg {
+                data: "close".into(),
+            },
+        )
+        .unwrap();
+        steps(
+            w,
+            &[
+                tf(&base, "sander", 10_001_000, [0.4, 0.0, 0.05]),
+                tf(&base, "vise", 10_001_000, [0.4, 0.3, 0.06]),
+            ],
+        );
+    });
+    let e = ros::read_recording(&model, &path).unwrap_err();
+    assert!(matches!(e, Error::UnknownSchema { .. }), "{e}");
+    assert!(e.to_string().contains("std_msgs/msg/Bool"), "{e}");
+
     // `world` above the base, shifted by 1 m in x: objects given in `world` land in the base.
     write_log(&path, |w| {
         w.write(
@@ -518,3 +558,60 @@ fn ros_logs_errors_and_frames() {
 const JS: &str = ros::JOINT_STATES;
 const TF: &str = ros::TF;
 const TF_STATIC: &str = ros::TF_STATIC;
+
+/// With the physics as the user's tracker (rapier's object poses after each step, not the
+/// demonstrator's replica: the fingers push the object as they close, a mated link settles
+/// on its face), the inferred grasp is rapier's own (the same finger rule on the same
+/// poses; asserted on 99% of the steps, measured on all 4064 assembly and 3346 workshop
+/// steps of 4 demonstrations each), the mates at the end are rapier's, and the segments stay
+/// within 2 steps of the demonstrator's (measured: at most 1 step, where the physics' pose
+/// crosses a predicate's threshold a step before or after the replica's).
+#[test]
+fn physics_poses_give_the_physics_grasp_and_the_demonstrators_segments() {
+    use skillplan::sim::arm::execute::{ExecuteConfig, execute};
+    use skillplan::sim::arm::skills::DEMO_DT;
+    for task in [Task::Assembly, Task::Workshop] {
+        let model = model(task);
+        let robot = task.robot().unwrap();
+        let demos = demonstrations(task, &robot, 4, 21, &DemoConfig::default()).unwrap();
+        let (mut steps, mut held_ok, mut worst) = (0, 0, 0);
+        for (k, d) in demos.iter().enumerate() {
+            let mut a = arrays(d);
+            let cfg = ExecuteConfig {
+                trace: true,
+                ..ExecuteConfig::default()
+            };
+            let report = execute(&robot, &d.cell, &a.q, &a.gripper, DEMO_DT, &cfg).unwrap();
+            a.objects = report.trace.iter().flatten().copied().collect();
+            let rec = from_arrays(&model, &a).unwrap();
+            for i in 0..rec.len() {
+                let physics = report
+                    .grasps
+                    .iter()
+                    .find(|g| g.step <= i && g.released.is_none_or(|r| i < r))
+                    .map(|g| g.object);
+                if rec.held[i].map(|h| h.0) == physics {
+                    held_ok += 1;
+                }
+            }
+            steps += rec.len();
+            assert_eq!(
+                rec.mates.last().unwrap(),
+                &report.mated,
+                "{task:?} demo {k}"
+            );
+            let theirs = Recording::from_demonstration(&model, d).unwrap();
+            let a = rec.segments(&model, 3).unwrap();
+            let b = theirs.segments(&model, 3).unwrap();
+            assert!(
+                close_segments(&a, &b, 2, &mut worst),
+                "{task:?} demo {k}:\n physics {a:?}\n replica {b:?}"
+            );
+        }
+        eprintln!(
+            "{task:?} (rapier poses): held agrees with rapier's grasps on {held_ok}/{steps} \
+             steps; segments at most {worst} steps from the demonstrator's"
+        );
+        assert!(held_ok * 100 >= steps * 99, "{task:?}: {held_ok}/{steps}");
+    }
+}
