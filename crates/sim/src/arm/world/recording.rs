@@ -5,7 +5,7 @@
 //! object poses per step; an MCAP log as ROS 2 records it is read into the same arrays by
 //! `record::ros`). From a user's data the end frame comes from forward kinematics, the
 //! gripper joints' values from `q`, and what was not recorded is inferred from the spec
-//! (the held object and the mated pairs; see the `infer` rules in [`Recording::from_arrays`]).
+//! (the held object and the mated pairs; the rules are in [`Recording::from_arrays`]).
 //! Labels given by the user take precedence over the spec's segmentation.
 
 use nalgebra::Isometry3;
