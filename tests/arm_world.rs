@@ -241,3 +241,46 @@ fn learned_starts_map_a_demonstration_onto_its_own_end() {
         }
     }
 }
+
+#[test]
+fn the_spec_replica_steps_as_the_built_in_one() {
+    use skillplan::sim::arm::world::Replica as SpecReplica;
+    // Driven by a demonstration's commands and joint values (and seeing the objects not in
+    // hand where it recorded them), the spec's kinematic world grasps, carries and mates on
+    // the same steps as the built-in replica that recorded it, and its jaw takes the same
+    // values.
+    for task in [Task::Assembly, Task::Workshop] {
+        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+        let robot = task.robot().unwrap();
+        let coded = Replica::new(task, &robot).unwrap();
+        let replica = SpecReplica::new(&model).unwrap();
+        for d in demonstrations(task, &robot, 3, 31, &DemoConfig::default()).unwrap() {
+            let mut s = replica.start(d.steps[0].objects.clone());
+            for (i, step) in d.steps.iter().enumerate().skip(1) {
+                // Objects not in hand are where the recording saw them (the demonstrator
+                // looks before it grasps: a resting link may have rolled a little).
+                for o in 0..s.objects.len() {
+                    if s.held.map(|h| h.0) != Some(o) {
+                        s.objects[o] = d.steps[i - 1].objects[o];
+                    }
+                }
+                let mut q = step.q.clone();
+                replica.step(&model, &mut s, step.gripper, &mut q, 0.01);
+                let p = &step.predicates;
+                assert_eq!(
+                    s.held.map(|h| h.0),
+                    p.grasped.then_some(0),
+                    "{task:?} step {i}"
+                );
+                assert_eq!(!s.mates.is_empty(), p.mated, "{task:?} step {i}");
+                let k = coded.jaw_index();
+                assert!((q[k] - step.q[k]).abs() < 1e-12, "{task:?} step {i}: jaw");
+                if p.grasped {
+                    let held = s.objects[0].translation.vector;
+                    let rec = step.objects[0].translation.vector;
+                    assert!((held - rec).norm() < 1e-9, "{task:?} step {i}: held object");
+                }
+            }
+        }
+    }
+}

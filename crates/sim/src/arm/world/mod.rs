@@ -20,6 +20,7 @@ mod infer;
 mod learn;
 mod predicates;
 mod recording;
+mod replica;
 
 use nalgebra::{Isometry3, UnitQuaternion};
 
@@ -32,6 +33,7 @@ pub use learn::{
 };
 pub use predicates::Predicate;
 pub use recording::Recording;
+pub use replica::{Replica, ReplicaState};
 
 use crate::arm::execute::Gripper;
 use crate::arm::model::Robot;
