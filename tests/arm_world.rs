@@ -284,3 +284,42 @@ fn the_spec_replica_steps_as_the_built_in_one() {
         }
     }
 }
+
+#[test]
+fn spec_scenes_are_the_workcells() {
+    // Random placements drawn from the spec's ranges are the built-in workcells' placements
+    // (the same streams and rule), and the spec's obstacles are the workcell's.
+    for task in [Task::Assembly, Task::Workshop] {
+        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+        for seed in [0, 7, 1000, 1019, 3005] {
+            let ours = model.random_scene(seed).unwrap();
+            let cell = task.random_cell(seed).unwrap();
+            assert_eq!(ours.len(), cell.objects.len());
+            for (a, b) in ours.iter().zip(&cell.objects) {
+                assert!((a.translation.vector - b.pose.translation.vector).norm() < 1e-12);
+                assert!(a.rotation.angle_to(&b.pose.rotation) < 1e-12);
+            }
+            let scene = model.static_scene(&ours, &[]).unwrap();
+            let theirs = cell.static_scene().unwrap();
+            assert_eq!(scene.obstacles().len(), theirs.obstacles().len());
+            for (a, b) in scene.obstacles().iter().zip(theirs.obstacles()) {
+                assert_eq!(a.name, b.name);
+                assert!((a.pose.translation.vector - b.pose.translation.vector).norm() < 1e-12);
+                assert_eq!(a.shapes.len(), b.shapes.len());
+                for ((pa, sa), (pb, sb)) in a.shapes.iter().zip(&b.shapes) {
+                    assert_eq!(sa, sb);
+                    assert!((pa.translation.vector - pb.translation.vector).norm() < 1e-12);
+                    assert!(pa.rotation.angle_to(&pb.rotation) < 1e-7);
+                }
+            }
+        }
+    }
+    // A spec without placements says which object lacks one.
+    let mut spec = TaskSpec::builtin("workshop").unwrap();
+    spec.objects[1].placement = None;
+    let model = TaskModel::new(spec).unwrap();
+    match model.random_scene(0) {
+        Err(skillplan::sim::Error::Spec { key, .. }) => assert_eq!(key, "objects[1].placement"),
+        other => panic!("{other:?}"),
+    }
+}

@@ -21,6 +21,7 @@ mod learn;
 mod predicates;
 mod recording;
 mod replica;
+mod scene;
 
 use nalgebra::{Isometry3, UnitQuaternion};
 
