@@ -323,3 +323,59 @@ fn spec_scenes_are_the_workcells() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn a_task_is_planned_from_its_spec_alone() {
+    use skillplan::sim::arm::collision::RobotCollider;
+    use skillplan::sim::arm::plan::PlanConfig;
+    use skillplan::sim::arm::world::plan::plan_chain;
+    use skillplan::sim::arm::world::{Recording, learn as learn_spec, learn_starts};
+    // The chain planned through core's run_chain from the compiled spec, the learned
+    // models and the learned starts only (no built-in task code in the loop): every skill
+    // is planned and ends with what the spec says it is for (its `done`, or its effects),
+    // in the spec's kinematic world. (The physics' judgement is still the built-in code's.)
+    for (task, seed) in [(Task::Workshop, 3001), (Task::Assembly, 3001)] {
+        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+        let robot = model.robot().clone();
+        let collider = RobotCollider::new(&robot).unwrap();
+        let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default()).unwrap();
+        let recs: Vec<Recording> = demos
+            .iter()
+            .map(|d| Recording::from_demonstration(&model, d).unwrap())
+            .collect();
+        let lib = learn_spec(&model, &recs, &Default::default()).unwrap();
+        let starts = learn_starts(&model, &recs, 3).unwrap();
+        let objects = model.random_scene(seed).unwrap();
+        let run = plan_chain(
+            &model,
+            &collider,
+            &lib,
+            &starts,
+            objects,
+            &PlanConfig::default(),
+        )
+        .unwrap();
+        assert!(run.failure.is_none(), "{task:?}: {:?}", run.failure);
+        assert_eq!(run.actions.len(), model.spec().task.chain.len());
+        for a in &run.actions {
+            let skill = model.skill(&a.action).unwrap();
+            let done = skill
+                .spec
+                .done
+                .clone()
+                .unwrap_or(skill.spec.effects.clone());
+            let r = &a.rollout;
+            let n = r.steps() - 1;
+            let w = &r.world[n];
+            let view = View {
+                ee: &r.ee[n],
+                gripper: r.gripper[n],
+                jaw: &w.jaw,
+                objects: &w.objects,
+                held: w.held,
+                mates: &w.mates,
+            };
+            assert!(model.holds(&done, &view), "{task:?} {}: {done:?}", a.action);
+        }
+    }
+}

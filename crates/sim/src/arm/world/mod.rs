@@ -18,6 +18,7 @@ mod features;
 mod frames;
 mod infer;
 mod learn;
+pub mod plan;
 mod predicates;
 mod recording;
 mod replica;
