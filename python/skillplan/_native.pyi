@@ -481,6 +481,17 @@ class NativeArmDemonstrations:
     ) -> Dict[str, Any]: ...
 
 def arm_task_skills(task: str) -> List[str]: ...
+def plan_task(
+    task: NativeTaskSpec,
+    library: NativeSkillLibrary,
+    recordings: List[Any],
+    seed: int,
+    *,
+    n_samples: Optional[int] = None,
+    n_iter: Optional[int] = None,
+    plan_seed: int = 0,
+    effects: bool = True,
+) -> Dict[str, Any]: ...
 
 # --- record (crates/py/src/record.rs) -------------------------------------------------------
 

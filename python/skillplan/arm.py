@@ -1462,4 +1462,43 @@ def learn_recordings(
     return SkillLibrary._wrap(native)
 
 
-__all__ += ["Recording", "learn_recordings"]
+def plan(
+    task: Union[Task, str],
+    skills,
+    recordings: Sequence[Recording],
+    seed: int,
+    *,
+    n_samples: Optional[int] = None,
+    n_iter: Optional[int] = None,
+    plan_seed: int = 0,
+    effects: bool = True,
+) -> Dict[str, Any]:
+    """``task``'s chain planned from its spec alone on the random scene of ``seed`` (the
+    spec's placement ranges): each skill with ``skills`` (a :class:`~skillplan.SkillLibrary`
+    learned from ``recordings``, e.g. by :func:`learn`), its search started where its
+    segments of ``recordings`` ended, the next skill's model as its goal. Planned in the
+    spec's kinematic world, not executed in the physics (that is still the built-in tasks'
+    :func:`run_task`).
+
+    Returns ``{"task", "seed", "completed", "failure", "skills": [{"name", "goal", "costs",
+    "q" (n, dof), "gripper" (n,) bool, "ee" (n, 4, 4), "held" (the object held at the end or
+    None), "done" (whether the skill's ``done`` literals hold at its end)}]}``.
+    """
+    task = _spec(task)
+    recs = list(recordings)
+    for i, r in enumerate(recs):
+        if not isinstance(r, Recording):
+            raise ValueError(f"recordings[{i}] must be a Recording, got {type(r).__name__}")
+    return _native.plan_task(
+        task.native,
+        skills._native,
+        [r.native for r in recs],
+        check_seed(seed),
+        n_samples=None if n_samples is None else check_int(n_samples, "n_samples", 2),
+        n_iter=None if n_iter is None else check_int(n_iter, "n_iter", 1),
+        plan_seed=check_seed(plan_seed),
+        effects=bool(effects),
+    )
+
+
+__all__ += ["Recording", "learn_recordings", "plan"]

@@ -88,3 +88,23 @@ def test_files(tmp_path):
     bad.write_text('schema = 1\nname = "x"\n[robot]\nurdf = 3\n')
     with pytest.raises(ValueError, match=r"bad\.toml: robot\.urdf: invalid type"):
         arm.Task.load(bad)
+
+
+def test_a_task_is_planned_from_its_spec_and_recordings():
+    # Recordings (arrays, as a user gives them), skills learned through the spec, and the
+    # chain planned from the spec alone: every skill planned and done at its end.
+    task = arm.Task.builtin("workshop")
+    recs = []
+    for d in arm.demonstrate("workshop", n=4, seed=11):
+        recs.append(arm.Recording.from_arrays(task, d["time"], d["q"], d["gripper"], d["objects"]))
+    skills = arm.learn(task, recs)
+    out = arm.plan(task, skills, recs, 3001)
+    assert out["completed"] and out["failure"] is None
+    assert [s["name"] for s in out["skills"]] == task.chain
+    for s in out["skills"]:
+        assert s["done"], s["name"]
+        n = len(s["gripper"])
+        assert s["q"].shape == (n, 7) and s["ee"].shape == (n, 4, 4)
+    assert out["skills"][-1]["held"] == "sander"
+    with pytest.raises(ValueError, match="recordings"):
+        arm.plan(task, skills, [], 3001)

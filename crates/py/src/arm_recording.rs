@@ -13,10 +13,10 @@ use numpy::prelude::*;
 use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray4};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyList;
+use pyo3::types::{PyDict, PyList};
 use skillplan_sim::arm::execute::Gripper;
 use skillplan_sim::arm::skills::LearnConfig;
-use skillplan_sim::arm::world::{Recording, TaskModel, learn};
+use skillplan_sim::arm::world::{Recording, TaskModel, View, learn, learn_starts};
 use skillplan_sim::record::ros::{self, RosWriteOptions};
 
 use crate::arm::{homogeneous, pose_from_view};
@@ -275,8 +275,129 @@ fn learn_recordings(
     detached_sim(py, || learn(&model, &recs, &cfg)).map(|inner| PySkillLibrary { inner })
 }
 
+/// The recordings of `task` in a Python list, checked to be of that task.
+fn recordings_of(model: &TaskModel, recordings: &Bound<'_, PyList>) -> PyResult<Vec<Recording>> {
+    let mut recs = Vec::with_capacity(recordings.len());
+    for (i, r) in recordings.iter().enumerate() {
+        let r = r
+            .cast::<PyRecording>()
+            .map_err(|_| PyValueError::new_err(format!("recordings[{i}] is not a Recording")))?;
+        let r = r.get();
+        if r.model.spec() != model.spec() {
+            return Err(PyValueError::new_err(format!(
+                "recordings[{i}] is a recording of task '{}', not of '{}'",
+                r.model.spec().name,
+                model.spec().name
+            )));
+        }
+        recs.push(r.rec.clone());
+    }
+    if recs.is_empty() {
+        return Err(PyValueError::new_err("recordings: none given"));
+    }
+    Ok(recs)
+}
+
+/// [`plan_chain`](skillplan_sim::arm::world::plan::plan_chain): `task`'s chain planned on
+/// the random scene of `seed` with `library`, each skill's search started where the skill's
+/// segments of `recordings` ended (GIL released). Not executed in the physics. Returns
+/// `{"task", "seed", "completed", "failure", "skills": [{"name", "goal", "costs", "q" (n, dof),
+/// "gripper" (n,) bool, "ee" (n, 4, 4), "held", "done"}]}`.
+#[pyfunction]
+#[pyo3(signature = (task, library, recordings, seed, *, n_samples=None, n_iter=None,
+    plan_seed=0, effects=true))]
+fn plan_task<'py>(
+    py: Python<'py>,
+    task: &PyTaskSpec,
+    library: &PySkillLibrary,
+    recordings: &Bound<'py, PyList>,
+    seed: u64,
+    n_samples: Option<usize>,
+    n_iter: Option<usize>,
+    plan_seed: u64,
+    effects: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    use skillplan_sim::arm::collision::RobotCollider;
+    use skillplan_sim::arm::plan::PlanConfig;
+    let model = compile(task)?;
+    let recs = recordings_of(&model, recordings)?;
+    let mut cfg = PlanConfig::default();
+    if let Some(n) = n_samples.filter(|&n| n >= 2) {
+        cfg.cem.n_samples = n;
+    }
+    if let Some(n) = n_iter.filter(|&n| n >= 1) {
+        cfg.cem.n_iter = n;
+    }
+    cfg.cem.seed = plan_seed;
+    cfg.effects = effects;
+    let lib = library.inner.clone();
+    let run = detached_sim(py, || {
+        let collider = RobotCollider::new(model.robot())?;
+        let starts = learn_starts(&model, &recs, LearnConfig::default().min_len)?;
+        let objects = model.random_scene(seed)?;
+        skillplan_sim::arm::world::plan::plan_chain(&model, &collider, &lib, &starts, objects, &cfg)
+    })?;
+    let out = PyDict::new(py);
+    out.set_item("task", &model.spec().name)?;
+    out.set_item("seed", seed)?;
+    out.set_item("completed", run.completed())?;
+    out.set_item(
+        "failure",
+        run.failure
+            .as_ref()
+            .map(|f| format!("{}: {}", f.action, f.error)),
+    )?;
+    let skills = PyList::empty(py);
+    let dof = model.robot().dof();
+    for a in &run.actions {
+        let r = &a.rollout;
+        let n = r.steps();
+        let d = PyDict::new(py);
+        d.set_item("name", &a.action)?;
+        d.set_item("goal", a.goal.clone())?;
+        d.set_item("costs", a.cem.costs())?;
+        d.set_item(
+            "q",
+            Array2::from_shape_vec((n, dof), r.q.clone())
+                .expect("steps x dof")
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "gripper",
+            r.gripper
+                .iter()
+                .map(|g| *g == Gripper::Close)
+                .collect::<Vec<_>>(),
+        )?;
+        let flat: Vec<f64> = r.ee.iter().flat_map(homogeneous).collect();
+        let ee = Array3::from_shape_vec((n, 4, 4), flat).expect("n x 4 x 4");
+        d.set_item("ee", ee.into_pyarray(py))?;
+        let w = &r.world[n - 1];
+        d.set_item("held", w.held.map(|(h, _)| model.objects()[h].name.clone()))?;
+        let skill = model.skill(&a.action).map_err(sim_to_py)?;
+        let done = skill
+            .spec
+            .done
+            .clone()
+            .unwrap_or(skill.spec.effects.clone());
+        let view = View {
+            ee: &r.ee[n - 1],
+            gripper: r.gripper[n - 1],
+            jaw: &w.jaw,
+            objects: &w.objects,
+            held: w.held,
+            mates: &w.mates,
+        };
+        d.set_item("done", model.holds(&done, &view))?;
+        skills.append(d)?;
+    }
+    out.set_item("skills", skills)?;
+    Ok(out)
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyRecording>()?;
     m.add_function(wrap_pyfunction!(learn_recordings, m)?)?;
+    m.add_function(wrap_pyfunction!(plan_task, m)?)?;
     Ok(())
 }
