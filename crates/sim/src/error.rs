@@ -259,6 +259,7 @@ pub enum Error {
 
 impl Error {
     /// An MCAP log error of `path`.
+    #[cfg(feature = "record")]
     pub(crate) fn mcap(path: &std::path::Path, message: impl Into<String>) -> Self {
         Error::Mcap {
             path: path.to_path_buf(),
@@ -268,6 +269,7 @@ impl Error {
 }
 
 /// Reads a whole file, naming it on failure.
+#[cfg(any(feature = "needle", feature = "arm"))]
 pub(crate) fn read_text(path: &std::path::Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|source| Error::Io {
         path: path.to_path_buf(),
@@ -276,6 +278,7 @@ pub(crate) fn read_text(path: &std::path::Path) -> Result<String> {
 }
 
 /// Writes a whole file, naming it on failure.
+#[cfg(feature = "needle")]
 pub(crate) fn write_text(path: &std::path::Path, text: &str) -> Result<()> {
     std::fs::write(path, text).map_err(|source| Error::Io {
         path: path.to_path_buf(),

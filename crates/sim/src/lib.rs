@@ -5,10 +5,17 @@
 //! - [`needle`]: the Needle Master game, faithful enough to replay recorded human trials.
 //! - [`arm`]: arm workcells (WAM assembly, UR5 workshop).
 //! - [`record`]: MCAP logs (ROS 2 messages) of demonstrations, plans and planner traces.
+//!
+//! Each world is a cargo feature of the same name (`needle`, `arm`, `record`; all on by
+//! default). `needle` alone compiles the game without rapier, parry, urdf-rs or mcap;
+//! `record` reads and writes the logs of whichever of `needle` and `arm` are on.
 
+#[cfg(feature = "arm")]
 pub mod arm;
 pub mod error;
+#[cfg(feature = "needle")]
 pub mod needle;
+#[cfg(feature = "record")]
 pub mod record;
 
 pub use error::{Error, Result};

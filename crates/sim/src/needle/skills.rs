@@ -25,6 +25,8 @@ use super::game::{Game, Medium, Needle, World};
 use super::level::{Gate, Level, wrap_pi};
 use super::trial::Trial;
 use crate::error::{Error, Result};
+#[cfg(feature = "record")]
+use crate::record::is_mcap;
 
 /// The five actions of a Needle Master task.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -580,7 +582,8 @@ pub fn pairs(data: &[(Level, Vec<Trial>)]) -> Vec<(&Level, &Trial)> {
 /// Reads the level and trial files of a data folder (`environment_<L>.txt`,
 /// `trial_<L>_<ms>.csv`) and the MCAP demonstrations in it (`*.mcap`, see
 /// [`crate::record::needle`]) for the levels `keep` accepts; a damaged MCAP file's warning
-/// goes to stderr (see [`load_demonstrations_reporting`]).
+/// goes to stderr (see [`load_demonstrations_reporting`]). Reading MCAP files needs the
+/// crate's `record` feature; without it an MCAP file among those asked is an error.
 pub fn load_demonstrations(
     dir: &Path,
     keep: impl Fn(usize) -> bool,
@@ -615,7 +618,7 @@ pub fn load_demonstrations_reporting(
             })?
             .path();
         let level = Trial::level_of(&p);
-        if crate::record::is_mcap(&p) {
+        if is_mcap(&p) {
             if level.is_none_or(&keep) {
                 mcaps.push((level, p));
             }
@@ -635,15 +638,12 @@ pub fn load_demonstrations_reporting(
     }
     mcaps.sort_by(|a, b| a.1.cmp(&b.1));
     for (l, p) in mcaps {
-        let demo = crate::record::needle::read_trial(&p)?;
-        if let Some(w) = demo.warning(&p) {
-            warn(w);
-        }
+        let (level, trial) = read_mcap_trial(&p, warn)?;
         match out
             .iter_mut()
-            .find(|(n, lv, _)| l.is_some() && *n == l && *lv == demo.level)
+            .find(|(n, lv, _)| l.is_some() && *n == l && *lv == level)
         {
-            Some((_, _, ts)) => ts.push(demo.trial),
+            Some((_, _, ts)) => ts.push(trial),
             None => {
                 let at = out
                     .iter()
@@ -653,7 +653,7 @@ pub fn load_demonstrations_reporting(
                         (None, _) => false,
                     })
                     .unwrap_or(out.len());
-                out.insert(at, (l, demo.level, vec![demo.trial]));
+                out.insert(at, (l, level, vec![trial]));
             }
         }
     }
@@ -667,6 +667,36 @@ pub fn load_demonstrations_reporting(
         });
     }
     Ok(out.into_iter().map(|(_, l, t)| (l, t)).collect())
+}
+
+/// Reads an MCAP demonstration of a data folder, handing its warning (if damaged) to
+/// `warn`.
+#[cfg(feature = "record")]
+fn read_mcap_trial(path: &Path, warn: &mut dyn FnMut(String)) -> Result<(Level, Trial)> {
+    let demo = crate::record::needle::read_trial(path)?;
+    if let Some(w) = demo.warning(path) {
+        warn(w);
+    }
+    Ok((demo.level, demo.trial))
+}
+
+/// Without the `record` feature an MCAP demonstration is an error naming the file.
+#[cfg(not(feature = "record"))]
+fn read_mcap_trial(path: &Path, _warn: &mut dyn FnMut(String)) -> Result<(Level, Trial)> {
+    Err(Error::Parse {
+        path: path.to_path_buf(),
+        line: 0,
+        message: "an MCAP demonstration: reading it needs skillplan-sim's `record` feature"
+            .into(),
+    })
+}
+
+/// Whether `path` names an MCAP file (as `record::is_mcap` says).
+#[cfg(not(feature = "record"))]
+fn is_mcap(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
 /// Second word of the streams that pick the built-in training levels.
