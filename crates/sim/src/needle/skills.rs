@@ -686,8 +686,7 @@ fn read_mcap_trial(path: &Path, _warn: &mut dyn FnMut(String)) -> Result<(Level,
     Err(Error::Parse {
         path: path.to_path_buf(),
         line: 0,
-        message: "an MCAP demonstration: reading it needs skillplan-sim's `record` feature"
-            .into(),
+        message: "an MCAP demonstration: reading it needs skillplan-sim's `record` feature".into(),
     })
 }
 
