@@ -48,8 +48,8 @@ use rapier3d::prelude::{
 
 use super::convert;
 use super::kinematics::fk_unchecked;
-use super::model::Robot;
-use super::scene::{ObjectKind, Workcell};
+use super::model::{JointLimits, Robot};
+use super::scene::{ObjectKind, SceneObject, Workcell};
 use crate::error::{Error, Result};
 
 /// The gripper command of one trajectory step.
@@ -219,20 +219,90 @@ pub fn execute(
             got: q.len(),
         });
     }
-    let n = robot.num_links();
     let substeps = config.substeps.max(1);
+    let hand = Hand::of(robot);
+    let root_fixed = root_fixed(robot);
+    let mut physics = Physics::new(cell, dt / substeps as f64, config)?;
 
-    // The jaw.
-    let fingers: Vec<usize> = (0..n)
-        .filter(|&l| robot.link_name(l).contains("finger") && robot.q_indices()[l].is_some())
-        .collect();
-    let jaw = fingers.first().and_then(|&l| robot.q_indices()[l]);
-    let jaw_limits = jaw.map(|k| robot.q_limits().nth(k).expect("q index within dof"));
-    let grasp_link = robot
-        .link("grasp_link")
-        .or(fingers.first().and_then(|&f| robot.parents()[f]));
+    // Trajectory poses.
+    let mut jaw_value = hand.jaw.map(|k| q[k]).unwrap_or(0.0);
+    let mut row = q[..dof.min(q.len())].to_vec();
+    let mut poses = vec![Isometry3::identity(); robot.num_links()];
+    if steps > 0 {
+        if let Some(k) = hand.jaw {
+            row[k] = jaw_value;
+        }
+        fk_unchecked(robot, &row, &mut poses);
+    }
+    physics.insert_links(robot, &poses, &hand.fingers)?;
 
-    // Links fixed to the root (they stand on the table).
+    let mut run = RunState::new(cell, &poses);
+    for step in 0..steps {
+        let cmd = gripper[step];
+        row.copy_from_slice(&q[step * dof..(step + 1) * dof]);
+        if let (Some(k), Some(lim)) = (hand.jaw, hand.jaw_limits) {
+            jaw_value = jaw_motion(jaw_value, &lim, cmd, run.grasped.is_some(), dt);
+            row[k] = jaw_value;
+        }
+        if cmd == Gripper::Open {
+            run.release(&mut physics, step);
+        }
+        fk_unchecked(robot, &row, &mut poses);
+        physics.advance(&run.prev, &poses, run.grasped, hand.grasp_link, substeps);
+        run.prev.copy_from_slice(&poses);
+        for (i, h) in run.max_height.iter_mut().enumerate() {
+            *h = h.max(physics.object_pose(i).translation.z);
+        }
+        if cmd == Gripper::Close && run.grasped.is_none() && hand.fingers.len() >= 2 {
+            if let Some(g) = hand.grasp_link {
+                run.try_grasp(&mut physics, cell, &hand.fingers, &poses[g], step, config);
+            }
+        }
+        run.mate(&mut physics, cell, config);
+        if config.trace {
+            run.trace.push(
+                (0..cell.objects.len())
+                    .map(|i| physics.object_pose(i))
+                    .collect(),
+            );
+        }
+        run.count_contacts(&physics, &hand.fingers, &root_fixed, cmd, step, config);
+    }
+    Ok(run.report(&physics, cell, steps, config))
+}
+
+/// The robot's gripper as `execute` drives it: the finger links (named `*finger*`, on a
+/// movable joint), the `q` entry that drives them, its limits, and the frame a grasped
+/// object follows (`grasp_link`, else the first finger's parent).
+struct Hand {
+    fingers: Vec<usize>,
+    jaw: Option<usize>,
+    jaw_limits: Option<JointLimits>,
+    grasp_link: Option<usize>,
+}
+
+impl Hand {
+    fn of(robot: &Robot) -> Hand {
+        let fingers: Vec<usize> = (0..robot.num_links())
+            .filter(|&l| robot.link_name(l).contains("finger") && robot.q_indices()[l].is_some())
+            .collect();
+        let jaw = fingers.first().and_then(|&l| robot.q_indices()[l]);
+        let jaw_limits = jaw.map(|k| robot.q_limits().nth(k).expect("q index within dof"));
+        let grasp_link = robot
+            .link("grasp_link")
+            .or(fingers.first().and_then(|&f| robot.parents()[f]));
+        Hand {
+            fingers,
+            jaw,
+            jaw_limits,
+            grasp_link,
+        }
+    }
+}
+
+/// Which links are fixed to the root (they stand on the table).
+fn root_fixed(robot: &Robot) -> Vec<bool> {
+    let n = robot.num_links();
     let mut root_fixed = vec![false; n];
     for l in 0..n {
         root_fixed[l] = match robot.parents()[l] {
@@ -240,34 +310,85 @@ pub fn execute(
             Some(p) => root_fixed[p] && !robot.joint_kinds()[l].is_movable(),
         };
     }
+    root_fixed
+}
 
-    let mut world = PhysicsWorld::new();
-    world.gravity = convert::vector(&Vector3::new(0.0, 0.0, -9.81));
-    world.integration_parameters.dt = convert::real(dt / substeps as f64);
-    let world_groups = InteractionGroups::new(WORLD, ROBOT | WORLD, InteractionTestMode::And);
-    let robot_groups = InteractionGroups::new(ROBOT, WORLD, InteractionTestMode::And);
+/// The jaw's opening after one step of `cmd`: toward its upper limit (open) or its lower
+/// limit (close, unless an object is held) at the joint's velocity limit.
+fn jaw_motion(jaw: f64, lim: &JointLimits, cmd: Gripper, holding: bool, dt: f64) -> f64 {
+    let v = lim.velocity.max(0.0) * dt;
+    match cmd {
+        Gripper::Open => (jaw + v).min(lim.upper),
+        Gripper::Close if holding => jaw,
+        Gripper::Close => (jaw - v).max(lim.lower),
+    }
+}
 
-    // Table.
-    let table = world.insert_body(RigidBodyBuilder::fixed());
-    for (local, shape) in &cell.table.shapes {
-        let (s, fix) = convert::shape(shape).ok_or_else(|| Error::CollisionShape {
-            owner: cell.table.name.clone(),
-            shape: format!("{shape:?}"),
-        })?;
-        world.insert_collider(
-            ColliderBuilder::new(s)
-                .position(convert::pose(&(cell.table.pose * local * fix)))
-                .friction(convert::real(super::scene::TABLE_FRICTION))
-                .collision_groups(world_groups)
-                .user_data(USER_TABLE),
-            Some(table),
-        );
+fn world_groups() -> InteractionGroups {
+    InteractionGroups::new(WORLD, ROBOT | WORLD, InteractionTestMode::And)
+}
+
+fn robot_groups() -> InteractionGroups {
+    InteractionGroups::new(ROBOT, WORLD, InteractionTestMode::And)
+}
+
+/// The rapier world of a run and the handles of its bodies.
+struct Physics {
+    world: PhysicsWorld,
+    /// Object bodies, in workcell order.
+    bodies: Vec<RigidBodyHandle>,
+    /// Each object's colliders.
+    object_colliders: Vec<Vec<ColliderHandle>>,
+    /// Each link's kinematic body (`None`: no collision geometry).
+    link_bodies: Vec<Option<RigidBodyHandle>>,
+    /// The fingers' colliders, with their link.
+    finger_colliders: Vec<(usize, ColliderHandle)>,
+}
+
+impl Physics {
+    /// The world of `cell` under gravity, physics steps of `step` s: the table, then the
+    /// objects.
+    fn new(cell: &Workcell, step: f64, config: &ExecuteConfig) -> Result<Physics> {
+        let mut world = PhysicsWorld::new();
+        world.gravity = convert::vector(&Vector3::new(0.0, 0.0, -9.81));
+        world.integration_parameters.dt = convert::real(step);
+        let mut physics = Physics {
+            world,
+            bodies: Vec::with_capacity(cell.objects.len()),
+            object_colliders: Vec::new(),
+            link_bodies: Vec::new(),
+            finger_colliders: Vec::new(),
+        };
+        physics.insert_table(cell)?;
+        for (i, o) in cell.objects.iter().enumerate() {
+            physics.insert_object(i, o, config)?;
+        }
+        Ok(physics)
     }
 
-    // Objects.
-    let mut bodies: Vec<RigidBodyHandle> = Vec::with_capacity(cell.objects.len());
-    let mut object_colliders: Vec<Vec<ColliderHandle>> = Vec::new();
-    for (i, o) in cell.objects.iter().enumerate() {
+    fn insert_table(&mut self, cell: &Workcell) -> Result<()> {
+        let table = self.world.insert_body(RigidBodyBuilder::fixed());
+        for (local, shape) in &cell.table.shapes {
+            let (s, fix) = convert::shape(shape).ok_or_else(|| Error::CollisionShape {
+                owner: cell.table.name.clone(),
+                shape: format!("{shape:?}"),
+            })?;
+            self.world.insert_collider(
+                ColliderBuilder::new(s)
+                    .position(convert::pose(&(cell.table.pose * local * fix)))
+                    .friction(convert::real(super::scene::TABLE_FRICTION))
+                    .collision_groups(world_groups())
+                    .user_data(USER_TABLE),
+                Some(table),
+            );
+        }
+        Ok(())
+    }
+
+    /// Object `i`: dynamic (the link with its rolling damping) or fixed, its shapes with the
+    /// density that gives its mass.
+    fn insert_object(&mut self, i: usize, o: &SceneObject, config: &ExecuteConfig) -> Result<()> {
+        let world = &mut self.world;
         let builder = if o.kind.is_dynamic() {
             let rolls = o.kind == ObjectKind::Link;
             RigidBodyBuilder::dynamic()
@@ -311,177 +432,208 @@ pub fn execute(
                         .position(convert::pose(&local))
                         .density(convert::real(density))
                         .friction(convert::real(friction))
-                        .collision_groups(world_groups)
+                        .collision_groups(world_groups())
                         .user_data(USER_OBJECT | i as u128),
                     Some(body),
                 ),
             );
         }
-        bodies.push(body);
-        object_colliders.push(handles);
+        self.bodies.push(body);
+        self.object_colliders.push(handles);
+        Ok(())
     }
 
-    // Trajectory poses.
-    let mut jaw_value = jaw.map(|k| q[k]).unwrap_or(0.0);
-    let mut row = q[..dof.min(q.len())].to_vec();
-    let mut poses = vec![Isometry3::identity(); n];
-    if steps > 0 {
-        if let Some(k) = jaw {
-            row[k] = jaw_value;
-        }
-        fk_unchecked(robot, &row, &mut poses);
-    }
-
-    // Robot links.
-    let mut link_bodies: Vec<Option<RigidBodyHandle>> = vec![None; n];
-    let mut finger_colliders: Vec<(usize, ColliderHandle)> = Vec::new();
-    for l in 0..n {
-        let cs = robot.link_collisions(l);
-        if cs.is_empty() {
-            continue;
-        }
-        let body = world.insert_body(
-            RigidBodyBuilder::kinematic_position_based().pose(convert::pose(&poses[l])),
-        );
-        for c in cs {
-            let (s, fix) = convert::shape(&c.shape).ok_or_else(|| Error::CollisionShape {
-                owner: robot.link_name(l).to_string(),
-                shape: format!("{:?}", c.shape),
-            })?;
-            let h = world.insert_collider(
-                ColliderBuilder::new(s)
-                    .position(convert::pose(&(c.origin * fix)))
-                    .friction(1.0)
-                    .collision_groups(robot_groups)
-                    .active_collision_types(
-                        ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED,
-                    )
-                    .user_data(USER_LINK | l as u128),
-                Some(body),
-            );
-            if fingers.contains(&l) {
-                finger_colliders.push((l, h));
+    /// One kinematic position-based body per link with collision geometry, at `poses`.
+    fn insert_links(
+        &mut self,
+        robot: &Robot,
+        poses: &[Isometry3<f64>],
+        fingers: &[usize],
+    ) -> Result<()> {
+        let n = robot.num_links();
+        self.link_bodies = vec![None; n];
+        for l in 0..n {
+            let cs = robot.link_collisions(l);
+            if cs.is_empty() {
+                continue;
             }
-        }
-        link_bodies[l] = Some(body);
-    }
-
-    let start: Vec<Isometry3<f64>> = cell.objects.iter().map(|o| o.pose).collect();
-    let mut max_height: Vec<f64> = start.iter().map(|p| p.translation.z).collect();
-    let mut grasped: Option<(usize, Isometry3<f64>)> = None;
-    let mut ever_grasped: Vec<usize> = Vec::new();
-    let mut grasps: Vec<GraspRecord> = Vec::new();
-    let mut trace: Vec<Vec<Isometry3<f64>>> = Vec::new();
-    let mut released_at: Vec<Option<usize>> = vec![None; cell.objects.len()];
-    let mut locks: Vec<Lock> = Vec::new();
-    let mut contacts: BTreeMap<(usize, Touched), (usize, usize)> = BTreeMap::new();
-    let mut prev = poses.clone();
-
-    for step in 0..steps {
-        let cmd = gripper[step];
-        row.copy_from_slice(&q[step * dof..(step + 1) * dof]);
-        // Jaw motion.
-        if let (Some(k), Some(lim)) = (jaw, jaw_limits) {
-            let v = lim.velocity.max(0.0) * dt;
-            jaw_value = match cmd {
-                Gripper::Open => (jaw_value + v).min(lim.upper),
-                Gripper::Close if grasped.is_some() => jaw_value,
-                Gripper::Close => (jaw_value - v).max(lim.lower),
-            };
-            row[k] = jaw_value;
-        }
-        if cmd == Gripper::Open {
-            if let Some((obj, _)) = grasped.take() {
-                world.bodies[bodies[obj]].set_body_type(RigidBodyType::Dynamic, true);
-                released_at[obj] = Some(step);
-                if let Some(g) = grasps.last_mut() {
-                    g.released = Some(step);
+            let body = self.world.insert_body(
+                RigidBodyBuilder::kinematic_position_based().pose(convert::pose(&poses[l])),
+            );
+            for c in cs {
+                let (s, fix) = convert::shape(&c.shape).ok_or_else(|| Error::CollisionShape {
+                    owner: robot.link_name(l).to_string(),
+                    shape: format!("{:?}", c.shape),
+                })?;
+                let h = self.world.insert_collider(
+                    ColliderBuilder::new(s)
+                        .position(convert::pose(&(c.origin * fix)))
+                        .friction(1.0)
+                        .collision_groups(robot_groups())
+                        .active_collision_types(
+                            ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED,
+                        )
+                        .user_data(USER_LINK | l as u128),
+                    Some(body),
+                );
+                if fingers.contains(&l) {
+                    self.finger_colliders.push((l, h));
                 }
             }
+            self.link_bodies[l] = Some(body);
         }
-        fk_unchecked(robot, &row, &mut poses);
+        Ok(())
+    }
+
+    /// Object `i`'s pose.
+    fn object_pose(&self, i: usize) -> Isometry3<f64> {
+        convert::isometry(self.world.bodies[self.bodies[i]].position())
+    }
+
+    /// One trajectory step over `substeps` physics steps: the links (and the grasped object
+    /// with the grasp frame `grasp_link`) from `prev` to `poses`, interpolated.
+    fn advance(
+        &mut self,
+        prev: &[Isometry3<f64>],
+        poses: &[Isometry3<f64>],
+        grasped: Option<(usize, Isometry3<f64>)>,
+        grasp_link: Option<usize>,
+        substeps: usize,
+    ) {
         for sub in 1..=substeps {
             let t = sub as f64 / substeps as f64;
-            for l in 0..n {
-                if let Some(b) = link_bodies[l] {
+            for l in 0..poses.len() {
+                if let Some(b) = self.link_bodies[l] {
                     let p = prev[l].lerp_slerp(&poses[l], t);
-                    world.bodies[b].set_next_kinematic_position(convert::pose(&p));
+                    self.world.bodies[b].set_next_kinematic_position(convert::pose(&p));
                 }
             }
             if let (Some((obj, rel)), Some(g)) = (grasped, grasp_link) {
                 let p = prev[g].lerp_slerp(&poses[g], t) * rel;
-                world.bodies[bodies[obj]].set_next_kinematic_position(convert::pose(&p));
+                self.world.bodies[self.bodies[obj]].set_next_kinematic_position(convert::pose(&p));
             }
-            world.step();
+            self.world.step();
         }
-        prev.copy_from_slice(&poses);
+    }
 
-        let object_pose =
-            |world: &PhysicsWorld, i: usize| convert::isometry(world.bodies[bodies[i]].position());
-        for (i, h) in max_height.iter_mut().enumerate() {
-            *h = h.max(object_pose(&world, i).translation.z);
+    /// Whether a collider of `finger` is within the grasp tolerance of object `i`.
+    fn finger_near(&self, finger: usize, i: usize, config: &ExecuteConfig) -> bool {
+        self.finger_colliders
+            .iter()
+            .filter(|(l, _)| *l == finger)
+            .any(|(_, fh)| {
+                let fc = &self.world.colliders[*fh];
+                self.object_colliders[i].iter().any(|oh| {
+                    let oc = &self.world.colliders[*oh];
+                    query::distance(fc.position(), fc.shape(), oc.position(), oc.shape())
+                        .map(|d| convert::real64(d.distance) <= config.grasp_tolerance)
+                        .unwrap_or(false)
+                })
+            })
+    }
+}
+
+/// What a run keeps from step to step.
+struct RunState {
+    /// Object poses at the start.
+    start: Vec<Isometry3<f64>>,
+    /// Link poses at the previous step.
+    prev: Vec<Isometry3<f64>>,
+    max_height: Vec<f64>,
+    /// The held object and its pose in the grasp frame.
+    grasped: Option<(usize, Isometry3<f64>)>,
+    ever_grasped: Vec<usize>,
+    grasps: Vec<GraspRecord>,
+    trace: Vec<Vec<Isometry3<f64>>>,
+    released_at: Vec<Option<usize>>,
+    locks: Vec<Lock>,
+    /// (first step, steps) of each (link, touched) contact pair.
+    contacts: BTreeMap<(usize, Touched), (usize, usize)>,
+}
+
+impl RunState {
+    fn new(cell: &Workcell, poses: &[Isometry3<f64>]) -> RunState {
+        let start: Vec<Isometry3<f64>> = cell.objects.iter().map(|o| o.pose).collect();
+        RunState {
+            max_height: start.iter().map(|p| p.translation.z).collect(),
+            start,
+            prev: poses.to_vec(),
+            grasped: None,
+            ever_grasped: Vec::new(),
+            grasps: Vec::new(),
+            trace: Vec::new(),
+            released_at: vec![None; cell.objects.len()],
+            locks: Vec::new(),
+            contacts: BTreeMap::new(),
         }
+    }
 
-        // Grasp.
-        if cmd == Gripper::Close && grasped.is_none() && fingers.len() >= 2 {
-            if let Some(g) = grasp_link {
-                for (i, o) in cell.objects.iter().enumerate() {
-                    if !o.kind.is_dynamic() {
-                        continue;
-                    }
-                    let near = |finger: usize| {
-                        finger_colliders
-                            .iter()
-                            .filter(|(l, _)| *l == finger)
-                            .any(|(_, fh)| {
-                                let fc = &world.colliders[*fh];
-                                object_colliders[i].iter().any(|oh| {
-                                    let oc = &world.colliders[*oh];
-                                    query::distance(
-                                        fc.position(),
-                                        fc.shape(),
-                                        oc.position(),
-                                        oc.shape(),
-                                    )
-                                    .map(|d| convert::real64(d.distance) <= config.grasp_tolerance)
-                                    .unwrap_or(false)
-                                })
-                            })
-                    };
-                    if near(fingers[0]) && near(fingers[1]) {
-                        let rel = poses[g].inverse() * object_pose(&world, i);
-                        world.bodies[bodies[i]]
-                            .set_body_type(RigidBodyType::KinematicPositionBased, true);
-                        grasped = Some((i, rel));
-                        grasps.push(GraspRecord {
-                            step,
-                            object: i,
-                            in_hand: rel,
-                            released: None,
-                        });
-                        if !ever_grasped.contains(&i) {
-                            ever_grasped.push(i);
-                        }
-                        break;
-                    }
+    /// An open command hands a grasped object back to the dynamics.
+    fn release(&mut self, physics: &mut Physics, step: usize) {
+        if let Some((obj, _)) = self.grasped.take() {
+            physics.world.bodies[physics.bodies[obj]].set_body_type(RigidBodyType::Dynamic, true);
+            self.released_at[obj] = Some(step);
+            if let Some(g) = self.grasps.last_mut() {
+                g.released = Some(step);
+            }
+        }
+    }
+
+    /// Grasps the first dynamic object both fingers are near, the grasp frame at `ee`.
+    fn try_grasp(
+        &mut self,
+        physics: &mut Physics,
+        cell: &Workcell,
+        fingers: &[usize],
+        ee: &Isometry3<f64>,
+        step: usize,
+        config: &ExecuteConfig,
+    ) {
+        for (i, o) in cell.objects.iter().enumerate() {
+            if !o.kind.is_dynamic() {
+                continue;
+            }
+            if physics.finger_near(fingers[0], i, config)
+                && physics.finger_near(fingers[1], i, config)
+            {
+                let rel = ee.inverse() * physics.object_pose(i);
+                physics.world.bodies[physics.bodies[i]]
+                    .set_body_type(RigidBodyType::KinematicPositionBased, true);
+                self.grasped = Some((i, rel));
+                self.grasps.push(GraspRecord {
+                    step,
+                    object: i,
+                    in_hand: rel,
+                    released: None,
+                });
+                if !self.ever_grasped.contains(&i) {
+                    self.ever_grasped.push(i);
                 }
+                break;
             }
         }
+    }
 
-        // Magnetic mating.
+    /// Magnetic mating: locks each link end that mates a node face (at most two locks per
+    /// link, one per node).
+    fn mate(&mut self, physics: &mut Physics, cell: &Workcell, config: &ExecuteConfig) {
         for (li, lo) in cell.objects.iter().enumerate() {
-            if lo.kind != ObjectKind::Link || locks.iter().filter(|k| k.link_obj == li).count() >= 2
+            if lo.kind != ObjectKind::Link
+                || self.locks.iter().filter(|k| k.link_obj == li).count() >= 2
             {
                 continue;
             }
-            let lp = object_pose(&world, li);
+            let lp = physics.object_pose(li);
             for (ni, no) in cell.objects.iter().enumerate() {
                 if no.kind != ObjectKind::Node
-                    || locks.iter().any(|k| k.link_obj == li && k.node_obj == ni)
+                    || self
+                        .locks
+                        .iter()
+                        .any(|k| k.link_obj == li && k.node_obj == ni)
                 {
                     continue;
                 }
-                let np = object_pose(&world, ni);
+                let np = physics.object_pose(ni);
                 'found: for male in lo.kind.mates() {
                     let mw = lp * male.frame;
                     for face in no.kind.mates() {
@@ -493,8 +645,12 @@ pub fn execute(
                                 .local_frame1(convert::pose(&frame1))
                                 .local_frame2(convert::pose(&male.frame))
                                 .contacts_enabled(false);
-                            world.insert_impulse_joint(bodies[ni], bodies[li], joint);
-                            locks.push(Lock {
+                            physics.world.insert_impulse_joint(
+                                physics.bodies[ni],
+                                physics.bodies[li],
+                                joint,
+                            );
+                            self.locks.push(Lock {
                                 link_obj: li,
                                 node_obj: ni,
                             });
@@ -504,17 +660,20 @@ pub fn execute(
                 }
             }
         }
+    }
 
-        if config.trace {
-            trace.push(
-                (0..cell.objects.len())
-                    .map(|i| object_pose(&world, i))
-                    .collect(),
-            );
-        }
-
-        // Contacts.
-        let grasped_obj = grasped.map(|(o, _)| o);
+    /// Counts this step's robot-to-scene contacts (module doc: what is not counted).
+    fn count_contacts(
+        &mut self,
+        physics: &Physics,
+        fingers: &[usize],
+        root_fixed: &[bool],
+        cmd: Gripper,
+        step: usize,
+        config: &ExecuteConfig,
+    ) {
+        let world = &physics.world;
+        let grasped_obj = self.grasped.map(|(o, _)| o);
         for pair in world.contact_pairs() {
             // Touching: rapier's narrow phase names the candidate pairs (it also keeps
             // predicted and recycled contacts a few mm apart); parry's distance at the current
@@ -532,87 +691,122 @@ pub fn execute(
             if !touching {
                 continue;
             }
-            let u1 = world.colliders[pair.collider1].user_data;
-            let u2 = world.colliders[pair.collider2].user_data;
-            let (link, other) = match (u1 >> 64, u2 >> 64) {
-                (2, 0) | (2, 1) => (u1, u2),
-                (0, 2) | (1, 2) => (u2, u1),
-                _ => continue,
-            };
-            let link = (link & u64::MAX as u128) as usize;
-            let other = if other >> 64 == 1 {
-                Touched::Object((other & u64::MAX as u128) as usize)
-            } else {
-                Touched::Table
+            let Some((link, other)) = robot_pair(c1.user_data, c2.user_data) else {
+                continue;
             };
             if let Touched::Object(o) = other {
                 if grasped_obj == Some(o) {
                     continue;
                 }
-                let recent = released_at[o].is_some_and(|s| step < s + config.release_grace_steps);
+                let recent =
+                    self.released_at[o].is_some_and(|s| step < s + config.release_grace_steps);
                 if fingers.contains(&link) && (cmd == Gripper::Close || recent) {
                     continue;
                 }
             } else if root_fixed[link] {
                 continue;
             }
-            let e = contacts.entry((link, other)).or_insert((step, 0));
+            let e = self.contacts.entry((link, other)).or_insert((step, 0));
             e.1 += 1;
         }
     }
 
-    // Report.
-    let final_poses: Vec<Isometry3<f64>> = (0..cell.objects.len())
-        .map(|i| convert::isometry(world.bodies[bodies[i]].position()))
-        .collect();
-    let handled = |i: usize| {
-        ever_grasped.contains(&i)
-            || locks
+    /// The report at the end of `steps` steps.
+    fn report(
+        self,
+        physics: &Physics,
+        cell: &Workcell,
+        steps: usize,
+        config: &ExecuteConfig,
+    ) -> ExecutionReport {
+        let final_poses: Vec<Isometry3<f64>> = (0..cell.objects.len())
+            .map(|i| physics.object_pose(i))
+            .collect();
+        let (displaced, tipped) = self.knocked(cell, &final_poses, config);
+        let contacts: Vec<RobotContact> = self
+            .contacts
+            .into_iter()
+            .map(|((link, other), (first_step, steps))| RobotContact {
+                link,
+                other,
+                first_step,
+                steps,
+            })
+            .collect();
+        let mut contact_links: Vec<usize> = contacts.iter().map(|c| c.link).collect();
+        contact_links.sort_unstable();
+        contact_links.dedup();
+        ExecutionReport {
+            steps,
+            contacts,
+            contact_links,
+            displaced,
+            tipped,
+            ever_grasped: self.ever_grasped,
+            grasped: self.grasped.map(|(o, _)| o),
+            mated: self
+                .locks
                 .iter()
-                .any(|k| k.node_obj == i && ever_grasped.contains(&k.link_obj))
-    };
-    let mut displaced = Vec::new();
-    let mut tipped = Vec::new();
-    for (i, o) in cell.objects.iter().enumerate() {
-        if !o.kind.is_dynamic() || handled(i) {
-            continue;
-        }
-        let moved = (final_poses[i].translation.vector - start[i].translation.vector).norm();
-        if moved > config.displacement_threshold {
-            displaced.push(i);
-        }
-        let up0 = start[i].rotation * Vector3::z();
-        let up1 = final_poses[i].rotation * Vector3::z();
-        if up0.angle(&up1) > config.tip_threshold {
-            tipped.push(i);
+                .map(|k| (k.link_obj, k.node_obj))
+                .collect(),
+            final_poses,
+            max_height: self.max_height,
+            grasps: self.grasps,
+            trace: self.trace,
         }
     }
-    let contacts: Vec<RobotContact> = contacts
-        .into_iter()
-        .map(|((link, other), (first_step, steps))| RobotContact {
-            link,
-            other,
-            first_step,
-            steps,
-        })
-        .collect();
-    let mut contact_links: Vec<usize> = contacts.iter().map(|c| c.link).collect();
-    contact_links.sort_unstable();
-    contact_links.dedup();
-    Ok(ExecutionReport {
-        steps,
-        contacts,
-        contact_links,
-        displaced,
-        tipped,
-        ever_grasped,
-        grasped: grasped.map(|(o, _)| o),
-        mated: locks.iter().map(|k| (k.link_obj, k.node_obj)).collect(),
-        final_poses,
-        max_height,
-        grasps,
-        trace,
-    })
+
+    /// The dynamic objects displaced and tipped at `final_poses` without having been
+    /// handled (grasped, or mated to a grasped link).
+    fn knocked(
+        &self,
+        cell: &Workcell,
+        final_poses: &[Isometry3<f64>],
+        config: &ExecuteConfig,
+    ) -> (Vec<usize>, Vec<usize>) {
+        let handled = |i: usize| {
+            self.ever_grasped.contains(&i)
+                || self
+                    .locks
+                    .iter()
+                    .any(|k| k.node_obj == i && self.ever_grasped.contains(&k.link_obj))
+        };
+        let mut displaced = Vec::new();
+        let mut tipped = Vec::new();
+        for (i, o) in cell.objects.iter().enumerate() {
+            if !o.kind.is_dynamic() || handled(i) {
+                continue;
+            }
+            let moved =
+                (final_poses[i].translation.vector - self.start[i].translation.vector).norm();
+            if moved > config.displacement_threshold {
+                displaced.push(i);
+            }
+            let up0 = self.start[i].rotation * Vector3::z();
+            let up1 = final_poses[i].rotation * Vector3::z();
+            if up0.angle(&up1) > config.tip_threshold {
+                tipped.push(i);
+            }
+        }
+        (displaced, tipped)
+    }
+}
+
+/// The robot link and what it touched of a collider pair (by their user data), if it is a
+/// robot-to-scene pair.
+fn robot_pair(u1: u128, u2: u128) -> Option<(usize, Touched)> {
+    let (link, other) = match (u1 >> 64, u2 >> 64) {
+        (2, 0) | (2, 1) => (u1, u2),
+        (0, 2) | (1, 2) => (u2, u1),
+        _ => return None,
+    };
+    let link = (link & u64::MAX as u128) as usize;
+    let other = if other >> 64 == 1 {
+        Touched::Object((other & u64::MAX as u128) as usize)
+    } else {
+        Touched::Table
+    };
+    Some((link, other))
 }
 
 /// If the male frame `m` mates the female frame `f` (both in the base frame), the male
