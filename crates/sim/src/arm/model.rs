@@ -441,7 +441,6 @@ fn build(
     package_root: Option<&Path>,
     warnings: &mut Vec<String>,
 ) -> Result<Robot> {
-    let p = || path.to_path_buf();
     if urdf.links.is_empty() {
         let robot = if urdf.name.is_empty() {
             "<robot> (which has no name either)".to_string()
@@ -449,32 +448,104 @@ fn build(
             format!("robot '{}'", urdf.name)
         };
         return Err(Error::Urdf {
-            path: p(),
+            path: path.to_path_buf(),
             message: format!("{robot} has no <link>"),
         });
     }
-    // Names.
-    let mut by_name: HashMap<&str, usize> = HashMap::new();
-    for (i, l) in urdf.links.iter().enumerate() {
-        if by_name.insert(l.name.as_str(), i).is_some() {
-            return Err(Error::DuplicateName {
-                path: p(),
-                kind: "link",
-                name: l.name.clone(),
-            });
-        }
+    let names = Names::of(urdf, path)?;
+    let (parent_joint, children) = joint_tree(urdf, &names.links, path)?;
+    let order = topological_order(urdf, &names.links, &parent_joint, &children, path)?;
+    let mut new_index = vec![0usize; urdf.links.len()];
+    for (k, &l) in order.iter().enumerate() {
+        new_index[l] = k;
     }
-    let mut joint_by_name: HashMap<&str, usize> = HashMap::new();
-    for (j, joint) in urdf.joints.iter().enumerate() {
-        if joint_by_name.insert(joint.name.as_str(), j).is_some() {
-            return Err(Error::DuplicateName {
-                path: p(),
-                kind: "joint",
-                name: joint.name.clone(),
-            });
+    let joints = Joints::of(
+        urdf,
+        &order,
+        &new_index,
+        &names,
+        &parent_joint,
+        path,
+        warnings,
+    )?;
+    let (inertials, collisions, collision_ranges) =
+        link_geometry(urdf, &order, path, base, package_root, warnings)?;
+
+    let link_names: Vec<String> = order.iter().map(|&l| urdf.links[l].name.clone()).collect();
+    let link_lookup = link_names
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.clone(), i))
+        .collect();
+    let joint_lookup = joints
+        .names
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| s.as_ref().map(|s| (s.clone(), i)))
+        .collect();
+    Ok(Robot {
+        name: urdf.name.clone(),
+        source: path.to_path_buf(),
+        urdf: "".into(),
+        link_names,
+        parents: joints.parents,
+        joint_names: joints.names,
+        kinds: joints.kinds,
+        origins: joints.origins,
+        axes: joints.axes,
+        limits: joints.limits,
+        q_index: joints.q_index,
+        mimic: joints.mimic,
+        q_links: joints.q_links,
+        inertials,
+        collisions,
+        collision_ranges,
+        link_lookup,
+        joint_lookup,
+        warnings: Vec::new(),
+    })
+}
+
+/// The URDF indices of the links and of the joints by name. Errors: a name used twice.
+struct Names<'u> {
+    links: HashMap<&'u str, usize>,
+    joints: HashMap<&'u str, usize>,
+}
+
+impl<'u> Names<'u> {
+    fn of(urdf: &'u urdf_rs::Robot, path: &Path) -> Result<Names<'u>> {
+        let mut links: HashMap<&str, usize> = HashMap::new();
+        for (i, l) in urdf.links.iter().enumerate() {
+            if links.insert(l.name.as_str(), i).is_some() {
+                return Err(Error::DuplicateName {
+                    path: path.to_path_buf(),
+                    kind: "link",
+                    name: l.name.clone(),
+                });
+            }
         }
+        let mut joints: HashMap<&str, usize> = HashMap::new();
+        for (j, joint) in urdf.joints.iter().enumerate() {
+            if joints.insert(joint.name.as_str(), j).is_some() {
+                return Err(Error::DuplicateName {
+                    path: path.to_path_buf(),
+                    kind: "joint",
+                    name: joint.name.clone(),
+                });
+            }
+        }
+        Ok(Names { links, joints })
     }
-    // Parent joint of each link (URDF link index), children lists.
+}
+
+/// The parent joint of each link (URDF link index) and each link's child joints. Errors:
+/// a joint naming an unknown link, a link with two parents.
+fn joint_tree(
+    urdf: &urdf_rs::Robot,
+    by_name: &HashMap<&str, usize>,
+    path: &Path,
+) -> Result<(Vec<Option<usize>>, Vec<Vec<usize>>)> {
+    let p = || path.to_path_buf();
     let n = urdf.links.len();
     let mut parent_joint: Vec<Option<usize>> = vec![None; n];
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); n];
@@ -502,7 +573,19 @@ fn build(
         parent_joint[child] = Some(j);
         children[parent].push(j);
     }
-    // Topological order from the roots (breadth first, children in document order).
+    Ok((parent_joint, children))
+}
+
+/// The URDF link indices in topological order from the root (breadth first, children in
+/// document order). Errors: a cycle, several roots.
+fn topological_order(
+    urdf: &urdf_rs::Robot,
+    by_name: &HashMap<&str, usize>,
+    parent_joint: &[Option<usize>],
+    children: &[Vec<usize>],
+    path: &Path,
+) -> Result<Vec<usize>> {
+    let n = urdf.links.len();
     let roots: Vec<usize> = (0..n).filter(|&i| parent_joint[i].is_none()).collect();
     let mut order: Vec<usize> = Vec::with_capacity(n);
     let mut seen = vec![false; n];
@@ -524,7 +607,7 @@ fn build(
     }
     if order.len() < n {
         return Err(Error::KinematicCycle {
-            path: p(),
+            path: path.to_path_buf(),
             links: (0..n)
                 .filter(|&i| !seen[i])
                 .map(|i| urdf.links[i].name.clone())
@@ -533,107 +616,155 @@ fn build(
     }
     if roots.len() > 1 {
         return Err(Error::SeveralRoots {
-            path: p(),
+            path: path.to_path_buf(),
             roots: roots.iter().map(|&i| urdf.links[i].name.clone()).collect(),
         });
     }
-    let mut new_index = vec![0usize; n];
-    for (k, &l) in order.iter().enumerate() {
-        new_index[l] = k;
-    }
+    Ok(order)
+}
 
-    // Per-link arrays.
-    let mut parents = Vec::with_capacity(n);
-    let mut joint_names = Vec::with_capacity(n);
-    let mut kinds = Vec::with_capacity(n);
-    let mut origins = Vec::with_capacity(n);
-    let mut axes = Vec::with_capacity(n);
-    let mut limits = Vec::with_capacity(n);
-    let mut q_index: Vec<Option<usize>> = vec![None; n];
-    let mut mimic = vec![(1.0, 0.0); n];
-    let mut q_links = Vec::new();
-    let mut mimics_pending: Vec<(usize, &urdf_rs::Joint, &urdf_rs::Mimic)> = Vec::new();
-    for (k, &l) in order.iter().enumerate() {
-        let Some(j) = parent_joint[l] else {
-            parents.push(None);
-            joint_names.push(None);
-            kinds.push(JointKind::Fixed);
-            origins.push(Isometry3::identity());
-            axes.push(Vector3::z_axis());
-            limits.push(JointLimits::NONE);
-            continue;
+/// The per-link joint arrays of [`Robot`], in topological order.
+struct Joints {
+    parents: Vec<Option<usize>>,
+    names: Vec<Option<String>>,
+    kinds: Vec<JointKind>,
+    origins: Vec<Isometry3<f64>>,
+    axes: Vec<Unit<Vector3<f64>>>,
+    limits: Vec<JointLimits>,
+    q_index: Vec<Option<usize>>,
+    mimic: Vec<(f64, f64)>,
+    q_links: Vec<usize>,
+}
+
+impl Joints {
+    /// Each link's parent joint (the root: a fixed joint at the identity); the independent
+    /// movable joints get `q` indices in order, then the mimics take their target's.
+    fn of(
+        urdf: &urdf_rs::Robot,
+        order: &[usize],
+        new_index: &[usize],
+        names: &Names<'_>,
+        parent_joint: &[Option<usize>],
+        path: &Path,
+        warnings: &mut Vec<String>,
+    ) -> Result<Joints> {
+        let n = order.len();
+        let mut js = Joints {
+            parents: Vec::with_capacity(n),
+            names: Vec::with_capacity(n),
+            kinds: Vec::with_capacity(n),
+            origins: Vec::with_capacity(n),
+            axes: Vec::with_capacity(n),
+            limits: Vec::with_capacity(n),
+            q_index: vec![None; n],
+            mimic: vec![(1.0, 0.0); n],
+            q_links: Vec::new(),
         };
-        let joint = &urdf.joints[j];
-        parents.push(Some(new_index[by_name[joint.parent.link.as_str()]]));
-        joint_names.push(Some(joint.name.clone()));
-        origins.push(pose_to_isometry(&joint.origin));
-        let unsupported = |what: &str| Error::UnsupportedJoint {
-            path: p(),
-            joint: joint.name.clone(),
-            what: what.to_string(),
-        };
-        let kind = match joint.joint_type {
-            urdf_rs::JointType::Fixed => JointKind::Fixed,
-            urdf_rs::JointType::Revolute => JointKind::Revolute,
-            urdf_rs::JointType::Continuous => JointKind::Continuous,
-            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
-            urdf_rs::JointType::Floating => return Err(unsupported("floating joints")),
-            urdf_rs::JointType::Planar => return Err(unsupported("planar joints")),
-            urdf_rs::JointType::Spherical => return Err(unsupported("spherical joints")),
-        };
-        kinds.push(kind);
-        // Axis.
-        let a = joint.axis.xyz.0;
-        let v = Vector3::new(a[0], a[1], a[2]);
-        let norm = v.norm();
-        if kind.is_movable() {
-            if !(norm.is_finite() && norm > 1e-12) {
-                return Err(Error::ZeroAxis {
-                    path: p(),
+        let mut mimics_pending: Vec<(usize, &urdf_rs::Joint, &urdf_rs::Mimic)> = Vec::new();
+        for (k, &l) in order.iter().enumerate() {
+            let Some(j) = parent_joint[l] else {
+                js.parents.push(None);
+                js.names.push(None);
+                js.kinds.push(JointKind::Fixed);
+                js.origins.push(Isometry3::identity());
+                js.axes.push(Vector3::z_axis());
+                js.limits.push(JointLimits::NONE);
+                continue;
+            };
+            let joint = &urdf.joints[j];
+            js.parents
+                .push(Some(new_index[names.links[joint.parent.link.as_str()]]));
+            js.names.push(Some(joint.name.clone()));
+            js.origins.push(pose_to_isometry(&joint.origin));
+            let kind = joint_kind(joint, path)?;
+            js.kinds.push(kind);
+            js.axes.push(joint_axis(joint, kind, path)?);
+            js.limits.push(joint_limits(joint, kind, path, warnings)?);
+            if kind.is_movable() {
+                let known = |m: &&urdf_rs::Mimic| names.joints.contains_key(m.joint.as_str());
+                if let Some(m) = joint.mimic.as_ref().filter(|m| !known(m)) {
+                    warnings.push(format!(
+                        "joint '{}' mimics '{}', which the document does not have: the mimic \
+                         is ignored and the joint is independent",
+                        joint.name, m.joint
+                    ));
+                }
+                if let Some(m) = joint.mimic.as_ref().filter(known) {
+                    mimics_pending.push((k, joint, m));
+                } else {
+                    js.q_index[k] = Some(js.q_links.len());
+                    js.q_links.push(k);
+                }
+            }
+        }
+        // Only the independent joints have a `q` index so far.
+        let independent = js.q_index.clone();
+        for (k, joint, m) in mimics_pending {
+            let tj = names.joints[m.joint.as_str()];
+            let t = new_index[names.links[urdf.joints[tj].child.link.as_str()]];
+            let Some(qi) = independent[t] else {
+                return Err(Error::UnsupportedJoint {
+                    path: path.to_path_buf(),
                     joint: joint.name.clone(),
-                    axis: a,
+                    what: format!("mimics '{}', which is fixed or itself a mimic", m.joint),
                 });
-            }
-            axes.push(Unit::new_unchecked(v / norm));
-        } else {
-            axes.push(Vector3::z_axis());
+            };
+            js.q_index[k] = Some(qi);
+            js.mimic[k] = (m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0));
         }
-        let l = joint_limits(joint, kind, path, warnings)?;
-        limits.push(l);
-        if kind.is_movable() {
-            let known = |m: &&urdf_rs::Mimic| joint_by_name.contains_key(m.joint.as_str());
-            if let Some(m) = joint.mimic.as_ref().filter(|m| !known(m)) {
-                warnings.push(format!(
-                    "joint '{}' mimics '{}', which the document does not have: the mimic is \
-                     ignored and the joint is independent",
-                    joint.name, m.joint
-                ));
-            }
-            if let Some(m) = joint.mimic.as_ref().filter(known) {
-                mimics_pending.push((k, joint, m));
-            } else {
-                q_index[k] = Some(q_links.len());
-                q_links.push(k);
-            }
-        }
+        Ok(js)
     }
-    // Only the independent joints have a `q` index so far.
-    let independent = q_index.clone();
-    for (k, joint, m) in mimics_pending {
-        let tj = joint_by_name[m.joint.as_str()];
-        let t = new_index[by_name[urdf.joints[tj].child.link.as_str()]];
-        let Some(qi) = independent[t] else {
-            return Err(Error::UnsupportedJoint {
-                path: p(),
-                joint: joint.name.clone(),
-                what: format!("mimics '{}', which is fixed or itself a mimic", m.joint),
-            });
-        };
-        q_index[k] = Some(qi);
-        mimic[k] = (m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0));
-    }
+}
 
-    // Links: inertials and collision geometry.
+/// The kind of a joint. Errors: floating, planar and spherical joints.
+fn joint_kind(joint: &urdf_rs::Joint, path: &Path) -> Result<JointKind> {
+    let unsupported = |what: &str| Error::UnsupportedJoint {
+        path: path.to_path_buf(),
+        joint: joint.name.clone(),
+        what: what.to_string(),
+    };
+    Ok(match joint.joint_type {
+        urdf_rs::JointType::Fixed => JointKind::Fixed,
+        urdf_rs::JointType::Revolute => JointKind::Revolute,
+        urdf_rs::JointType::Continuous => JointKind::Continuous,
+        urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+        urdf_rs::JointType::Floating => return Err(unsupported("floating joints")),
+        urdf_rs::JointType::Planar => return Err(unsupported("planar joints")),
+        urdf_rs::JointType::Spherical => return Err(unsupported("spherical joints")),
+    })
+}
+
+/// The unit axis of a movable joint (`z` for a fixed one). Errors: a zero or non-finite
+/// axis on a movable joint.
+fn joint_axis(joint: &urdf_rs::Joint, kind: JointKind, path: &Path) -> Result<Unit<Vector3<f64>>> {
+    let a = joint.axis.xyz.0;
+    let v = Vector3::new(a[0], a[1], a[2]);
+    let norm = v.norm();
+    if !kind.is_movable() {
+        return Ok(Vector3::z_axis());
+    }
+    if !(norm.is_finite() && norm > 1e-12) {
+        return Err(Error::ZeroAxis {
+            path: path.to_path_buf(),
+            joint: joint.name.clone(),
+            axis: a,
+        });
+    }
+    Ok(Unit::new_unchecked(v / norm))
+}
+
+/// The inertials and collision geometry of the links in `order`, with each link's range
+/// of collisions; one warning for all mesh paths read the same tolerant way (a file has
+/// hundreds).
+fn link_geometry(
+    urdf: &urdf_rs::Robot,
+    order: &[usize],
+    path: &Path,
+    base: &Path,
+    package_root: Option<&Path>,
+    warnings: &mut Vec<String>,
+) -> Result<(Vec<Inertial>, Vec<Collision>, Vec<Range<usize>>)> {
+    let n = order.len();
     let mut inertials = Vec::with_capacity(n);
     let mut collisions = Vec::new();
     let mut collision_ranges = Vec::with_capacity(n);
@@ -668,7 +799,6 @@ fn build(
         }
         collision_ranges.push(start..collisions.len());
     }
-    // One warning for all mesh paths read the same tolerant way (a file has hundreds).
     match mesh_notes.len() {
         0 => {}
         1 => warnings.push(format!("collision mesh {}", mesh_notes[0])),
@@ -678,39 +808,7 @@ fn build(
             mesh_notes[0]
         )),
     }
-
-    let link_names: Vec<String> = order.iter().map(|&l| urdf.links[l].name.clone()).collect();
-    let link_lookup = link_names
-        .iter()
-        .enumerate()
-        .map(|(i, s)| (s.clone(), i))
-        .collect();
-    let joint_lookup = joint_names
-        .iter()
-        .enumerate()
-        .filter_map(|(i, s)| s.as_ref().map(|s| (s.clone(), i)))
-        .collect();
-    Ok(Robot {
-        name: urdf.name.clone(),
-        source: path.to_path_buf(),
-        urdf: "".into(),
-        link_names,
-        parents,
-        joint_names,
-        kinds,
-        origins,
-        axes,
-        limits,
-        q_index,
-        mimic,
-        q_links,
-        inertials,
-        collisions,
-        collision_ranges,
-        link_lookup,
-        joint_lookup,
-        warnings: Vec::new(),
-    })
+    Ok((inertials, collisions, collision_ranges))
 }
 
 /// The limits of a joint of `kind`. urdf-rs gives all zeros for a missing `<limit>` (URDF
