@@ -538,13 +538,16 @@ impl<'u> Names<'u> {
     }
 }
 
+/// The parent joint of each link and each link's child joints (URDF indices).
+type JointTree = (Vec<Option<usize>>, Vec<Vec<usize>>);
+
 /// The parent joint of each link (URDF link index) and each link's child joints. Errors:
 /// a joint naming an unknown link, a link with two parents.
 fn joint_tree(
     urdf: &urdf_rs::Robot,
     by_name: &HashMap<&str, usize>,
     path: &Path,
-) -> Result<(Vec<Option<usize>>, Vec<Vec<usize>>)> {
+) -> Result<JointTree> {
     let p = || path.to_path_buf();
     let n = urdf.links.len();
     let mut parent_joint: Vec<Option<usize>> = vec![None; n];
@@ -753,6 +756,9 @@ fn joint_axis(joint: &urdf_rs::Joint, kind: JointKind, path: &Path) -> Result<Un
     Ok(Unit::new_unchecked(v / norm))
 }
 
+/// The links' inertials, their collisions, and each link's range of those.
+type LinkGeometry = (Vec<Inertial>, Vec<Collision>, Vec<Range<usize>>);
+
 /// The inertials and collision geometry of the links in `order`, with each link's range
 /// of collisions; one warning for all mesh paths read the same tolerant way (a file has
 /// hundreds).
@@ -763,7 +769,7 @@ fn link_geometry(
     base: &Path,
     package_root: Option<&Path>,
     warnings: &mut Vec<String>,
-) -> Result<(Vec<Inertial>, Vec<Collision>, Vec<Range<usize>>)> {
+) -> Result<LinkGeometry> {
     let n = order.len();
     let mut inertials = Vec::with_capacity(n);
     let mut collisions = Vec::new();
