@@ -227,25 +227,7 @@ fn learned_surrogate(
             ),
         });
     }
-    let mut mean = Vec::with_capacity(DIM);
-    let mut cov = DMatrix::zeros(DIM, DIM);
-    for (k, (wp, pc, rc)) in dist.waypoints.iter().enumerate() {
-        let dp = wp.translation.vector - ee.translation.vector;
-        let (r, p, y) = (wp.rotation * ee.rotation.inverse()).euler_angles();
-        mean.extend([dp.x, dp.y, dp.z, r, p, y]);
-        for a in 0..3 {
-            for b in 0..3 {
-                cov[(6 * k + a, 6 * k + b)] = pc[(a, b)];
-                cov[(6 * k + 3 + a, 6 * k + 3 + b)] = rc[(a, b)];
-            }
-        }
-    }
-    for (k, (t, sd)) in dist.durations.iter().enumerate() {
-        mean.push(t.clamp(cfg.min_segment, cfg.max_segment));
-        cov[(6 * WAYPOINTS + k, 6 * WAYPOINTS + k)] = sd * sd;
-    }
-    let scale = (0..DIM).map(|i| cov[(i, i)].sqrt()).collect();
-    Ok((Surrogate::gaussian(DVector::from_vec(mean), cov)?, scale))
+    dist.surrogate(ee, [cfg.min_segment, cfg.max_segment])
 }
 
 /// [`SearchStart::Broad`]: every waypoint at the start pose.
