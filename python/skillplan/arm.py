@@ -25,6 +25,7 @@ IK that does not converge) raise ``ValueError`` naming the problem; a missing fi
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -57,6 +58,7 @@ __all__ = [
     "FIGURE_PLANNER",
     "PLANNER_KEYS",
     "SEARCH_STARTS",
+    "PlannerConfig",
     "PLAN_KEYS",
     "plan_skill",
     "plot_costs",
@@ -923,6 +925,54 @@ PLANNER_KEYS: Tuple[str, ...] = (
 #: declared effects.
 SEARCH_STARTS: Tuple[str, ...] = ("learned", "hint", "broad")
 
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """The arm planner's settings, one object for :func:`run_task`, :func:`plan_skill`,
+    :func:`trials` and :func:`plan` (``config=``); a field left ``None`` keeps the default
+    (60 samples, 8 iterations, alpha 0.7, beta 1, planner seed 0, the learned search start,
+    declared effects on). The same settings as keywords (``beta=0``) still work; giving one
+    both ways is an error. Values are checked when the config is made.
+
+    >>> PlannerConfig(beta=0.0, search_start="hint").as_dict()
+    {'beta': 0.0, 'search_start': 'hint'}
+    """
+
+    #: Accepted samples per iteration.
+    n_samples: Optional[int] = None
+    #: Iterations per skill.
+    n_iter: Optional[int] = None
+    #: Step size of the surrogate's update, in (0, 1].
+    alpha: Optional[float] = None
+    #: Weight of the goal term (0 plans each skill without the next one's model).
+    beta: Optional[float] = None
+    #: Seed of the planner's random streams.
+    plan_seed: Optional[int] = None
+    #: Where each skill's search starts: one of :data:`SEARCH_STARTS`.
+    search_start: Optional[str] = None
+    #: Reject samples that miss a skill's declared effects.
+    effects: Optional[bool] = None
+
+    def __post_init__(self) -> None:
+        _planner(self.as_dict())
+
+    def as_dict(self) -> Dict[str, Any]:
+        """The fields that are set, as planner keywords."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+
+def _settings(config: Optional[PlannerConfig], planner: Dict[str, Any]) -> Dict[str, Any]:
+    """The planner keywords of ``config`` and ``planner`` together (a setting given both
+    ways is an error)."""
+    if config is None:
+        return dict(planner)
+    if not isinstance(config, PlannerConfig):
+        raise ValueError(f"config must be a PlannerConfig, got {type(config).__name__}")
+    both = set(config.as_dict()) & set(planner)
+    if both:
+        raise ValueError(f"planner setting(s) {sorted(both)} given both in config and as keywords")
+    return {**config.as_dict(), **planner}
+
 #: The planner of the paper's cost figure: 30 iterations with alpha 0.75.
 FIGURE_PLANNER: Dict[str, Any] = {"n_iter": 30, "alpha": 0.75}
 
@@ -957,6 +1007,7 @@ def run_task(
     distances: bool = False,
     mcap: Optional[PathLike] = None,
     retries: int = 0,
+    config: Optional[PlannerConfig] = None,
     **planner: Any,
 ) -> Dict[str, Any]:
     """One trial of ``task`` on the novel placement of ``seed`` (or on ``scene``, whose
@@ -965,7 +1016,8 @@ def run_task(
     previous one (the next skill's model as goal), the whole trajectory run in rapier.
 
     ``planner``: any of :data:`PLANNER_KEYS` (e.g. ``beta=0`` plans without the goal
-    term, ``**FIGURE_PLANNER`` as in the paper's cost figure). ``retries``: a skill whose
+    term, ``**FIGURE_PLANNER`` as in the paper's cost figure), or the same settings as one
+    :class:`PlannerConfig` (``config=``). ``retries``: a skill whose
     plan does not do its job is planned again on fresh random streams up to this many times
     (0, the default, plans each skill once, as the paper does).
 
@@ -1000,7 +1052,7 @@ def run_task(
         distances=bool(distances),
         mcap=None if mcap is None else os.fspath(mcap),
         retries=check_int(retries, "retries", 0),
-        **_planner(planner),
+        **_planner(_settings(config, planner)),
     )
 
 
@@ -1031,6 +1083,7 @@ def plan_skill(
     start: Optional[Dict[str, Any]] = None,
     goal: bool = True,
     demonstrations: Optional[Demonstrations] = None,
+    config: Optional[PlannerConfig] = None,
     **planner: Any,
 ) -> Dict[str, Any]:
     """Plans one ``skill`` of ``task`` with ``skills`` (the next skill's model as the goal
@@ -1075,7 +1128,7 @@ def plan_skill(
         scene=_task_scene(scene),
         start=start,
         goal=bool(goal),
-        **_planner(planner),
+        **_planner(_settings(config, planner)),
     )
     q, gripper, objects, grasp, mated, jaw = out["end"]
     out["end"] = {
@@ -1131,6 +1184,7 @@ def trials(
     plots: Optional[PathLike] = None,
     mcap: Optional[PathLike] = None,
     retries: int = 0,
+    config: Optional[PlannerConfig] = None,
     **planner: Any,
 ) -> Dict[str, Any]:
     """The paper's arm experiment: learn ``task``'s skills (unless ``skills`` is given) from
@@ -1147,6 +1201,7 @@ def trials(
     is returned as ``"figure_trial"`` and does not count among the trials. ``mcap`` (a
     folder) receives each trial's log as ``<task>_<seed>.mcap`` (:func:`run_task`).
     """
+    planner = _settings(config, planner)
     import time
 
     task = _task(task)

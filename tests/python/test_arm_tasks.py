@@ -248,3 +248,18 @@ def test_retries_replan_a_skill_that_misses_its_job(capsys):
     assert cli_main(argv + ["--start", "hint"]) == 0
     out = capsys.readouterr().out
     assert "up to 2 retries per skill" in out and "task success: 1/1" in out
+
+
+def test_planner_config_is_the_keywords(workshop_skills):
+    cfg = arm.PlannerConfig(n_iter=3, beta=0.0, search_start="hint")
+    assert cfg.as_dict() == {"n_iter": 3, "beta": 0.0, "search_start": "hint"}
+    a = arm.run_task("workshop", workshop_skills, 1003, config=cfg)
+    b = arm.run_task("workshop", workshop_skills, 1003, n_iter=3, beta=0.0, search_start="hint")
+    strip = lambda t: [(s["name"], s["success"], s["costs"]) for s in t["skills"]]  # noqa: E731
+    assert strip(a) == strip(b)
+    with pytest.raises(ValueError, match="both in config and as keywords"):
+        arm.run_task("workshop", workshop_skills, 1003, config=cfg, beta=1.0)
+    with pytest.raises(ValueError, match="search_start must be one of"):
+        arm.PlannerConfig(search_start="nowhere")
+    with pytest.raises(ValueError, match="config must be a PlannerConfig"):
+        arm.run_task("workshop", workshop_skills, 1003, config={"beta": 0.0})
