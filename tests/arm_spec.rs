@@ -20,7 +20,7 @@ fn same_pose(a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
 }
 
 fn geometry(spec: &TaskSpec, name: &str) -> ObjectGeometry {
-    spec.object(name).unwrap().geometry().unwrap()
+    spec.object(name).unwrap().geometry(&spec.origin).unwrap()
 }
 
 #[test]
@@ -381,6 +381,55 @@ fn files_load_by_extension_and_resolve_relative_urdfs() {
         Err(Error::Spec { key, message, .. }) => {
             assert_eq!(key, "robot.urdf");
             assert!(message.contains("none.urdf"), "{message}");
+        }
+        other => panic!("{other:?}"),
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn mesh_shapes_are_read_relative_to_the_file() {
+    // A tetrahedron as an ASCII STL beside the task file, scaled by 2: its corners give the
+    // object's extent (rest height, footprint); a missing mesh names the key.
+    let dir = std::env::temp_dir().join(format!("skillplan-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("meshes")).unwrap();
+    let facet = |a: [f64; 3], b: [f64; 3], c: [f64; 3]| {
+        format!(
+            "facet normal 0 0 0\n outer loop\n  vertex {} {} {}\n  vertex {} {} {}\n  vertex {} {} {}\n endloop\nendfacet\n",
+            a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2]
+        )
+    };
+    let (o, x, y, z) = (
+        [0.0, 0.0, -0.01],
+        [0.03, 0.0, -0.01],
+        [0.0, 0.02, -0.01],
+        [0.0, 0.0, 0.02],
+    );
+    let stl = format!(
+        "solid t\n{}{}{}{}endsolid t\n",
+        facet(o, y, x),
+        facet(o, x, z),
+        facet(o, z, y),
+        facet(x, y, z)
+    );
+    std::fs::write(dir.join("meshes/tetra.stl"), stl).unwrap();
+    let mut v: Value =
+        serde_json::from_str(&TaskSpec::builtin("workshop").unwrap().to_json_string()).unwrap();
+    v["objects"][1]["shapes"] = json!([{"mesh": "meshes/tetra.stl", "scale": [2.0, 2.0, 2.0]}]);
+    std::fs::write(dir.join("task.json"), v.to_string()).unwrap();
+    let spec = TaskSpec::load(dir.join("task.json")).unwrap();
+    let g = geometry(&spec, "vise");
+    assert!(matches!(&g.shapes[0].1, skillplan::sim::arm::Shape::Mesh(m) if m.vertices.len() == 4));
+    // Mesh files hold f32 coordinates.
+    assert!((g.rest_height() - 0.02).abs() < 1e-6, "{}", g.rest_height());
+    assert!((g.top_height() - 0.04).abs() < 1e-6);
+    assert!((g.footprint_radius() - 0.06f64.hypot(0.04)).abs() < 1e-6);
+    v["objects"][1]["shapes"] = json!([{"mesh": "meshes/none.stl"}]);
+    std::fs::write(dir.join("bad.json"), v.to_string()).unwrap();
+    match TaskSpec::load(dir.join("bad.json")) {
+        Err(Error::Spec { key, message, .. }) => {
+            assert_eq!(key, "objects[1].shapes[0].mesh");
+            assert!(message.contains("none.stl"), "{message}");
         }
         other => panic!("{other:?}"),
     }

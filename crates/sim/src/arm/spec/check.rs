@@ -282,7 +282,7 @@ impl Checker<'_> {
                     format!("a second object named '{}'", o.name),
                 ));
             }
-            o.geometry()
+            o.geometry(&self.spec.origin)
                 .map_err(|(k, m)| self.err(format!("objects[{i}].{k}"), m))?;
         }
         Ok(())

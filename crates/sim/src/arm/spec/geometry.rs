@@ -4,7 +4,7 @@
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 use super::symmetry::rotation_group;
-use super::{MateRole, ObjectSpec, PoseSpec, ShapeSpec};
+use super::{MateRole, ObjectSpec, Origin, PoseSpec, ShapeSpec};
 use crate::arm::model::Shape;
 
 /// A problem below an object: the key below it and what is wrong.
@@ -108,7 +108,7 @@ fn positive(v: f64) -> bool {
     v.is_finite() && v > 0.0
 }
 
-fn shape_of(s: &ShapeSpec) -> std::result::Result<Shape, Fault> {
+fn shape_of(s: &ShapeSpec, origin: &Origin, object: &str) -> std::result::Result<Shape, Fault> {
     let kinds = [
         s.cuboid.is_some(),
         s.cylinder.is_some(),
@@ -166,10 +166,27 @@ fn shape_of(s: &ShapeSpec) -> std::result::Result<Shape, Fault> {
         }
         return Ok(Shape::Sphere { radius });
     }
-    Err((
-        "mesh".into(),
-        "mesh shapes of objects are not read yet (use primitives)".into(),
-    ))
+    let filename = s.mesh.as_deref().expect("one kind is given");
+    let scale = s.scale.unwrap_or([1.0; 3]);
+    if !scale.iter().all(|&v| positive(v)) {
+        return Err((
+            "scale".into(),
+            format!("{scale:?}: factors must be positive"),
+        ));
+    }
+    let file = std::path::Path::new(filename);
+    let resolved = if file.is_absolute() {
+        file.to_path_buf()
+    } else {
+        origin.base.join(file)
+    };
+    let site = crate::arm::mesh::MeshSite {
+        urdf: &origin.path,
+        link: object,
+    };
+    crate::arm::mesh::load_mesh(site, filename, &resolved, scale)
+        .map(|m| Shape::Mesh(std::sync::Arc::new(m)))
+        .map_err(|e| ("mesh".into(), e.to_string()))
 }
 
 fn corners(shape: &Shape) -> Vec<Point3<f64>> {
@@ -196,8 +213,9 @@ fn corners(shape: &Shape) -> Vec<Point3<f64>> {
 }
 
 impl ObjectSpec {
-    /// The object in the simulator's types. Errors give the key below the object.
-    pub fn geometry(&self) -> std::result::Result<ObjectGeometry, Fault> {
+    /// The object in the simulator's types; mesh files are read relative to `origin`'s
+    /// folder. Errors give the key below the object.
+    pub fn geometry(&self, origin: &Origin) -> std::result::Result<ObjectGeometry, Fault> {
         if self.shapes.is_empty() {
             return Err(("shapes".into(), "an object needs at least one shape".into()));
         }
@@ -228,7 +246,7 @@ impl ObjectSpec {
                 };
                 (key, m)
             };
-            let shape = shape_of(s).map_err(at)?;
+            let shape = shape_of(s, origin, &self.name).map_err(at)?;
             let pose = s.pose().isometry().map_err(at)?;
             let friction = s.friction.unwrap_or(self.friction);
             if !(friction.is_finite() && friction >= 0.0) {

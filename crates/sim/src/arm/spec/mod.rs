@@ -21,7 +21,7 @@
 //!   package root, the end frame the skills move, the gripper's joints with their open and
 //!   closed values and its finger links, the home configuration and the end frame's start pose.
 //! - [`SceneSpec`]: the table the objects rest on and the clearance of random placements.
-//! - [`ObjectSpec`]: name, class, collision shapes (primitives or an STL/OBJ mesh), mass,
+//! - [`ObjectSpec`]: name, class, collision shapes (primitives or an STL/OBJ/DAE mesh), mass,
 //!   friction, a symmetry group ([`SymmetrySpec`]), the reference grasp, mates
 //!   ([`MateSpec`]: frames where another object's mate locks, with tolerances) and the range
 //!   of random placements.
@@ -228,7 +228,7 @@ pub struct ShapeSpec {
     /// A sphere of this radius.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sphere: Option<f64>,
-    /// An STL or OBJ file (relative to the document's folder).
+    /// An STL, OBJ or COLLADA file (relative to the document's folder).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mesh: Option<String>,
     /// Scale of the mesh.

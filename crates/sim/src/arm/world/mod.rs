@@ -119,7 +119,7 @@ impl TaskModel {
             .objects
             .iter()
             .map(|o| {
-                let geometry = o.geometry().expect("checked object");
+                let geometry = o.geometry(&spec.origin).expect("checked object");
                 ObjectModel {
                     name: o.name.clone(),
                     frames: ObjectFrames {

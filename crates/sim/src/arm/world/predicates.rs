@@ -114,7 +114,10 @@ impl Predicate {
             },
             PredicateSpec::Lifted(l) => {
                 let o = obj(&l.object);
-                let rest = spec.objects[o].geometry().expect("checked").rest_height();
+                let rest = spec.objects[o]
+                    .geometry(&spec.origin)
+                    .expect("checked")
+                    .rest_height();
                 Predicate::Lifted {
                     object: o,
                     height: spec.scene.table_top + rest + l.margin,
