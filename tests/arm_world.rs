@@ -4,73 +4,37 @@
 //! segments, and the spec's feature maps give the same feature rows (to 1e-12), for both
 //! tasks. This is the check that lets the per-task code go: the data carries the task.
 
-use nalgebra::Isometry3;
-use skillplan::sim::arm::execute::Gripper;
 use skillplan::sim::arm::skills::{
-    DemoConfig, Demonstration, PREDICATES, Replica, Task, demonstrations, segment, segment_features,
+    DemoConfig, PREDICATES, Replica, Task, demonstrations, segment, segment_features,
 };
 use skillplan::sim::arm::spec::TaskSpec;
-use skillplan::sim::arm::world::{TaskModel, View};
-
-struct Step {
-    jaw: Vec<f64>,
-    held: Option<(usize, Isometry3<f64>)>,
-    mates: Vec<(usize, usize)>,
-}
-
-/// The world state a demonstration step records, as a spec view needs it: the jaw from
-/// `q`, object 0 held (with its pose in the end frame) when the step says so, the link and
-/// the node mated when it says so.
-fn state(d: &Demonstration, replica: &Replica, i: usize) -> Step {
-    let s = &d.steps[i];
-    Step {
-        jaw: vec![s.q[replica.jaw_index()]],
-        held: s
-            .predicates
-            .grasped
-            .then(|| (0, s.ee.inverse() * s.objects[0])),
-        mates: if s.predicates.mated {
-            vec![(0, 1)]
-        } else {
-            vec![]
-        },
-    }
-}
-
-fn view<'a>(d: &'a Demonstration, st: &'a Step, i: usize) -> View<'a> {
-    let s = &d.steps[i];
-    View {
-        ee: &s.ee,
-        gripper: s.gripper,
-        jaw: &st.jaw,
-        objects: &s.objects,
-        held: st.held,
-        mates: &st.mates,
-    }
-}
+use skillplan::sim::arm::world::{Recording, TaskModel, View};
 
 #[test]
 fn spec_predicates_segments_and_features_equal_the_hand_coded_task() {
     for task in [Task::Assembly, Task::Workshop] {
         let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
         let robot = task.robot().unwrap();
-        let replica = Replica::new(task, &robot).unwrap();
         let demos = demonstrations(task, &robot, 3, 21, &DemoConfig::default()).unwrap();
         let names = model.predicate_names();
         let mut steps = 0;
         let mut switches = vec![0usize; PREDICATES.len()];
         for (k, d) in demos.iter().enumerate() {
-            let states: Vec<Step> = (0..d.steps.len()).map(|i| state(d, &replica, i)).collect();
+            // The world each step records (jaw from q, object 0 held and objects 0 and 1
+            // mated when the step says so), as the spec's predicates see it.
+            let rec = Recording::from_demonstration(&model, d).unwrap();
             let mut rows = Vec::new();
             for i in 0..d.steps.len() {
-                let values = model.predicates(&view(d, &states[i], i));
+                let values = model.predicates(&rec.view(i));
                 let coded = d.steps[i].predicates.values();
                 for (p, name) in PREDICATES.iter().enumerate() {
                     if let Some(j) = names.iter().position(|n| n == name) {
                         assert_eq!(
-                            values[j], coded[p],
+                            values[j],
+                            coded[p],
                             "{task:?} demo {k} step {i}: predicate {name} (jaw {:?}, q {:?})",
-                            states[i].jaw, d.steps[i].q
+                            rec.view(i).jaw,
+                            d.steps[i].q
                         );
                         if i > 0 && coded[p] != d.steps[i - 1].predicates.values()[p] {
                             switches[p] += 1;
@@ -104,7 +68,7 @@ fn spec_predicates_segments_and_features_equal_the_hand_coded_task() {
                     } else {
                         0.0
                     };
-                    model.step_features(skill, s.time - t0, speed, &view(d, &states[i], i), &mut f);
+                    model.step_features(skill, s.time - t0, speed, &rec.view(i), &mut f);
                 }
                 let want = segment_features(d, c);
                 assert_eq!(f.len(), want.len(), "{task:?} demo {k} {label}");
@@ -128,7 +92,6 @@ fn spec_predicates_segments_and_features_equal_the_hand_coded_task() {
                 );
             }
         }
-        let _ = Gripper::Open;
     }
 }
 
@@ -265,7 +228,7 @@ fn the_spec_replica_steps_as_the_built_in_one() {
                     }
                 }
                 let mut q = step.q.clone();
-                replica.step(&model, &mut s, step.gripper, &mut q, 0.01);
+                replica.step(&model, &mut s, step.gripper, &mut q, &step.ee, 0.01);
                 let p = &step.predicates;
                 assert_eq!(
                     s.held.map(|h| h.0),

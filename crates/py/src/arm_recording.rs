@@ -251,21 +251,7 @@ fn learn_recordings(
     min_len: usize,
 ) -> PyResult<PySkillLibrary> {
     let model = compile(task)?;
-    let mut recs = Vec::with_capacity(recordings.len());
-    for (i, r) in recordings.iter().enumerate() {
-        let r = r
-            .cast::<PyRecording>()
-            .map_err(|_| PyValueError::new_err(format!("recordings[{i}] is not a Recording")))?;
-        let r = r.get();
-        if r.model.spec() != model.spec() {
-            return Err(PyValueError::new_err(format!(
-                "recordings[{i}] is a recording of task '{}', not of '{}'",
-                r.model.spec().name,
-                model.spec().name
-            )));
-        }
-        recs.push(r.rec.clone());
-    }
+    let recs = recordings_of(&model, recordings)?;
     let cfg = LearnConfig {
         seed,
         n_components,

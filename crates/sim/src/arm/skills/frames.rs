@@ -61,34 +61,8 @@ pub fn canonical_frame(
     ee: &Isometry3<f64>,
 ) -> (Isometry3<f64>, Isometry3<f64>) {
     let base_frames: Vec<Isometry3<f64>> = match kind {
-        ObjectKind::Node => {
-            // Up: the cube axis nearest world z; x: the horizontal axis toward the grasp frame.
-            let axes: Vec<Vector3<f64>> = (0..6)
-                .map(|k| {
-                    let mut a = Vector3::zeros();
-                    a[k / 2] = if k % 2 == 0 { 1.0 } else { -1.0 };
-                    object.rotation * a
-                })
-                .collect();
-            let up = *axes
-                .iter()
-                .max_by(|a, b| a.z.total_cmp(&b.z))
-                .expect("six axes");
-            let mut to = ee.translation.vector - object.translation.vector;
-            to -= up * up.dot(&to);
-            if to.norm() < 1e-9 {
-                to = axes[0] - up * up.dot(&axes[0]);
-            }
-            let x = *axes
-                .iter()
-                .filter(|a| a.dot(&up).abs() < 0.5)
-                .max_by(|a, b| a.dot(&to).total_cmp(&b.dot(&to)))
-                .expect("four horizontal axes");
-            vec![Isometry3::from_parts(
-                object.translation,
-                rot_from_columns(x, up.cross(&x), up),
-            )]
-        }
+        // Up: the cube axis nearest world z; x: the horizontal axis toward the grasp frame.
+        ObjectKind::Node => vec![crate::arm::world::faces_toward(object, ee)[0]],
         _ => symmetries(kind)
             .into_iter()
             .map(|s| Isometry3::from_parts(object.translation, object.rotation * s))

@@ -647,24 +647,20 @@ impl TaskSpec {
     }
 }
 
-impl ShapeSpec {
-    /// Its pose.
-    pub fn pose(&self) -> PoseSpec {
-        PoseSpec {
-            xyz: self.xyz,
-            rpy: self.rpy,
-            quat: self.quat,
+/// `pose()` for the parts whose pose keys (`xyz`, `rpy`, `quat`) sit beside their own.
+macro_rules! inline_pose {
+    ($($t:ty),*) => {$(
+        impl $t {
+            /// Its pose.
+            pub fn pose(&self) -> PoseSpec {
+                PoseSpec {
+                    xyz: self.xyz,
+                    rpy: self.rpy,
+                    quat: self.quat,
+                }
+            }
         }
-    }
+    )*};
 }
 
-impl MateSpec {
-    /// Its pose.
-    pub fn pose(&self) -> PoseSpec {
-        PoseSpec {
-            xyz: self.xyz,
-            rpy: self.rpy,
-            quat: self.quat,
-        }
-    }
-}
+inline_pose!(ShapeSpec, MateSpec);

@@ -39,8 +39,21 @@ impl ObjectFrames {
         ee: &Isometry3<f64>,
         gripper: &[UnitQuaternion<f64>],
     ) -> (Isometry3<f64>, Isometry3<f64>) {
-        self.ranked(object, ee, gripper, 0)
-            .expect("rank 0 always exists")
+        // One pass, first best wins: this runs for every step of every rollout.
+        let frames = self.candidates(object, ee);
+        let frames = match self.choose {
+            FrameChoice::NearestRotation => &frames[..],
+            FrameChoice::FaceToward => &frames[..1],
+        };
+        let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
+        for f in frames {
+            let b = self.best_variant(f, ee, gripper);
+            if best.as_ref().is_none_or(|(s, _, _)| b.0 > *s + 1e-12) {
+                best = Some(b);
+            }
+        }
+        let (_, f, e) = best.expect("at least one candidate");
+        (f, e)
     }
 
     /// The `rank`-th nearest of the object's equivalent frames (0: [`ObjectFrames::canonical`]),
@@ -54,47 +67,62 @@ impl ObjectFrames {
         gripper: &[UnitQuaternion<f64>],
         rank: usize,
     ) -> Option<(Isometry3<f64>, Isometry3<f64>)> {
-        let frames: Vec<Isometry3<f64>> = match self.choose {
+        if rank == 0 {
+            return Some(self.canonical(object, ee, gripper));
+        }
+        let mut scored: Vec<(f64, Isometry3<f64>, Isometry3<f64>)> = self
+            .candidates(object, ee)
+            .iter()
+            .map(|f| self.best_variant(f, ee, gripper))
+            .collect();
+        if self.choose == FrameChoice::NearestRotation {
+            // Best first, by the first-best rule of `canonical` (scores within 1e-12 keep
+            // the group's order); FaceToward's frames keep their own order.
+            let mut rest = scored;
+            scored = Vec::with_capacity(rest.len());
+            while !rest.is_empty() {
+                let mut bi = 0;
+                for (k, c) in rest.iter().enumerate() {
+                    if c.0 > rest[bi].0 + 1e-12 {
+                        bi = k;
+                    }
+                }
+                scored.push(rest.remove(bi));
+            }
+        }
+        scored.get(rank).map(|(_, f, e)| (*f, *e))
+    }
+
+    /// The object's equivalent frames at `object` (for [`FrameChoice::FaceToward`], ordered by
+    /// how much their x points toward `ee`).
+    fn candidates(&self, object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+        match self.choose {
             FrameChoice::NearestRotation => self
                 .symmetry
                 .iter()
                 .map(|s| Isometry3::from_parts(object.translation, object.rotation * s))
                 .collect(),
             FrameChoice::FaceToward => faces_toward(object, ee),
-        };
-        let reference = self.grasp.rotation;
-        // Per frame its best gripper variant; for FaceToward the frames keep their order.
-        let mut scored: Vec<(f64, Isometry3<f64>, Isometry3<f64>)> = frames
-            .iter()
-            .map(|f| {
-                let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
-                for g in gripper {
-                    let e = ee * Isometry3::from_parts(Default::default(), *g);
-                    let rel = f.rotation.inverse() * e.rotation;
-                    let score = closeness(&reference, &rel);
-                    if best.as_ref().is_none_or(|(b, _, _)| score > *b + 1e-12) {
-                        best = Some((score, *f, e));
-                    }
-                }
-                best.expect("the gripper group has the identity")
-            })
-            .collect();
-        if self.choose == FrameChoice::NearestRotation {
-            // Stable: equal scores keep the group's order, as the first-best rule does.
-            let mut order: Vec<usize> = (0..scored.len()).collect();
-            let mut chosen = Vec::with_capacity(scored.len());
-            while !order.is_empty() {
-                let mut bi = 0;
-                for (k, &i) in order.iter().enumerate() {
-                    if scored[i].0 > scored[order[bi]].0 + 1e-12 {
-                        bi = k;
-                    }
-                }
-                chosen.push(scored[order.remove(bi)]);
-            }
-            scored = chosen;
         }
-        scored.get(rank).map(|(_, f, e)| (*f, *e))
+    }
+
+    /// The gripper variant of `ee` whose rotation from the frame `f` is closest to the
+    /// reference grasp: `(closeness, f, variant)`.
+    fn best_variant(
+        &self,
+        f: &Isometry3<f64>,
+        ee: &Isometry3<f64>,
+        gripper: &[UnitQuaternion<f64>],
+    ) -> (f64, Isometry3<f64>, Isometry3<f64>) {
+        let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
+        for g in gripper {
+            let e = ee * Isometry3::from_parts(Default::default(), *g);
+            let score = closeness(&self.grasp.rotation, &(f.rotation.inverse() * e.rotation));
+            if best.as_ref().is_none_or(|(b, _, _)| score > *b + 1e-12) {
+                best = Some((score, *f, e));
+            }
+        }
+        best.expect("the gripper group has the identity")
     }
 
     /// `dx, dy, dz, dist, qx, qy, qz, qw` of `ee` in the object's canonical frame, the
@@ -146,7 +174,7 @@ impl ObjectFrames {
 
 /// [`FrameChoice::FaceToward`]: the object axis nearest the world's up is z and a horizontal
 /// axis is x; the four frames, the one whose x points most toward `ee` first.
-fn faces_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+pub(crate) fn faces_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
     let axes: Vec<Vector3<f64>> = (0..6)
         .map(|k| {
             let mut a = Vector3::zeros();

@@ -28,6 +28,7 @@ use nalgebra::{Isometry3, UnitQuaternion};
 
 pub use features::FeatureMap;
 pub use frames::ObjectFrames;
+pub(crate) use frames::faces_toward;
 pub use infer::{JAW_HYSTERESIS, gripper_from_jaw};
 pub use learn::{
     LearnedStarts, START_FLOOR, SkillStart, StartDistribution, Via, feature_resolution, learn,

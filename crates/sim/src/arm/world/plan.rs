@@ -305,7 +305,7 @@ impl Problem for SpecProblem<'_> {
             }
             let ee = poses[model.end_frame()];
             self.replica
-                .step(model, &mut world, cmd, &mut q, self.cfg.dt);
+                .step(model, &mut world, cmd, &mut q, &ee, self.cfg.dt);
             if let Some((h, _)) = world.held {
                 if self.start.world.held.is_some() && self.held_collides(&world.objects[h]) {
                     return Err(Rejection::new("object_collision"));

@@ -64,19 +64,20 @@ impl Replica {
         }
     }
 
-    /// One step of `dt` seconds with command `cmd` and the arm at `q` (its gripper entries
-    /// are overwritten with the jaw's new values): the jaw moves, an open command lets go,
-    /// a closing jaw that touches an object with every finger grasps it, the held object
-    /// follows the end frame, new locks are made.
+    /// One step of `dt` seconds with command `cmd`, the arm at `q` (its gripper entries
+    /// are overwritten with the jaw's new values) and the end frame at `ee`: the jaw moves,
+    /// an open command lets go, a closing jaw that touches an object with every finger grasps
+    /// it, the held object follows the end frame, new locks are made. (The robot's links are
+    /// computed only for the grasp test, while the jaw closes on nothing.)
     pub fn step(
         &self,
         model: &TaskModel,
         s: &mut ReplicaState,
         cmd: Gripper,
         q: &mut [f64],
+        ee: &Isometry3<f64>,
         dt: f64,
     ) {
-        let robot = model.robot();
         let moving = !(cmd == Gripper::Close && s.held.is_some());
         if cmd == Gripper::Open {
             s.held = None;
@@ -91,10 +92,10 @@ impl Replica {
         for (&(k, ..), &j) in self.joints.iter().zip(&s.jaw) {
             q[k] = j;
         }
-        let mut links = vec![Isometry3::identity(); robot.num_links()];
-        fk_unchecked(robot, q, &mut links);
-        let ee = links[model.end_frame()];
         if cmd == Gripper::Close && s.held.is_none() {
+            let robot = model.robot();
+            let mut links = vec![Isometry3::identity(); robot.num_links()];
+            fk_unchecked(robot, q, &mut links);
             if let Some(o) = self.grasping.grasped(&links, &s.objects) {
                 s.held = Some((o, ee.inverse() * s.objects[o]));
             }
