@@ -134,6 +134,15 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// An action was planned and executed but did not do its job (a chain driver's
+    /// verdict).
+    #[error("action {action}: not done: {reason}")]
+    Unfinished {
+        /// The action.
+        action: String,
+        /// Why, in the driver's words.
+        reason: String,
+    },
     /// A problem-specific failure raised by user code (for example a Python rollout).
     #[error("{0}")]
     Problem(String),

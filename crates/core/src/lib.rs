@@ -32,5 +32,7 @@ pub mod prelude {
     pub use crate::error::{Error, Result};
     pub use crate::gmm::{GaussianMixture, GmmConfig, Rows};
     pub use crate::skill::{SkillLibrary, SkillModel};
-    pub use crate::task::{ActionProblem, ChainConfig, run_chain};
+    pub use crate::task::{
+        ActionProblem, Attempt, ChainConfig, ChainDriver, Verdict, run_chain, run_chain_with,
+    };
 }

@@ -29,7 +29,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
 use skillplan_sim::arm::collision::{Body, ClosestPair, RobotCollider, StaticScene};
-use skillplan_sim::arm::execute::{ExecuteConfig, Gripper, Touched, execute as sim_execute};
+use skillplan_sim::arm::execute::{
+    ExecuteConfig, Gripper, Hand, Stage, Touched, WorkcellRules, execute_stage,
+};
 use skillplan_sim::arm::scene::{ObjectKind, Placement, SceneObject, Workcell};
 use skillplan_sim::arm::{
     IkConfig, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked, ik as sim_ik, jacobian_at,
@@ -949,14 +951,13 @@ pub(crate) fn execute<'py>(
         }
         c.substeps = v;
     }
-    if let Some(v) = nonneg(grasp_tolerance, "grasp_tolerance")? {
-        c.grasp_tolerance = v;
-    }
+    let mut rules = WorkcellRules::default();
+    let grasp_tolerance = nonneg(grasp_tolerance, "grasp_tolerance")?.unwrap_or(0.002);
     if let Some(v) = nonneg(lock_distance, "lock_distance")? {
-        c.lock_distance = v;
+        rules.lock_distance = v;
     }
     if let Some(v) = nonneg(lock_angle, "lock_angle")? {
-        c.lock_angle = v;
+        rules.lock_angle = v;
     }
     if let Some(v) = nonneg(displacement_threshold, "displacement_threshold")? {
         c.displacement_threshold = v;
@@ -971,14 +972,16 @@ pub(crate) fn execute<'py>(
         c.release_grace_steps = v;
     }
     if let Some(v) = nonneg(rolling_damping, "rolling_damping")? {
-        c.rolling_damping = v;
+        rules.rolling_damping = v;
     }
     let grip: Vec<Gripper> = close
         .iter()
         .map(|&c| if c { Gripper::Close } else { Gripper::Open })
         .collect();
     let cell = &scene.cell;
-    let rep = detached_sim(py, || sim_execute(r, cell, q, &grip, dt, &c))?;
+    let stage = Stage::of_workcell(cell, &rules);
+    let hand = Hand::by_names(r, grasp_tolerance);
+    let rep = detached_sim(py, || execute_stage(r, &stage, hand, q, &grip, dt, &c))?;
 
     let obj = |i: usize| {
         cell.objects

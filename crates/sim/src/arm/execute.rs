@@ -1,35 +1,36 @@
 //! Execution of a planned joint trajectory in a rapier world, with grasping and magnetic
 //! mating.
 //!
-//! [`execute`] builds a rapier3d world from a [`Workcell`]: the table and the vise fixed, the
-//! other objects dynamic under gravity (`-9.81` along the base frame's z) with the masses and
-//! friction of [`super::scene`], and one kinematic position-based body per robot link with
-//! collision geometry, following the forward kinematics of the trajectory (poses interpolated
-//! linearly, rotations by slerp, between trajectory steps over [`ExecuteConfig::substeps`]
-//! physics steps).
+//! An [`Execution`] builds a rapier3d world from a [`Stage`] (the table, the objects with
+//! their shapes, masses, friction, damping and mates, each fixed or dynamic under gravity,
+//! `-9.81` along the base frame's z) and one kinematic position-based body per robot link
+//! with collision geometry, following the forward kinematics of the trajectory (poses
+//! interpolated linearly, rotations by slerp, between trajectory steps over
+//! [`ExecuteConfig::substeps`] physics steps). It runs step by step
+//! ([`Execution::run`]), so that a planner can look at the world between skills
+//! ([`Execution::observe`]). A task spec gives the stage and the hand
+//! ([`crate::arm::world::TaskModel::stage`]); [`execute`] runs a built-in [`Workcell`].
 //!
-//! The jaw. The `q` entry that drives the robot's finger links (links named `*finger*` on a
-//! movable joint) is not taken from the trajectory: the per-step [`Gripper`] command opens it
-//! towards its upper limit or closes it towards its lower limit at the joint's velocity limit.
-//! Closing stops when an object is grasped.
+//! The jaw. The gripper joints ([`Hand::jaw`]) are not taken from the trajectory: the
+//! per-step [`Gripper`] command moves each toward its open or closed value at the joint's
+//! velocity limit. Closing stops when an object is grasped.
 //!
-//! The grasp model. While the command is [`Gripper::Close`], an object within
-//! [`ExecuteConfig::grasp_tolerance`] of both fingers' shapes (parry distance) is grasped: it
+//! The grasp model. While the command is [`Gripper::Close`], a movable object within
+//! [`Hand::grasp_tolerance`] of every finger's shapes (parry distance) is grasped: it
 //! becomes kinematic and follows the grasp frame rigidly (its pose relative to the gripper at
 //! the moment of the grasp), and the jaw holds its width, until a [`Gripper::Open`] step
 //! hands it back to the dynamics.
 //!
-//! Magnetic mating (the rule, not `robots.md`'s 0.5 mm): a link's male end within
-//! [`ExecuteConfig::lock_distance`] (5 mm) of a node's female face, end face against face
-//! (normals opposed within [`ExecuteConfig::lock_angle`], 0.05 rad) and turned about the face
-//! normal within 0.05 rad of a multiple of 90 degrees (the 4-fold symmetry), locks: a rapier
-//! fixed joint holds the link at the exact mate. Locks are not released within a run.
+//! Mating: a male mate frame of one object within its female partner's tolerances
+//! ([`MateFrame`]: distance, normals opposed within the angle, turned about the normal
+//! within the angle of a multiple of `2 pi / twist`) locks: a rapier fixed joint holds the
+//! pair at the exact mate. Each mate frame locks once; locks are not released within a run.
 //!
 //! The report ([`ExecutionReport`]): robot-to-scene contacts per (link, body) pair with the
 //! steps they lasted (rapier's narrow phase, active contacts only), not counting the fingers
 //! against an object they grasp (or are closing on, or just released), the links fixed to the
-//! robot's root against the table it stands on, nor a grasped object's own contacts; objects
-//! displaced more than [`ExecuteConfig::displacement_threshold`] or tipped beyond
+//! robot's root against the table it stands on, nor a grasped object's own contacts; movable
+//! objects displaced more than [`ExecuteConfig::displacement_threshold`] or tipped beyond
 //! [`ExecuteConfig::tip_threshold`] (from their start) without having been grasped (nor
 //! mated to a grasped object); the grasped object and the mated pairs at the end; the final
 //! object poses; each grasp with the object's pose in the hand ([`GraspRecord`]: where
@@ -46,10 +47,12 @@ use rapier3d::prelude::{
     RigidBodyType,
 };
 
+use super::collision::Obstacle;
 use super::convert;
 use super::kinematics::fk_unchecked;
-use super::model::{JointLimits, Robot};
-use super::scene::{ObjectKind, SceneObject, Workcell};
+use super::model::{Robot, Shape};
+use super::scene::{ObjectKind, Workcell};
+use super::spec::MateFrame;
 use crate::error::{Error, Result};
 
 /// The gripper command of one trajectory step.
@@ -66,13 +69,6 @@ pub enum Gripper {
 pub struct ExecuteConfig {
     /// Physics steps per trajectory step.
     pub substeps: usize,
-    /// An object within this distance (m) of both fingers while closing is grasped.
-    pub grasp_tolerance: f64,
-    /// A male end within this distance (m) of a female face locks.
-    pub lock_distance: f64,
-    /// ... if its normal is opposed within this angle, and its twist about the normal within
-    /// this angle of a multiple of 90 degrees (rad).
-    pub lock_angle: f64,
     /// An object that moved more than this (m) without being grasped is displaced.
     pub displacement_threshold: f64,
     /// An object whose up axis turned more than this (rad) without being grasped is tipped.
@@ -85,26 +81,17 @@ pub struct ExecuteConfig {
     /// Record every object's pose after each trajectory step
     /// ([`ExecutionReport::trace`]).
     pub trace: bool,
-    /// Angular damping (1/s) of the link, in place of the rolling resistance rapier does
-    /// not model: lying on its round end discs the link is in neutral balance, and without
-    /// it the contact solver's small lateral impulses roll it across the table by itself
-    /// (several centimetres a second at some yaws).
-    pub rolling_damping: f64,
 }
 
 impl Default for ExecuteConfig {
     fn default() -> Self {
         ExecuteConfig {
             substeps: 4,
-            grasp_tolerance: 0.002,
-            lock_distance: 0.005,
-            lock_angle: 0.05,
             displacement_threshold: 0.02,
             tip_threshold: 30f64.to_radians(),
             release_grace_steps: 25,
             contact_tolerance: 1e-3,
             trace: false,
-            rolling_damping: 50.0,
         }
     }
 }
@@ -138,8 +125,7 @@ pub struct GraspRecord {
     pub step: usize,
     /// The grasped object.
     pub object: usize,
-    /// The object's pose in the grasp frame (the `grasp_link`'s frame, or the fingers'
-    /// parent's) while held: what the object follows rigidly until released.
+    /// The object's pose in the grasp frame ([`Hand::grasp_frame`]) while held: what the object follows rigidly until released.
     pub in_hand: Isometry3<f64>,
     /// The step at which it was released (`None`: held at the end).
     pub released: Option<usize>,
@@ -162,7 +148,7 @@ pub struct ExecutionReport {
     pub ever_grasped: Vec<usize>,
     /// The object grasped at the end.
     pub grasped: Option<usize>,
-    /// Locked (link object, node object) pairs at the end.
+    /// Locked (male object, female object) pairs at the end.
     pub mated: Vec<(usize, usize)>,
     /// Final object poses (base frame), in workcell order.
     pub final_poses: Vec<Isometry3<f64>>,
@@ -193,15 +179,151 @@ const USER_LINK: u128 = 2 << 64;
 const ROBOT: Group = Group::GROUP_1;
 const WORLD: Group = Group::GROUP_2;
 
-struct Lock {
-    link_obj: usize,
-    node_obj: usize,
+/// A movable or fixed object of a [`Stage`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct StageObject {
+    /// A name for errors.
+    pub name: String,
+    /// Its pose at the start (base frame).
+    pub pose: Isometry3<f64>,
+    /// Its shapes: pose in the object's frame, shape, friction.
+    pub shapes: Vec<(Isometry3<f64>, Shape, f64)>,
+    /// Mass (kg; spread over the shapes' volume).
+    pub mass: f64,
+    /// Bolted down (a fixed body; never grasped, never knocked over).
+    pub fixed: bool,
+    /// Angular damping (1/s): in place of the rolling resistance rapier does not model (a
+    /// beam lying on round end discs is in neutral balance, and the contact solver's small
+    /// lateral impulses would roll it across the table by itself).
+    pub angular_damping: f64,
+    /// Its mate frames.
+    pub mates: Vec<MateFrame>,
 }
 
-/// Runs a trajectory: `q` holds `steps x robot.dof()` joint values, row-major (one row per
-/// step), `gripper` one command per step, `dt` the time of one step (s). The world starts
-/// from `cell` with the robot at `q`'s first row. Errors: [`Error::Dimension`] for
-/// mismatched lengths, [`Error::CollisionShape`] for an unusable shape.
+/// What the robot works among: the table (fixed) and the objects.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stage {
+    /// The table.
+    pub table: Obstacle,
+    /// The table's friction.
+    pub table_friction: f64,
+    /// The objects.
+    pub objects: Vec<StageObject>,
+}
+
+/// The robot's gripper as an [`Execution`] drives it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Hand {
+    /// The finger links: an object within [`Hand::grasp_tolerance`] of all of them while
+    /// closing is grasped.
+    pub fingers: Vec<usize>,
+    /// The gripper joints: `(q index, open value, closed value)`.
+    pub jaw: Vec<(usize, f64, f64)>,
+    /// The link a grasped object follows.
+    pub grasp_frame: usize,
+    /// Grasp distance (m).
+    pub grasp_tolerance: f64,
+}
+
+impl Hand {
+    /// The built-in robots' gripper: the links named `*finger*` on a movable joint, the
+    /// joint of the first of them opening to its upper limit, the grasp frame `grasp_link`
+    /// (else the first finger's parent).
+    pub fn by_names(robot: &Robot, grasp_tolerance: f64) -> Hand {
+        let fingers: Vec<usize> = (0..robot.num_links())
+            .filter(|&l| robot.link_name(l).contains("finger") && robot.q_indices()[l].is_some())
+            .collect();
+        let jaw = fingers
+            .first()
+            .and_then(|&l| robot.q_indices()[l])
+            .map(|k| {
+                let lim = robot.q_limits().nth(k).expect("q index within dof");
+                (k, lim.upper, lim.lower)
+            })
+            .into_iter()
+            .collect();
+        let grasp_frame = robot
+            .link("grasp_link")
+            .or(fingers.first().and_then(|&f| robot.parents()[f]))
+            .unwrap_or(0);
+        Hand {
+            fingers,
+            jaw,
+            grasp_frame,
+            grasp_tolerance,
+        }
+    }
+}
+
+/// How a built-in [`Workcell`] becomes a [`Stage`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorkcellRules {
+    /// A link end within this distance (m) of a node face locks...
+    pub lock_distance: f64,
+    /// ... with normals opposed within this angle and its twist within this angle of a
+    /// quarter turn (rad).
+    pub lock_angle: f64,
+    /// The link's angular damping (1/s; [`StageObject::angular_damping`]).
+    pub rolling_damping: f64,
+}
+
+impl Default for WorkcellRules {
+    fn default() -> Self {
+        WorkcellRules {
+            lock_distance: 0.005,
+            lock_angle: 0.05,
+            rolling_damping: 50.0,
+        }
+    }
+}
+
+impl Stage {
+    /// The stage of a built-in workcell: the vise fixed, the link rolling-damped, the link's
+    /// ends locking to the node's faces by `rules`.
+    pub fn of_workcell(cell: &Workcell, rules: &WorkcellRules) -> Stage {
+        let objects = cell
+            .objects
+            .iter()
+            .map(|o| StageObject {
+                name: o.name.clone(),
+                pose: o.pose,
+                shapes: o.kind.shapes(),
+                mass: o.kind.mass(),
+                fixed: !o.kind.is_dynamic(),
+                angular_damping: if o.kind == ObjectKind::Link {
+                    rules.rolling_damping
+                } else {
+                    0.0
+                },
+                mates: o
+                    .kind
+                    .mates()
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, m)| MateFrame {
+                        name: format!("{i}"),
+                        male: m.male,
+                        frame: m.frame,
+                        twist: 4,
+                        distance: rules.lock_distance,
+                        angle: rules.lock_angle,
+                    })
+                    .collect(),
+            })
+            .collect();
+        Stage {
+            table: cell.table.clone(),
+            table_friction: super::scene::TABLE_FRICTION,
+            objects,
+        }
+    }
+}
+
+/// A lock: `(male object, its mate frame, female object, its mate frame)`.
+type Lock = (usize, usize, usize, usize);
+
+/// Runs a trajectory in a built-in workcell ([`Stage::of_workcell`] with the default
+/// rules, [`Hand::by_names`] with a 2 mm grasp tolerance); see [`execute_stage`].
 pub fn execute(
     robot: &Robot,
     cell: &Workcell,
@@ -210,93 +332,214 @@ pub fn execute(
     dt: f64,
     config: &ExecuteConfig,
 ) -> Result<ExecutionReport> {
+    let stage = Stage::of_workcell(cell, &WorkcellRules::default());
+    execute_stage(robot, &stage, Hand::by_names(robot, 0.002), q, gripper, dt, config)
+}
+
+/// Runs a whole trajectory on `stage`: `q` holds `steps x robot.dof()` joint values,
+/// row-major (one row per step), `gripper` one command per step, `dt` the time of one step
+/// (s). The world starts with the robot at `q`'s first row. Errors: [`Error::Dimension`]
+/// for mismatched lengths, [`Error::CollisionShape`] for an unusable shape.
+pub fn execute_stage(
+    robot: &Robot,
+    stage: &Stage,
+    hand: Hand,
+    q: &[f64],
+    gripper: &[Gripper],
+    dt: f64,
+    config: &ExecuteConfig,
+) -> Result<ExecutionReport> {
     let dof = robot.dof();
-    let steps = gripper.len();
-    if q.len() != steps * dof {
+    if q.len() != gripper.len() * dof {
         return Err(Error::Dimension {
             what: "trajectory (steps x dof joint values, one gripper command per step)",
-            expected: steps * dof,
+            expected: gripper.len() * dof,
             got: q.len(),
         });
     }
-    let substeps = config.substeps.max(1);
-    let hand = Hand::of(robot);
-    let root_fixed = root_fixed(robot);
-    let mut physics = Physics::new(cell, dt / substeps as f64, config)?;
-
-    // Trajectory poses.
-    let mut jaw_value = hand.jaw.map(|k| q[k]).unwrap_or(0.0);
-    let mut row = q[..dof.min(q.len())].to_vec();
-    let mut poses = vec![Isometry3::identity(); robot.num_links()];
-    if steps > 0 {
-        if let Some(k) = hand.jaw {
-            row[k] = jaw_value;
-        }
-        fk_unchecked(robot, &row, &mut poses);
+    if gripper.is_empty() {
+        return Ok(ExecutionReport {
+            final_poses: stage.objects.iter().map(|o| o.pose).collect(),
+            max_height: stage.objects.iter().map(|o| o.pose.translation.z).collect(),
+            ..ExecutionReport::default()
+        });
     }
-    physics.insert_links(robot, &poses, &hand.fingers)?;
+    let mut run = Execution::new(robot, stage, hand, &q[..dof], dt, config)?;
+    run.run(q, gripper)?;
+    Ok(run.report())
+}
 
-    let mut run = RunState::new(cell, &poses);
-    for step in 0..steps {
-        let cmd = gripper[step];
-        row.copy_from_slice(&q[step * dof..(step + 1) * dof]);
-        if let (Some(k), Some(lim)) = (hand.jaw, hand.jaw_limits) {
-            jaw_value = jaw_motion(jaw_value, &lim, cmd, run.grasped.is_some(), dt);
-            row[k] = jaw_value;
+/// What an [`Execution`] shows of its world between steps.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observation {
+    /// Object poses (base frame), in stage order.
+    pub objects: Vec<Isometry3<f64>>,
+    /// The held object and its pose in the grasp frame.
+    pub held: Option<(usize, Isometry3<f64>)>,
+    /// Locked `(male object, female object)` pairs.
+    pub mates: Vec<(usize, usize)>,
+    /// The gripper joints' values, in [`Hand::jaw`] order.
+    pub jaw: Vec<f64>,
+    /// The robot's joints at the last step (the jaw entries as the physics moved them).
+    pub q: Vec<f64>,
+}
+
+/// A trajectory run in rapier step by step (module doc).
+pub struct Execution<'a> {
+    robot: &'a Robot,
+    stage: &'a Stage,
+    hand: Hand,
+    root_fixed: Vec<bool>,
+    physics: Physics,
+    run: RunState,
+    config: ExecuteConfig,
+    dt: f64,
+    substeps: usize,
+    row: Vec<f64>,
+    poses: Vec<Isometry3<f64>>,
+    steps: usize,
+}
+
+impl std::fmt::Debug for Execution<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Execution")
+            .field("steps", &self.steps)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a> Execution<'a> {
+    /// The world of `stage` with the robot at `q0`, trajectory steps of `dt` s. Errors:
+    /// [`Error::Dimension`] for a `q0` of the wrong length, [`Error::CollisionShape`] for an
+    /// unusable shape.
+    pub fn new(
+        robot: &'a Robot,
+        stage: &'a Stage,
+        hand: Hand,
+        q0: &[f64],
+        dt: f64,
+        config: &ExecuteConfig,
+    ) -> Result<Execution<'a>> {
+        if q0.len() != robot.dof() {
+            return Err(Error::Dimension {
+                what: "start configuration",
+                expected: robot.dof(),
+                got: q0.len(),
+            });
+        }
+        let substeps = config.substeps.max(1);
+        let mut physics = Physics::new(stage, dt / substeps as f64)?;
+        let mut poses = vec![Isometry3::identity(); robot.num_links()];
+        fk_unchecked(robot, q0, &mut poses);
+        physics.insert_links(robot, &poses, &hand.fingers)?;
+        Ok(Execution {
+            robot,
+            stage,
+            root_fixed: root_fixed(robot),
+            run: RunState::new(stage, &poses, hand.jaw.iter().map(|j| q0[j.0]).collect()),
+            hand,
+            physics,
+            config: config.clone(),
+            dt,
+            substeps,
+            row: q0.to_vec(),
+            poses,
+            steps: 0,
+        })
+    }
+
+    /// Runs the steps of `q` (`steps x dof`, row-major) with one gripper command each.
+    /// Errors: [`Error::Dimension`] for mismatched lengths.
+    pub fn run(&mut self, q: &[f64], gripper: &[Gripper]) -> Result<()> {
+        let dof = self.robot.dof();
+        if q.len() != gripper.len() * dof {
+            return Err(Error::Dimension {
+                what: "trajectory (steps x dof joint values, one gripper command per step)",
+                expected: gripper.len() * dof,
+                got: q.len(),
+            });
+        }
+        for (row, &cmd) in q.chunks_exact(dof).zip(gripper) {
+            self.step(row, cmd);
+        }
+        Ok(())
+    }
+
+    fn step(&mut self, q: &[f64], cmd: Gripper) {
+        let step = self.steps;
+        let (jaw, held) = (self.run.jaw.clone(), self.run.grasped.is_some());
+        self.row.copy_from_slice(q);
+        for (j, (&(k, open, closed), value)) in self.hand.jaw.iter().zip(jaw).enumerate() {
+            let v = self.robot.q_limits().nth(k).map_or(0.0, |l| l.velocity.max(0.0)) * self.dt;
+            let moved = match cmd {
+                Gripper::Open => value + (open - value).clamp(-v, v),
+                Gripper::Close if held => value,
+                Gripper::Close => value + (closed - value).clamp(-v, v),
+            };
+            self.run.jaw[j] = moved;
+            self.row[k] = moved;
         }
         if cmd == Gripper::Open {
-            run.release(&mut physics, step);
+            self.run.release(&mut self.physics, step);
         }
-        fk_unchecked(robot, &row, &mut poses);
-        physics.advance(&run.prev, &poses, run.grasped, hand.grasp_link, substeps);
-        run.prev.copy_from_slice(&poses);
-        for (i, h) in run.max_height.iter_mut().enumerate() {
-            *h = h.max(physics.object_pose(i).translation.z);
+        fk_unchecked(self.robot, &self.row, &mut self.poses);
+        self.physics.advance(
+            &self.run.prev,
+            &self.poses,
+            self.run.grasped,
+            self.hand.grasp_frame,
+            self.substeps,
+        );
+        self.run.prev.copy_from_slice(&self.poses);
+        for (i, h) in self.run.max_height.iter_mut().enumerate() {
+            *h = h.max(self.physics.object_pose(i).translation.z);
         }
-        if cmd == Gripper::Close && run.grasped.is_none() && hand.fingers.len() >= 2 {
-            if let Some(g) = hand.grasp_link {
-                run.try_grasp(&mut physics, cell, &hand.fingers, &poses[g], step, config);
-            }
+        if cmd == Gripper::Close && self.run.grasped.is_none() && !self.hand.fingers.is_empty() {
+            let ee = self.poses[self.hand.grasp_frame];
+            self.run
+                .try_grasp(&mut self.physics, self.stage, &self.hand, &ee, step);
         }
-        run.mate(&mut physics, cell, config);
-        if config.trace {
-            run.trace.push(
-                (0..cell.objects.len())
-                    .map(|i| physics.object_pose(i))
+        self.run.mate(&mut self.physics, self.stage);
+        if self.config.trace {
+            self.run.trace.push(
+                (0..self.stage.objects.len())
+                    .map(|i| self.physics.object_pose(i))
                     .collect(),
             );
         }
-        run.count_contacts(&physics, &hand.fingers, &root_fixed, cmd, step, config);
+        self.run.count_contacts(
+            &self.physics,
+            &self.hand.fingers,
+            &self.root_fixed,
+            cmd,
+            step,
+            &self.config,
+        );
+        self.steps += 1;
     }
-    Ok(run.report(&physics, cell, steps, config))
-}
 
-/// The robot's gripper as `execute` drives it: the finger links (named `*finger*`, on a
-/// movable joint), the `q` entry that drives them, its limits, and the frame a grasped
-/// object follows (`grasp_link`, else the first finger's parent).
-struct Hand {
-    fingers: Vec<usize>,
-    jaw: Option<usize>,
-    jaw_limits: Option<JointLimits>,
-    grasp_link: Option<usize>,
-}
-
-impl Hand {
-    fn of(robot: &Robot) -> Hand {
-        let fingers: Vec<usize> = (0..robot.num_links())
-            .filter(|&l| robot.link_name(l).contains("finger") && robot.q_indices()[l].is_some())
-            .collect();
-        let jaw = fingers.first().and_then(|&l| robot.q_indices()[l]);
-        let jaw_limits = jaw.map(|k| robot.q_limits().nth(k).expect("q index within dof"));
-        let grasp_link = robot
-            .link("grasp_link")
-            .or(fingers.first().and_then(|&f| robot.parents()[f]));
-        Hand {
-            fingers,
-            jaw,
-            jaw_limits,
-            grasp_link,
+    /// The world now.
+    pub fn observe(&self) -> Observation {
+        Observation {
+            objects: (0..self.stage.objects.len())
+                .map(|i| self.physics.object_pose(i))
+                .collect(),
+            held: self.run.grasped,
+            mates: self.run.locks.iter().map(|k| (k.0, k.2)).collect(),
+            jaw: self.run.jaw.clone(),
+            q: self.row.clone(),
         }
+    }
+
+    /// Trajectory steps run so far.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The report of the run so far.
+    pub fn report(&self) -> ExecutionReport {
+        self.run
+            .report(&self.physics, self.stage, self.steps, &self.config)
     }
 }
 
@@ -311,17 +554,6 @@ fn root_fixed(robot: &Robot) -> Vec<bool> {
         };
     }
     root_fixed
-}
-
-/// The jaw's opening after one step of `cmd`: toward its upper limit (open) or its lower
-/// limit (close, unless an object is held) at the joint's velocity limit.
-fn jaw_motion(jaw: f64, lim: &JointLimits, cmd: Gripper, holding: bool, dt: f64) -> f64 {
-    let v = lim.velocity.max(0.0) * dt;
-    match cmd {
-        Gripper::Open => (jaw + v).min(lim.upper),
-        Gripper::Close if holding => jaw,
-        Gripper::Close => (jaw - v).max(lim.lower),
-    }
 }
 
 fn world_groups() -> InteractionGroups {
@@ -346,37 +578,37 @@ struct Physics {
 }
 
 impl Physics {
-    /// The world of `cell` under gravity, physics steps of `step` s: the table, then the
+    /// The world of `stage` under gravity, physics steps of `step` s: the table, then the
     /// objects.
-    fn new(cell: &Workcell, step: f64, config: &ExecuteConfig) -> Result<Physics> {
+    fn new(stage: &Stage, step: f64) -> Result<Physics> {
         let mut world = PhysicsWorld::new();
         world.gravity = convert::vector(&Vector3::new(0.0, 0.0, -9.81));
         world.integration_parameters.dt = convert::real(step);
         let mut physics = Physics {
             world,
-            bodies: Vec::with_capacity(cell.objects.len()),
+            bodies: Vec::with_capacity(stage.objects.len()),
             object_colliders: Vec::new(),
             link_bodies: Vec::new(),
             finger_colliders: Vec::new(),
         };
-        physics.insert_table(cell)?;
-        for (i, o) in cell.objects.iter().enumerate() {
-            physics.insert_object(i, o, config)?;
+        physics.insert_table(stage)?;
+        for (i, o) in stage.objects.iter().enumerate() {
+            physics.insert_object(i, o)?;
         }
         Ok(physics)
     }
 
-    fn insert_table(&mut self, cell: &Workcell) -> Result<()> {
+    fn insert_table(&mut self, stage: &Stage) -> Result<()> {
         let table = self.world.insert_body(RigidBodyBuilder::fixed());
-        for (local, shape) in &cell.table.shapes {
+        for (local, shape) in &stage.table.shapes {
             let (s, fix) = convert::shape(shape).ok_or_else(|| Error::CollisionShape {
-                owner: cell.table.name.clone(),
+                owner: stage.table.name.clone(),
                 shape: format!("{shape:?}"),
             })?;
             self.world.insert_collider(
                 ColliderBuilder::new(s)
-                    .position(convert::pose(&(cell.table.pose * local * fix)))
-                    .friction(convert::real(super::scene::TABLE_FRICTION))
+                    .position(convert::pose(&(stage.table.pose * local * fix)))
+                    .friction(convert::real(stage.table_friction))
                     .collision_groups(world_groups())
                     .user_data(USER_TABLE),
                 Some(table),
@@ -385,30 +617,24 @@ impl Physics {
         Ok(())
     }
 
-    /// Object `i`: dynamic (the link with its rolling damping) or fixed, its shapes with the
-    /// density that gives its mass.
-    fn insert_object(&mut self, i: usize, o: &SceneObject, config: &ExecuteConfig) -> Result<()> {
+    /// Object `i`: dynamic (with its damping) or fixed, its shapes with the density that
+    /// gives its mass.
+    fn insert_object(&mut self, i: usize, o: &StageObject) -> Result<()> {
         let world = &mut self.world;
-        let builder = if o.kind.is_dynamic() {
-            let rolls = o.kind == ObjectKind::Link;
+        let builder = if o.fixed {
+            RigidBodyBuilder::fixed()
+        } else {
             RigidBodyBuilder::dynamic()
                 .ccd_enabled(true)
-                .angular_damping(convert::real(if rolls {
-                    config.rolling_damping
-                } else {
-                    0.0
-                }))
-        } else {
-            RigidBodyBuilder::fixed()
+                .angular_damping(convert::real(o.angular_damping))
         };
         let body = world.insert_body(builder.pose(convert::pose(&o.pose)));
         let shapes: Vec<_> = o
-            .kind
-            .shapes()
-            .into_iter()
+            .shapes
+            .iter()
             .map(|(local, shape, friction)| {
-                convert::shape(&shape)
-                    .map(|(s, fix)| (s, local * fix, friction))
+                convert::shape(shape)
+                    .map(|(s, fix)| (s, local * fix, *friction))
                     .ok_or_else(|| Error::CollisionShape {
                         owner: o.name.clone(),
                         shape: format!("{shape:?}"),
@@ -419,8 +645,8 @@ impl Physics {
             .iter()
             .map(|(s, _, _)| convert::real64(s.mass_properties(1.0).mass()))
             .sum();
-        let density = if o.kind.is_dynamic() && volume > 0.0 {
-            o.kind.mass() / volume
+        let density = if !o.fixed && volume > 0.0 {
+            o.mass / volume
         } else {
             1000.0
         };
@@ -497,7 +723,7 @@ impl Physics {
         prev: &[Isometry3<f64>],
         poses: &[Isometry3<f64>],
         grasped: Option<(usize, Isometry3<f64>)>,
-        grasp_link: Option<usize>,
+        grasp_link: usize,
         substeps: usize,
     ) {
         for sub in 1..=substeps {
@@ -508,7 +734,8 @@ impl Physics {
                     self.world.bodies[b].set_next_kinematic_position(convert::pose(&p));
                 }
             }
-            if let (Some((obj, rel)), Some(g)) = (grasped, grasp_link) {
+            if let Some((obj, rel)) = grasped {
+                let g = grasp_link;
                 let p = prev[g].lerp_slerp(&poses[g], t) * rel;
                 self.world.bodies[self.bodies[obj]].set_next_kinematic_position(convert::pose(&p));
             }
@@ -516,8 +743,8 @@ impl Physics {
         }
     }
 
-    /// Whether a collider of `finger` is within the grasp tolerance of object `i`.
-    fn finger_near(&self, finger: usize, i: usize, config: &ExecuteConfig) -> bool {
+    /// Whether a collider of `finger` is within `tolerance` of object `i`.
+    fn finger_near(&self, finger: usize, i: usize, tolerance: f64) -> bool {
         self.finger_colliders
             .iter()
             .filter(|(l, _)| *l == finger)
@@ -526,7 +753,7 @@ impl Physics {
                 self.object_colliders[i].iter().any(|oh| {
                     let oc = &self.world.colliders[*oh];
                     query::distance(fc.position(), fc.shape(), oc.position(), oc.shape())
-                        .map(|d| convert::real64(d.distance) <= config.grasp_tolerance)
+                        .map(|d| convert::real64(d.distance) <= tolerance)
                         .unwrap_or(false)
                 })
             })
@@ -547,13 +774,15 @@ struct RunState {
     trace: Vec<Vec<Isometry3<f64>>>,
     released_at: Vec<Option<usize>>,
     locks: Vec<Lock>,
+    /// The gripper joints' values.
+    jaw: Vec<f64>,
     /// (first step, steps) of each (link, touched) contact pair.
     contacts: BTreeMap<(usize, Touched), (usize, usize)>,
 }
 
 impl RunState {
-    fn new(cell: &Workcell, poses: &[Isometry3<f64>]) -> RunState {
-        let start: Vec<Isometry3<f64>> = cell.objects.iter().map(|o| o.pose).collect();
+    fn new(stage: &Stage, poses: &[Isometry3<f64>], jaw: Vec<f64>) -> RunState {
+        let start: Vec<Isometry3<f64>> = stage.objects.iter().map(|o| o.pose).collect();
         RunState {
             max_height: start.iter().map(|p| p.translation.z).collect(),
             start,
@@ -562,8 +791,9 @@ impl RunState {
             ever_grasped: Vec::new(),
             grasps: Vec::new(),
             trace: Vec::new(),
-            released_at: vec![None; cell.objects.len()],
+            released_at: vec![None; stage.objects.len()],
             locks: Vec::new(),
+            jaw,
             contacts: BTreeMap::new(),
         }
     }
@@ -579,22 +809,23 @@ impl RunState {
         }
     }
 
-    /// Grasps the first dynamic object both fingers are near, the grasp frame at `ee`.
+    /// Grasps the first movable object every finger is near, the grasp frame at `ee`.
     fn try_grasp(
         &mut self,
         physics: &mut Physics,
-        cell: &Workcell,
-        fingers: &[usize],
+        stage: &Stage,
+        hand: &Hand,
         ee: &Isometry3<f64>,
         step: usize,
-        config: &ExecuteConfig,
     ) {
-        for (i, o) in cell.objects.iter().enumerate() {
-            if !o.kind.is_dynamic() {
+        for (i, o) in stage.objects.iter().enumerate() {
+            if o.fixed {
                 continue;
             }
-            if physics.finger_near(fingers[0], i, config)
-                && physics.finger_near(fingers[1], i, config)
+            if hand
+                .fingers
+                .iter()
+                .all(|&f| physics.finger_near(f, i, hand.grasp_tolerance))
             {
                 let rel = ee.inverse() * physics.object_pose(i);
                 physics.world.bodies[physics.bodies[i]]
@@ -614,46 +845,36 @@ impl RunState {
         }
     }
 
-    /// Magnetic mating: locks each link end that mates a node face (at most two locks per
-    /// link, one per node).
-    fn mate(&mut self, physics: &mut Physics, cell: &Workcell, config: &ExecuteConfig) {
-        for (li, lo) in cell.objects.iter().enumerate() {
-            if lo.kind != ObjectKind::Link
-                || self.locks.iter().filter(|k| k.link_obj == li).count() >= 2
-            {
-                continue;
-            }
-            let lp = physics.object_pose(li);
-            for (ni, no) in cell.objects.iter().enumerate() {
-                if no.kind != ObjectKind::Node
-                    || self
-                        .locks
-                        .iter()
-                        .any(|k| k.link_obj == li && k.node_obj == ni)
-                {
+    /// Mating: locks each male mate frame within its female partner's tolerances (each
+    /// frame once, each pair of objects once).
+    fn mate(&mut self, physics: &mut Physics, stage: &Stage) {
+        for (a, male) in stage.objects.iter().enumerate() {
+            for (ma, m) in male.mates.iter().enumerate() {
+                if !m.male || self.locks.iter().any(|k| k.0 == a && k.1 == ma) {
                     continue;
                 }
-                let np = physics.object_pose(ni);
-                'found: for male in lo.kind.mates() {
-                    let mw = lp * male.frame;
-                    for face in no.kind.mates() {
-                        let fw = np * face.frame;
-                        if let Some(snap) = mate_snap(&mw, &fw, config) {
-                            // Link's male frame in the node frame, exactly on the face.
-                            let frame1 = face.frame * snap;
+                let mw = physics.object_pose(a) * m.frame;
+                'found: for (b, female) in stage.objects.iter().enumerate() {
+                    if a == b || self.locks.iter().any(|k| k.0 == a && k.2 == b) {
+                        continue;
+                    }
+                    for (fb, f) in female.mates.iter().enumerate() {
+                        if f.male || self.locks.iter().any(|k| k.2 == b && k.3 == fb) {
+                            continue;
+                        }
+                        let fw = physics.object_pose(b) * f.frame;
+                        if let Some(snap) = mate_snap(&mw, &fw, f) {
+                            // The male frame in the female object's frame, exactly on the mate.
                             let joint = FixedJointBuilder::new()
-                                .local_frame1(convert::pose(&frame1))
-                                .local_frame2(convert::pose(&male.frame))
+                                .local_frame1(convert::pose(&(f.frame * snap)))
+                                .local_frame2(convert::pose(&m.frame))
                                 .contacts_enabled(false);
                             physics.world.insert_impulse_joint(
-                                physics.bodies[ni],
-                                physics.bodies[li],
+                                physics.bodies[b],
+                                physics.bodies[a],
                                 joint,
                             );
-                            self.locks.push(Lock {
-                                link_obj: li,
-                                node_obj: ni,
-                            });
+                            self.locks.push((a, ma, b, fb));
                             break 'found;
                         }
                     }
@@ -713,20 +934,20 @@ impl RunState {
 
     /// The report at the end of `steps` steps.
     fn report(
-        self,
+        &self,
         physics: &Physics,
-        cell: &Workcell,
+        stage: &Stage,
         steps: usize,
         config: &ExecuteConfig,
     ) -> ExecutionReport {
-        let final_poses: Vec<Isometry3<f64>> = (0..cell.objects.len())
+        let final_poses: Vec<Isometry3<f64>> = (0..stage.objects.len())
             .map(|i| physics.object_pose(i))
             .collect();
-        let (displaced, tipped) = self.knocked(cell, &final_poses, config);
+        let (displaced, tipped) = self.knocked(stage, &final_poses, config);
         let contacts: Vec<RobotContact> = self
             .contacts
-            .into_iter()
-            .map(|((link, other), (first_step, steps))| RobotContact {
+            .iter()
+            .map(|(&(link, other), &(first_step, steps))| RobotContact {
                 link,
                 other,
                 first_step,
@@ -742,39 +963,35 @@ impl RunState {
             contact_links,
             displaced,
             tipped,
-            ever_grasped: self.ever_grasped,
+            ever_grasped: self.ever_grasped.clone(),
             grasped: self.grasped.map(|(o, _)| o),
-            mated: self
-                .locks
-                .iter()
-                .map(|k| (k.link_obj, k.node_obj))
-                .collect(),
+            mated: self.locks.iter().map(|k| (k.0, k.2)).collect(),
             final_poses,
-            max_height: self.max_height,
-            grasps: self.grasps,
-            trace: self.trace,
+            max_height: self.max_height.clone(),
+            grasps: self.grasps.clone(),
+            trace: self.trace.clone(),
         }
     }
 
-    /// The dynamic objects displaced and tipped at `final_poses` without having been
-    /// handled (grasped, or mated to a grasped link).
+    /// The movable objects displaced and tipped at `final_poses` without having been
+    /// handled (grasped, or mated to a grasped object).
     fn knocked(
         &self,
-        cell: &Workcell,
+        stage: &Stage,
         final_poses: &[Isometry3<f64>],
         config: &ExecuteConfig,
     ) -> (Vec<usize>, Vec<usize>) {
         let handled = |i: usize| {
             self.ever_grasped.contains(&i)
-                || self
-                    .locks
-                    .iter()
-                    .any(|k| k.node_obj == i && self.ever_grasped.contains(&k.link_obj))
+                || self.locks.iter().any(|k| {
+                    (k.2 == i && self.ever_grasped.contains(&k.0))
+                        || (k.0 == i && self.ever_grasped.contains(&k.2))
+                })
         };
         let mut displaced = Vec::new();
         let mut tipped = Vec::new();
-        for (i, o) in cell.objects.iter().enumerate() {
-            if !o.kind.is_dynamic() || handled(i) {
+        for (i, o) in stage.objects.iter().enumerate() {
+            if o.fixed || handled(i) {
                 continue;
             }
             let moved =
@@ -809,34 +1026,23 @@ fn robot_pair(u1: u128, u2: u128) -> Option<(usize, Touched)> {
     Some((link, other))
 }
 
-/// If the male frame `m` mates the female frame `f` (both in the base frame), the male
-/// frame's pose in the face frame snapped to the exact mate: flipped about x (normals
-/// opposed) and turned by a multiple of 90 degrees about the normal.
-fn mate_snap(
-    m: &Isometry3<f64>,
-    f: &Isometry3<f64>,
-    config: &ExecuteConfig,
-) -> Option<Isometry3<f64>> {
+/// If the male frame `m` mates the female frame `f` (both in the base frame; `f`'s
+/// tolerances), the male frame's pose in the female frame snapped to the exact mate:
+/// flipped about x (normals opposed) and turned by a multiple of `2 pi / twist` about the
+/// normal.
+fn mate_snap(m: &Isometry3<f64>, f: &Isometry3<f64>, mate: &MateFrame) -> Option<Isometry3<f64>> {
+    if !crate::arm::world::mate_within(m, f, mate.twist, mate.distance, mate.angle) {
+        return None;
+    }
     let rel = f.inverse() * m;
-    if rel.translation.vector.norm() > config.lock_distance {
-        return None;
-    }
-    let zm = rel.rotation * Vector3::z();
-    if zm.angle(&-Vector3::z()) > config.lock_angle {
-        return None;
-    }
     // Twist of the male x axis about the face normal.
     let xm = rel.rotation * Vector3::x();
-    let twist = xm.y.atan2(xm.x);
-    let quarter = std::f64::consts::FRAC_PI_2;
-    let k = (twist / quarter).round();
-    if (twist - k * quarter).abs() > config.lock_angle {
-        return None;
-    }
+    let step = 2.0 * std::f64::consts::PI / mate.twist.max(1) as f64;
+    let k = (xm.y.atan2(xm.x) / step).round();
     let flip = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
     // A flip about x keeps x, so the twist is read before the flip; rotate about the face
     // normal by the snapped angle, then flip.
-    let snapped = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), k * quarter) * flip;
+    let snapped = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), k * step) * flip;
     Some(Isometry3::from_parts(
         nalgebra::Translation3::identity(),
         snapped,

@@ -22,6 +22,7 @@ pub mod plan;
 mod predicates;
 mod recording;
 mod replica;
+pub mod run;
 mod scene;
 
 use nalgebra::{Isometry3, UnitQuaternion};
@@ -34,7 +35,7 @@ pub use learn::{
     LearnedStarts, START_FLOOR, SkillStart, StartDistribution, Via, feature_resolution, learn,
     learn_starts, segment_features,
 };
-pub use predicates::Predicate;
+pub use predicates::{Predicate, mate_within};
 pub use recording::Recording;
 pub use replica::{Replica, ReplicaState};
 

@@ -166,7 +166,7 @@ impl Predicate {
 
 /// Whether a male frame `m` locks to a female frame `f` (both in the base frame) within
 /// `distance` and `angle`, with the face's `twist`-fold symmetry about its normal.
-pub(crate) fn mate_within(
+pub fn mate_within(
     m: &Isometry3<f64>,
     f: &Isometry3<f64>,
     twist: u32,
