@@ -44,7 +44,8 @@ def panda_paths() -> Tuple[Path, Path]:
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError:
-        raise ModuleNotFoundError("the Panda URDF comes with: pip install example-robot-data") from None
+        msg = "the Panda URDF comes with: pip install example-robot-data"
+        raise ModuleNotFoundError(msg) from None
     robots = Path(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))
     return robots / "panda_description" / "urdf" / "panda.urdf", robots.parent.parent
 
@@ -223,9 +224,9 @@ class Demonstrator:
             a = self.objects[0]
             a[2, 3] = self.objects[1][2, 3] + CUBE
             a[:3, :3] = rot_z(yaw_of(a))
+        step = FINGER_SPEED * DT
         while abs(self.finger - goal) > 1e-9:
-            step = FINGER_SPEED * DT
-            self.finger = min(self.finger + step, goal) if goal > self.finger else max(self.finger - step, goal)
+            self.finger += float(np.clip(goal - self.finger, -step, step))
             self.q[7] = self.finger
             self.record()
         if close:
@@ -275,8 +276,12 @@ def demonstrate(task: arm.Task, robot: arm.Robot, doc: Dict, rng) -> arm.Recordi
     # The TCP over b such that a's centre is over b's (a sits off the TCP by its grasp).
     a_off = d.held_rel[:3, 3]
     top = b[2, 3] + 0.5 * CUBE
-    seat = np.array([*b[:2, 3], top + 0.5 * CUBE]) + [*rng.normal(0.0, 0.0015, 2), rng.uniform(0.0005, 0.002)]
-    tcp_at = lambda centre: centre - r_place @ a_off  # noqa: E731
+    seat = np.array([*b[:2, 3], top + 0.5 * CUBE])
+    seat += [*rng.normal(0.0, 0.0015, 2), rng.uniform(0.0005, 0.002)]  # a hair above b
+
+    def tcp_at(centre):
+        return centre - r_place @ a_off
+
     d.move(pose(r_place, tcp_at(seat + [0.0, 0.0, rng.uniform(0.06, 0.08)])), 1.5)
     # PLACE: down onto b (the segmentation starts it 3 cm above), hold a moment.
     d.move(pose(r_place, tcp_at(seat)), 1.2)
@@ -356,12 +361,14 @@ def main(argv: List[str]) -> int:
         seconds.append(time.perf_counter() - t0)
         good = all_done(result)
         ok += good
-        status = "ok" if good else (result["failure"] or "not done: " + ", ".join(
-            s["name"] for s in result["skills"] if not s["done"]))
+        missed = ", ".join(s["name"] for s in result["skills"] if not s["done"])
+        status = "ok" if good else (result["failure"] or f"not done: {missed}")
         print(f"seed {seed}: {status} ({seconds[-1]:.2f} s)")
+    # arm.plan does not time its skills: the chain's time over its length.
     per_skill = np.array(seconds) / len(task.chain)
+    med, p90 = np.median(per_skill), np.percentile(per_skill, 90)
     print(f"{ok}/{count} plans with every skill done; planning time per skill "
-          f"median {np.median(per_skill):.2f} s, 90th percentile {np.percentile(per_skill, 90):.2f} s")
+          f"median {med:.2f} s, 90th percentile {p90:.2f} s")
     return 0
 
 

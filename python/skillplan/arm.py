@@ -67,6 +67,11 @@ __all__ = [
     "summarize",
     "task_skills",
     "trials",
+    "SkillResult",
+    "TrialResult",
+    "demonstrations",
+    "plot_trial",
+    "run",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -1557,3 +1562,320 @@ def plan(
 
 
 __all__ += ["Recording", "learn_recordings", "plan"]
+
+
+def demonstrations(task: Union[Task, str], n: int = 4, seed: int = 11) -> List[Recording]:
+    """``n`` scripted demonstrations of a shipped task (``"assembly"`` or ``"workshop"``)
+    from ``seed``, as :class:`Recording` of its spec: what a user's own recordings would be
+    (the demonstrator is a data generator; nothing downstream knows it)."""
+    task = _spec(task)
+    if task.name not in TASKS:
+        raise ValueError(
+            f"the built-in demonstrator knows the tasks {list(TASKS)}, not {task.name!r}; "
+            "record your own demonstrations (Recording.from_arrays / from_mcap)"
+        )
+    demos = _native.NativeArmDemonstrations(
+        task.name, check_int(n, "n", 1), check_seed(seed)
+    )
+    return [Recording(r, task) for r in _native.demonstration_recordings(task.native, demos)]
+
+
+@dataclasses.dataclass(frozen=True)
+class SkillResult:
+    """One skill of a :class:`TrialResult`.
+
+    Attributes
+    ----------
+    name, goal : str, str or None
+        The skill and the skill whose model was its goal term.
+    planned : bool
+        A trajectory was found (and executed).
+    planned_done : bool
+        Its ``done`` literals (else its ``effects``) held at the planned end.
+    done : bool
+        They held in the physics after it.
+    costs : ndarray, shape (n_iterations,)
+        The planner's cost per iteration (of the executed plan).
+    rejected : dict
+        Rejected samples by reason.
+    plan_seconds : float
+        Wall-clock planning time, retries and fallbacks included.
+    steps : int
+        Trajectory steps.
+    attempt : (int, int)
+        Which plan was executed: (retry, equivalent-frame fallback); ``(0, 0)`` the first.
+    failure : str or None
+        Why it was not planned or not done.
+    """
+
+    name: str
+    goal: Optional[str]
+    planned: bool
+    planned_done: bool
+    done: bool
+    costs: np.ndarray
+    rejected: Dict[str, int]
+    plan_seconds: float
+    steps: int
+    attempt: Tuple[int, int]
+    failure: Optional[str]
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain JSON-able data."""
+        d = dataclasses.asdict(self)
+        d["costs"] = [float(c) for c in self.costs]
+        d["attempt"] = list(self.attempt)
+        return d
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialResult:
+    """One trial of :func:`run`: each skill planned from where the physics left the previous
+    one and run in rapier.
+
+    Attributes
+    ----------
+    task : str
+    seed : int
+        The scene's seed (ignored when a scene was given).
+    success : bool
+        Every skill done, the task's ``success`` literals true at the end, and by the task's
+        ``failure``: no robot-scene contact, nothing displaced or tipped.
+    task_done : bool
+        The task's ``success`` literals at the end.
+    collisions : int
+        Robot-scene contact pairs in the physics.
+    knocked_over : bool
+    failure : str or None
+        Why it failed, in words.
+    plan_seconds : float
+        Planning time of all skills.
+    dt : float
+        Seconds per trajectory step.
+    object_names : list of str
+    scene, final_objects : ndarray, shape (n_objects, 4, 4)
+        Object poses at the start and at the end (physics).
+    q : ndarray, shape (n, dof)
+        The executed joint trajectory (the start first).
+    gripper : ndarray, shape (n,) bool
+        Gripper command per step (True closed).
+    ee : ndarray, shape (n, 4, 4)
+        The end frame per step (planned).
+    labels : list of str
+        The skill of each step.
+    mated : list of (str, str)
+        Locked (male, female) object pairs at the end.
+    held : str or None
+        The object held at the end.
+    objects : ndarray of shape (n, n_objects, 4, 4), or None
+        With ``trace`` (or ``mcap``): every object's pose in the physics at each step.
+    skills : list of SkillResult
+        The skills attempted, in order (the trial stops at the first not done).
+    """
+
+    task: str
+    seed: int
+    success: bool
+    task_done: bool
+    collisions: int
+    knocked_over: bool
+    failure: Optional[str]
+    plan_seconds: float
+    dt: float
+    object_names: List[str]
+    scene: np.ndarray
+    final_objects: np.ndarray
+    q: np.ndarray
+    gripper: np.ndarray
+    ee: np.ndarray
+    labels: List[str]
+    mated: List[Tuple[str, str]]
+    held: Optional[str]
+    objects: Optional[np.ndarray]
+    skills: List[SkillResult]
+
+    @property
+    def skills_done(self) -> int:
+        """Skills done in the physics."""
+        return sum(s.done for s in self.skills)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The outcome as plain JSON-able data (no trajectories): ``task``, ``seed``,
+        ``success``, ``task_done``, ``collisions``, ``knocked_over``, ``failure``,
+        ``plan_seconds``, ``mated``, ``held``, ``final_objects`` (name -> xyz) and
+        ``skills`` (:meth:`SkillResult.to_dict`)."""
+        return {
+            "task": self.task,
+            "seed": self.seed,
+            "success": self.success,
+            "task_done": self.task_done,
+            "collisions": self.collisions,
+            "knocked_over": self.knocked_over,
+            "failure": self.failure,
+            "plan_seconds": self.plan_seconds,
+            "mated": [list(m) for m in self.mated],
+            "held": self.held,
+            "final_objects": {
+                n: [float(v) for v in self.final_objects[i, :3, 3]]
+                for i, n in enumerate(self.object_names)
+            },
+            "skills": [s.to_dict() for s in self.skills],
+        }
+
+    def recording(self, task: Union[Task, str]) -> Recording:
+        """The trial as a :class:`Recording` of ``task`` (its labels the planned skills),
+        e.g. to save as MCAP or to learn from; needs ``objects`` (``run(..., trace=True)``)."""
+        if self.objects is None:
+            raise ValueError("the trial has no object poses per step: run it with trace=True")
+        n = len(self.gripper)
+        return Recording.from_arrays(
+            task, np.arange(n) * self.dt, self.q, self.gripper, self.objects, labels=self.labels
+        )
+
+
+def _scene_poses(task: Task, scene: Any) -> Optional[np.ndarray]:
+    if scene is None:
+        return None
+    if isinstance(scene, Mapping):
+        missing = [o for o in task.objects if o not in scene]
+        extra = [k for k in scene if k not in task.objects]
+        if missing or extra:
+            raise ValueError(
+                f"scene must give a pose for each object of {task.name!r} ({', '.join(task.objects)}); "
+                + (f"missing {missing}" if missing else f"unknown {extra}")
+            )
+        scene = [scene[o] for o in task.objects]
+    return np.ascontiguousarray(scene, dtype=np.float64)
+
+
+def run(
+    task: Union[Task, str],
+    skills,
+    recordings: Sequence[Recording],
+    seed: int = 1000,
+    *,
+    scene: Any = None,
+    config: Optional[PlannerConfig] = None,
+    retries: int = 0,
+    closed_loop: bool = True,
+    trace: bool = False,
+    mcap: Optional[PathLike] = None,
+) -> TrialResult:
+    """One trial of ``task`` from its spec alone, in the rapier physics: the random scene of
+    ``seed`` (the spec's placement ranges) or ``scene`` (object poses ``(n_objects, 4, 4)``,
+    or a dict name -> pose); each skill planned with ``skills`` (learned from
+    ``recordings``, e.g. by :func:`learn`), its search started where its segments of
+    ``recordings`` ended, the next skill's model as its goal term; executed in the physics
+    at once, and the next skill planned from what the physics shows (``closed_loop=False``
+    plans from the planner's own kinematic world and runs the whole trajectory at the end).
+
+    ``config``: the planner (:class:`PlannerConfig`; ``search_start`` must be ``learned``).
+    ``retries``: a plan whose planned end misses its skill's ``done`` literals is planned
+    again on fresh random streams up to this many times (0, the default, as the paper).
+    ``trace`` keeps every object's pose per step (:attr:`TrialResult.objects`); ``mcap``
+    (a path) writes the trial as a ROS 2 MCAP recording (Foxglove opens it;
+    :meth:`Recording.from_mcap` reads it back).
+    """
+    task = _spec(task)
+    recs = list(recordings)
+    for i, r in enumerate(recs):
+        if not isinstance(r, Recording):
+            raise ValueError(f"recordings[{i}] must be a Recording, got {type(r).__name__}")
+    settings = _planner(_settings(config, {}))
+    if settings.pop("search_start", "learned") != "learned":
+        raise ValueError("arm.run starts every search from the demonstrations: search_start must be 'learned'")
+    if not isinstance(closed_loop, (bool, np.bool_)):
+        raise ValueError(f"closed_loop must be True or False, got {closed_loop!r}")
+    out = _native.run_trial(
+        task.native,
+        skills._native,
+        [r.native for r in recs],
+        check_seed(seed),
+        objects=_scene_poses(task, scene),
+        retries=check_int(retries, "retries", 0),
+        closed_loop=bool(closed_loop),
+        trace=bool(trace or mcap is not None),
+        **settings,
+    )
+    result = TrialResult(
+        task=out["task"],
+        seed=out["seed"],
+        success=out["success"],
+        task_done=out["task_done"],
+        collisions=out["collisions"],
+        knocked_over=out["knocked_over"],
+        failure=out["failure"],
+        plan_seconds=out["plan_seconds"],
+        dt=out["dt"],
+        object_names=list(out["object_names"]),
+        scene=_readonly(np.asarray(out["scene"])),
+        final_objects=_readonly(np.asarray(out["final_objects"])),
+        q=_readonly(np.asarray(out["q"])),
+        gripper=_readonly(np.asarray(out["gripper"], dtype=bool)),
+        ee=_readonly(np.asarray(out["ee"])),
+        labels=list(out["labels"]),
+        mated=[tuple(m) for m in out["mated"]],
+        held=out["held"],
+        objects=None if "objects" not in out else _readonly(np.asarray(out["objects"])),
+        skills=[
+            SkillResult(
+                name=s["name"],
+                goal=s["goal"],
+                planned=s["planned"],
+                planned_done=s["planned_done"],
+                done=s["done"],
+                costs=_readonly(np.asarray(s["costs"], dtype=np.float64)),
+                rejected=dict(s["rejected"]),
+                plan_seconds=s["plan_seconds"],
+                steps=s["steps"],
+                attempt=tuple(s["attempt"]),
+                failure=s["failure"],
+            )
+            for s in out["skills"]
+        ],
+    )
+    if mcap is not None:
+        result.recording(task).to_mcap(mcap)
+    return result
+
+
+def plot_trial(trial: TrialResult, path: Optional[PathLike] = None):
+    """One trial of :func:`run` in two panels: the end frame's path seen from above,
+    coloured by skill, with each object where it started (hollow) and ended (filled); and
+    each skill's cost per planner iteration. Written to ``path`` (PNG or SVG) if given;
+    returns the matplotlib ``Figure``."""
+    from .needle import _import_matplotlib
+
+    Figure, FigureCanvasAgg = _import_matplotlib()
+    fig = Figure(figsize=(10.0, 4.2), dpi=100)
+    FigureCanvasAgg(fig)
+    top, costs = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    xyz = trial.ee[:, :3, 3]
+    labels = np.asarray(trial.labels)
+    for k, s in enumerate(trial.skills):
+        sel = np.flatnonzero(labels == s.name)
+        if sel.size:
+            # Join each skill's path to the step before it so that the path is unbroken.
+            sel = np.concatenate([[max(sel[0] - 1, 0)], sel])
+            top.plot(xyz[sel, 0], xyz[sel, 1], color=f"C{k}", label=s.name, lw=1.5)
+        if s.costs.size:
+            costs.plot(range(1, s.costs.size + 1), s.costs, marker=".", color=f"C{k}", label=s.name)
+    for i, name in enumerate(trial.object_names):
+        a, b = trial.scene[i, :3, 3], trial.final_objects[i, :3, 3]
+        top.plot(a[0], a[1], "s", mfc="none", mec="k", ms=9)
+        top.plot(b[0], b[1], "s", color="0.4", ms=6)
+        top.annotate(name, (b[0], b[1]), textcoords="offset points", xytext=(6, 6))
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    verdict = "success" if trial.success else f"failure: {trial.failure}"
+    top.set_title(f"{trial.task}, seed {trial.seed}: {verdict}"[:70], fontsize=9)
+    top.legend(fontsize=7, loc="best")
+    costs.set_xlabel("iteration")
+    costs.set_yscale("symlog")
+    costs.set_ylabel("cost (symlog)")
+    costs.set_title("planner cost per iteration", fontsize=9)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(os.fspath(path))
+    return fig

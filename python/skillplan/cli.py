@@ -14,6 +14,8 @@ Commands (see the design notes; their JSON is a contract)::
                            [--plots DIR] [--mcap DIR]
     skillplan arm workshop [--trials N] [--seed N] [--beta B] [--retries N] [--start S] [--no-effects] [--json]
                            [--plots DIR] [--mcap DIR]
+    skillplan arm run TASK [--demos DIR] [--trials N] [--seed N] [--beta B] [--retries N]
+                      [--no-effects] [--open-loop] [--json] [--plots DIR] [--mcap DIR]
     skillplan record convert IN OUT [--level LEVEL_FILE]     trial CSV <-> MCAP
     skillplan record arm-demos TASK OUT_DIR [-n N] [--seed N]
 
@@ -231,6 +233,54 @@ def build_parser() -> argparse.ArgumentParser:
             help="do not reject samples that miss a skill's declared effects",
         )
         tp.set_defaults(func=_arm_task, task=task)
+
+    ar = arm_sub.add_parser(
+        "run",
+        help="trials of a task from its spec file (or a shipped task), run in rapier",
+        description=(
+            "Trials of TASK (a task spec, TOML or JSON, or a shipped task: assembly, "
+            "workshop): the skills learned from the demonstrations, then each trial's skills "
+            "planned one after the other and run in rapier, each from where the physics left "
+            "the previous one (trial i has seed SEED + i)."
+        ),
+    )
+    ar.add_argument("task", metavar="TASK", help="a task spec file, or assembly / workshop")
+    ar.add_argument(
+        "--demos",
+        metavar="DIR",
+        help="the demonstrations: a folder of MCAP recordings (ROS 2: /joint_states, objects "
+        "on /tf); default for a shipped task: its 4 scripted demonstrations (seed 11)",
+    )
+    ar.add_argument("--trials", type=_pos_int, default=10, metavar="N", help="trials (default 10)")
+    ar.add_argument("--seed", type=_nonneg_int, default=1000, help="seed of the first scene (default 1000)")
+    ar.add_argument(
+        "--beta", type=_nonneg_float, default=1.0,
+        help="weight of the goal term (default 1; 0 plans without the next skill's model)",
+    )  # fmt: skip
+    ar.add_argument(
+        "--retries", type=_nonneg_int, default=0, metavar="N",
+        help="plan a skill again (fresh random streams) up to N times when its plan misses "
+        "its done literals (default 0, as in the paper)",
+    )  # fmt: skip
+    ar.add_argument(
+        "--no-effects", dest="effects", action="store_false",
+        help="do not reject samples that miss a skill's declared effects",
+    )  # fmt: skip
+    ar.add_argument(
+        "--open-loop", dest="closed_loop", action="store_false",
+        help="plan every skill in the planner's own world and run the whole trajectory at "
+        "the end (default: each skill from the physics' state)",
+    )  # fmt: skip
+    ar.add_argument("--json", action="store_true", help="print the result as JSON")
+    ar.add_argument(
+        "--plots", metavar="DIR",
+        help="write a picture per trial (path from above, costs): DIR/<task>_<seed>.png",
+    )  # fmt: skip
+    ar.add_argument(
+        "--mcap", metavar="DIR",
+        help="write each trial as an MCAP recording (opens in Foxglove): DIR/<task>_<seed>.mcap",
+    )  # fmt: skip
+    ar.set_defaults(func=_arm_run)
 
     record = commands.add_parser(
         "record",
@@ -689,6 +739,104 @@ def _arm_task(args: argparse.Namespace) -> int:
         print(f"wrote figures to {args.plots}")
     if args.mcap:
         print(f"wrote {n} MCAP log(s) to {args.mcap}")
+    return 0
+
+
+def _arm_run_task(arg: str):
+    """A shipped task by name, else a spec file."""
+    from . import arm
+
+    if arg in arm.Task.builtin_names():
+        return arm.Task.builtin(arg)
+    return arm.Task.load(arg)
+
+
+def _arm_demos(task, folder: Optional[str]):
+    from pathlib import Path
+
+    from . import arm
+
+    if folder is None:
+        n, seed = arm.BUILTIN_DEMONSTRATIONS
+        return arm.demonstrations(task, n=n, seed=seed), f"{n} scripted demonstrations (seed {seed})"
+    files = sorted(Path(folder).glob("*.mcap"))
+    if not files:
+        raise FileNotFoundError(f"{folder}: no .mcap recordings")
+    return [arm.Recording.from_mcap(task, f) for f in files], f"{len(files)} recordings in {folder}"
+
+
+def _arm_run(args: argparse.Namespace) -> int:
+    import os
+    import time
+
+    from . import arm
+    from ._progress import progress_bar
+
+    task = _arm_run_task(args.task)
+    recordings, source = _arm_demos(task, args.demos)
+    skills = arm.learn(task, recordings)
+    config = arm.PlannerConfig(beta=args.beta, effects=args.effects)
+    for folder in (args.plots, args.mcap):
+        if folder:
+            os.makedirs(folder, exist_ok=True)
+    bar = progress_bar(args.trials, (not args.json) and sys.stderr.isatty(), "trial")
+    trials = []
+    started = time.perf_counter()
+    for i in range(args.trials):
+        seed = args.seed + i
+        name = f"{task.name}_{seed}"
+        t = arm.run(
+            task,
+            skills,
+            recordings,
+            seed,
+            config=config,
+            retries=args.retries,
+            closed_loop=args.closed_loop,
+            mcap=None if not args.mcap else os.path.join(args.mcap, name + ".mcap"),
+        )
+        if args.plots:
+            arm.plot_trial(t, os.path.join(args.plots, name + ".png"))
+        trials.append(t)
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    seconds = time.perf_counter() - started
+    ok = sum(t.success for t in trials)
+    per_skill = [s.plan_seconds for t in trials for s in t.skills]
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "task": task.name,
+                    "trials": [t.to_dict() for t in trials],
+                    "success_rate": ok / len(trials),
+                    "median_skill_plan_seconds": statistics.median(per_skill) if per_skill else None,
+                },
+                indent=2,
+            )
+        )
+        return 0
+    print(
+        f"{task.name}: {len(trials)} trial(s), seeds {args.seed}..{args.seed + len(trials) - 1}; "
+        f"skills learned from {source}"
+    )
+    for t in trials:
+        parts = [f"{s.name} {'ok' if s.done else 'FAIL'}" for s in t.skills]
+        print(
+            f"seed {t.seed}: {'success' if t.success else 'failure'} in {t.plan_seconds:.2f} s: "
+            + ", ".join(parts)
+            + ("" if t.success else f" ({t.failure})")
+        )
+    print(
+        f"task success: {ok}/{len(trials)} ({100.0 * ok / len(trials):.0f}%); per-skill planning "
+        f"median {statistics.median(per_skill) if per_skill else float('nan'):.2f} s; "
+        f"time {seconds:.1f} s"
+    )
+    for what, folder in (("pictures", args.plots), ("MCAP recordings", args.mcap)):
+        if folder:
+            print(f"wrote {what} to {folder}")
     return 0
 
 

@@ -381,7 +381,180 @@ fn plan_task<'py>(
     Ok(out)
 }
 
+/// [`run_trial`](skillplan_sim::arm::world::run::run_trial): one trial of `task` on the
+/// random scene of `seed` (or on `objects`, `(n_objects, 4, 4)`), each skill planned with
+/// `library` from where the physics left the previous one, run in rapier (GIL released).
+/// Returns plain data; `skillplan.arm.run` makes it typed.
+#[pyfunction]
+#[pyo3(signature = (task, library, recordings, seed, *, objects=None, n_samples=None,
+    n_iter=None, alpha=None, beta=None, plan_seed=0, effects=true, retries=0,
+    closed_loop=true, trace=false))]
+#[allow(clippy::too_many_arguments)]
+fn run_trial<'py>(
+    py: Python<'py>,
+    task: &PyTaskSpec,
+    library: &PySkillLibrary,
+    recordings: &Bound<'py, PyList>,
+    seed: u64,
+    objects: Option<numpy::PyReadonlyArray3<'_, f64>>,
+    n_samples: Option<usize>,
+    n_iter: Option<usize>,
+    alpha: Option<f64>,
+    beta: Option<f64>,
+    plan_seed: u64,
+    effects: bool,
+    retries: usize,
+    closed_loop: bool,
+    trace: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    use skillplan_sim::arm::collision::RobotCollider;
+    use skillplan_sim::arm::world::run::{RunConfig, run_trial as sim_run_trial};
+    let model = compile(task)?;
+    let recs = recordings_of(&model, recordings)?;
+    let n_obj = model.objects().len();
+    let scene = match objects {
+        None => None,
+        Some(a) => {
+            let a = a.as_array();
+            if a.shape() != [n_obj, 4, 4] {
+                return Err(PyValueError::new_err(format!(
+                    "scene must be ({n_obj}, 4, 4) object poses (the task's objects: {}), got shape {:?}",
+                    model
+                        .objects()
+                        .iter()
+                        .map(|o| o.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    a.shape()
+                )));
+            }
+            Some(
+                (0..n_obj)
+                    .map(|i| {
+                        pose_from_view(a.slice(s![i, .., ..]), &format!("scene[{i}]"))
+                    })
+                    .collect::<PyResult<Vec<_>>>()?,
+            )
+        }
+    };
+    let mut cfg = RunConfig {
+        plan: crate::arm_tasks::plan_config(n_samples, n_iter, alpha, beta, plan_seed)?,
+        retries,
+        closed_loop,
+        ..RunConfig::default()
+    };
+    cfg.plan.effects = effects;
+    cfg.execute.trace = trace;
+    let lib = library.inner.clone();
+    let run = detached_sim(py, || {
+        let collider = RobotCollider::new(model.robot())?;
+        let starts = learn_starts(&model, &recs, LearnConfig::default().min_len)?;
+        let objects = match scene {
+            Some(o) => o,
+            None => model.random_scene(seed)?,
+        };
+        sim_run_trial(&model, &collider, &lib, &starts, objects, &cfg)
+    })?;
+    let name = |i: usize| model.objects()[i].name.clone();
+    let poses = |v: &[nalgebra::Isometry3<f64>]| {
+        let flat: Vec<f64> = v.iter().flat_map(homogeneous).collect();
+        Array3::from_shape_vec((v.len(), 4, 4), flat).expect("n x 4 x 4")
+    };
+    let out = PyDict::new(py);
+    out.set_item("task", &run.task)?;
+    out.set_item("seed", seed)?;
+    out.set_item("success", run.success)?;
+    out.set_item("task_done", run.task_done)?;
+    out.set_item("collisions", run.collisions)?;
+    out.set_item("knocked_over", run.knocked_over)?;
+    out.set_item("failure", run.failure.clone())?;
+    out.set_item("plan_seconds", run.planning_time.as_secs_f64())?;
+    out.set_item("dt", run.dt)?;
+    out.set_item("object_names", (0..n_obj).map(name).collect::<Vec<_>>())?;
+    out.set_item("scene", poses(&run.scene).into_pyarray(py))?;
+    out.set_item("final_objects", poses(&run.report.final_poses).into_pyarray(py))?;
+    let n = run.gripper.len();
+    let dof = model.robot().dof();
+    out.set_item(
+        "q",
+        Array2::from_shape_vec((n, dof), run.q.clone())
+            .expect("steps x dof")
+            .into_pyarray(py),
+    )?;
+    out.set_item(
+        "gripper",
+        run.gripper
+            .iter()
+            .map(|g| *g == Gripper::Close)
+            .collect::<Vec<_>>(),
+    )?;
+    out.set_item("ee", poses(&run.ee).into_pyarray(py))?;
+    out.set_item("labels", run.labels.clone())?;
+    out.set_item(
+        "mated",
+        run.report
+            .mated
+            .iter()
+            .map(|&(a, b)| (name(a), name(b)))
+            .collect::<Vec<_>>(),
+    )?;
+    out.set_item("held", run.report.grasped.map(name))?;
+    if trace {
+        // The start, then the physics' poses after every step.
+        let mut rows = vec![run.scene.clone()];
+        rows.extend(run.report.trace.iter().cloned());
+        let flat: Vec<f64> = rows.iter().flatten().flat_map(homogeneous).collect();
+        let a = Array4::from_shape_vec((rows.len(), n_obj, 4, 4), flat).expect("n x k x 4 x 4");
+        out.set_item("objects", a.into_pyarray(py))?;
+    }
+    let skills = PyList::empty(py);
+    for k in &run.skills {
+        let d = PyDict::new(py);
+        d.set_item("name", &k.name)?;
+        d.set_item("goal", k.goal.clone())?;
+        d.set_item("planned", k.planned)?;
+        d.set_item("planned_done", k.planned_done)?;
+        d.set_item("done", k.done)?;
+        d.set_item("costs", k.costs.clone())?;
+        d.set_item("rejected", k.rejected.clone())?;
+        d.set_item("plan_seconds", k.planning_time.as_secs_f64())?;
+        d.set_item("steps", k.steps)?;
+        d.set_item("attempt", k.attempt)?;
+        d.set_item("failure", k.failure.clone())?;
+        skills.append(d)?;
+    }
+    out.set_item("skills", skills)?;
+    Ok(out)
+}
+
+/// The built-in scripted demonstrations as recordings of `task` (their spec): joints,
+/// gripper and object poses per step, held and mated inferred as for a user's recording.
+#[pyfunction]
+fn demonstration_recordings(
+    py: Python<'_>,
+    task: &PyTaskSpec,
+    demonstrations: &crate::arm_tasks::PyArmDemonstrations,
+) -> PyResult<Vec<PyRecording>> {
+    let model = compile(task)?;
+    let demos = demonstrations.demos.clone();
+    let recs = detached_sim(py, || {
+        demos
+            .iter()
+            .map(|d| Recording::from_demonstration(&model, d))
+            .collect::<skillplan_sim::Result<Vec<_>>>()
+    })?;
+    Ok(recs
+        .into_iter()
+        .map(|rec| PyRecording {
+            model: model.clone(),
+            rec,
+        })
+        .collect())
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(demonstration_recordings, m)?)?;
+    m.add_function(wrap_pyfunction!(run_trial, m)?)?;
     m.add_class::<PyRecording>()?;
     m.add_function(wrap_pyfunction!(learn_recordings, m)?)?;
     m.add_function(wrap_pyfunction!(plan_task, m)?)?;

@@ -54,7 +54,7 @@ pub(crate) struct PyArmDemonstrations {
     robot: Arc<Robot>,
     collider: OnceLock<Arc<RobotCollider>>,
     learned: OnceLock<SearchStart>,
-    demos: Arc<Vec<Demonstration>>,
+    pub(crate) demos: Arc<Vec<Demonstration>>,
 }
 
 impl PyArmDemonstrations {
@@ -460,7 +460,7 @@ fn skill_distances(
 }
 
 /// The planner with the caller's changes, each checked.
-fn plan_config(
+pub(crate) fn plan_config(
     n_samples: Option<usize>,
     n_iter: Option<usize>,
     alpha: Option<f64>,
