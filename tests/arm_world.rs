@@ -342,3 +342,112 @@ fn a_task_is_planned_from_its_spec_alone() {
         }
     }
 }
+
+#[test]
+fn the_spec_stage_and_hand_are_the_workcells() {
+    use skillplan::sim::arm::execute::{Hand, Stage, WorkcellRules};
+    // What the physics is built from, from the spec, equals what the built-in workcell
+    // gives: table, shapes, masses, friction, damping, fixed objects, mate frames with
+    // their tolerances; and the hand: fingers, gripper joint with its open and closed
+    // values, the grasp frame.
+    for task in [Task::Assembly, Task::Workshop] {
+        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+        let cell = task.random_cell(1000).unwrap();
+        let poses: Vec<_> = cell.objects.iter().map(|o| o.pose).collect();
+        let ours = model.stage(&poses);
+        let theirs = Stage::of_workcell(&cell, &WorkcellRules::default());
+        assert_eq!(ours.table_friction, theirs.table_friction);
+        assert_eq!(ours.table.shapes, theirs.table.shapes);
+        assert_eq!(ours.objects.len(), theirs.objects.len());
+        for (a, b) in ours.objects.iter().zip(&theirs.objects) {
+            assert_eq!(a.pose, b.pose);
+            assert_eq!((a.mass, a.fixed), (b.mass, b.fixed), "{}", a.name);
+            assert_eq!(a.angular_damping, b.angular_damping, "{}", a.name);
+            assert_eq!(a.shapes.len(), b.shapes.len());
+            for ((pa, sa, fa), (pb, sb, fb)) in a.shapes.iter().zip(&b.shapes) {
+                assert_eq!((sa, fa), (sb, fb), "{}", a.name);
+                assert!((pa.translation.vector - pb.translation.vector).norm() < 1e-12);
+                assert!(pa.rotation.angle_to(&pb.rotation) < 1e-7);
+            }
+            assert_eq!(a.mates.len(), b.mates.len(), "{}", a.name);
+            for (ma, mb) in a.mates.iter().zip(&b.mates) {
+                assert_eq!(ma.male, mb.male);
+                assert_eq!(
+                    (ma.twist, ma.distance, ma.angle),
+                    (mb.twist, mb.distance, mb.angle)
+                );
+                assert!((ma.frame.translation.vector - mb.frame.translation.vector).norm() < 1e-12);
+                // The same face normal (a frame's twist about it is the mate's symmetry).
+                let z = nalgebra::Vector3::z();
+                assert!((ma.frame.rotation * z - mb.frame.rotation * z).norm() < 1e-9);
+            }
+        }
+        let hand = model.hand().unwrap();
+        let builtin = Hand::by_names(model.robot(), model.spec().robot.gripper.grasp_tolerance);
+        assert_eq!(hand.fingers, builtin.fingers);
+        assert_eq!(hand.grasp_frame, builtin.grasp_frame);
+        assert_eq!(hand.jaw, builtin.jaw);
+    }
+}
+
+#[test]
+fn trials_run_from_the_spec_in_the_physics() {
+    use skillplan::sim::arm::collision::RobotCollider;
+    use skillplan::sim::arm::world::run::{RunConfig, run_trial};
+    use skillplan::sim::arm::world::{learn as learn_spec, learn_starts};
+    // One trial per task (a dev seed) from the spec alone: every skill planned from where
+    // rapier left the previous one, executed in rapier, the spec's success there. The
+    // physics' report says the same as the spec's literals: the link locked to the node
+    // and let go; the sander in the hand, over the vise.
+    for (task, seed) in [(Task::Workshop, 3001), (Task::Assembly, 3002)] {
+        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+        let collider = RobotCollider::new(model.robot()).unwrap();
+        let demos = demonstrations(task, model.robot(), 4, 11, &DemoConfig::default()).unwrap();
+        let recs: Vec<Recording> = demos
+            .iter()
+            .map(|d| Recording::from_demonstration(&model, d).unwrap())
+            .collect();
+        let lib = learn_spec(&model, &recs, &Default::default()).unwrap();
+        let starts = learn_starts(&model, &recs, 3).unwrap();
+        let objects = model.random_scene(seed).unwrap();
+        let cfg = RunConfig::default();
+        let run = run_trial(&model, &collider, &lib, &starts, objects.clone(), &cfg).unwrap();
+        assert!(run.success, "{task:?}: {:?}", run.failure);
+        assert_eq!(run.skills.len(), model.spec().task.chain.len());
+        assert!(run.skills.iter().all(|s| s.planned && s.done));
+        assert_eq!(run.collisions, 0);
+        let dof = model.robot().dof();
+        assert_eq!(run.q.len(), run.gripper.len() * dof);
+        assert_eq!(run.labels.len(), run.gripper.len());
+        let rep = &run.report;
+        match task {
+            Task::Assembly => {
+                assert_eq!(rep.mated, vec![(0, 1)]);
+                assert_eq!(rep.grasped, None);
+            }
+            Task::Workshop => {
+                assert_eq!(rep.grasped, Some(0));
+                let sander = rep.final_poses[0].translation.vector;
+                let vise = rep.final_poses[1].translation.vector;
+                assert!(sander.z > vise.z + 0.05, "{sander:?} over {vise:?}");
+                assert!((sander.xy() - vise.xy()).norm() < 0.1);
+            }
+        }
+        // Open loop (plans in the planner's own world only) runs the same chain; the same
+        // seeds give the same plans for its first skill (nothing was observed yet).
+        let open = run_trial(
+            &model,
+            &collider,
+            &lib,
+            &starts,
+            objects,
+            &RunConfig {
+                closed_loop: false,
+                ..cfg.clone()
+            },
+        )
+        .unwrap();
+        let n0 = run.skills[0].steps + 1;
+        assert_eq!(run.q[..n0 * dof], open.q[..n0 * dof]);
+    }
+}

@@ -443,3 +443,144 @@ fn an_infeasible_action_is_an_honest_failure_of_the_chain() {
     assert!(f.error.to_string().contains("collision: 50"), "{}", f.error);
     assert!(res.actions.is_empty());
 }
+
+/// `Move` behind a wall: with `blocked` every sample is rejected.
+struct Walled {
+    inner: Move,
+    blocked: bool,
+}
+
+impl Problem for Walled {
+    type Rollout = [f64; 2];
+    fn dim(&self) -> usize {
+        2
+    }
+    fn rollout(&self, xi: &[f64]) -> Result<[f64; 2], Rejection> {
+        if self.blocked {
+            return Err(Rejection::new("wall"));
+        }
+        self.inner.rollout(xi)
+    }
+    fn step_features(&self, r: &[f64; 2], out: &mut Vec<f64>) {
+        self.inner.step_features(r, out)
+    }
+    fn goal_features(&self, r: &[f64; 2], out: &mut Vec<f64>) {
+        self.inner.goal_features(r, out)
+    }
+}
+
+impl ActionProblem for Walled {
+    type State = [f64; 2];
+    fn initial_surrogate(&self) -> Surrogate {
+        self.inner.initial_surrogate()
+    }
+    fn end_state(&self, r: &[f64; 2]) -> [f64; 2] {
+        *r
+    }
+}
+
+#[test]
+fn a_chain_driver_falls_back_retries_observes_and_stops() {
+    use skillplan::core::task::{Attempt, ChainDriver, Verdict, run_chain_with};
+    /// Action 0: blocked in its first formulation, sent back once, then continued from an
+    /// "observed" state 10 to the right of the planned end. Action 1: stopped.
+    struct Driver {
+        asked: Vec<(usize, usize, usize)>,
+        plans: Vec<Vec<f64>>,
+        observed: Option<[f64; 2]>,
+    }
+    impl ChainDriver for Driver {
+        type Problem = Walled;
+        fn problem(
+            &mut self,
+            at: Attempt<'_>,
+            state: &[f64; 2],
+        ) -> skillplan::core::Result<Option<Walled>> {
+            self.asked.push((at.index, at.retry, at.fallback));
+            if at.fallback > 1 {
+                return Ok(None);
+            }
+            Ok(Some(Walled {
+                inner: Move { from: *state },
+                blocked: at.index == 0 && at.fallback == 0,
+            }))
+        }
+        fn executed(
+            &mut self,
+            at: Attempt<'_>,
+            _: &Walled,
+            rollout: &[f64; 2],
+            planned_end: [f64; 2],
+        ) -> skillplan::core::Result<Verdict<[f64; 2]>> {
+            self.plans.push(rollout.to_vec());
+            Ok(match (at.index, at.retry) {
+                (0, 0) => Verdict::Retry,
+                (0, _) => {
+                    let seen = [planned_end[0] + 10.0, planned_end[1]];
+                    self.observed = Some(seen);
+                    Verdict::Continue(seen)
+                }
+                _ => Verdict::Stop("the block fell off".into()),
+            })
+        }
+    }
+    let mut lib = SkillLibrary::new();
+    lib.insert(gaussian_skill("SHIFT", &[2.0, 0.0], 1.0))
+        .unwrap();
+    lib.insert(gaussian_skill("PLACE", &[2.0, 1.5], 0.1))
+        .unwrap();
+    let cfg = ChainConfig {
+        cem: CemConfig {
+            n_iter: 5,
+            n_samples: 50,
+            max_rejections: 200,
+            seed: 9,
+            ..CemConfig::default()
+        },
+        ..ChainConfig::default()
+    };
+    let run = |driver: &mut Driver| {
+        run_chain_with(&lib, &["SHIFT", "PLACE"], None, [0.0, 0.0], &cfg, driver).unwrap()
+    };
+    let mut d = Driver {
+        asked: Vec::new(),
+        plans: Vec::new(),
+        observed: None,
+    };
+    let res = run(&mut d);
+    // Action 0: fallback 0 infeasible, fallback 1 planned, sent back; the retry again
+    // through both formulations; action 1 once.
+    assert_eq!(
+        d.asked,
+        vec![(0, 0, 0), (0, 0, 1), (0, 1, 0), (0, 1, 1), (1, 0, 0)]
+    );
+    assert_eq!(res.actions.len(), 2);
+    assert_eq!(res.actions[0].attempt, (1, 1));
+    // The retry drew on other streams than the first plan.
+    assert_ne!(d.plans[0], d.plans[1]);
+    // The chain went on from the driver's state, not the planned end.
+    assert_eq!(Some(res.actions[0].end_state), d.observed);
+    assert_eq!(res.actions[0].end_state[0], res.actions[0].xi[0] + 10.0);
+    // Action 1 started there: its displacement from the observed state is PLACE's mode.
+    let p1 = &res.actions[1].xi;
+    let from = d.observed.unwrap();
+    let moved = [p1[0] - from[0] - 2.0, p1[1] - from[1] - 1.5];
+    assert!(moved[0].hypot(moved[1]) < 0.3, "{p1:?} from {from:?}");
+    let f = res.failure.expect("stopped");
+    assert_eq!(f.index, 1);
+    match f.error {
+        Error::Unfinished { action, reason } => {
+            assert_eq!(action, "PLACE");
+            assert_eq!(reason, "the block fell off");
+        }
+        e => panic!("{e}"),
+    }
+    // Deterministic: the same run again gives the same plans.
+    let mut again = Driver {
+        asked: Vec::new(),
+        plans: Vec::new(),
+        observed: None,
+    };
+    run(&mut again);
+    assert_eq!(d.plans, again.plans);
+}

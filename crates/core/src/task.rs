@@ -220,9 +220,7 @@ pub fn run_chain_with<D: ChainDriver>(
     start: <D::Problem as ActionProblem>::State,
     config: &ChainConfig,
     driver: &mut D,
-) -> Result<
-    TaskResult<<D::Problem as ActionProblem>::State, <D::Problem as Problem>::Rollout>,
-> {
+) -> Result<TaskResult<<D::Problem as ActionProblem>::State, <D::Problem as Problem>::Rollout>> {
     for a in actions.iter().chain(terminal_goal.iter()) {
         library.get(a)?;
     }

@@ -430,9 +430,7 @@ fn run_trial<'py>(
             }
             Some(
                 (0..n_obj)
-                    .map(|i| {
-                        pose_from_view(a.slice(s![i, .., ..]), &format!("scene[{i}]"))
-                    })
+                    .map(|i| pose_from_view(a.slice(s![i, .., ..]), &format!("scene[{i}]")))
                     .collect::<PyResult<Vec<_>>>()?,
             )
         }
@@ -472,7 +470,10 @@ fn run_trial<'py>(
     out.set_item("dt", run.dt)?;
     out.set_item("object_names", (0..n_obj).map(name).collect::<Vec<_>>())?;
     out.set_item("scene", poses(&run.scene).into_pyarray(py))?;
-    out.set_item("final_objects", poses(&run.report.final_poses).into_pyarray(py))?;
+    out.set_item(
+        "final_objects",
+        poses(&run.report.final_poses).into_pyarray(py),
+    )?;
     let n = run.gripper.len();
     let dof = model.robot().dof();
     out.set_item(

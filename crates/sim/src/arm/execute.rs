@@ -333,7 +333,15 @@ pub fn execute(
     config: &ExecuteConfig,
 ) -> Result<ExecutionReport> {
     let stage = Stage::of_workcell(cell, &WorkcellRules::default());
-    execute_stage(robot, &stage, Hand::by_names(robot, 0.002), q, gripper, dt, config)
+    execute_stage(
+        robot,
+        &stage,
+        Hand::by_names(robot, 0.002),
+        q,
+        gripper,
+        dt,
+        config,
+    )
 }
 
 /// Runs a whole trajectory on `stage`: `q` holds `steps x robot.dof()` joint values,
@@ -470,7 +478,12 @@ impl<'a> Execution<'a> {
         let (jaw, held) = (self.run.jaw.clone(), self.run.grasped.is_some());
         self.row.copy_from_slice(q);
         for (j, (&(k, open, closed), value)) in self.hand.jaw.iter().zip(jaw).enumerate() {
-            let v = self.robot.q_limits().nth(k).map_or(0.0, |l| l.velocity.max(0.0)) * self.dt;
+            let v = self
+                .robot
+                .q_limits()
+                .nth(k)
+                .map_or(0.0, |l| l.velocity.max(0.0))
+                * self.dt;
             let moved = match cmd {
                 Gripper::Open => value + (open - value).clamp(-v, v),
                 Gripper::Close if held => value,

@@ -14,7 +14,7 @@
 //! (the robot, its gripper fully open, against the table and the objects not held, or
 //! against itself), `object_collision` (the held object deeper than
 //! [`HELD_PENETRATION`](crate::arm::plan::HELD_PENETRATION) into the table or another
-//! object), `effects` (the skill's declared effects do not hold at its end; with
+//! object, beyond how deep it starts), `effects` (the skill's declared effects do not hold at its end; with
 //! [`PlanConfig::effects`]).
 
 use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -123,6 +123,9 @@ pub struct SpecProblem<'a> {
     scene: StaticScene,
     held_obstacles: Vec<(SharedShape, Isometry3<f64>)>,
     held_shapes: Vec<(SharedShape, Isometry3<f64>)>,
+    /// Deepest penetration of the held object allowed: [`HELD_PENETRATION`] beyond where it
+    /// starts (the physics may hand over an object pressed a little into the table).
+    held_allowance: f64,
     cfg: PlanConfig,
     init: Surrogate,
     scale: Vec<f64>,
@@ -186,7 +189,7 @@ impl<'a> SpecProblem<'a> {
                 ),
             })?;
         let (init, scale) = dist.surrogate(&start_pose, skill.spec.timing)?;
-        Ok(SpecProblem {
+        let mut problem = SpecProblem {
             model,
             collider,
             replica,
@@ -197,23 +200,44 @@ impl<'a> SpecProblem<'a> {
             scene,
             held_obstacles,
             held_shapes,
+            held_allowance: HELD_PENETRATION,
             cfg: cfg.clone(),
             init,
             scale,
-        })
+        };
+        if let Some(h) = held {
+            let at = problem.start.world.objects[h];
+            problem.held_allowance += problem.held_depth(&at);
+        }
+        Ok(problem)
     }
 
     fn waypoints(&self) -> usize {
         self.skill.spec.waypoints
     }
 
+    /// The held object's deepest penetration (m) into the table or another object, at
+    /// `object`.
+    fn held_depth(&self, object: &Isometry3<f64>) -> f64 {
+        let mut depth = 0.0f64;
+        for (s, local) in &self.held_shapes {
+            let p = convert::pose(&(object * local));
+            for (o, op) in &self.held_obstacles {
+                if let Ok(Some(c)) = query::contact(&p, &**s, &convert::pose(op), &**o, 0.0) {
+                    depth = depth.max(-convert::real64(c.dist));
+                }
+            }
+        }
+        depth
+    }
+
     fn held_collides(&self, object: &Isometry3<f64>) -> bool {
         self.held_shapes.iter().any(|(s, local)| {
             let p = convert::pose(&(object * local));
             self.held_obstacles.iter().any(|(o, op)| {
-                query::contact(&p, &**s, &convert::pose(op), &**o, 0.0)
-                    .map(|c| c.is_some_and(|c| convert::real64(c.dist) < -HELD_PENETRATION))
-                    .unwrap_or(false)
+                query::contact(&p, &**s, &convert::pose(op), &**o, 0.0).is_ok_and(|c| {
+                    c.is_some_and(|c| -convert::real64(c.dist) > self.held_allowance)
+                })
             })
         })
     }

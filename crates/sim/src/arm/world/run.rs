@@ -217,7 +217,14 @@ pub fn run_trial(
     let stage = model.stage(&objects);
     let mut ex = model.execute_config(&cfg.execute);
     ex.substeps = (cfg.plan.dt / cfg.physics_dt).round().max(1.0) as usize;
-    let execution = Execution::new(model.robot(), &stage, model.hand()?, &start.q, cfg.plan.dt, &ex)?;
+    let execution = Execution::new(
+        model.robot(),
+        &stage,
+        model.hand()?,
+        &start.q,
+        cfg.plan.dt,
+        &ex,
+    )?;
     let chain: Vec<&str> = model.spec().task.chain.iter().map(String::as_str).collect();
     let start_ee = fk_link(model.robot(), &start.q, model.end_frame())?;
     let mut driver = Driver {
@@ -274,8 +281,14 @@ pub fn run_trial(
     }
     if !cfg.closed_loop {
         // Open loop: the whole trajectory in a fresh world.
-        let mut fresh =
-            Execution::new(model.robot(), &stage, model.hand()?, &driver.q[..model.robot().dof()], cfg.plan.dt, &ex)?;
+        let mut fresh = Execution::new(
+            model.robot(),
+            &stage,
+            model.hand()?,
+            &driver.q[..model.robot().dof()],
+            cfg.plan.dt,
+            &ex,
+        )?;
         fresh.run(&driver.q[model.robot().dof()..], &driver.gripper[1..])?;
         driver.execution = fresh;
     }
@@ -365,7 +378,11 @@ fn core_error(e: &Error) -> skillplan_core::Error {
 impl<'a> ChainDriver for Driver<'a> {
     type Problem = SpecProblem<'a>;
 
-    fn problem(&mut self, at: Attempt<'_>, state: &SpecState) -> skillplan_core::Result<Option<SpecProblem<'a>>> {
+    fn problem(
+        &mut self,
+        at: Attempt<'_>,
+        state: &SpecState,
+    ) -> skillplan_core::Result<Option<SpecProblem<'a>>> {
         if at.retry == 0 && at.fallback == 0 {
             self.began = Some(Instant::now());
         }
@@ -391,7 +408,8 @@ impl<'a> ChainDriver for Driver<'a> {
         match made {
             Ok(p) => Ok(Some(p)),
             Err(Error::Invalid {
-                field: "frame_rank", ..
+                field: "frame_rank",
+                ..
             }) if at.fallback > 0 => Ok(None),
             Err(e) => {
                 let c = core_error(&e);
@@ -437,9 +455,7 @@ impl<'a> ChainDriver for Driver<'a> {
         self.labels
             .extend(std::iter::repeat_n(at.action.to_string(), n - 1));
         let (state, done) = if self.cfg.closed_loop {
-            let run = self
-                .execution
-                .run(&rollout.q[dof..], &rollout.gripper[1..]);
+            let run = self.execution.run(&rollout.q[dof..], &rollout.gripper[1..]);
             if let Err(e) = run {
                 let c = core_error(&e);
                 self.error = Some(e);
@@ -456,8 +472,8 @@ impl<'a> ChainDriver for Driver<'a> {
                     jaw: seen.jaw,
                 },
             };
-            let ee = fk_link(model.robot(), &state.q, model.end_frame())
-                .map_err(|e| core_error(&e))?;
+            let ee =
+                fk_link(model.robot(), &state.q, model.end_frame()).map_err(|e| core_error(&e))?;
             let done = end_view(&ee, &state);
             (state, done)
         } else {
@@ -481,9 +497,17 @@ impl<'a> ChainDriver for Driver<'a> {
         }
         let why = format!(
             "{} ({}) does not hold {}",
-            if skill.spec.done.is_some() { "done" } else { "effects" },
+            if skill.spec.done.is_some() {
+                "done"
+            } else {
+                "effects"
+            },
             literals.join(", "),
-            if self.cfg.closed_loop { "in the physics after it" } else { "at its planned end" }
+            if self.cfg.closed_loop {
+                "in the physics after it"
+            } else {
+                "at its planned end"
+            }
         );
         self.runs.last_mut().expect("pushed").failure = Some(why.clone());
         Ok(Verdict::Stop(why))
