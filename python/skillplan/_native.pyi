@@ -492,6 +492,26 @@ def plan_task(
     plan_seed: int = 0,
     effects: bool = True,
 ) -> Dict[str, Any]: ...
+def run_trial(
+    task: NativeTaskSpec,
+    library: NativeSkillLibrary,
+    recordings: List[Any],
+    seed: int,
+    *,
+    objects: Optional[np.ndarray] = None,
+    n_samples: Optional[int] = None,
+    n_iter: Optional[int] = None,
+    alpha: Optional[float] = None,
+    beta: Optional[float] = None,
+    plan_seed: int = 0,
+    effects: bool = True,
+    retries: int = 0,
+    closed_loop: bool = True,
+    trace: bool = False,
+) -> Dict[str, Any]: ...
+def demonstration_recordings(
+    task: NativeTaskSpec, demonstrations: NativeArmDemonstrations
+) -> List[NativeRecording]: ...
 
 # --- record (crates/py/src/record.rs) -------------------------------------------------------
 

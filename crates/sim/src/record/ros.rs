@@ -7,6 +7,7 @@
 //! | `/tf` | `tf2_msgs/msg/TFMessage` | object poses: a transform whose `child_frame_id` is an object's name in the spec |
 //! | `/tf_static` | `tf2_msgs/msg/TFMessage` | optional: a frame linked to the base frame (such as `world -> base_link`), and objects that never move |
 //! | `/gripper/command` | `std_msgs/msg/Bool` | optional: the gripper command, `true` = closed |
+//! | `/skill` | `std_msgs/msg/String` | optional: skill labels, each for the steps from its log time on (they take precedence over the spec's segmentation) |
 //!
 //! - Steps are the `/joint_states` messages, at their header stamps (the log time where a
 //!   stamp is zero), time counted from the first. Every message names every joint of the
@@ -53,6 +54,9 @@ pub const TF: &str = "/tf";
 pub const TF_STATIC: &str = "/tf_static";
 /// The gripper command topic (`std_msgs/msg/Bool`, `true` = closed).
 pub const GRIPPER_COMMAND: &str = "/gripper/command";
+/// The skill label topic (`std_msgs/msg/String`, the skill of the steps from its stamp on;
+/// optional: a recording without it is segmented by the spec's predicates).
+pub const SKILL: &str = "/skill";
 /// The frame [`write_recording`] puts above the robot's base on `/tf_static`.
 pub const WORLD: &str = "world";
 
@@ -121,6 +125,9 @@ pub fn write_recording<W: Write + Seek>(
     if opts.gripper_command {
         w.add_topic::<BoolMsg>(GRIPPER_COMMAND, Durability::Volatile, &[])?;
     }
+    if rec.labels.is_some() {
+        w.add_topic::<StringMsg>(SKILL, Durability::Volatile, &[])?;
+    }
     w.write(
         "/robot_description",
         t0,
@@ -153,6 +160,17 @@ pub fn write_recording<W: Write + Seek>(
     let mut links = vec![Isometry3::identity(); robot.num_links()];
     for i in 0..rec.len() {
         let t = stamp(i);
+        if let Some(labels) = &rec.labels {
+            if i == 0 || labels[i] != labels[i - 1] {
+                w.write(
+                    SKILL,
+                    t,
+                    &StringMsg {
+                        data: labels[i].clone(),
+                    },
+                )?;
+            }
+        }
         if opts.gripper_command && (i == 0 || rec.gripper[i] != rec.gripper[i - 1]) {
             w.write(
                 GRIPPER_COMMAND,
@@ -370,12 +388,36 @@ pub fn recording_from_log(model: &TaskModel, log: &Log) -> Result<Recording> {
     } else {
         gripper_from_jaw(model, &q)?
     };
+    // The labels, when the log has them: each step takes the last label at or before it.
+    let labels = if log.channel(SKILL).is_some() {
+        log.require::<StringMsg>(SKILL)?;
+        let marks = log.decode::<StringMsg>(SKILL)?;
+        let first = marks.first().map(|m| m.0);
+        if first.is_none_or(|t| t > stamps[0]) {
+            return Err(err(format!(
+                "'{SKILL}' must label the first step ({} ns); its first message is {}",
+                stamps[0],
+                first.map_or("missing".to_string(), |t| format!("at {t} ns"))
+            )));
+        }
+        Some(
+            stamps
+                .iter()
+                .map(|&s| {
+                    let k = marks.partition_point(|(t, _)| *t <= s);
+                    marks[k - 1].1.data.clone()
+                })
+                .collect(),
+        )
+    } else {
+        None
+    };
     let t0 = stamps[0];
     let time: Vec<f64> = stamps
         .iter()
         .map(|&s| (s as i128 - t0 as i128) as f64 * 1e-9)
         .collect();
-    Recording::from_arrays(model, &time, &q, &gripper, &objects, None).map_err(|e| match e {
+    Recording::from_arrays(model, &time, &q, &gripper, &objects, labels).map_err(|e| match e {
         Error::Recording { .. } => err(format!("'{JOINT_STATES}' (steps are its messages): {e}")),
         e => e,
     })
