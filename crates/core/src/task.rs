@@ -151,6 +151,12 @@ pub trait ChainDriver {
     ) -> Result<Verdict<<Self::Problem as ActionProblem>::State>>;
 }
 
+/// The record of a [`run_chain_with`] run of driver `D`.
+pub type DriverResult<D> = TaskResult<
+    <<D as ChainDriver>::Problem as ActionProblem>::State,
+    <<D as ChainDriver>::Problem as Problem>::Rollout,
+>;
+
 /// Second word of the streams that seed an action's retries.
 const RETRY_STREAM: u64 = (1 << 63) + 0x5254;
 
@@ -220,7 +226,7 @@ pub fn run_chain_with<D: ChainDriver>(
     start: <D::Problem as ActionProblem>::State,
     config: &ChainConfig,
     driver: &mut D,
-) -> Result<TaskResult<<D::Problem as ActionProblem>::State, <D::Problem as Problem>::Rollout>> {
+) -> Result<DriverResult<D>> {
     for a in actions.iter().chain(terminal_goal.iter()) {
         library.get(a)?;
     }
