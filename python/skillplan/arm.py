@@ -154,7 +154,8 @@ class Task:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], origin: str = "<dict>") -> "Task":
         """A task from plain data (the shape of the TOML document); ``origin`` names it in
-        errors. Relative paths in it are resolved against the current folder."""
+        errors. Relative paths in it are resolved against ``origin``'s folder (the current
+        folder for the default ``"<dict>"``)."""
         if not isinstance(data, Mapping):
             raise ValueError(f"{origin}: a task is a dict, not {type(data).__name__}")
         bad = _nonfinite_key(data)
