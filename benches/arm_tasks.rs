@@ -1,21 +1,22 @@
-//! Planning time of the arm tasks, per skill and per whole task, with the planner that meets
-//! the success targets (the defaults: 60 samples, 8 iterations per skill) on the novel
-//! placements of seeds 1000.. (skills from 4 demonstrations, seed 11, as the CLI learns them).
+//! Planning time of the shipped arm tasks from their spec files, per skill and per whole
+//! trial, with the planner that meets the success targets (the defaults: 60 samples, 8
+//! iterations per skill, the learned start) on the novel placements of seeds 1000.. (skills
+//! from 4 scripted demonstrations, seed 11, recorded as a user would, as the CLI learns
+//! them).
 //!
 //! `cargo bench --bench arm_tasks [-- TRIALS]` (default 20 trials per task) prints, per
-//! skill, the median, 90th percentile and largest planning time, and the rollouts per
-//! second (accepted and rejected samples, each an IK-per-step trajectory with collision
-//! checks); per task the median planning time of a whole task and the trials that
-//! succeeded. Planning only: the rapier runs that judge a trial are not timed.
+//! skill, the median, 90th percentile and largest planning time (every attempt of the
+//! skill, fallbacks included) and the rollouts per second (accepted and rejected samples,
+//! each an IK-per-step trajectory with collision checks); per task the median planning
+//! time of a whole trial and the trials that succeeded. Planning only: the rapier steps
+//! between skills are not timed.
 //!
-//! Results, 2026-12-13, 2 vCPUs, release profile, 20 trials per task:
-//! see the README's benchmark table.
-
-use std::time::Duration;
+//! Results: see the README's benchmark table.
 
 use skillplan::sim::arm::collision::RobotCollider;
-use skillplan::sim::arm::plan::{TaskConfig, run_task};
-use skillplan::sim::arm::skills::{DemoConfig, LearnConfig, Task, demonstrations, learn};
+use skillplan::sim::arm::demo::{Task, recordings};
+use skillplan::sim::arm::world::run::{RunConfig, run_trial};
+use skillplan::sim::arm::world::{learn, learn_starts};
 
 fn quantile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -30,26 +31,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .find_map(|a| a.parse().ok())
         .unwrap_or(20);
     for task in [Task::Workshop, Task::Assembly] {
-        let robot = task.robot()?;
-        let collider = RobotCollider::new(&robot)?;
-        let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default())?;
-        let lib = learn(&demos, &LearnConfig::default())?;
-        let cfg = TaskConfig::from_demos(&demos, &LearnConfig::default())?;
+        let model = task.model()?;
+        let collider = RobotCollider::new(model.robot())?;
+        let recs = recordings(task, &model, 4, 11)?;
+        let lib = learn(&model, &recs, &Default::default())?;
+        let starts = learn_starts(&model, &recs, 3)?;
+        let cfg = RunConfig::default();
         let per_iter = cfg.plan.cem.n_samples;
-        let skills = task.skills();
+        let skills = &model.spec().task.chain;
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); skills.len()];
         let mut rollouts = vec![0usize; skills.len()];
         let mut task_times = Vec::new();
         let mut ok = 0;
         for seed in 1000..1000 + trials {
-            let run = run_task(
-                task,
-                &robot,
-                &collider,
-                &task.random_cell(seed)?,
-                &lib,
-                &cfg,
-            )?;
+            let objects = model.random_scene(seed)?;
+            let run = run_trial(&model, &collider, &lib, &starts, objects, &cfg)?;
             ok += usize::from(run.success);
             task_times.push(run.planning_time.as_secs_f64());
             for (k, s) in run.skills.iter().enumerate() {
@@ -58,7 +54,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         println!(
-            "{task:?}: {trials} trials, {ok} succeeded; whole task median {:.3} s, 90% {:.3} s",
+            "{}: {trials} trials, {ok} succeeded; whole trial planning median {:.3} s, 90% {:.3} s",
+            task.name(),
             quantile(&mut task_times.clone(), 0.5),
             quantile(&mut task_times, 0.9)
         );
@@ -70,12 +67,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let total: f64 = t.iter().sum();
             println!(
                 "  {:<10} planned {:>3}x: median {:.3} s, 90% {:.3} s, max {:.3} s; {:.0} rollouts/s",
-                skill.name(),
+                skill,
                 t.len(),
                 quantile(t, 0.5),
                 quantile(t, 0.9),
                 quantile(t, 1.0),
-                rollouts[k] as f64 / Duration::from_secs_f64(total).as_secs_f64()
+                rollouts[k] as f64 / total
             );
         }
     }

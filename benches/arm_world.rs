@@ -7,8 +7,8 @@ use std::time::Instant;
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Isometry3;
 use skillplan::sim::arm::collision::RobotCollider;
-use skillplan::sim::arm::execute::{ExecuteConfig, Gripper, execute};
-use skillplan::sim::arm::scene::Workcell;
+use skillplan::sim::arm::demo::{Workcell, execute};
+use skillplan::sim::arm::execute::{ExecuteConfig, Gripper};
 use skillplan::sim::arm::{Robot, fk, ur5_urdf_path, wam7_urdf_path};
 
 fn collision(c: &mut Criterion) {

@@ -6,8 +6,8 @@
 use std::f64::consts::PI;
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use skillplan::sim::arm::execute::{ExecuteConfig, Gripper, Touched, execute};
-use skillplan::sim::arm::scene::{ObjectKind, SceneObject, Workcell};
+use skillplan::sim::arm::demo::{ObjectKind, SceneObject, Workcell, execute};
+use skillplan::sim::arm::execute::{ExecuteConfig, Gripper, Touched};
 use skillplan::sim::arm::{IkConfig, Robot, fk, ik, ur5_urdf_path};
 
 const DT: f64 = 0.01;

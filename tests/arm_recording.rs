@@ -17,8 +17,8 @@ use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Quaternion, UnitQuaternion, Vector3};
 use skillplan::sim::Error;
+use skillplan::sim::arm::demo::{DemoConfig, Demonstration, Task, demonstrations};
 use skillplan::sim::arm::execute::Gripper;
-use skillplan::sim::arm::skills::{DemoConfig, Demonstration, Task, demonstrations};
 use skillplan::sim::arm::spec::TaskSpec;
 use skillplan::sim::arm::world::{Recording, TaskModel, gripper_from_jaw};
 use skillplan::sim::record::LogWriter;
@@ -52,6 +52,17 @@ fn from_arrays(model: &TaskModel, a: &Arrays) -> skillplan::sim::Result<Recordin
     Recording::from_arrays(model, &a.time, &a.q, &a.gripper, &a.objects, None)
 }
 
+/// The demonstrator's own view of its demonstration: object 0 held and objects 0 and 1
+/// mated exactly while its replica says so.
+fn demonstrators(model: &TaskModel, d: &Demonstration) -> Recording {
+    let mut rec = from_arrays(model, &arrays(d)).unwrap();
+    for (i, s) in d.steps.iter().enumerate() {
+        rec.held[i] = s.held.then(|| (0, s.ee.inverse() * s.objects[0]));
+        rec.mates[i] = if s.mated { vec![(0, 1)] } else { Vec::new() };
+    }
+    rec
+}
+
 fn model(task: Task) -> TaskModel {
     TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap()
 }
@@ -77,10 +88,10 @@ fn agreement(rec: &Recording, d: &Demonstration) -> (usize, usize) {
     let mut held = 0;
     let mut mated = 0;
     for (i, s) in d.steps.iter().enumerate() {
-        if rec.held[i].map(|h| h.0) == s.predicates.grasped.then_some(0) {
+        if rec.held[i].map(|h| h.0) == s.held.then_some(0) {
             held += 1;
         }
-        let want: &[(usize, usize)] = if s.predicates.mated { &[(0, 1)] } else { &[] };
+        let want: &[(usize, usize)] = if s.mated { &[(0, 1)] } else { &[] };
         if rec.mates[i] == want {
             mated += 1;
         }
@@ -97,13 +108,12 @@ fn agreement(rec: &Recording, d: &Demonstration) -> (usize, usize) {
 fn arrays_give_the_demonstrators_segments_and_grasps() {
     for task in [Task::Assembly, Task::Workshop] {
         let model = model(task);
-        let robot = task.robot().unwrap();
-        let demos = demonstrations(task, &robot, 12, 77, &DemoConfig::default()).unwrap();
+        let demos = demonstrations(task, &model, 12, 77, &DemoConfig::default()).unwrap();
         let (mut steps, mut held_ok, mut mated_ok, mut worst, mut exact) = (0, 0, 0, 0, 0);
         let mut grasps = 0;
         for (k, d) in demos.iter().enumerate() {
             let ours = from_arrays(&model, &arrays(d)).unwrap();
-            let theirs = Recording::from_demonstration(&model, d).unwrap();
+            let theirs = demonstrators(&model, d);
             assert_eq!(ours.len(), theirs.len());
             for i in 0..ours.len() {
                 assert!(
@@ -165,7 +175,7 @@ fn bad_arrays_are_errors_naming_field_and_step() {
     let task = Task::Workshop;
     let model = model(task);
     let robot = task.robot().unwrap();
-    let d = &demonstrations(task, &robot, 1, 3, &DemoConfig::default()).unwrap()[0];
+    let d = &demonstrations(task, &model, 1, 3, &DemoConfig::default()).unwrap()[0];
     let good = arrays(d);
     let dof = robot.dof();
     let n = good.time.len();
@@ -259,8 +269,7 @@ fn bad_arrays_are_errors_naming_field_and_step() {
 fn user_labels_take_precedence() {
     let task = Task::Workshop;
     let model = model(task);
-    let robot = task.robot().unwrap();
-    let d = &demonstrations(task, &robot, 1, 3, &DemoConfig::default()).unwrap()[0];
+    let d = &demonstrations(task, &model, 1, 3, &DemoConfig::default()).unwrap()[0];
     let a = arrays(d);
     let n = a.time.len();
     let labels: Vec<String> = (0..n)
@@ -291,8 +300,7 @@ fn tmp(name: &str) -> PathBuf {
 fn ros_layout_round_trips() {
     for task in [Task::Assembly, Task::Workshop] {
         let model = model(task);
-        let robot = task.robot().unwrap();
-        let demos = demonstrations(task, &robot, 2, 5, &DemoConfig::default()).unwrap();
+        let demos = demonstrations(task, &model, 2, 5, &DemoConfig::default()).unwrap();
         let (mut steps, mut same_cmd, mut worst) = (0, 0, 0);
         for (k, d) in demos.iter().enumerate() {
             let rec = from_arrays(&model, &arrays(d)).unwrap();
@@ -568,12 +576,12 @@ const TF_STATIC: &str = ros::TF_STATIC;
 /// crosses a predicate's threshold a step before or after the replica's).
 #[test]
 fn physics_poses_give_the_physics_grasp_and_the_demonstrators_segments() {
-    use skillplan::sim::arm::execute::{ExecuteConfig, execute};
-    use skillplan::sim::arm::skills::DEMO_DT;
+    use skillplan::sim::arm::demo::{DEMO_DT, execute};
+    use skillplan::sim::arm::execute::ExecuteConfig;
     for task in [Task::Assembly, Task::Workshop] {
         let model = model(task);
         let robot = task.robot().unwrap();
-        let demos = demonstrations(task, &robot, 4, 21, &DemoConfig::default()).unwrap();
+        let demos = demonstrations(task, &model, 4, 21, &DemoConfig::default()).unwrap();
         let (mut steps, mut held_ok, mut worst) = (0, 0, 0);
         for (k, d) in demos.iter().enumerate() {
             let mut a = arrays(d);
@@ -600,7 +608,7 @@ fn physics_poses_give_the_physics_grasp_and_the_demonstrators_segments() {
                 &report.mated,
                 "{task:?} demo {k}"
             );
-            let theirs = Recording::from_demonstration(&model, d).unwrap();
+            let theirs = demonstrators(&model, d);
             let a = rec.segments(&model, 3).unwrap();
             let b = theirs.segments(&model, 3).unwrap();
             assert!(

@@ -7,9 +7,7 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use serde_json::{Value, json};
 use skillplan::sim::Error;
-use skillplan::sim::arm::plan::default_start;
-use skillplan::sim::arm::scene::ObjectKind;
-use skillplan::sim::arm::skills::Task;
+use skillplan::sim::arm::demo::{ObjectKind, Task};
 use skillplan::sim::arm::spec::{ObjectGeometry, TaskSpec};
 
 const TOL: f64 = 1e-12;
@@ -87,14 +85,25 @@ fn shipped_symmetries_are_the_objects_symmetries() {
 
 #[test]
 fn shipped_robots_and_chains_are_the_tasks() {
-    for task in [Task::Assembly, Task::Workshop] {
+    let chains: [(Task, &[&str]); 2] = [
+        (
+            Task::Assembly,
+            &[
+                "APPROACH",
+                "GRASP",
+                "ALIGN",
+                "PLACE",
+                "RELEASE",
+                "DISENGAGE",
+            ],
+        ),
+        (Task::Workshop, &["APPROACH", "GRASP", "LIFT"]),
+    ];
+    for (task, chain) in chains {
         let spec = TaskSpec::builtin(task.name()).unwrap();
         let robot = spec.check().unwrap();
         assert_eq!(robot.name(), task.robot().unwrap().name());
         assert_eq!(spec.robot.home, task.ik_seed());
-        let start = spec.robot.start.as_ref().unwrap().isometry().unwrap();
-        assert!(same_pose(&start, &default_start(task)), "{task:?}");
-        let chain: Vec<&str> = task.skills().iter().map(|s| s.name()).collect();
         assert_eq!(spec.task.chain, chain);
         // The gripper joint is the jaw: its open value is its upper limit.
         let k = robot
@@ -104,9 +113,10 @@ fn shipped_robots_and_chains_are_the_tasks() {
         let lim = robot.q_limits().nth(k).unwrap();
         assert_eq!(spec.robot.gripper.open[0], lim.upper);
         assert_eq!(spec.robot.gripper.closed[0], lim.lower);
-        // Features: the column names the learned models use.
-        for s in task.skills() {
-            let skill = spec.skill(s.name()).unwrap();
+        // Every skill's features: time, gripper, the end frame (or the held object) in its
+        // object's frame (8 columns), speed.
+        for name in chain {
+            let skill = spec.skill(name).unwrap();
             let cols: Vec<String> = skill
                 .features
                 .iter()
@@ -116,7 +126,12 @@ fn shipped_robots_and_chains_are_the_tasks() {
                         .columns()
                 })
                 .collect();
-            assert_eq!(cols, s.feature_names(task), "{}", s.name());
+            assert_eq!(cols.len(), 11, "{name}");
+            assert_eq!(
+                (cols[0].as_str(), cols[10].as_str()),
+                ("time", "ee_speed"),
+                "{name}"
+            );
         }
     }
 }

@@ -1,153 +1,77 @@
-//! The shipped task specs, compiled ([`TaskModel`]), say what the library's hand-written
-//! assembly and workshop code says: on every step of seeded scripted demonstrations the
-//! spec's predicates equal the hand-coded ones, the spec's segmentation rules give the same
-//! segments, and the spec's feature maps give the same feature rows (to 1e-12), for both
-//! tasks. This is the check that lets the per-task code go: the data carries the task.
+//! The shipped tasks from their spec files alone: the demonstrator's recordings (through
+//! the user's path) hold and mate where the demonstrator did; learned starts map a
+//! demonstration onto its own end; the spec's scenes, stage and hand are the workcells'
+//! the demonstrator scripts; a chain planned from the spec ends each skill with what it is
+//! for; trials run in rapier succeed, are bit-identical on one and two threads, fail
+//! honestly out of reach, and the broad start fails where the learned one succeeds.
 
-use skillplan::sim::arm::skills::{
-    DemoConfig, PREDICATES, Replica, Task, demonstrations, segment, segment_features,
+use skillplan::core::skill::SkillLibrary;
+use skillplan::sim::arm::collision::RobotCollider;
+use skillplan::sim::arm::demo::{DemoConfig, Task, demonstrations, recordings};
+use skillplan::sim::arm::world::run::{RunConfig, TrialRun, run_trial};
+use skillplan::sim::arm::world::{
+    LearnedStarts, Recording, SearchStart, TaskModel, View, learn, learn_starts,
 };
-use skillplan::sim::arm::spec::TaskSpec;
-use skillplan::sim::arm::world::{Recording, TaskModel, View};
 
-#[test]
-fn spec_predicates_segments_and_features_equal_the_hand_coded_task() {
-    for task in [Task::Assembly, Task::Workshop] {
-        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
-        let robot = task.robot().unwrap();
-        let demos = demonstrations(task, &robot, 3, 21, &DemoConfig::default()).unwrap();
-        let names = model.predicate_names();
-        let mut steps = 0;
-        let mut switches = vec![0usize; PREDICATES.len()];
-        for (k, d) in demos.iter().enumerate() {
-            // The world each step records (jaw from q, object 0 held and objects 0 and 1
-            // mated when the step says so), as the spec's predicates see it.
-            let rec = Recording::from_demonstration(&model, d).unwrap();
-            let mut rows = Vec::new();
-            for i in 0..d.steps.len() {
-                let values = model.predicates(&rec.view(i));
-                let coded = d.steps[i].predicates.values();
-                for (p, name) in PREDICATES.iter().enumerate() {
-                    if let Some(j) = names.iter().position(|n| n == name) {
-                        assert_eq!(
-                            values[j],
-                            coded[p],
-                            "{task:?} demo {k} step {i}: predicate {name} (jaw {:?}, q {:?})",
-                            rec.view(i).jaw,
-                            d.steps[i].q
-                        );
-                        if i > 0 && coded[p] != d.steps[i - 1].predicates.values()[p] {
-                            switches[p] += 1;
-                        }
-                    } else {
-                        // The workshop spec does without predicates that never hold there.
-                        assert!(!coded[p], "{task:?}: {name} holds but the spec lacks it");
-                    }
-                }
-                rows.extend(values);
-                steps += 1;
-            }
-            let ours = model.segment(&rows, 3).unwrap();
-            let coded = segment(d, 3).unwrap();
-            assert_eq!(ours.len(), coded.len(), "{task:?} demo {k}");
-            for ((label, start, end), c) in ours.iter().zip(&coded) {
-                assert_eq!(
-                    (label.as_str(), *start, *end),
-                    (c.skill.name(), c.start, c.end),
-                    "{task:?} demo {k}"
-                );
-                let skill = model.skill(label).unwrap();
-                let mut f = Vec::new();
-                let t0 = d.steps[*start].time;
-                for i in *start..*end {
-                    let s = &d.steps[i];
-                    let prev = &d.steps[i.saturating_sub(1)];
-                    let dt = s.time - prev.time;
-                    let speed = if dt > 0.0 {
-                        (s.ee.translation.vector - prev.ee.translation.vector).norm() / dt
-                    } else {
-                        0.0
-                    };
-                    model.step_features(skill, s.time - t0, speed, &rec.view(i), &mut f);
-                }
-                let want = segment_features(d, c);
-                assert_eq!(f.len(), want.len(), "{task:?} demo {k} {label}");
-                for (n, (a, b)) in f.iter().zip(&want).enumerate() {
-                    assert!(
-                        (a - b).abs() < 1e-12,
-                        "{task:?} demo {k} {label} value {n} (column {}): {a} vs {b}",
-                        n % skill.features.len()
-                    );
-                }
-            }
-        }
-        // The comparison saw the predicates change, not only constant values.
-        assert!(steps > 1000, "{task:?}: {steps} steps");
-        for (p, name) in PREDICATES.iter().enumerate() {
-            if names.iter().any(|n| n == name) {
-                assert!(
-                    switches[p] >= demos.len(),
-                    "{task:?}: {name} switched {} times",
-                    switches[p]
-                );
-            }
-        }
-    }
+/// A shipped task learned from four demonstrations (seed 11), as the README does it.
+fn learned(task: Task) -> (TaskModel, RobotCollider, SkillLibrary, LearnedStarts) {
+    let model = task.model().unwrap();
+    let collider = RobotCollider::new(model.robot()).unwrap();
+    let recs = recordings(task, &model, 4, 11).unwrap();
+    let lib = learn(&model, &recs, &Default::default()).unwrap();
+    let starts = learn_starts(&model, &recs, 3).unwrap();
+    (model, collider, lib, starts)
+}
+
+fn trial(task: Task, seed: u64, cfg: &RunConfig) -> (TaskModel, TrialRun) {
+    let (model, collider, lib, starts) = learned(task);
+    let objects = model.random_scene(seed).unwrap();
+    let run = run_trial(&model, &collider, &lib, &starts, objects, cfg).unwrap();
+    (model, run)
 }
 
 #[test]
-fn learning_through_the_spec_equals_the_built_in_learning() {
-    use skillplan::sim::arm::skills::{LearnConfig, learn};
-    use skillplan::sim::arm::world::{Recording, learn as learn_spec};
-    for task in [Task::Workshop, Task::Assembly] {
-        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
-        let robot = task.robot().unwrap();
-        let demos = demonstrations(task, &robot, 3, 4, &DemoConfig::default()).unwrap();
-        let recs: Vec<Recording> = demos
-            .iter()
-            .map(|d| Recording::from_demonstration(&model, d).unwrap())
-            .collect();
-        let cfg = LearnConfig::default();
-        let ours = learn_spec(&model, &recs, &cfg).unwrap();
-        let coded = learn(&demos, &cfg).unwrap();
-        let a: serde_json::Value = serde_json::from_str(&ours.to_json_string()).unwrap();
-        let b: serde_json::Value = serde_json::from_str(&coded.to_json_string()).unwrap();
-        let mut worst = 0.0f64;
-        assert!(
-            close(&a, &b, &mut worst),
-            "{task:?}: the libraries differ in shape"
-        );
-        // The features agree to 1e-12 (not to the bit: the spec's rotations are parsed
-        // numbers, the code's are computed), and EM carries that into the fitted values.
-        assert!(worst < 1e-6, "{task:?}: largest difference {worst}");
-    }
-}
-
-/// Whether two JSON values have the same shape and strings; the largest difference of their
-/// numbers (relative to 1 + |b|) goes into `worst`.
-fn close(a: &serde_json::Value, b: &serde_json::Value, worst: &mut f64) -> bool {
-    use serde_json::Value;
-    match (a, b) {
-        (Value::Number(x), Value::Number(y)) => {
-            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
-            *worst = worst.max((x - y).abs() / (1.0 + y.abs()));
-            true
+fn demonstrations_are_seeded_and_recorded_as_a_user_records() {
+    // The demonstrator's arrays go through Recording::from_arrays, which infers the held
+    // object from the fingers and the mates from the spec's tolerances: on every step it
+    // holds and mates what the demonstrator's own world had (its replica), except within a
+    // few steps of a change (the fingers reach the object a step or two apart). Same seed,
+    // same recordings; each segments into the task's chain in order.
+    for task in Task::ALL {
+        let model = task.model().unwrap();
+        let demos = demonstrations(task, &model, 3, 21, &DemoConfig::default()).unwrap();
+        let again = demonstrations(task, &model, 1, 21, &DemoConfig::default()).unwrap();
+        assert_eq!(demos[0].steps, again[0].steps);
+        assert_ne!(demos[0].cell, demos[1].cell);
+        for d in &demos {
+            let rec = d.recording(&model).unwrap();
+            assert_eq!(rec.len(), d.steps.len());
+            let mut disagree = 0;
+            for (i, step) in d.steps.iter().enumerate() {
+                let held = rec.held[i].map(|h| h.0) == step.held.then_some(0);
+                let mated = rec.mates[i].is_empty() != step.mated;
+                if !(held && mated) {
+                    disagree += 1;
+                }
+            }
+            assert!(
+                disagree <= 4,
+                "{task:?}: {disagree} of {} steps disagree",
+                d.steps.len()
+            );
+            let labels: Vec<String> = rec
+                .segments(&model, 3)
+                .unwrap()
+                .into_iter()
+                .map(|(l, _, _)| l)
+                .collect();
+            assert_eq!(labels, model.spec().task.chain, "{task:?}");
         }
-        (Value::Array(x), Value::Array(y)) => {
-            x.len() == y.len() && x.iter().zip(y).all(|(x, y)| close(x, y, worst))
-        }
-        (Value::Object(x), Value::Object(y)) => {
-            x.len() == y.len()
-                && x.iter()
-                    .all(|(k, v)| y.get(k).is_some_and(|w| close(v, w, worst)))
-        }
-        _ => a == b,
     }
 }
 
 #[test]
 fn learned_starts_map_a_demonstration_onto_its_own_end() {
-    use skillplan::sim::arm::world::{Recording, learn_starts};
     // Learned from three demonstrations and mapped into a fourth's scene. Mapped from the
     // end of a segment (the objects and the hand where they were then), the start is that
     // segment's own end up to the demonstrations' spread: exact where they agree (GRASP
@@ -156,13 +80,8 @@ fn learned_starts_map_a_demonstration_onto_its_own_end() {
     // millimetres of where the demonstration ended (GRASP's segment ends as the lift
     // begins, up to 5 mm above the grasp).
     let task = Task::Assembly;
-    let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
-    let robot = task.robot().unwrap();
-    let demos = demonstrations(task, &robot, 4, 9, &DemoConfig::default()).unwrap();
-    let recs: Vec<Recording> = demos
-        .iter()
-        .map(|d| Recording::from_demonstration(&model, d).unwrap())
-        .collect();
+    let model = task.model().unwrap();
+    let recs: Vec<Recording> = recordings(task, &model, 4, 9).unwrap();
     let starts = learn_starts(&model, &recs[..3], 3).unwrap();
     assert_eq!(starts.skills.len(), 6);
     let held_out = &recs[3];
@@ -206,18 +125,18 @@ fn learned_starts_map_a_demonstration_onto_its_own_end() {
 }
 
 #[test]
-fn the_spec_replica_steps_as_the_built_in_one() {
-    use skillplan::sim::arm::world::Replica as SpecReplica;
+fn the_spec_replica_steps_as_the_demonstrators() {
+    use skillplan::sim::arm::demo::Replica as DemoReplica;
+    use skillplan::sim::arm::world::Replica;
     // Driven by a demonstration's commands and joint values (and seeing the objects not in
     // hand where it recorded them), the spec's kinematic world grasps, carries and mates on
-    // the same steps as the built-in replica that recorded it, and its jaw takes the same
-    // values.
-    for task in [Task::Assembly, Task::Workshop] {
-        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
-        let robot = task.robot().unwrap();
-        let coded = Replica::new(task, &robot).unwrap();
-        let replica = SpecReplica::new(&model).unwrap();
-        for d in demonstrations(task, &robot, 3, 31, &DemoConfig::default()).unwrap() {
+    // the same steps as the demonstrator's own replica, written for the two objects by
+    // hand, and its jaw takes the same values.
+    for task in Task::ALL {
+        let model = task.model().unwrap();
+        let coded = DemoReplica::new(task, &model).unwrap();
+        let replica = Replica::new(&model).unwrap();
+        for d in demonstrations(task, &model, 3, 31, &DemoConfig::default()).unwrap() {
             let mut s = replica.start(d.steps[0].objects.clone());
             for (i, step) in d.steps.iter().enumerate().skip(1) {
                 // Objects not in hand are where the recording saw them (the demonstrator
@@ -229,16 +148,15 @@ fn the_spec_replica_steps_as_the_built_in_one() {
                 }
                 let mut q = step.q.clone();
                 replica.step(&model, &mut s, step.gripper, &mut q, &step.ee, 0.01);
-                let p = &step.predicates;
                 assert_eq!(
                     s.held.map(|h| h.0),
-                    p.grasped.then_some(0),
+                    step.held.then_some(0),
                     "{task:?} step {i}"
                 );
-                assert_eq!(!s.mates.is_empty(), p.mated, "{task:?} step {i}");
+                assert_eq!(!s.mates.is_empty(), step.mated, "{task:?} step {i}");
                 let k = coded.jaw_index();
                 assert!((q[k] - step.q[k]).abs() < 1e-12, "{task:?} step {i}: jaw");
-                if p.grasped {
+                if step.held {
                     let held = s.objects[0].translation.vector;
                     let rec = step.objects[0].translation.vector;
                     assert!((held - rec).norm() < 1e-9, "{task:?} step {i}: held object");
@@ -252,8 +170,8 @@ fn the_spec_replica_steps_as_the_built_in_one() {
 fn spec_scenes_are_the_workcells() {
     // Random placements drawn from the spec's ranges are the built-in workcells' placements
     // (the same streams and rule), and the spec's obstacles are the workcell's.
-    for task in [Task::Assembly, Task::Workshop] {
-        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+    for task in Task::ALL {
+        let model = task.model().unwrap();
         for seed in [0, 7, 1000, 1019, 3005] {
             let ours = model.random_scene(seed).unwrap();
             let cell = task.random_cell(seed).unwrap();
@@ -278,7 +196,7 @@ fn spec_scenes_are_the_workcells() {
         }
     }
     // A spec without placements says which object lacks one.
-    let mut spec = TaskSpec::builtin("workshop").unwrap();
+    let mut spec = skillplan::sim::arm::spec::TaskSpec::builtin("workshop").unwrap();
     spec.objects[1].placement = None;
     let model = TaskModel::new(spec).unwrap();
     match model.random_scene(0) {
@@ -289,25 +207,14 @@ fn spec_scenes_are_the_workcells() {
 
 #[test]
 fn a_task_is_planned_from_its_spec_alone() {
-    use skillplan::sim::arm::collision::RobotCollider;
-    use skillplan::sim::arm::plan::PlanConfig;
+    use skillplan::sim::arm::world::PlanConfig;
     use skillplan::sim::arm::world::plan::plan_chain;
-    use skillplan::sim::arm::world::{Recording, learn as learn_spec, learn_starts};
     // The chain planned through core's run_chain from the compiled spec, the learned
     // models and the learned starts only (no built-in task code in the loop): every skill
     // is planned and ends with what the spec says it is for (its `done`, or its effects),
-    // in the spec's kinematic world. (The physics' judgement is still the built-in code's.)
+    // in the spec's kinematic world.
     for (task, seed) in [(Task::Workshop, 3001), (Task::Assembly, 3001)] {
-        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
-        let robot = model.robot().clone();
-        let collider = RobotCollider::new(&robot).unwrap();
-        let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default()).unwrap();
-        let recs: Vec<Recording> = demos
-            .iter()
-            .map(|d| Recording::from_demonstration(&model, d).unwrap())
-            .collect();
-        let lib = learn_spec(&model, &recs, &Default::default()).unwrap();
-        let starts = learn_starts(&model, &recs, 3).unwrap();
+        let (model, collider, lib, starts) = learned(task);
         let objects = model.random_scene(seed).unwrap();
         let run = plan_chain(
             &model,
@@ -345,13 +252,14 @@ fn a_task_is_planned_from_its_spec_alone() {
 
 #[test]
 fn the_spec_stage_and_hand_are_the_workcells() {
-    use skillplan::sim::arm::execute::{Hand, Stage, WorkcellRules};
-    // What the physics is built from, from the spec, equals what the built-in workcell
-    // gives: table, shapes, masses, friction, damping, fixed objects, mate frames with
+    use skillplan::sim::arm::demo::WorkcellRules;
+    use skillplan::sim::arm::execute::{Hand, Stage};
+    // What the physics is built from, from the spec, equals what the demonstrator's
+    // workcell gives: table, shapes, masses, friction, damping, fixed objects, mate frames with
     // their tolerances; and the hand: fingers, gripper joint with its open and closed
     // values, the grasp frame.
-    for task in [Task::Assembly, Task::Workshop] {
-        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
+    for task in Task::ALL {
+        let model = task.model().unwrap();
         let cell = task.random_cell(1000).unwrap();
         let poses: Vec<_> = cell.objects.iter().map(|o| o.pose).collect();
         let ours = model.stage(&poses);
@@ -392,23 +300,12 @@ fn the_spec_stage_and_hand_are_the_workcells() {
 
 #[test]
 fn trials_run_from_the_spec_in_the_physics() {
-    use skillplan::sim::arm::collision::RobotCollider;
-    use skillplan::sim::arm::world::run::{RunConfig, run_trial};
-    use skillplan::sim::arm::world::{learn as learn_spec, learn_starts};
     // One trial per task (a dev seed) from the spec alone: every skill planned from where
     // rapier left the previous one, executed in rapier, the spec's success there. The
     // physics' report says the same as the spec's literals: the link locked to the node
     // and let go; the sander in the hand, over the vise.
     for (task, seed) in [(Task::Workshop, 3001), (Task::Assembly, 3002)] {
-        let model = TaskModel::new(TaskSpec::builtin(task.name()).unwrap()).unwrap();
-        let collider = RobotCollider::new(model.robot()).unwrap();
-        let demos = demonstrations(task, model.robot(), 4, 11, &DemoConfig::default()).unwrap();
-        let recs: Vec<Recording> = demos
-            .iter()
-            .map(|d| Recording::from_demonstration(&model, d).unwrap())
-            .collect();
-        let lib = learn_spec(&model, &recs, &Default::default()).unwrap();
-        let starts = learn_starts(&model, &recs, 3).unwrap();
+        let (model, collider, lib, starts) = learned(task);
         let objects = model.random_scene(seed).unwrap();
         let cfg = RunConfig::default();
         let run = run_trial(&model, &collider, &lib, &starts, objects.clone(), &cfg).unwrap();
@@ -449,5 +346,75 @@ fn trials_run_from_the_spec_in_the_physics() {
         .unwrap();
         let n0 = run.skills[0].steps + 1;
         assert_eq!(run.q[..n0 * dof], open.q[..n0 * dof]);
+    }
+}
+
+#[test]
+fn trials_are_identical_on_one_and_two_threads() {
+    let (model, collider, lib, starts) = learned(Task::Workshop);
+    let objects = model.random_scene(1003).unwrap();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                run_trial(
+                    &model,
+                    &collider,
+                    &lib,
+                    &starts,
+                    objects.clone(),
+                    &RunConfig::default(),
+                )
+                .unwrap()
+            })
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.q, b.q);
+    assert_eq!(a.gripper, b.gripper);
+    assert_eq!(a.report, b.report);
+    for (x, y) in a.skills.iter().zip(&b.skills) {
+        assert_eq!(x.costs, y.costs);
+        assert_eq!(x.rejected, y.rejected);
+    }
+}
+
+#[test]
+fn a_task_out_of_reach_is_an_honest_failed_trial() {
+    // The sander on the table's far corner, about 1.04 m from the UR5's shoulder (reach
+    // 0.85 m): APPROACH cannot be planned through any of its frames; nothing is executed
+    // beyond the start and the trial says why.
+    let (model, collider, lib, starts) = learned(Task::Workshop);
+    let objects = vec![
+        model.resting(0, 0.93, -0.47, 0.0),
+        model.resting(1, 0.45, 0.25, 0.0),
+    ];
+    let mut cfg = RunConfig::default();
+    cfg.plan.cem.max_rejections = 400;
+    let run = run_trial(&model, &collider, &lib, &starts, objects, &cfg).unwrap();
+    assert!(!run.success && !run.task_done);
+    assert_eq!(run.skills.len(), 1);
+    assert!(!run.skills[0].planned && !run.skills[0].done);
+    let why = run.failure.as_deref().unwrap();
+    assert!(why.contains("APPROACH"), "{why}");
+    assert_eq!(run.gripper.len(), 1);
+}
+
+#[test]
+fn the_broad_start_fails_where_the_learned_start_succeeds() {
+    // The ablation in small: a dev seed the learned start clears, with the same samples
+    // and iterations started broad around the skill's start pose (0.15 m, 0.5 rad) instead.
+    for (task, seed) in [(Task::Workshop, 3000), (Task::Assembly, 3001)] {
+        let (_, learned_run) = trial(task, seed, &RunConfig::default());
+        assert!(
+            learned_run.success,
+            "{task:?} {seed}: {:?}",
+            learned_run.failure
+        );
+        let mut cfg = RunConfig::default();
+        cfg.plan.start = SearchStart::BROAD;
+        let (_, broad) = trial(task, seed, &cfg);
+        assert!(!broad.success, "{task:?} {seed}: the broad start succeeded");
     }
 }

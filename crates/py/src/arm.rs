@@ -29,10 +29,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
 use skillplan_sim::arm::collision::{Body, ClosestPair, RobotCollider, StaticScene};
-use skillplan_sim::arm::execute::{
-    ExecuteConfig, Gripper, Hand, Stage, Touched, WorkcellRules, execute_stage,
-};
-use skillplan_sim::arm::scene::{ObjectKind, Placement, SceneObject, Workcell};
+use skillplan_sim::arm::demo::{ObjectKind, Placement, SceneObject, Workcell, WorkcellRules};
+use skillplan_sim::arm::execute::{ExecuteConfig, Gripper, Hand, Stage, Touched, execute_stage};
 use skillplan_sim::arm::{
     IkConfig, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked, ik as sim_ik, jacobian_at,
 };
@@ -761,7 +759,7 @@ impl PyScene {
     fn table<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f64>>, [f64; 3])> {
         Ok((
             pose_to_py(py, &self.cell.table.pose)?,
-            skillplan_sim::arm::scene::TABLE_SIZE,
+            skillplan_sim::arm::demo::TABLE_SIZE,
         ))
     }
 

@@ -15,8 +15,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use skillplan_sim::arm::execute::Gripper;
-use skillplan_sim::arm::skills::LearnConfig;
-use skillplan_sim::arm::world::{Recording, TaskModel, View, learn, learn_starts};
+use skillplan_sim::arm::world::{
+    LearnConfig, PlanConfig, Recording, SearchStart, TaskModel, View, learn, learn_starts,
+};
 use skillplan_sim::record::ros::{self, RosWriteOptions};
 
 use crate::arm::{homogeneous, pose_from_view};
@@ -291,7 +292,8 @@ fn recordings_of(model: &TaskModel, recordings: &Bound<'_, PyList>) -> PyResult<
 /// "gripper" (n,) bool, "ee" (n, 4, 4), "held", "done"}]}`.
 #[pyfunction]
 #[pyo3(signature = (task, library, recordings, seed, *, n_samples=None, n_iter=None,
-    plan_seed=0, effects=true))]
+    plan_seed=0, effects=true, start="learned"))]
+#[allow(clippy::too_many_arguments)]
 fn plan_task<'py>(
     py: Python<'py>,
     task: &PyTaskSpec,
@@ -302,19 +304,12 @@ fn plan_task<'py>(
     n_iter: Option<usize>,
     plan_seed: u64,
     effects: bool,
+    start: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     use skillplan_sim::arm::collision::RobotCollider;
-    use skillplan_sim::arm::plan::PlanConfig;
     let model = compile(task)?;
     let recs = recordings_of(&model, recordings)?;
-    let mut cfg = PlanConfig::default();
-    if let Some(n) = n_samples.filter(|&n| n >= 2) {
-        cfg.cem.n_samples = n;
-    }
-    if let Some(n) = n_iter.filter(|&n| n >= 1) {
-        cfg.cem.n_iter = n;
-    }
-    cfg.cem.seed = plan_seed;
+    let mut cfg = plan_config(n_samples, n_iter, None, None, plan_seed, start)?;
     cfg.effects = effects;
     let lib = library.inner.clone();
     let run = detached_sim(py, || {
@@ -388,7 +383,7 @@ fn plan_task<'py>(
 #[pyfunction]
 #[pyo3(signature = (task, library, recordings, seed, *, objects=None, n_samples=None,
     n_iter=None, alpha=None, beta=None, plan_seed=0, effects=true, retries=0,
-    closed_loop=true, trace=false))]
+    closed_loop=true, trace=false, start="learned"))]
 #[allow(clippy::too_many_arguments)]
 fn run_trial<'py>(
     py: Python<'py>,
@@ -406,6 +401,7 @@ fn run_trial<'py>(
     retries: usize,
     closed_loop: bool,
     trace: bool,
+    start: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     use skillplan_sim::arm::collision::RobotCollider;
     use skillplan_sim::arm::world::run::{RunConfig, run_trial as sim_run_trial};
@@ -436,7 +432,7 @@ fn run_trial<'py>(
         }
     };
     let mut cfg = RunConfig {
-        plan: crate::arm_tasks::plan_config(n_samples, n_iter, alpha, beta, plan_seed)?,
+        plan: plan_config(n_samples, n_iter, alpha, beta, plan_seed, start)?,
         retries,
         closed_loop,
         ..RunConfig::default()
@@ -528,22 +524,73 @@ fn run_trial<'py>(
     Ok(out)
 }
 
-/// The built-in scripted demonstrations as recordings of `task` (their spec): joints,
-/// gripper and object poses per step, held and mated inferred as for a user's recording.
+/// The planner with the caller's changes, each checked. `start`: `"learned"` (where the
+/// demonstrations ended) or `"broad"` ([`SearchStart::BROAD`], the ablation).
+fn plan_config(
+    n_samples: Option<usize>,
+    n_iter: Option<usize>,
+    alpha: Option<f64>,
+    beta: Option<f64>,
+    seed: u64,
+    start: &str,
+) -> PyResult<PlanConfig> {
+    let mut pc = PlanConfig::default();
+    if let Some(n) = n_samples {
+        if n < 2 {
+            return Err(PyValueError::new_err(format!(
+                "n_samples must be at least 2, got {n}"
+            )));
+        }
+        pc.cem.n_samples = n;
+    }
+    if let Some(n) = n_iter {
+        if n < 1 {
+            return Err(PyValueError::new_err("n_iter must be at least 1, got 0"));
+        }
+        pc.cem.n_iter = n;
+    }
+    if let Some(a) = alpha {
+        if !(a > 0.0 && a <= 1.0) {
+            return Err(PyValueError::new_err(format!(
+                "alpha must be in (0, 1], got {a}"
+            )));
+        }
+        pc.cem.alpha = a;
+    }
+    if let Some(b) = beta {
+        if !(b.is_finite() && b >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "beta must be finite and >= 0, got {b}"
+            )));
+        }
+        pc.cem.beta = b;
+    }
+    pc.start = match start {
+        "learned" => SearchStart::Learned,
+        "broad" => SearchStart::BROAD,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "start must be 'learned' or 'broad', got {other:?}"
+            )));
+        }
+    };
+    pc.cem.seed = seed;
+    Ok(pc)
+}
+
+/// `n` scripted demonstrations of a shipped task (`assembly`, `workshop`) from `seed`, as
+/// recordings of `task` (its spec), through the path a user's arrays take (GIL released).
 #[pyfunction]
 fn demonstration_recordings(
     py: Python<'_>,
     task: &PyTaskSpec,
-    demonstrations: &crate::arm_tasks::PyArmDemonstrations,
+    n: usize,
+    seed: u64,
 ) -> PyResult<Vec<PyRecording>> {
+    use skillplan_sim::arm::demo;
     let model = compile(task)?;
-    let demos = demonstrations.demos.clone();
-    let recs = detached_sim(py, || {
-        demos
-            .iter()
-            .map(|d| Recording::from_demonstration(&model, d))
-            .collect::<skillplan_sim::Result<Vec<_>>>()
-    })?;
+    let which = demo::Task::from_name(&model.spec().name).map_err(sim_to_py)?;
+    let recs = detached_sim(py, || demo::recordings(which, &model, n, seed))?;
     Ok(recs
         .into_iter()
         .map(|rec| PyRecording {

@@ -20,7 +20,6 @@ use pyo3::prelude::*;
 mod arm;
 mod arm_recording;
 mod arm_spec;
-mod arm_tasks;
 mod arrays;
 mod cem;
 mod errors;
@@ -41,7 +40,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     arm::register(m)?;
     arm_spec::register(m)?;
     arm_recording::register(m)?;
-    arm_tasks::register(m)?;
     plan::register(m)?;
     record::register(m)?;
     m.add(

@@ -9,7 +9,7 @@
 //! [`ExecuteConfig::substeps`] physics steps). It runs step by step
 //! ([`Execution::run`]), so that a planner can look at the world between skills
 //! ([`Execution::observe`]). A task spec gives the stage and the hand
-//! ([`crate::arm::world::TaskModel::stage`]); [`execute`] runs a built-in [`Workcell`].
+//! ([`crate::arm::world::TaskModel::stage`], [`crate::arm::world::TaskModel::hand`]).
 //!
 //! The jaw. The gripper joints ([`Hand::jaw`]) are not taken from the trajectory: the
 //! per-step [`Gripper`] command moves each toward its open or closed value at the joint's
@@ -51,7 +51,6 @@ use super::collision::Obstacle;
 use super::convert;
 use super::kinematics::fk_unchecked;
 use super::model::{Robot, Shape};
-use super::scene::{ObjectKind, Workcell};
 use super::spec::MateFrame;
 use crate::error::{Error, Result};
 
@@ -64,7 +63,7 @@ pub enum Gripper {
     Close,
 }
 
-/// Settings of [`execute`].
+/// Settings of an [`Execution`] (and [`execute_stage`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExecuteConfig {
     /// Physics steps per trajectory step.
@@ -225,124 +224,8 @@ pub struct Hand {
     pub grasp_tolerance: f64,
 }
 
-impl Hand {
-    /// The built-in robots' gripper: the links named `*finger*` on a movable joint, the
-    /// joint of the first of them opening to its upper limit, the grasp frame `grasp_link`
-    /// (else the first finger's parent).
-    pub fn by_names(robot: &Robot, grasp_tolerance: f64) -> Hand {
-        let fingers: Vec<usize> = (0..robot.num_links())
-            .filter(|&l| robot.link_name(l).contains("finger") && robot.q_indices()[l].is_some())
-            .collect();
-        let jaw = fingers
-            .first()
-            .and_then(|&l| robot.q_indices()[l])
-            .map(|k| {
-                let lim = robot.q_limits().nth(k).expect("q index within dof");
-                (k, lim.upper, lim.lower)
-            })
-            .into_iter()
-            .collect();
-        let grasp_frame = robot
-            .link("grasp_link")
-            .or(fingers.first().and_then(|&f| robot.parents()[f]))
-            .unwrap_or(0);
-        Hand {
-            fingers,
-            jaw,
-            grasp_frame,
-            grasp_tolerance,
-        }
-    }
-}
-
-/// How a built-in [`Workcell`] becomes a [`Stage`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct WorkcellRules {
-    /// A link end within this distance (m) of a node face locks...
-    pub lock_distance: f64,
-    /// ... with normals opposed within this angle and its twist within this angle of a
-    /// quarter turn (rad).
-    pub lock_angle: f64,
-    /// The link's angular damping (1/s; [`StageObject::angular_damping`]).
-    pub rolling_damping: f64,
-}
-
-impl Default for WorkcellRules {
-    fn default() -> Self {
-        WorkcellRules {
-            lock_distance: 0.005,
-            lock_angle: 0.05,
-            rolling_damping: 50.0,
-        }
-    }
-}
-
-impl Stage {
-    /// The stage of a built-in workcell: the vise fixed, the link rolling-damped, the link's
-    /// ends locking to the node's faces by `rules`.
-    pub fn of_workcell(cell: &Workcell, rules: &WorkcellRules) -> Stage {
-        let objects = cell
-            .objects
-            .iter()
-            .map(|o| StageObject {
-                name: o.name.clone(),
-                pose: o.pose,
-                shapes: o.kind.shapes(),
-                mass: o.kind.mass(),
-                fixed: !o.kind.is_dynamic(),
-                angular_damping: if o.kind == ObjectKind::Link {
-                    rules.rolling_damping
-                } else {
-                    0.0
-                },
-                mates: o
-                    .kind
-                    .mates()
-                    .into_iter()
-                    .enumerate()
-                    .map(|(i, m)| MateFrame {
-                        name: format!("{i}"),
-                        male: m.male,
-                        frame: m.frame,
-                        twist: 4,
-                        distance: rules.lock_distance,
-                        angle: rules.lock_angle,
-                    })
-                    .collect(),
-            })
-            .collect();
-        Stage {
-            table: cell.table.clone(),
-            table_friction: super::scene::TABLE_FRICTION,
-            objects,
-        }
-    }
-}
-
 /// A lock: `(male object, its mate frame, female object, its mate frame)`.
 type Lock = (usize, usize, usize, usize);
-
-/// Runs a trajectory in a built-in workcell ([`Stage::of_workcell`] with the default
-/// rules, [`Hand::by_names`] with a 2 mm grasp tolerance); see [`execute_stage`].
-pub fn execute(
-    robot: &Robot,
-    cell: &Workcell,
-    q: &[f64],
-    gripper: &[Gripper],
-    dt: f64,
-    config: &ExecuteConfig,
-) -> Result<ExecutionReport> {
-    let stage = Stage::of_workcell(cell, &WorkcellRules::default());
-    execute_stage(
-        robot,
-        &stage,
-        Hand::by_names(robot, 0.002),
-        q,
-        gripper,
-        dt,
-        config,
-    )
-}
 
 /// Runs a whole trajectory on `stage`: `q` holds `steps x robot.dof()` joint values,
 /// row-major (one row per step), `gripper` one command per step, `dt` the time of one step

@@ -7,6 +7,12 @@
 //! - [`mesh`]: collision mesh paths and files (STL, OBJ, COLLADA).
 //! - [`kinematics`]: pure functions on a `&Robot`: [`fk`], [`fk_link`], [`jacobian`],
 //!   [`jacobian_at`], [`ik`], [`fk_batch`].
+//! - [`collision`] (parry): a robot against a static scene and itself; [`execute`]
+//!   (rapier): a trajectory run with grasping by contact and mates that lock.
+//! - [`spec`]: a task as data (robot, objects, predicates, skills, chain), loaded from TOML
+//!   or JSON and checked; [`world`]: the spec compiled against its robot, recordings,
+//!   learning, the planner, trials run in the physics.
+//! - [`demo`]: the scripted demonstrator of the two shipped tasks, a data generator.
 //!
 //! Our robots ship in `assets/robots/` (see [`ur5_urdf_path`], [`wam7_urdf_path`]): a UR5 with
 //! a parallel-jaw gripper and a 7-DOF Barrett WAM with a simple two-finger hand, primitives
@@ -65,9 +71,7 @@ pub fn wam7() -> crate::Result<Robot> {
 
 pub mod collision;
 pub mod convert;
+pub mod demo;
 pub mod execute;
-pub mod plan;
-pub mod scene;
-pub mod skills;
 pub mod spec;
 pub mod world;

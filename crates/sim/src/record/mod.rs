@@ -13,14 +13,11 @@
 //! - [`Log::read`] reads a whole file, checks the schema of every topic a reader needs
 //!   ([`Log::require`]) and, when the file is damaged (cut short, a chunk whose CRC fails),
 //!   keeps what precedes the damage and says in [`Log::damage`] how much was lost.
-//! - [`needle`]: trials and plans of Needle Master; [`arm`]: arm demonstrations; [`ros`]:
-//!   a user's demonstrations as ROS 2 records them (`/joint_states`, `/tf`), read into a
-//!   task spec's recordings. `needle` comes with the crate's `needle` feature, `arm` and
-//!   `ros` with its `arm` feature.
+//! - [`needle`]: trials and plans of Needle Master; [`ros`]: arm demonstrations and trials
+//!   as ROS 2 records them (`/joint_states`, `/tf`), read into a task spec's recordings.
+//!   `needle` comes with the crate's `needle` feature, `ros` with its `arm` feature.
 //! - [`cdr`], [`msgs`]: the CDR encoding and the message types.
 
-#[cfg(feature = "arm")]
-pub mod arm;
 pub mod cdr;
 pub mod msgs;
 #[cfg(feature = "needle")]

@@ -174,7 +174,7 @@ impl ObjectFrames {
 
 /// [`FrameChoice::FaceToward`]: the object axis nearest the world's up is z and a horizontal
 /// axis is x; the four frames, the one whose x points most toward `ee` first.
-pub(crate) fn faces_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+fn faces_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
     let axes: Vec<Vector3<f64>> = (0..6)
         .map(|k| {
             let mut a = Vector3::zeros();

@@ -6,7 +6,6 @@ use skillplan_core::gmm::{GmmConfig, Rows};
 use skillplan_core::skill::{SkillLibrary, SkillModel};
 
 use super::{Recording, SkillModelSpec, TaskModel};
-use crate::arm::skills::LearnConfig;
 use crate::arm::spec::Feature;
 use crate::error::{Error, Result};
 
@@ -21,6 +20,33 @@ pub fn feature_resolution(f: &Feature) -> Vec<f64> {
         Feature::Speed => vec![0.005],
         Feature::EndIn(_) | Feature::HeldIn(_) => {
             vec![0.001, 0.001, 0.001, 0.001, 0.002, 0.002, 0.002, 0.002]
+        }
+    }
+}
+
+/// Settings of [`learn`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnConfig {
+    /// Components per skill.
+    pub n_components: usize,
+    /// EM restarts.
+    pub n_init: usize,
+    /// Covariance floor (standardised units).
+    pub reg_covar: f64,
+    /// Shortest segment kept (steps).
+    pub min_len: usize,
+    /// Seed of EM.
+    pub seed: u64,
+}
+
+impl Default for LearnConfig {
+    fn default() -> Self {
+        LearnConfig {
+            n_components: 3,
+            n_init: 2,
+            reg_covar: 1e-3,
+            min_len: 3,
+            seed: 0,
         }
     }
 }

@@ -14,6 +14,7 @@
 //! assert_eq!(model.feature_names("PLACE").unwrap()[2], "node_dx");
 //! ```
 
+pub mod config;
 mod features;
 mod frames;
 mod infer;
@@ -27,17 +28,18 @@ mod scene;
 
 use nalgebra::{Isometry3, UnitQuaternion};
 
+pub use config::{HELD_PENETRATION, PlanConfig, SearchStart};
 pub use features::FeatureMap;
 pub use frames::ObjectFrames;
-pub(crate) use frames::faces_toward;
 pub use infer::{JAW_HYSTERESIS, gripper_from_jaw};
 pub use learn::{
-    LearnedStarts, START_FLOOR, SkillStart, StartDistribution, Via, feature_resolution, learn,
-    learn_starts, segment_features,
+    LearnConfig, LearnedStarts, START_FLOOR, SkillStart, StartDistribution, Via,
+    feature_resolution, learn, learn_starts, segment_features,
 };
 pub use predicates::{Predicate, mate_within};
 pub use recording::Recording;
 pub use replica::{Replica, ReplicaState};
+pub use scene::{MAX_ATTEMPTS, SCENE_STREAM};
 
 use crate::arm::execute::Gripper;
 use crate::arm::model::Robot;

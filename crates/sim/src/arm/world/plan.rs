@@ -13,7 +13,7 @@
 //! Rejections: `ik_failure`, `joint_velocity` (a joint faster than its limit), `collision`
 //! (the robot, its gripper fully open, against the table and the objects not held, or
 //! against itself), `object_collision` (the held object deeper than
-//! [`HELD_PENETRATION`](crate::arm::plan::HELD_PENETRATION) into the table or another
+//! [`HELD_PENETRATION`] into the table or another
 //! object, beyond how deep it starts), `effects` (the skill's declared effects do not hold at its end; with
 //! [`PlanConfig::effects`]).
 
@@ -24,6 +24,7 @@ use skillplan_core::cem::{Problem, Rejection, Surrogate};
 use skillplan_core::skill::SkillLibrary;
 use skillplan_core::task::{ActionProblem, ChainConfig, TaskResult, run_chain};
 
+use super::config::{HELD_PENETRATION, PlanConfig, SearchStart};
 use super::{
     LearnedStarts, Replica, ReplicaState, SkillModelSpec, StartDistribution, TaskModel, View,
 };
@@ -31,7 +32,6 @@ use crate::arm::collision::{RobotCollider, StaticScene};
 use crate::arm::convert;
 use crate::arm::execute::Gripper;
 use crate::arm::kinematics::{IkConfig, fk_unchecked, ik};
-use crate::arm::plan::{HELD_PENETRATION, PlanConfig};
 use crate::error::{Error, Result};
 
 /// The state handed from skill to skill.
@@ -110,6 +110,28 @@ impl StartDistribution {
     }
 }
 
+/// [`SearchStart::Broad`]: every waypoint at the start pose, segments of 0.5 s (spread
+/// 0.2 s) clamped to `timing`.
+fn broad_surrogate(
+    waypoints: usize,
+    position: f64,
+    angle: f64,
+    timing: [f64; 2],
+) -> Result<(Surrogate, Vec<f64>)> {
+    let mut mean = vec![0.0; 7 * waypoints];
+    let mut sd = Vec::with_capacity(7 * waypoints);
+    for _ in 0..waypoints {
+        sd.extend([position, position, position, angle, angle, angle]);
+    }
+    for k in 0..waypoints {
+        mean[6 * waypoints + k] = 0.5f64.clamp(timing[0], timing[1]);
+        sd.push(0.2);
+    }
+    let var = DVector::from_iterator(sd.len(), sd.iter().map(|s| s * s));
+    let init = Surrogate::gaussian(DVector::from_vec(mean), DMatrix::from_diagonal(&var))?;
+    Ok((init, sd))
+}
+
 /// The planning problem of one skill of a spec (module doc).
 #[derive(Debug)]
 pub struct SpecProblem<'a> {
@@ -143,7 +165,8 @@ fn parts(
 
 impl<'a> SpecProblem<'a> {
     /// The problem of `skill` (with `goal`'s model as goal) from `start`, its search
-    /// started from `starts` through the `rank`-th equivalent frame of its object.
+    /// started as `cfg.start` says: from `starts` through the `rank`-th equivalent frame of
+    /// its object, or broad (where `rank` plays no part).
     /// Errors: a skill without a learned start, a rank past its object's frames.
     pub fn new(
         model: &'a TaskModel,
@@ -179,16 +202,21 @@ impl<'a> SpecProblem<'a> {
             }
             held_shapes = parts(&model.objects()[h].geometry.shapes, &Isometry3::identity());
         }
-        let dist = starts
-            .map_ranked(model, &skill.spec.name, &start_pose, objects, rank)?
-            .ok_or_else(|| Error::Invalid {
-                field: "frame_rank",
-                reason: format!(
-                    "{}'s object has no equivalent frame of rank {rank}",
-                    skill.spec.name
-                ),
-            })?;
-        let (init, scale) = dist.surrogate(&start_pose, skill.spec.timing)?;
+        let (init, scale) = match cfg.start {
+            SearchStart::Learned => starts
+                .map_ranked(model, &skill.spec.name, &start_pose, objects, rank)?
+                .ok_or_else(|| Error::Invalid {
+                    field: "frame_rank",
+                    reason: format!(
+                        "{}'s object has no equivalent frame of rank {rank}",
+                        skill.spec.name
+                    ),
+                })?
+                .surrogate(&start_pose, skill.spec.timing)?,
+            SearchStart::Broad { position, angle } => {
+                broad_surrogate(skill.spec.waypoints, position, angle, skill.spec.timing)?
+            }
+        };
         let mut problem = SpecProblem {
             model,
             collider,

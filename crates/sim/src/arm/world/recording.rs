@@ -1,9 +1,9 @@
 //! Demonstrations as data: what a recording holds per step, and its segments.
 //!
-//! A recording comes from the scripted demonstrator ([`Recording::from_demonstration`]) or
-//! from a user's data ([`Recording::from_arrays`]: time, joint values, gripper command and
-//! object poses per step; an MCAP log as ROS 2 records it is read into the same arrays by
-//! `record::ros`). From a user's data the end frame comes from forward kinematics, the
+//! A recording comes from a user's data ([`Recording::from_arrays`]: time, joint values,
+//! gripper command and object poses per step; an MCAP log as ROS 2 records it is read into
+//! the same arrays by `record::ros`; the scripted demonstrator of [`crate::arm::demo`]
+//! goes the same way). The end frame comes from forward kinematics, the
 //! gripper joints' values from `q`, and what was not recorded is inferred from the spec
 //! (the held object and the mated pairs; the rules are in [`Recording::from_arrays`]).
 //! Labels given by the user take precedence over the spec's segmentation.
@@ -14,7 +14,6 @@ use super::infer::{Grasping, add_mates};
 use super::{TaskModel, View};
 use crate::arm::execute::Gripper;
 use crate::arm::kinematics::fk_unchecked;
-use crate::arm::skills::Demonstration;
 use crate::error::{Error, Result};
 
 /// A recorded demonstration of a task: per step the time, the joint values, the gripper
@@ -43,62 +42,6 @@ pub struct Recording {
 }
 
 impl Recording {
-    /// A scripted demonstration ([`crate::arm::skills::demonstrate`]) as a recording of
-    /// `model`'s task: object 0 held while the demonstration says so (its pose in the end
-    /// frame taken from the step), objects 0 and 1 mated while it says so.
-    pub fn from_demonstration(model: &TaskModel, d: &Demonstration) -> Result<Recording> {
-        if d.steps.is_empty() {
-            return Err(Error::Invalid {
-                field: "demonstration",
-                reason: "no steps".into(),
-            });
-        }
-        let n_objects = model.objects().len();
-        if d.steps[0].objects.len() != n_objects {
-            return Err(Error::Invalid {
-                field: "demonstration",
-                reason: format!(
-                    "{} objects per step, the task has {n_objects}",
-                    d.steps[0].objects.len()
-                ),
-            });
-        }
-        let g = model.gripper_q();
-        Ok(Recording {
-            time: d.steps.iter().map(|s| s.time).collect(),
-            q: d.steps.iter().map(|s| s.q.clone()).collect(),
-            gripper: d.steps.iter().map(|s| s.gripper).collect(),
-            ee: d.steps.iter().map(|s| s.ee).collect(),
-            objects: d.steps.iter().map(|s| s.objects.clone()).collect(),
-            held: d
-                .steps
-                .iter()
-                .map(|s| {
-                    s.predicates
-                        .grasped
-                        .then(|| (0, s.ee.inverse() * s.objects[0]))
-                })
-                .collect(),
-            mates: d
-                .steps
-                .iter()
-                .map(|s| {
-                    if s.predicates.mated {
-                        vec![(0, 1)]
-                    } else {
-                        Vec::new()
-                    }
-                })
-                .collect(),
-            labels: None,
-            jaw: d
-                .steps
-                .iter()
-                .map(|s| g.iter().map(|&k| s.q[k]).collect())
-                .collect(),
-        })
-    }
-
     /// A user's recording of `model`'s task: per step `time` (s, increasing), `q` (the
     /// robot's joint values, `steps x dof` row-major, in [`crate::arm::Robot::q_names`]
     /// order, the gripper joints included), the `gripper` command and the object poses

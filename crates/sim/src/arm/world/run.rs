@@ -23,6 +23,7 @@ use nalgebra::Isometry3;
 use skillplan_core::skill::SkillLibrary;
 use skillplan_core::task::{Attempt, ChainConfig, ChainDriver, Verdict, run_chain_with};
 
+use super::config::PlanConfig;
 use super::plan::{SpecProblem, SpecRollout, SpecState};
 use super::{LearnedStarts, Replica, ReplicaState, SkillModelSpec, TaskModel, View};
 use crate::arm::collision::RobotCollider;
@@ -30,7 +31,6 @@ use crate::arm::execute::{
     ExecuteConfig, Execution, ExecutionReport, Gripper, Hand, Stage, StageObject,
 };
 use crate::arm::kinematics::fk_link;
-use crate::arm::plan::PlanConfig;
 use crate::error::{Error, Result};
 
 /// Settings of [`run_trial`].

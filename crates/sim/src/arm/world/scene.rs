@@ -5,8 +5,7 @@
 //! `(x, y, yaw)`, resting upright on the table (its centre its rest height above the top);
 //! a draw whose footprints (discs of the objects' horizontal bounding radius plus the
 //! scene's clearance) overlap is thrown away whole and the next attempt drawn from
-//! `rng::stream(seed, SCENE_STREAM, attempt, 0)`: the same streams and rule as
-//! [`crate::arm::scene::Workcell::random`], so a built-in task's scenes are the same.
+//! `rng::stream(seed, SCENE_STREAM, attempt, 0)`.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -15,8 +14,12 @@ use skillplan_core::rng;
 use super::TaskModel;
 use crate::arm::collision::{Obstacle, StaticScene};
 use crate::arm::model::Shape;
-use crate::arm::scene::{MAX_ATTEMPTS, SCENE_STREAM};
 use crate::error::{Error, Result};
+
+/// The random stream of scene placements.
+pub const SCENE_STREAM: u64 = (1 << 63) + 0x5343;
+/// Draws of a random scene before giving up.
+pub const MAX_ATTEMPTS: u64 = 1000;
 
 fn uniform(r: &mut impl Rng, [lo, hi]: [f64; 2]) -> f64 {
     if hi > lo { r.random_range(lo..hi) } else { lo }

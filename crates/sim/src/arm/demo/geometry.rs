@@ -1,12 +1,12 @@
-//! Object frames and their symmetries, grasps of object 0, mates of a link to the node.
+//! The demonstrator's geometry: top-down grasps of object 0, where a link lies mated to
+//! the node, the sander over the vise.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
-use super::task::{ArmSkill, Task};
-use crate::arm::execute::Gripper;
-use crate::arm::scene::{
+use super::task::Task;
+use super::workcell::{
     LINK_END, LINK_SIZE, NODE_SIZE, ObjectKind, SANDER_BODY, SANDER_HANDLE, TABLE_TOP, VISE_SIZE,
     Workcell,
 };
@@ -24,123 +24,15 @@ fn rot_from_columns(x: Vector3<f64>, y: Vector3<f64>, z: Vector3<f64>) -> UnitQu
 /// The reference grasp of an object kind, in its canonical frame: top down (grasp z along
 /// the object's -z), the fingers closing along the object's x (node: along y, across the
 /// link that lies along the node's +x).
-pub fn reference_grasp(kind: ObjectKind) -> UnitQuaternion<f64> {
+pub(super) fn reference_grasp(kind: ObjectKind) -> UnitQuaternion<f64> {
     match kind {
         ObjectKind::Node => rot_from_columns(-Vector3::x(), Vector3::y(), -Vector3::z()),
         _ => rot_from_columns(Vector3::y(), Vector3::x(), -Vector3::z()),
     }
 }
 
-/// Rotations (in the object's frame) that leave the object's shape unchanged and are used
-/// to canonicalise its frame (module doc; the node's come from [`canonical_frame`]).
-fn symmetries(kind: ObjectKind) -> Vec<UnitQuaternion<f64>> {
-    let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), PI);
-    match kind {
-        ObjectKind::Link => {
-            let mut v = Vec::with_capacity(8);
-            for flip in [UnitQuaternion::identity(), rz] {
-                for k in 0..4 {
-                    v.push(
-                        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), k as f64 * FRAC_PI_2)
-                            * flip,
-                    );
-                }
-            }
-            v
-        }
-        ObjectKind::Sander | ObjectKind::Vise => vec![UnitQuaternion::identity(), rz],
-        ObjectKind::Node => vec![UnitQuaternion::identity()],
-    }
-}
-
-/// The canonical frame of an object for a grasp frame at `ee` (both in the base frame) and
-/// the gripper's symmetric variant of `ee`: returns `(object frame, grasp frame)`.
-pub fn canonical_frame(
-    kind: ObjectKind,
-    object: &Isometry3<f64>,
-    ee: &Isometry3<f64>,
-) -> (Isometry3<f64>, Isometry3<f64>) {
-    let base_frames: Vec<Isometry3<f64>> = match kind {
-        // Up: the cube axis nearest world z; x: the horizontal axis toward the grasp frame.
-        ObjectKind::Node => vec![crate::arm::world::faces_toward(object, ee)[0]],
-        _ => symmetries(kind)
-            .into_iter()
-            .map(|s| Isometry3::from_parts(object.translation, object.rotation * s))
-            .collect(),
-    };
-    let reference = reference_grasp(kind);
-    let flip = Isometry3::rotation(Vector3::z() * PI);
-    let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
-    for f in &base_frames {
-        for g in [Isometry3::identity(), flip] {
-            let e = ee * g;
-            let rel = f.rotation.inverse() * e.rotation;
-            let score = (reference.inverse() * rel)
-                .to_rotation_matrix()
-                .matrix()
-                .trace();
-            if best.as_ref().is_none_or(|(b, _, _)| score > *b + 1e-12) {
-                best = Some((score, *f, e));
-            }
-        }
-    }
-    let (_, f, e) = best.expect("at least one candidate");
-    (f, e)
-}
-
-/// `dx, dy, dz, dist, qx, qy, qz, qw` of the grasp frame `ee` in the canonical frame of an
-/// object of kind `kind` at `object` (module doc); `qw >= 0`.
-pub fn object_frame_features(
-    kind: ObjectKind,
-    object: &Isometry3<f64>,
-    ee: &Isometry3<f64>,
-) -> [f64; 8] {
-    let (f, e) = canonical_frame(kind, object, ee);
-    let rel = f.inverse() * e;
-    let p = rel.translation.vector;
-    let q = reference_grasp(kind).inverse() * rel.rotation;
-    let mut c = q.coords; // (x, y, z, w)
-    if c.w < 0.0 {
-        c = -c;
-    }
-    [p.x, p.y, p.z, p.norm(), c.x, c.y, c.z, c.w]
-}
-
-/// The features of one step of skill `skill` (`N_FEATURES` values appended to `out`).
-pub fn push_features(
-    task: Task,
-    skill: ArmSkill,
-    time: f64,
-    gripper: Gripper,
-    ee: &Isometry3<f64>,
-    speed: f64,
-    objects: &[Isometry3<f64>],
-    out: &mut Vec<f64>,
-) {
-    let i = skill.frame_object();
-    let kind = task_kinds(task)[i];
-    out.push(time);
-    out.push(gripper_value(gripper));
-    if i == 0 {
-        out.extend(object_frame_features(kind, &objects[0], ee));
-    } else {
-        // The held object's pose, as the grasp of it nearest the grasp frame.
-        let held = nearest_grasp(task, &objects[0], ee);
-        out.extend(object_frame_features(kind, &objects[1], &held));
-    }
-    out.push(speed);
-}
-
-/// 0 for open, 1 for closed.
-pub fn gripper_value(g: Gripper) -> f64 {
-    match g {
-        Gripper::Open => 0.0,
-        Gripper::Close => 1.0,
-    }
-}
-
 /// Kinds of object 0 and object 1 of a task.
-pub fn task_kinds(task: Task) -> [ObjectKind; 2] {
+pub(super) fn task_kinds(task: Task) -> [ObjectKind; 2] {
     match task {
         Task::Assembly => [ObjectKind::Link, ObjectKind::Node],
         Task::Workshop => [ObjectKind::Sander, ObjectKind::Vise],
@@ -149,7 +41,7 @@ pub fn task_kinds(task: Task) -> [ObjectKind; 2] {
 
 /// Half the width the jaw holds object 0 at (link: half its side, sander: the handle's
 /// radius).
-pub fn hold_half_width(task: Task) -> f64 {
+pub(super) fn hold_half_width(task: Task) -> f64 {
     match task {
         Task::Assembly => 0.5 * LINK_SIZE[0],
         Task::Workshop => SANDER_HANDLE[0],
@@ -157,7 +49,7 @@ pub fn hold_half_width(task: Task) -> f64 {
 }
 
 /// Grasp point of object 0 in its frame.
-pub fn grasp_point(task: Task) -> Vector3<f64> {
+pub(super) fn grasp_point(task: Task) -> Vector3<f64> {
     match task {
         Task::Assembly => Vector3::zeros(),
         Task::Workshop => Vector3::new(0.0, 0.0, SANDER_GRASP_Z),
@@ -189,19 +81,6 @@ pub fn nearest_grasp(task: Task, object: &Isometry3<f64>, ee: &Isometry3<f64>) -
         }
     }
     best.expect("candidates").1
-}
-
-/// Whether `ee` is near object 0's grasp (module doc).
-pub fn is_near(task: Task, object: &Isometry3<f64>, ee: &Isometry3<f64>) -> bool {
-    let g = nearest_grasp(task, object, ee);
-    let d = ee.translation.vector - g.translation.vector;
-    let horizontal = d.xy().norm();
-    let angle = g.rotation.angle_to(&ee.rotation);
-    horizontal < 0.025 && d.z > -0.01 && d.z < 0.2 && angle < 0.3
-}
-
-pub(super) fn rest_height(task: Task) -> f64 {
-    TABLE_TOP + task_kinds(task)[0].rest_height()
 }
 
 /// A male end of a link at `link` within `dist` of a node face at `node`, normals opposed
@@ -242,23 +121,6 @@ pub fn mate_check(
     None
 }
 
-/// Distance of the nearest male end of the link to the nearest horizontal node face centre.
-pub fn end_to_face(link: &Isometry3<f64>, node: &Isometry3<f64>) -> f64 {
-    let mut best = f64::INFINITY;
-    for male in ObjectKind::Link.mates() {
-        let m = link * male.frame;
-        for face in ObjectKind::Node.mates() {
-            let f = node * face.frame;
-            let n = f.rotation * Vector3::z();
-            if n.z.abs() > 0.5 {
-                continue;
-            }
-            best = best.min((m.translation.vector - f.translation.vector).norm());
-        }
-    }
-    best
-}
-
 /// Where a link at `link` lies when mated to the node at `node` the way the demonstrator
 /// does it: on the horizontal node face toward the link, level on the table, with the end
 /// that needs the least turn about z. Returns the mated link pose and the face's outward
@@ -273,7 +135,7 @@ pub fn mated_link_pose(
 
 /// The outward normals (base frame) of the node's four horizontal faces, the one most
 /// toward the link first, then in decreasing order of that.
-pub fn node_side_faces(link: &Isometry3<f64>, node: &Isometry3<f64>) -> [Vector3<f64>; 4] {
+pub(super) fn node_side_faces(link: &Isometry3<f64>, node: &Isometry3<f64>) -> [Vector3<f64>; 4] {
     let to_link = (link.translation.vector - node.translation.vector).xy();
     let mut faces =
         [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()].map(|a| node.rotation * a);
@@ -283,7 +145,7 @@ pub fn node_side_faces(link: &Isometry3<f64>, node: &Isometry3<f64>) -> [Vector3
 
 /// Where a link at `link` lies when mated to the node at `node` on the horizontal face with
 /// outward normal `n`: level on the table, with the end that needs the least turn about z.
-pub fn mated_link_pose_on(
+pub(super) fn mated_link_pose_on(
     link: &Isometry3<f64>,
     node: &Isometry3<f64>,
     n: &Vector3<f64>,
@@ -316,7 +178,7 @@ pub fn mated_link_pose_on(
 
 /// Whether the sander at `sander` is held above the vise of `cell` (object 1): its centre
 /// over the vise's top face and its bottom above it.
-pub fn sander_above_vise(cell: &Workcell, sander: &Isometry3<f64>) -> bool {
+pub(super) fn sander_above_vise(cell: &Workcell, sander: &Isometry3<f64>) -> bool {
     let vise = &cell.objects[1].pose;
     let local = vise.inverse() * Point3::from(sander.translation.vector);
     local.x.abs() < 0.5 * VISE_SIZE[0]

@@ -7,20 +7,22 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use skillplan_core::rng;
 
-use super::demo::{DEMO_DT, DemoConfig, DemoStep};
-use super::frames::{mated_link_pose, nearest_grasp};
+use super::geometry::{mated_link_pose, nearest_grasp};
 use super::replica::{Replica, WorldState};
+use super::script::{DEMO_DT, DemoConfig, DemoStep, run_in_physics};
 use super::task::Task;
-use crate::arm::execute::{ExecuteConfig, Gripper, execute};
+use super::workcell::{SANDER_BODY, VISE_SIZE, Workcell};
+use crate::arm::execute::Gripper;
 use crate::arm::kinematics::{IkConfig, fk_unchecked, ik};
 use crate::arm::model::Robot;
-use crate::arm::scene::{SANDER_BODY, VISE_SIZE, Workcell};
+use crate::arm::world::TaskModel;
 use crate::error::Error;
 
 /// The teleoperator's hand, the world as it believes it and the steps so far.
 pub(super) struct Teleop<'a> {
     task: Task,
     cell: &'a Workcell,
+    model: &'a TaskModel,
     robot: &'a Robot,
     grasp_link: usize,
     replica: Replica,
@@ -47,14 +49,15 @@ impl<'a> Teleop<'a> {
     /// `cell` where they rest; the first step recorded.
     pub(super) fn start(
         task: Task,
-        robot: &'a Robot,
+        model: &'a TaskModel,
         cell: &'a Workcell,
         mut r: rng::StreamRng,
         cfg: &'a DemoConfig,
     ) -> std::result::Result<Teleop<'a>, Retry> {
         let err = |e: Error| Retry(e.to_string());
-        let grasp_link = robot.link_index("grasp_link").map_err(err)?;
-        let replica = Replica::new(task, robot).map_err(err)?;
+        let robot = model.robot();
+        let grasp_link = model.end_frame();
+        let replica = Replica::new(task, model).map_err(err)?;
         let start = random_start_pose(task, &mut r);
         let ik_start = IkConfig {
             restarts: 30,
@@ -90,6 +93,7 @@ impl<'a> Teleop<'a> {
         let mut t = Teleop {
             task,
             cell,
+            model,
             robot,
             grasp_link,
             replica,
@@ -115,14 +119,14 @@ impl<'a> Teleop<'a> {
     }
 
     fn record(&mut self) {
-        let predicates = self.replica.predicates(&self.state, self.cmd, &self.pose);
         self.steps.push(DemoStep {
             time: self.steps.len() as f64 * DEMO_DT,
             q: self.q.clone(),
             ee: self.pose,
             gripper: self.cmd,
             objects: self.state.objects.clone(),
-            predicates,
+            held: self.state.grasp.is_some(),
+            mated: self.state.mated,
         });
     }
 
@@ -153,20 +157,8 @@ impl<'a> Teleop<'a> {
     /// Looks at the world: runs the trajectory so far in rapier and takes the poses of the
     /// objects not held from it (a person sees where things are).
     fn observe(&mut self) -> std::result::Result<(), Retry> {
-        let mut rows = Vec::with_capacity(self.steps.len() * self.q.len());
-        for s in &self.steps {
-            rows.extend_from_slice(&s.q);
-        }
-        let grip: Vec<Gripper> = self.steps.iter().map(|s| s.gripper).collect();
-        let report = execute(
-            self.robot,
-            self.cell,
-            &rows,
-            &grip,
-            DEMO_DT,
-            &ExecuteConfig::default(),
-        )
-        .map_err(|e| Retry(e.to_string()))?;
+        let report =
+            run_in_physics(self.model, self.cell, &self.steps).map_err(|e| Retry(e.to_string()))?;
         for (i, p) in report.final_poses.iter().enumerate() {
             if !(i == 0 && self.state.grasp.is_some()) {
                 self.state.objects[i] = *p;

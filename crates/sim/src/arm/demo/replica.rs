@@ -3,13 +3,13 @@
 
 use nalgebra::{Isometry3, Point3};
 
-use super::frames::{end_to_face, grasp_point, hold_half_width, is_near, mate_check, rest_height};
-use super::task::{Predicates, Task};
+use super::geometry::{grasp_point, hold_half_width, mate_check};
+use super::task::Task;
 use crate::arm::execute::Gripper;
-use crate::arm::model::Robot;
+use crate::arm::world::TaskModel;
 use crate::error::{Error, Result};
 
-/// Object state along a demonstration or a plan.
+/// Object state along a demonstration.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WorldState {
     /// Object poses (base frame), in workcell order.
@@ -31,16 +31,13 @@ pub struct Replica {
 }
 
 impl Replica {
-    /// For `task` on `robot`. Errors: a robot without a finger joint.
-    pub fn new(task: Task, robot: &Robot) -> Result<Replica> {
-        let finger = (0..robot.num_links())
-            .find(|&l| robot.link_name(l).contains("finger") && robot.q_indices()[l].is_some())
-            .ok_or(Error::Invalid {
-                field: "robot",
-                reason: "no finger joint".into(),
-            })?;
-        let k = robot.q_indices()[finger].expect("movable");
-        let lim = robot.q_limits().nth(k).expect("q index");
+    /// For `task` compiled as `model`: the jaw is the spec's first gripper joint.
+    pub fn new(task: Task, model: &TaskModel) -> Result<Replica> {
+        let k = *model.gripper_q().first().ok_or(Error::Invalid {
+            field: "robot.gripper.joints",
+            reason: "no gripper joint".into(),
+        })?;
+        let lim = model.robot().q_limits().nth(k).expect("q index");
         Ok(Replica {
             task,
             jaw_limits: (lim.lower, lim.upper, lim.velocity),
@@ -93,21 +90,6 @@ impl Replica {
                     s.objects[0] = snapped;
                 }
             }
-        }
-    }
-
-    /// The predicates of a state with the grasp frame at `ee` and command `cmd`.
-    pub fn predicates(&self, s: &WorldState, cmd: Gripper, ee: &Isometry3<f64>) -> Predicates {
-        Predicates {
-            closed: cmd == Gripper::Close,
-            grasped: s.grasp.is_some(),
-            mated: s.mated,
-            near: is_near(self.task, &s.objects[0], ee),
-            jaw_open: s.jaw >= self.jaw_limits.1 - 1e-3,
-            lifted: s.objects[0].translation.z > rest_height(self.task) + 0.005,
-            near_target: self.task == Task::Assembly
-                && s.grasp.is_some()
-                && end_to_face(&s.objects[0], &s.objects[1]) < 0.03,
         }
     }
 }

@@ -5,13 +5,14 @@ use nalgebra::Isometry3;
 use rand::Rng;
 use skillplan_core::rng;
 
-use super::frames::sander_above_vise;
+use super::geometry::sander_above_vise;
 use super::replica::WorldState;
-use super::task::{Predicates, Task};
+use super::task::Task;
 use super::teleop::{Retry, Teleop, script};
-use crate::arm::execute::{ExecuteConfig, ExecutionReport, Gripper, execute};
+use super::workcell::Workcell;
+use crate::arm::execute::{ExecuteConfig, ExecutionReport, Gripper, execute_stage};
 use crate::arm::model::Robot;
-use crate::arm::scene::Workcell;
+use crate::arm::world::TaskModel;
 use crate::error::{Error, Result};
 
 /// Second word of the demonstrator's streams (`rng::stream(seed, DEMO_STREAM, demo, attempt)`).
@@ -32,8 +33,10 @@ pub struct DemoStep {
     pub gripper: Gripper,
     /// Object poses (the replica's).
     pub objects: Vec<Isometry3<f64>>,
-    /// Predicates.
-    pub predicates: Predicates,
+    /// Object 0 held (the replica's grasp).
+    pub held: bool,
+    /// Object 0 mated to object 1.
+    pub mated: bool,
 }
 
 /// A demonstration of a whole task.
@@ -78,12 +81,13 @@ impl Default for DemoConfig {
     }
 }
 
-/// Demonstration `index` of `task` from `seed` (module doc): a random workcell and start,
-/// scripted noisy teleoperation, execution in rapier. Deterministic in `(seed, index)`.
-/// Errors: [`Error::Invalid`] when `cfg.max_attempts` attempts all failed.
+/// Demonstration `index` of `task` (its spec compiled as `model`) from `seed` (module
+/// doc): a random workcell and start, scripted noisy teleoperation, execution in rapier on
+/// the spec's stage. Deterministic in `(seed, index)`. Errors: [`Error::Invalid`] when
+/// `cfg.max_attempts` attempts all failed.
 pub fn demonstrate(
     task: Task,
-    robot: &Robot,
+    model: &TaskModel,
     seed: u64,
     index: usize,
     cfg: &DemoConfig,
@@ -93,7 +97,7 @@ pub fn demonstrate(
         let mut r = rng::stream(seed, DEMO_STREAM, index as u64, attempt as u64);
         let cell_seed: u64 = r.random();
         let cell = task.random_cell(cell_seed)?;
-        match attempt_demo(task, robot, &cell, r, cfg) {
+        match attempt_demo(task, model, &cell, r, cfg) {
             Ok((steps, report)) => {
                 return Ok(Demonstration {
                     task,
@@ -118,47 +122,54 @@ pub fn demonstrate(
 /// `n` demonstrations of `task` (indices `0..n`) from `seed`.
 pub fn demonstrations(
     task: Task,
-    robot: &Robot,
+    model: &TaskModel,
     n: usize,
     seed: u64,
     cfg: &DemoConfig,
 ) -> Result<Vec<Demonstration>> {
     (0..n)
-        .map(|i| demonstrate(task, robot, seed, i, cfg))
+        .map(|i| demonstrate(task, model, seed, i, cfg))
         .collect()
+}
+
+/// Runs `steps` in rapier on `model`'s stage with the objects of `cell`.
+pub(super) fn run_in_physics(
+    model: &TaskModel,
+    cell: &Workcell,
+    steps: &[DemoStep],
+) -> Result<ExecutionReport> {
+    let robot: &Robot = model.robot();
+    let mut rows = Vec::with_capacity(steps.len() * robot.dof());
+    for s in steps {
+        rows.extend_from_slice(&s.q);
+    }
+    let grip: Vec<Gripper> = steps.iter().map(|s| s.gripper).collect();
+    let poses: Vec<Isometry3<f64>> = cell.objects.iter().map(|o| o.pose).collect();
+    execute_stage(
+        robot,
+        &model.stage(&poses),
+        model.hand()?,
+        &rows,
+        &grip,
+        DEMO_DT,
+        &model.execute_config(&ExecuteConfig::default()),
+    )
 }
 
 /// One attempt: a random start, the script, the run in rapier and its checks.
 fn attempt_demo(
     task: Task,
-    robot: &Robot,
+    model: &TaskModel,
     cell: &Workcell,
     r: rng::StreamRng,
     cfg: &DemoConfig,
 ) -> std::result::Result<(Vec<DemoStep>, ExecutionReport), Retry> {
-    let err = |e: Error| Retry(e.to_string());
-    let mut t = Teleop::start(task, robot, cell, r, cfg)?;
+    let mut t = Teleop::start(task, model, cell, r, cfg)?;
     script(&mut t)?;
-    // Execute in rapier.
-    let dof = robot.dof();
-    let mut rows = Vec::with_capacity(t.steps.len() * dof);
-    for s in &t.steps {
-        rows.extend_from_slice(&s.q);
-    }
-    let grip: Vec<Gripper> = t.steps.iter().map(|s| s.gripper).collect();
-    let report = execute(
-        robot,
-        cell,
-        &rows,
-        &grip,
-        DEMO_DT,
-        &ExecuteConfig::default(),
-    )
-    .map_err(err)?;
+    let report = run_in_physics(model, cell, &t.steps).map_err(|e| Retry(e.to_string()))?;
     check_outcome(task, cell, &t.state, &report, cfg)?;
     Ok((t.steps, report))
 }
-
 fn check_outcome(
     task: Task,
     cell: &Workcell,

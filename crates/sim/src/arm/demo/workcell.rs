@@ -27,8 +27,13 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use skillplan_core::rng;
 
-use super::collision::{Obstacle, StaticScene};
-use super::model::Shape;
+use crate::arm::collision::{Obstacle, StaticScene};
+use crate::arm::execute::{
+    ExecuteConfig, ExecutionReport, Gripper, Hand, Stage, StageObject, execute_stage,
+};
+use crate::arm::model::{Robot, Shape};
+use crate::arm::spec::MateFrame;
+use crate::arm::world::{MAX_ATTEMPTS, SCENE_STREAM};
 use crate::error::{Error, Result};
 
 /// Height of the table top in the robot's base frame (the robot stands on the table).
@@ -74,10 +79,6 @@ pub const VISE_SIZE: [f64; 3] = [0.20, 0.15, 0.12];
 pub const VISE_FRICTION: f64 = 0.6;
 /// Gap kept between the footprints of randomly placed objects.
 pub const CLEARANCE: f64 = 0.02;
-/// Second word of the placement stream (`rng::stream(seed, SCENE_STREAM, attempt, 0)`).
-pub const SCENE_STREAM: u64 = (1 << 63) + 0x5343;
-/// Attempts of [`Workcell::random`] before it gives up.
-pub const MAX_ATTEMPTS: u64 = 1000;
 
 /// What an object is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -512,4 +513,120 @@ fn overlap(a: &SceneObject, b: &SceneObject) -> bool {
     let pb = Point3::from(b.pose.translation.vector);
     let d = (pa.xy() - pb.xy()).norm();
     d < a.kind.footprint_radius() + b.kind.footprint_radius() + CLEARANCE
+}
+
+impl Hand {
+    /// The built-in robots' gripper: the links named `*finger*` on a movable joint, the
+    /// joint of the first of them opening to its upper limit, the grasp frame `grasp_link`
+    /// (else the first finger's parent).
+    pub fn by_names(robot: &Robot, grasp_tolerance: f64) -> Hand {
+        let fingers: Vec<usize> = (0..robot.num_links())
+            .filter(|&l| robot.link_name(l).contains("finger") && robot.q_indices()[l].is_some())
+            .collect();
+        let jaw = fingers
+            .first()
+            .and_then(|&l| robot.q_indices()[l])
+            .map(|k| {
+                let lim = robot.q_limits().nth(k).expect("q index within dof");
+                (k, lim.upper, lim.lower)
+            })
+            .into_iter()
+            .collect();
+        let grasp_frame = robot
+            .link("grasp_link")
+            .or(fingers.first().and_then(|&f| robot.parents()[f]))
+            .unwrap_or(0);
+        Hand {
+            fingers,
+            jaw,
+            grasp_frame,
+            grasp_tolerance,
+        }
+    }
+}
+
+/// How a built-in [`Workcell`] becomes a [`Stage`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorkcellRules {
+    /// A link end within this distance (m) of a node face locks...
+    pub lock_distance: f64,
+    /// ... with normals opposed within this angle and its twist within this angle of a
+    /// quarter turn (rad).
+    pub lock_angle: f64,
+    /// The link's angular damping (1/s; [`StageObject::angular_damping`]).
+    pub rolling_damping: f64,
+}
+
+impl Default for WorkcellRules {
+    fn default() -> Self {
+        WorkcellRules {
+            lock_distance: 0.005,
+            lock_angle: 0.05,
+            rolling_damping: 50.0,
+        }
+    }
+}
+
+impl Stage {
+    /// The stage of a built-in workcell: the vise fixed, the link rolling-damped, the link's
+    /// ends locking to the node's faces by `rules`.
+    pub fn of_workcell(cell: &Workcell, rules: &WorkcellRules) -> Stage {
+        let objects = cell
+            .objects
+            .iter()
+            .map(|o| StageObject {
+                name: o.name.clone(),
+                pose: o.pose,
+                shapes: o.kind.shapes(),
+                mass: o.kind.mass(),
+                fixed: !o.kind.is_dynamic(),
+                angular_damping: if o.kind == ObjectKind::Link {
+                    rules.rolling_damping
+                } else {
+                    0.0
+                },
+                mates: o
+                    .kind
+                    .mates()
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, m)| MateFrame {
+                        name: format!("{i}"),
+                        male: m.male,
+                        frame: m.frame,
+                        twist: 4,
+                        distance: rules.lock_distance,
+                        angle: rules.lock_angle,
+                    })
+                    .collect(),
+            })
+            .collect();
+        Stage {
+            table: cell.table.clone(),
+            table_friction: TABLE_FRICTION,
+            objects,
+        }
+    }
+}
+
+/// Runs a trajectory in a built-in workcell ([`Stage::of_workcell`] with the default
+/// rules, [`Hand::by_names`] with a 2 mm grasp tolerance); see [`execute_stage`].
+pub fn execute(
+    robot: &Robot,
+    cell: &Workcell,
+    q: &[f64],
+    gripper: &[Gripper],
+    dt: f64,
+    config: &ExecuteConfig,
+) -> Result<ExecutionReport> {
+    let stage = Stage::of_workcell(cell, &WorkcellRules::default());
+    execute_stage(
+        robot,
+        &stage,
+        Hand::by_names(robot, 0.002),
+        q,
+        gripper,
+        dt,
+        config,
+    )
 }
