@@ -22,19 +22,21 @@ use std::sync::{Arc, OnceLock};
 
 use nalgebra::{Isometry3, Matrix3, Matrix6xX, Rotation3, Translation3, UnitQuaternion, Vector3};
 use numpy::IntoPyArray;
-use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::ndarray::{Array1, Array2, Array3, s};
 use numpy::prelude::*;
-use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
 use skillplan_sim::arm::collision::{Body, ClosestPair, RobotCollider, StaticScene};
 use skillplan_sim::arm::demo::{ObjectKind, Placement, SceneObject, Workcell, WorkcellRules};
 use skillplan_sim::arm::execute::{ExecuteConfig, Gripper, Hand, Stage, Touched, execute_stage};
+use skillplan_sim::arm::world::TaskModel;
 use skillplan_sim::arm::{
     IkConfig, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked, ik as sim_ik, jacobian_at,
 };
 
+use crate::arm_spec::PyTaskSpec;
 use crate::errors::{detached_sim, guarded, sim_to_py};
 
 fn shape_err(e: impl std::fmt::Display) -> PyErr {
@@ -622,19 +624,33 @@ fn finite3(v: [f64; 3], what: &str) -> PyResult<[f64; 3]> {
     }
 }
 
-/// A workcell: the table (top at z = 0 of the robot's base frame) and objects resting on it,
-/// with its static collision scene (obstacle 0 the table, then the objects in order).
+/// Where a scene's objects come from: the demonstrator's workcells (objects by kind), or a
+/// task spec with object poses (the spec's shapes, physics and hand).
+#[derive(Debug)]
+enum SceneSource {
+    Workcell(Workcell),
+    Task {
+        model: Arc<TaskModel>,
+        poses: Vec<Isometry3<f64>>,
+    },
+}
+
+/// A scene: the table and objects on it, with its static collision scene (obstacle 0 the
+/// table, then the objects in order).
 #[pyclass(module = "skillplan._native", name = "NativeScene", frozen)]
 #[derive(Debug)]
 pub(crate) struct PyScene {
-    pub(crate) cell: Workcell,
+    source: SceneSource,
     scene: StaticScene,
 }
 
 impl PyScene {
     fn new(cell: Workcell) -> PyResult<Self> {
         let scene = guarded_sim(|| cell.static_scene())?;
-        Ok(PyScene { cell, scene })
+        Ok(PyScene {
+            source: SceneSource::Workcell(cell),
+            scene,
+        })
     }
 
     fn obstacle_name(&self, i: usize) -> String {
@@ -644,10 +660,57 @@ impl PyScene {
             .map(|o| o.name.clone())
             .unwrap_or_else(|| format!("#{i}"))
     }
+
+    /// `(name, kind or class, pose)` of each object.
+    fn object_list(&self) -> Vec<(String, String, Isometry3<f64>)> {
+        match &self.source {
+            SceneSource::Workcell(cell) => cell
+                .objects
+                .iter()
+                .map(|o| (o.name.clone(), ObjectKind::name(o.kind).to_string(), o.pose))
+                .collect(),
+            SceneSource::Task { model, poses } => model
+                .spec()
+                .objects
+                .iter()
+                .zip(poses)
+                .map(|(o, p)| (o.name.clone(), o.class.clone(), *p))
+                .collect(),
+        }
+    }
 }
 
 #[pymethods]
 impl PyScene {
+    /// The scene of `task` (its table and objects, their shapes, physics and mates from the
+    /// spec) with the objects at `poses` (`(n_objects, 4, 4)`, the spec's order).
+    #[staticmethod]
+    fn from_task(task: &PyTaskSpec, poses: PyReadonlyArray3<'_, f64>) -> PyResult<Self> {
+        let model = crate::arm_recording::compile(task)?;
+        let n = model.objects().len();
+        let a = poses.as_array();
+        if a.shape() != [n, 4, 4] {
+            return Err(PyValueError::new_err(format!(
+                "poses must be ({n}, 4, 4) (the task's objects: {}), got shape {:?}",
+                model
+                    .objects()
+                    .iter()
+                    .map(|o| o.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                a.shape()
+            )));
+        }
+        let poses = (0..n)
+            .map(|i| pose_from_view(a.slice(s![i, .., ..]), &format!("poses[{i}]")))
+            .collect::<PyResult<Vec<_>>>()?;
+        let scene = guarded_sim(|| model.static_scene(&poses, &[]))?;
+        Ok(PyScene {
+            source: SceneSource::Task { model, poses },
+            scene,
+        })
+    }
+
     /// A table with objects `[(kind, x, y, yaw), ...]` resting on it (kinds `link`, `node`,
     /// `sander`, `vise`; named by kind, numbered from the second of a kind on).
     #[staticmethod]
@@ -730,16 +793,12 @@ impl PyScene {
         Self::new(guarded_sim(|| Workcell::random(seed, &spec))?)
     }
 
-    /// The objects: `[(name, kind, pose (4, 4)), ...]`.
+    /// The objects: `[(name, kind (a task's: its class), pose (4, 4)), ...]`.
     #[getter]
     fn objects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let list = PyList::empty(py);
-        for o in &self.cell.objects {
-            list.append((
-                o.name.clone(),
-                ObjectKind::name(o.kind),
-                pose_to_py(py, &o.pose)?,
-            ))?;
+        for (name, kind, pose) in self.object_list() {
+            list.append((name, kind, pose_to_py(py, &pose)?))?;
         }
         Ok(list)
     }
@@ -757,14 +816,20 @@ impl PyScene {
     /// The table's pose `(4, 4)` and size `(x, y, thickness)`.
     #[getter]
     fn table<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f64>>, [f64; 3])> {
-        Ok((
-            pose_to_py(py, &self.cell.table.pose)?,
-            skillplan_sim::arm::demo::TABLE_SIZE,
-        ))
+        match &self.source {
+            SceneSource::Workcell(cell) => Ok((
+                pose_to_py(py, &cell.table.pose)?,
+                skillplan_sim::arm::demo::TABLE_SIZE,
+            )),
+            SceneSource::Task { model, .. } => Ok((
+                pose_to_py(py, &model.table().pose)?,
+                model.spec().scene.table_size,
+            )),
+        }
     }
 
     fn __repr__(&self) -> String {
-        let names: Vec<&str> = self.cell.objects.iter().map(|o| o.name.as_str()).collect();
+        let names: Vec<String> = self.object_list().into_iter().map(|o| o.0).collect();
         format!("NativeScene(objects=[{}])", names.join(", "))
     }
 }
@@ -950,7 +1015,7 @@ pub(crate) fn execute<'py>(
         c.substeps = v;
     }
     let mut rules = WorkcellRules::default();
-    let grasp_tolerance = nonneg(grasp_tolerance, "grasp_tolerance")?.unwrap_or(0.002);
+    let grasp_tolerance = nonneg(grasp_tolerance, "grasp_tolerance")?;
     if let Some(v) = nonneg(lock_distance, "lock_distance")? {
         rules.lock_distance = v;
     }
@@ -976,15 +1041,48 @@ pub(crate) fn execute<'py>(
         .iter()
         .map(|&c| if c { Gripper::Close } else { Gripper::Open })
         .collect();
-    let cell = &scene.cell;
-    let stage = Stage::of_workcell(cell, &rules);
-    let hand = Hand::by_names(r, grasp_tolerance);
+    let (stage, hand) = match &scene.source {
+        SceneSource::Workcell(cell) => (
+            Stage::of_workcell(cell, &rules),
+            Hand::by_names(r, grasp_tolerance.unwrap_or(0.002)),
+        ),
+        SceneSource::Task { model, poses } => {
+            // The task's spec says how its objects lock and roll and which links grasp.
+            let given = [
+                ("lock_distance", lock_distance.is_some()),
+                ("lock_angle", lock_angle.is_some()),
+                ("rolling_damping", rolling_damping.is_some()),
+            ];
+            if let Some((name, _)) = given.iter().find(|g| g.1) {
+                return Err(PyValueError::new_err(format!(
+                    "{name} comes from the task's spec for a task's scene (objects[].mates, \
+                     objects[].angular_damping)"
+                )));
+            }
+            if model.robot().urdf() != r.urdf() {
+                return Err(PyValueError::new_err(format!(
+                    "the scene is task '{}''s, whose robot is '{}', not '{}'",
+                    model.spec().name,
+                    model.robot().name(),
+                    r.name()
+                )));
+            }
+            let mut hand = model.hand().map_err(sim_to_py)?;
+            if let Some(t) = grasp_tolerance {
+                hand.grasp_tolerance = t;
+            }
+            let cfg = model.execute_config(&c);
+            c = cfg;
+            (model.stage(poses), hand)
+        }
+    };
     let rep = detached_sim(py, || execute_stage(r, &stage, hand, q, &grip, dt, &c))?;
 
+    let objects = scene.object_list();
     let obj = |i: usize| {
-        cell.objects
+        objects
             .get(i)
-            .map(|o| o.name.clone())
+            .map(|o| o.0.clone())
             .unwrap_or_else(|| format!("#{i}"))
     };
     let names = |v: &[usize]| v.iter().map(|&i| obj(i)).collect::<Vec<_>>();
@@ -1028,10 +1126,7 @@ pub(crate) fn execute<'py>(
     )?;
     d.set_item(
         "object_names",
-        cell.objects
-            .iter()
-            .map(|o| o.name.clone())
-            .collect::<Vec<_>>(),
+        objects.iter().map(|o| o.0.clone()).collect::<Vec<_>>(),
     )?;
     d.set_item("final_poses", poses_to_py(py, &rep.final_poses)?)?;
     d.set_item(

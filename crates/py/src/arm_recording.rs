@@ -33,7 +33,7 @@ pub(crate) struct PyRecording {
     rec: Recording,
 }
 
-fn compile(spec: &PyTaskSpec) -> PyResult<Arc<TaskModel>> {
+pub(crate) fn compile(spec: &PyTaskSpec) -> PyResult<Arc<TaskModel>> {
     TaskModel::new(spec.spec.clone())
         .map(Arc::new)
         .map_err(sim_to_py)
