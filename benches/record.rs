@@ -1,6 +1,8 @@
 //! MCAP logs: messages written and read per second, and bytes per demonstration step, for
 //! a needle trial (the first shared human trial of level 3, or the built-in demonstrator's
-//! when the shared data is absent) and for an arm demonstration (workshop, seed 7).
+//! when the shared data is absent) and for an arm demonstration (the scripted workshop
+//! demonstration of seed 7 as a recording of its spec, in the ROS 2 layout of
+//! `record::ros`).
 //!
 //! `cargo bench --bench record`; criterion prints the rates as throughput (elements =
 //! messages); the sizes are printed first. Writing goes to memory (a `Cursor`), so the
@@ -11,11 +13,12 @@ use std::io::Cursor;
 use std::path::PathBuf;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use skillplan::sim::arm::skills::{DemoConfig, Task, demonstrate};
+use skillplan::sim::arm::demo::{Task, recordings};
 use skillplan::sim::needle::skills::builtin_demonstrations;
 use skillplan::sim::needle::{Level, Trial};
 use skillplan::sim::record::needle::{demo_from_log, write_trial};
-use skillplan::sim::record::{Log, LogWriter, arm};
+use skillplan::sim::record::ros::{RosWriteOptions, read_recording, write_recording};
+use skillplan::sim::record::{Log, LogWriter};
 
 fn needle_demo() -> (String, Level, Trial) {
     let root = std::env::var_os("SKILLPLAN_DATA")
@@ -72,22 +75,23 @@ fn needle(c: &mut Criterion) {
 
 fn arm_bench(c: &mut Criterion) {
     let task = Task::Workshop;
-    let robot = task.robot().unwrap();
-    let demo = demonstrate(task, &robot, 7, 0, &DemoConfig::default()).unwrap();
-    let urdf = std::fs::read_to_string(robot.source()).unwrap();
+    let model = task.model().unwrap();
+    let rec = recordings(task, &model, 1, 7).unwrap().remove(0);
+    let opts = RosWriteOptions::default();
     let write = || {
         let mut w = LogWriter::new(Cursor::new(Vec::new()), "<memory>").unwrap();
-        arm::write_demonstration(&mut w, &robot, &urdf, &demo).unwrap();
+        write_recording(&mut w, &model, &rec, &opts).unwrap();
         let n = w.messages();
         (w.finish().unwrap().into_inner(), n)
     };
     let (bytes, n) = write();
-    let steps = demo.steps.len();
+    let steps = rec.len();
     println!(
         "arm demonstration (workshop, seed 7): {steps} steps, {n} messages, {} bytes, {:.0} bytes/step",
         bytes.len(),
         bytes.len() as f64 / steps as f64
     );
+    // Read from a file, as users do (`read_recording` takes a path).
     let p = std::env::temp_dir().join(format!("skillplan-bench-{}.mcap", std::process::id()));
     std::fs::write(&p, &bytes).unwrap();
     let mut g = c.benchmark_group("record_arm");
@@ -95,7 +99,7 @@ fn arm_bench(c: &mut Criterion) {
     g.sample_size(20);
     g.bench_function("write", |b| b.iter(|| black_box(write())));
     g.bench_function("read", |b| {
-        b.iter(|| black_box(arm::read_demonstration(black_box(&p)).unwrap()))
+        b.iter(|| black_box(read_recording(&model, black_box(&p)).unwrap()))
     });
     g.finish();
     let _ = std::fs::remove_file(&p);

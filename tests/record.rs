@@ -322,106 +322,6 @@ fn convert_turns_csv_into_mcap_and_back_losing_nothing() {
 }
 
 #[test]
-fn an_arm_demonstration_round_trips_with_its_robot_and_scene() {
-    use skillplan::sim::arm::skills::{DemoConfig, Task, demonstrate, segment};
-    use skillplan::sim::record::arm::{read_demonstration, save_demonstration};
-    use skillplan::sim::record::msgs::{JointState, MarkerArray, TfMessage};
-    for task in [Task::Assembly, Task::Workshop] {
-        let robot = task.robot().unwrap();
-        let demo = demonstrate(task, &robot, 7, 0, &DemoConfig::default()).unwrap();
-        let p = tmp(&format!("arm-{task:?}.mcap"));
-        let (messages, bytes) = save_demonstration(&p, &robot, &demo).unwrap();
-        assert!(bytes > 0 && messages as usize >= 5 * demo.steps.len());
-        let back = read_demonstration(&p).unwrap();
-        assert!(back.damage.is_none());
-        assert_eq!(back.task, task);
-        assert_eq!(back.cell, demo.cell);
-        assert_eq!(back.steps, demo.steps);
-        assert_eq!(back.urdf, robot.urdf());
-        assert!(back.urdf.contains("<robot") && back.urdf.contains("grasp_link"));
-        let segs = segment(&demo, 2).unwrap();
-        assert_eq!(back.labels[segs[0].start], segs[0].skill.name());
-        let log = Log::read(&p).unwrap();
-        let js = log.decode::<JointState>("/joint_states").unwrap();
-        assert_eq!(js.len(), demo.steps.len());
-        assert_eq!(js[3].1.position, demo.steps[3].q);
-        let tf = log.decode::<TfMessage>("/tf").unwrap();
-        // Every link but the root, the grasp frame and both objects.
-        assert_eq!(tf[0].1.transforms.len(), robot.num_links() - 1 + 1 + 2);
-        let scene = log.decode::<MarkerArray>("/scene").unwrap();
-        assert!(scene[0].1.markers.iter().any(|m| m.ns == "table"));
-        assert!(
-            log.channel("/tf_static").unwrap().metadata["offered_qos_profiles"]
-                .contains("durability: 1")
-        );
-    }
-}
-
-#[test]
-fn an_executed_arm_task_run_is_logged_with_its_skills_and_costs() {
-    use skillplan::sim::arm::collision::RobotCollider;
-    use skillplan::sim::arm::plan::{TaskConfig, run_task};
-    use skillplan::sim::arm::skills::{DemoConfig, LearnConfig, Task, demonstrations, learn};
-    use skillplan::sim::record::arm::{read_demonstration, save_run};
-    let task = Task::Workshop;
-    let robot = task.robot().unwrap();
-    let collider = RobotCollider::new(&robot).unwrap();
-    let demos = demonstrations(task, &robot, 4, 11, &DemoConfig::default()).unwrap();
-    let lib = learn(&demos, &LearnConfig::default()).unwrap();
-    let mut cfg = TaskConfig::default();
-    let cell = task.random_cell(1000).unwrap();
-    let plain = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
-    // Recording rapier's object trace (what the log needs) changes nothing of the run.
-    cfg.execute.trace = true;
-    let run = run_task(task, &robot, &collider, &cell, &lib, &cfg).unwrap();
-    assert_eq!(plain.q, run.q);
-    assert_eq!(plain.gripper, run.gripper);
-    assert_eq!(
-        (plain.success, plain.collisions, plain.knocked_over),
-        (run.success, run.collisions, run.knocked_over)
-    );
-    let final_poses =
-        |r: &skillplan::sim::arm::plan::TaskRun| r.report.as_ref().map(|r| r.final_poses.clone());
-    assert_eq!(final_poses(&plain), final_poses(&run));
-    let p = tmp("run.mcap");
-    save_run(&p, &robot, &cell, &run).unwrap();
-    let back = read_demonstration(&p).unwrap();
-    let dof = robot.dof();
-    assert_eq!(back.steps.len(), run.q.len() / dof);
-    for (k, s) in back.steps.iter().enumerate() {
-        assert_eq!(s.q, run.q[k * dof..(k + 1) * dof]);
-        assert_eq!(s.gripper, run.gripper[k]);
-        assert_eq!(s.predicates, run.steps[k].predicates);
-        assert_eq!(s.ee, run.steps[k].ee);
-    }
-    if let Some(rep) = &run.report {
-        assert_eq!(
-            back.steps.last().unwrap().objects,
-            *rep.trace.last().unwrap()
-        );
-    }
-    // Labels follow the skills in order, each for its steps.
-    assert_eq!(back.labels[0], run.skills[0].skill.name());
-    let mut at = 1;
-    for s in &run.skills {
-        assert!(
-            back.labels[at..at + s.steps]
-                .iter()
-                .all(|l| l == s.skill.name())
-        );
-        at += s.steps;
-    }
-    let log = Log::read(&p).unwrap();
-    let its = log
-        .decode::<PlannerIteration>("/planner/iteration")
-        .unwrap();
-    let costs: Vec<f64> = run.skills.iter().flat_map(|s| s.costs.clone()).collect();
-    assert_eq!(its.iter().map(|(_, m)| m.cost).collect::<Vec<_>>(), costs);
-    let meta = log.metadata("task_run").unwrap();
-    assert_eq!(meta["success"], run.success.to_string());
-}
-
-#[test]
 fn a_schema_in_another_encoding_is_an_unknown_schema() {
     // A foreign writer: /needle/step as JSON schema and JSON messages.
     let p = tmp("json.mcap");
@@ -449,4 +349,201 @@ fn a_schema_in_another_encoding_is_an_unknown_schema() {
         m.contains("json.mcap") && m.contains("schema encoding 'jsonschema'"),
         "{m}"
     );
+}
+
+/// Whether two poses agree to `tol` in every translation and quaternion coordinate.
+fn same_pose(a: &nalgebra::Isometry3<f64>, b: &nalgebra::Isometry3<f64>, tol: f64) -> bool {
+    let d = (a.translation.vector - b.translation.vector).amax();
+    let q = (a.rotation.coords - b.rotation.coords).amax();
+    d <= tol && q <= tol
+}
+
+/// A pose of a marker or a transform as an isometry.
+fn iso_of(t: &skillplan::sim::record::msgs::Transform) -> nalgebra::Isometry3<f64> {
+    let [x, y, z, w] = t.rotation;
+    let [a, b, c] = t.translation;
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(a, b, c),
+        nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, x, y, z)),
+    )
+}
+
+/// A scripted workshop demonstration written in the ROS 2 layout reads back as itself, and
+/// its `/scene` shows the table and the spec's objects where the first step has them, in
+/// the base frame; `/scene` is written again only when an object moved (so far fewer times
+/// than there are steps, and the last one within 1 mm of the last step), and a reader does
+/// not need it.
+#[test]
+fn an_arm_demonstration_round_trips_with_its_scene() {
+    use skillplan::sim::arm::demo::{Task, recordings};
+    use skillplan::sim::record::msgs::{JointState, MarkerArray};
+    use skillplan::sim::record::ros::{
+        JOINT_STATES, RosWriteOptions, SCENE, SCENE_MOVE, TABLE_NS, read_recording,
+        recording_from_log, save_recording,
+    };
+    let model = Task::Workshop.model().unwrap();
+    let recs = recordings(Task::Workshop, &model, 1, 7).unwrap();
+    let rec = &recs[0];
+    let p = tmp("arm-demo.mcap");
+    save_recording(&p, &model, rec, &RosWriteOptions::default()).unwrap();
+    let back = read_recording(&model, &p).unwrap();
+    assert_eq!(back.len(), rec.len());
+    for i in 0..rec.len() {
+        assert!((back.time[i] - rec.time[i]).abs() < 1e-9, "step {i}");
+        for (a, b) in back.q[i].iter().zip(&rec.q[i]) {
+            assert!((a - b).abs() <= 1e-9, "step {i}: q {a} != {b}");
+        }
+        for (a, b) in back.objects[i].iter().zip(&rec.objects[i]) {
+            assert!(same_pose(a, b, 1e-9), "step {i}: {a} != {b}");
+        }
+    }
+    assert_eq!(back.gripper, rec.gripper);
+    assert_eq!(back.labels, rec.labels);
+
+    let log = Log::read(&p).unwrap();
+    let base = model.robot().link_name(0);
+    let scene = log.decode::<MarkerArray>(SCENE).unwrap();
+    eprintln!(
+        "workshop demonstration (seed 7): {} steps, {} /scene messages, {} bytes",
+        rec.len(),
+        scene.len(),
+        std::fs::metadata(&p).unwrap().len()
+    );
+    let first_step = log.decode::<JointState>(JOINT_STATES).unwrap()[0].0;
+    assert_eq!(scene[0].0, first_step);
+    let mut namespaces: Vec<&str> = scene[0].1.markers.iter().map(|m| m.ns.as_str()).collect();
+    namespaces.dedup();
+    let mut expected: Vec<&str> = vec![TABLE_NS];
+    expected.extend(model.objects().iter().map(|o| o.name.as_str()));
+    assert_eq!(namespaces, expected);
+    let table = model.table();
+    for m in &scene[0].1.markers {
+        assert_eq!(m.header.frame_id, base);
+        // The workshop has no capsules: a marker's id is its shape's index.
+        let k = m.id as usize;
+        let want = if m.ns == TABLE_NS {
+            table.pose * table.shapes[k].0
+        } else {
+            let o = model.objects().iter().position(|o| o.name == m.ns).unwrap();
+            rec.objects[0][o] * model.objects()[o].geometry.shapes[k].0
+        };
+        assert!(same_pose(&iso_of(&m.pose), &want, 1e-12), "{} {k}", m.ns);
+        if m.ns != TABLE_NS && k == 0 {
+            // The first shape of each workshop object sits at the object's own frame.
+            let o = model.objects().iter().position(|o| o.name == m.ns).unwrap();
+            assert!(same_pose(&iso_of(&m.pose), &rec.objects[0][o], 1e-12));
+        }
+    }
+    assert!(
+        scene.len() > 1 && scene.len() < rec.len() / 2,
+        "{} scene messages for {} steps",
+        scene.len(),
+        rec.len()
+    );
+    let last = &scene.last().unwrap().1;
+    for (o, obj) in model.objects().iter().enumerate() {
+        let m = last.markers.iter().find(|m| m.ns == obj.name && m.id == 0);
+        let end = rec.objects.last().unwrap()[o].translation.vector;
+        let shown = iso_of(&m.unwrap().pose).translation.vector;
+        assert!((shown - end).norm() <= SCENE_MOVE + 1e-12, "{}", obj.name);
+    }
+    // Without /scene the log reads the same.
+    let mut bare = log.clone();
+    let ci = bare.channels.iter().position(|c| c.topic == SCENE).unwrap();
+    bare.messages.retain(|m| m.channel != ci);
+    bare.channels[ci].topic = "/unrelated".into();
+    assert_eq!(recording_from_log(&model, &bare).unwrap(), back);
+    std::fs::remove_file(&p).unwrap();
+}
+
+/// A workshop trial run from the learned skills, saved with its planner trace, reads back
+/// with the trial's joints, commands and labels and the physics' object poses;
+/// `/planner/iteration` holds every skill's costs in order. A trial run without the
+/// physics' trace is a clear error, and no file is written.
+#[test]
+fn an_arm_trial_is_logged_with_its_skills_and_costs() {
+    use skillplan::sim::arm::collision::RobotCollider;
+    use skillplan::sim::arm::demo::{Task, recordings};
+    use skillplan::sim::arm::world::run::{RunConfig, run_trial};
+    use skillplan::sim::arm::world::{learn, learn_starts};
+    use skillplan::sim::record::ros::{
+        PLANNER_ITERATION, RosWriteOptions, read_recording, save_trial,
+    };
+    let task = Task::Workshop;
+    let model = task.model().unwrap();
+    let collider = RobotCollider::new(model.robot()).unwrap();
+    let recs = recordings(task, &model, 4, 11).unwrap();
+    let lib = learn(&model, &recs, &Default::default()).unwrap();
+    let starts = learn_starts(&model, &recs, 3).unwrap();
+    let objects = model.random_scene(3001).unwrap();
+    let mut cfg = RunConfig::default();
+    cfg.execute.trace = true;
+    let t = std::time::Instant::now();
+    let trial = run_trial(&model, &collider, &lib, &starts, objects.clone(), &cfg).unwrap();
+    eprintln!(
+        "trial: success {}, {} skills, {} steps, {:.1} s",
+        trial.success,
+        trial.skills.len(),
+        trial.gripper.len(),
+        t.elapsed().as_secs_f64()
+    );
+    let p = tmp("arm-trial.mcap");
+    save_trial(&p, &model, &trial, &RosWriteOptions::default()).unwrap();
+    eprintln!("trial log: {} bytes", std::fs::metadata(&p).unwrap().len());
+    let back = read_recording(&model, &p).unwrap();
+    let dof = model.robot().dof();
+    let n = trial.gripper.len();
+    assert_eq!(back.len(), n);
+    for i in 0..n {
+        assert_eq!(back.q[i], trial.q[i * dof..(i + 1) * dof], "step {i}");
+        assert!(
+            (back.time[i] - i as f64 * trial.dt).abs() < 1e-9,
+            "step {i}"
+        );
+    }
+    assert_eq!(back.gripper, trial.gripper);
+    assert_eq!(back.labels.as_ref(), Some(&trial.labels));
+    for (a, b) in back.objects[0].iter().zip(&trial.scene) {
+        assert!(same_pose(a, b, 1e-9));
+    }
+    for (a, b) in back.objects[n - 1]
+        .iter()
+        .zip(trial.report.trace.last().unwrap())
+    {
+        assert!(same_pose(a, b, 1e-9));
+    }
+    let log = Log::read(&p).unwrap();
+    let its = log.decode::<PlannerIteration>(PLANNER_ITERATION).unwrap();
+    let costs: Vec<f64> = trial.skills.iter().flat_map(|s| s.costs.clone()).collect();
+    assert!(!costs.is_empty());
+    assert_eq!(its.iter().map(|(_, m)| m.cost).collect::<Vec<_>>(), costs);
+    let names: Vec<&str> = trial
+        .skills
+        .iter()
+        .flat_map(|s| s.costs.iter().map(move |_| s.name.as_str()))
+        .collect();
+    assert_eq!(
+        its.iter()
+            .map(|(_, m)| m.action.as_str())
+            .collect::<Vec<_>>(),
+        names
+    );
+    assert!(its.windows(2).all(|w| w[0].0 <= w[1].0));
+    assert_eq!(
+        log.metadata("trial").unwrap()["success"],
+        trial.success.to_string()
+    );
+
+    // The same trial without the physics' trace.
+    cfg.execute.trace = false;
+    let plain = run_trial(&model, &collider, &lib, &starts, objects, &cfg).unwrap();
+    assert_eq!(plain.q, trial.q);
+    assert!(plain.report.trace.is_empty());
+    let p = tmp("arm-trial-untraced.mcap");
+    let e = save_trial(&p, &model, &plain, &RosWriteOptions::default()).unwrap_err();
+    assert!(
+        matches!(e, Error::Invalid { .. }) && e.to_string().contains("trace"),
+        "{e}"
+    );
+    assert!(!p.exists());
 }

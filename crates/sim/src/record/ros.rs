@@ -32,17 +32,33 @@
 //!
 //! [`write_recording`] writes a recording in exactly this layout (plus `/robot_description`
 //! and the robot's links on `/tf`, as `robot_state_publisher` would), so that a user sees
-//! what is expected and the reader can be tested by round trip.
+//! what is expected and the reader can be tested by round trip. It also writes what only a
+//! viewer needs, which the reader ignores and does not require:
+//!
+//! | topic | type | what |
+//! |---|---|---|
+//! | `/scene` | `visualization_msgs/msg/MarkerArray` | the table and every object's collision shapes in the base frame, namespaced by object name (`table` for the table): at the first step and whenever an object moved more than [`SCENE_MOVE`] m or [`SCENE_TURN`] rad since the last one (latched) |
+//!
+//! [`write_trial`] writes a trial of [`run_trial`] in the same layout (its recording:
+//! [`trial_recording`]), plus `/planner/iteration` (`skillplan_msgs/msg/PlannerIteration`,
+//! each CEM iteration's cost of each skill in order) and a metadata record `trial`.
+//!
+//! [`run_trial`]: crate::arm::world::run::run_trial
 
 use std::io::{Seek, Write};
 use std::path::Path;
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
-use super::msgs::{BoolMsg, Header, JointState, StringMsg, TfMessage, Transform, TransformStamped};
+use super::msgs::{
+    BoolMsg, Color, Header, JointState, Marker, MarkerArray, PlannerIteration, StringMsg,
+    TfMessage, Transform, TransformStamped, marker_type,
+};
 use super::{Durability, Log, LogWriter};
 use crate::arm::execute::Gripper;
 use crate::arm::kinematics::fk_unchecked;
+use crate::arm::model::Shape;
+use crate::arm::world::run::TrialRun;
 use crate::arm::world::{Recording, TaskModel, gripper_from_jaw};
 use crate::error::{Error, Result};
 
@@ -59,6 +75,16 @@ pub const GRIPPER_COMMAND: &str = "/gripper/command";
 pub const SKILL: &str = "/skill";
 /// The frame [`write_recording`] puts above the robot's base on `/tf_static`.
 pub const WORLD: &str = "world";
+/// The scene marker topic (`visualization_msgs/msg/MarkerArray`; for viewers, not read).
+pub const SCENE: &str = "/scene";
+/// The planner trace topic of [`write_trial`] (`skillplan_msgs/msg/PlannerIteration`).
+pub const PLANNER_ITERATION: &str = "/planner/iteration";
+/// The namespace of the table's markers on [`SCENE`].
+pub const TABLE_NS: &str = "table";
+/// How far (m) an object moves before [`SCENE`] is written again.
+pub const SCENE_MOVE: f64 = 1e-3;
+/// How far (rad) an object turns before [`SCENE`] is written again.
+pub const SCENE_TURN: f64 = 0.01;
 
 /// How far a quaternion's norm may be from 1 before it is an error.
 const UNIT_TOLERANCE: f64 = 1e-3;
@@ -97,11 +123,149 @@ fn tf_of(p: &Isometry3<f64>) -> Transform {
     }
 }
 
+/// Colour of the table's markers.
+const TABLE_COLOR: Color = [0.55, 0.4, 0.3, 1.0];
+/// Colour of fixed objects' markers.
+const FIXED_COLOR: Color = [0.45, 0.45, 0.5, 1.0];
+/// Colours of movable objects' markers, by object index (cycled): the spec has no colours,
+/// and neighbouring objects should not look alike.
+const OBJECT_COLORS: [Color; 5] = [
+    [0.9, 0.6, 0.1, 1.0],
+    [0.2, 0.5, 0.9, 1.0],
+    [0.3, 0.75, 0.3, 1.0],
+    [0.9, 0.8, 0.1, 1.0],
+    [0.6, 0.35, 0.8, 1.0],
+];
+
+/// Appends the markers of `shape` at `pose` (base frame) to `out`, numbered on from `id`
+/// within `ns`. Boxes, cylinders and spheres are one primitive each; a capsule, which
+/// `visualization_msgs` lacks, is its cylinder and the two spheres that cap it; a mesh is
+/// a TRIANGLE_LIST of its triangles (in the shape's frame, scale 1; an empty mesh gives
+/// nothing).
+fn push_shape(
+    out: &mut Vec<Marker>,
+    header: &Header,
+    ns: &str,
+    id: &mut i32,
+    pose: &Isometry3<f64>,
+    shape: &Shape,
+    color: Color,
+) {
+    let mut push = |kind: i32, pose: Isometry3<f64>, scale: [f64; 3], points: Vec<[f64; 3]>| {
+        out.push(Marker {
+            header: header.clone(),
+            ns: ns.to_string(),
+            id: *id,
+            kind,
+            pose: tf_of(&pose),
+            scale,
+            color,
+            points,
+            ..Marker::default()
+        });
+        *id += 1;
+    };
+    match shape {
+        Shape::Box { half_extents: h } => push(
+            marker_type::CUBE,
+            *pose,
+            [2.0 * h.x, 2.0 * h.y, 2.0 * h.z],
+            Vec::new(),
+        ),
+        Shape::Cylinder { radius, length } => push(
+            marker_type::CYLINDER,
+            *pose,
+            [2.0 * radius, 2.0 * radius, *length],
+            Vec::new(),
+        ),
+        Shape::Sphere { radius } => push(marker_type::SPHERE, *pose, [2.0 * radius; 3], Vec::new()),
+        Shape::Capsule { radius, length } => {
+            let d = 2.0 * radius;
+            push(marker_type::CYLINDER, *pose, [d, d, *length], Vec::new());
+            for z in [-0.5 * length, 0.5 * length] {
+                let end = pose * Isometry3::translation(0.0, 0.0, z);
+                push(marker_type::SPHERE, end, [d; 3], Vec::new());
+            }
+        }
+        Shape::Mesh(m) => {
+            let points: Vec<[f64; 3]> = m
+                .triangles
+                .iter()
+                .flatten()
+                .map(|&v| {
+                    let p = m.vertices[v as usize];
+                    [p.x, p.y, p.z]
+                })
+                .collect();
+            if !points.is_empty() {
+                push(marker_type::TRIANGLE_LIST, *pose, [1.0; 3], points);
+            }
+        }
+    }
+}
+
+/// The [`SCENE`] message with `model`'s objects at `objects` (base frame, the spec's order)
+/// at stamp `t_ns`: the table's shapes in namespace [`TABLE_NS`], each object's shapes in
+/// the namespace of its name, all in the robot's base frame (so that they need no `/tf`
+/// lookup of their own); ids count from 0 within a namespace, in shape order (see
+/// [`write_recording`] for how shapes become markers).
+pub fn scene_markers(model: &TaskModel, objects: &[Isometry3<f64>], t_ns: u64) -> MarkerArray {
+    let header = Header::new(t_ns, model.robot().link_name(0));
+    let mut markers = Vec::new();
+    let table = model.table();
+    let mut id = 0;
+    for (p, shape) in &table.shapes {
+        let pose = table.pose * p;
+        push_shape(
+            &mut markers,
+            &header,
+            TABLE_NS,
+            &mut id,
+            &pose,
+            shape,
+            TABLE_COLOR,
+        );
+    }
+    for (o, (obj, at)) in model.objects().iter().zip(objects).enumerate() {
+        let color = if obj.fixed {
+            FIXED_COLOR
+        } else {
+            OBJECT_COLORS[o % OBJECT_COLORS.len()]
+        };
+        let mut id = 0;
+        for (p, shape, _) in &obj.geometry.shapes {
+            let pose = at * p;
+            push_shape(
+                &mut markers,
+                &header,
+                &obj.name,
+                &mut id,
+                &pose,
+                shape,
+                color,
+            );
+        }
+    }
+    MarkerArray { markers }
+}
+
+/// Whether `a` is more than [`SCENE_MOVE`] or [`SCENE_TURN`] away from `b`.
+fn moved(a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
+    (a.translation.vector - b.translation.vector).norm() > SCENE_MOVE
+        || a.rotation.angle_to(&b.rotation) > SCENE_TURN
+}
+
 /// Writes `rec`, a recording of `model`'s task, on `w` in the layout of the module doc:
 /// `/robot_description`, `/tf_static` (`world -> <base>`, and fixed objects that never move),
 /// per step `/joint_states` and `/tf` (the objects in the base frame, and the robot's links
 /// when `opts.robot_links`), and `/gripper/command` at the first step and at each change
-/// when `opts.gripper_command`.
+/// when `opts.gripper_command`; `/scene` ([`scene_markers`]) at the first step and at each
+/// step where an object is more than [`SCENE_MOVE`] or [`SCENE_TURN`] from where the last
+/// `/scene` showed it.
+///
+/// Shapes as markers: boxes, cylinders and spheres as CUBE, CYLINDER and SPHERE; a capsule
+/// as a CYLINDER and two SPHEREs; a mesh as a TRIANGLE_LIST (sent whole in every `/scene`
+/// message, so a mesh's size counts once per step its object moves).
 pub fn write_recording<W: Write + Seek>(
     w: &mut LogWriter<W>,
     model: &TaskModel,
@@ -128,6 +292,9 @@ pub fn write_recording<W: Write + Seek>(
     if rec.labels.is_some() {
         w.add_topic::<StringMsg>(SKILL, Durability::Volatile, &[])?;
     }
+    // Latched: a late subscriber (or Foxglove after a seek) needs only the last message,
+    // which is why every message carries the whole scene, not just what moved.
+    w.add_topic::<MarkerArray>(SCENE, Durability::TransientLocal, &[])?;
     w.write(
         "/robot_description",
         t0,
@@ -158,6 +325,14 @@ pub fn write_recording<W: Write + Seek>(
     )?;
     let parents = robot.parents();
     let mut links = vec![Isometry3::identity(); robot.num_links()];
+    // Where the last `/scene` showed the objects. The scene is written again only when
+    // something moved, not at every step: measured on the workshop demonstration of seed 7
+    // (783 steps, default options), the file is 285 258 bytes without `/scene`, 313 120
+    // with it on change (297 messages) and 342 580 with it at every step. Both are cheap
+    // for primitives, but on change costs half as much, and it bounds what a mesh (sent
+    // whole in each message) or a scene of many still objects costs by how much moves;
+    // what a viewer shows is never more than 1 mm / 0.01 rad off.
+    let mut shown: Option<&[Isometry3<f64>]> = None;
     for i in 0..rec.len() {
         let t = stamp(i);
         if let Some(labels) = &rec.labels {
@@ -213,6 +388,11 @@ pub fn write_recording<W: Write + Seek>(
             }
         }
         w.write(TF, t, &TfMessage { transforms })?;
+        let now = rec.objects[i].as_slice();
+        if shown.is_none_or(|s| s.iter().zip(now).any(|(a, b)| moved(a, b))) {
+            w.write(SCENE, t, &scene_markers(model, now, t))?;
+            shown = Some(now);
+        }
     }
     Ok(())
 }
@@ -226,6 +406,136 @@ pub fn save_recording(
 ) -> Result<()> {
     let mut w = LogWriter::create(path)?;
     write_recording(&mut w, model, rec, opts)?;
+    w.finish()?;
+    Ok(())
+}
+
+/// A trial of [`run_trial`] as a recording of `model`'s task, as Python's
+/// `TrialResult.recording` makes it: step `i` at `i * trial.dt`, the trial's joints and
+/// gripper commands, the objects where the physics had them (the trial's scene at the start,
+/// then [`ExecutionReport::trace`]), labelled with the skills that planned the steps.
+/// Errors: [`Error::Invalid`] when the trial has no object trace (it must be run with
+/// `ExecuteConfig::trace` on) or one of another length than its steps;
+/// [`Recording::from_arrays`]'s checks.
+///
+/// [`run_trial`]: crate::arm::world::run::run_trial
+/// [`ExecutionReport::trace`]: crate::arm::execute::ExecutionReport::trace
+pub fn trial_recording(model: &TaskModel, trial: &TrialRun) -> Result<Recording> {
+    let n = trial.gripper.len();
+    let trace = &trial.report.trace;
+    if trace.len() + 1 != n {
+        let reason = if trace.is_empty() {
+            format!(
+                "trial of '{}' has {n} steps but no object poses per step: run it with the \
+                 physics' trace on (RunConfig.execute.trace = true) to write it as a recording",
+                trial.task
+            )
+        } else {
+            format!(
+                "trial of '{}' has {n} steps but {} traced object poses (expected {})",
+                trial.task,
+                trace.len(),
+                n.saturating_sub(1)
+            )
+        };
+        return Err(Error::Invalid {
+            field: "trial.report.trace",
+            reason,
+        });
+    }
+    let time: Vec<f64> = (0..n).map(|i| i as f64 * trial.dt).collect();
+    let objects: Vec<Isometry3<f64>> = std::iter::once(&trial.scene)
+        .chain(trace)
+        .flatten()
+        .copied()
+        .collect();
+    Recording::from_arrays(
+        model,
+        &time,
+        &trial.q,
+        &trial.gripper,
+        &objects,
+        Some(trial.labels.clone()),
+    )
+}
+
+/// Writes `trial`, a trial of `model`'s task, on `w`: its recording ([`trial_recording`]) as
+/// [`write_recording`] writes one, then [`PLANNER_ITERATION`]: per skill in order, per CEM
+/// iteration of its executed plan, a message with the skill's name (`action`), its index in
+/// the trial (`action_index`), the iteration and its cost. A trial keeps only the cost of an
+/// iteration, so the other fields (samples, rejections, mean) are zero or empty. Each
+/// skill's iterations are spread evenly over the log time of the steps it planned (a skill
+/// that planned none has them all at its start), so that a plot of the cost against log
+/// time lines up with the motion. A metadata record `trial` gives the outcome (`task`,
+/// `success`, `task_done`, `collisions`, `knocked_over`, `failure`). Errors: those of
+/// [`trial_recording`] (before anything is written).
+pub fn write_trial<W: Write + Seek>(
+    w: &mut LogWriter<W>,
+    model: &TaskModel,
+    trial: &TrialRun,
+    opts: &RosWriteOptions,
+) -> Result<()> {
+    let rec = trial_recording(model, trial)?;
+    write_trial_recording(w, model, trial, &rec, opts)
+}
+
+fn write_trial_recording<W: Write + Seek>(
+    w: &mut LogWriter<W>,
+    model: &TaskModel,
+    trial: &TrialRun,
+    rec: &Recording,
+    opts: &RosWriteOptions,
+) -> Result<()> {
+    write_recording(w, model, rec, opts)?;
+    w.add_topic::<PlannerIteration>(PLANNER_ITERATION, Durability::Volatile, &[])?;
+    let last = rec.len() - 1;
+    let stamp = |i: usize| opts.start_ns + ns(rec.time[i.min(last)] - rec.time[0]);
+    // Skill k planned the steps after `from` up to `from + steps` (step 0, the start, counts
+    // to the first skill's label but was not planned).
+    let mut from = 0;
+    for (k, skill) in trial.skills.iter().enumerate() {
+        let (a, b) = (stamp(from), stamp(from + skill.steps));
+        let m = skill.costs.len() as u64;
+        for (j, &cost) in skill.costs.iter().enumerate() {
+            let t = a + (b - a) * j as u64 / m;
+            w.write(
+                PLANNER_ITERATION,
+                t,
+                &PlannerIteration {
+                    action: skill.name.clone(),
+                    action_index: k as u32,
+                    iteration: j as u32,
+                    cost,
+                    ..PlannerIteration::default()
+                },
+            )?;
+        }
+        from += skill.steps;
+    }
+    w.metadata(
+        "trial",
+        &[
+            ("task", trial.task.clone()),
+            ("success", trial.success.to_string()),
+            ("task_done", trial.task_done.to_string()),
+            ("collisions", trial.collisions.to_string()),
+            ("knocked_over", trial.knocked_over.to_string()),
+            ("failure", trial.failure.clone().unwrap_or_default()),
+        ],
+    )
+}
+
+/// Creates the file `path` with [`write_trial`]'s log of `trial`; a trial that cannot be
+/// written (no object trace) is an error before the file is created.
+pub fn save_trial(
+    path: impl AsRef<Path>,
+    model: &TaskModel,
+    trial: &TrialRun,
+    opts: &RosWriteOptions,
+) -> Result<()> {
+    let rec = trial_recording(model, trial)?;
+    let mut w = LogWriter::create(path)?;
+    write_trial_recording(&mut w, model, trial, &rec, opts)?;
     w.finish()?;
     Ok(())
 }
@@ -486,4 +796,66 @@ fn iso(t: &Transform) -> Option<Isometry3<f64>> {
     };
     let [a, b, c] = t.translation;
     Some(Isometry3::from_parts(Translation3::new(a, b, c), r))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use nalgebra::{Point3, Vector3};
+
+    use super::*;
+    use crate::arm::mesh::Mesh;
+
+    /// Capsules (which markers lack) become a cylinder and two capping spheres, meshes a
+    /// triangle list in the shape's frame; ids count on within the namespace.
+    #[test]
+    fn capsules_and_meshes_become_markers() {
+        let header = Header::new(5, "base_link");
+        let pose = Isometry3::translation(1.0, 2.0, 3.0);
+        let mut out = Vec::new();
+        let mut id = 0;
+        let capsule = Shape::Capsule {
+            radius: 0.1,
+            length: 0.4,
+        };
+        push_shape(&mut out, &header, "o", &mut id, &pose, &capsule, [1.0; 4]);
+        let kinds: Vec<i32> = out.iter().map(|m| m.kind).collect();
+        assert_eq!(
+            kinds,
+            [
+                marker_type::CYLINDER,
+                marker_type::SPHERE,
+                marker_type::SPHERE
+            ]
+        );
+        assert_eq!(out[0].scale, [0.2, 0.2, 0.4]);
+        assert_eq!(out[1].pose.translation, [1.0, 2.0, 2.8]);
+        assert_eq!(out[2].pose.translation, [1.0, 2.0, 3.2]);
+        let mesh = Shape::Mesh(Arc::new(Mesh {
+            source: "tri.stl".into(),
+            vertices: vec![
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(0.0, 1.0, 0.0),
+            ],
+            triangles: vec![[0, 2, 1]],
+        }));
+        push_shape(&mut out, &header, "o", &mut id, &pose, &mesh, [1.0; 4]);
+        let m = out.last().unwrap();
+        assert_eq!(
+            (m.kind, m.id, m.scale),
+            (marker_type::TRIANGLE_LIST, 3, [1.0; 3])
+        );
+        assert_eq!(
+            m.points,
+            [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]
+        );
+        let boxed = Shape::Box {
+            half_extents: Vector3::new(0.1, 0.2, 0.3),
+        };
+        push_shape(&mut out, &header, "o", &mut id, &pose, &boxed, [1.0; 4]);
+        assert_eq!(out.last().unwrap().scale, [0.2, 0.4, 0.6]);
+        assert!(out.iter().all(|m| m.header == header && m.ns == "o"));
+    }
 }
