@@ -379,11 +379,13 @@ fn plan_task<'py>(
 /// [`run_trial`](skillplan_sim::arm::world::run::run_trial): one trial of `task` on the
 /// random scene of `seed` (or on `objects`, `(n_objects, 4, 4)`), each skill planned with
 /// `library` from where the physics left the previous one, run in rapier (GIL released).
-/// Returns plain data; `skillplan.arm.run` makes it typed.
+/// With `mcap`, the trial is written there ([`ros::save_trial`]: the recording, `/scene`, the
+/// planner costs on `/planner/iteration`). Returns plain data; `skillplan.arm.run` makes it
+/// typed.
 #[pyfunction]
 #[pyo3(signature = (task, library, recordings, seed, *, objects=None, n_samples=None,
     n_iter=None, alpha=None, beta=None, plan_seed=0, effects=true, retries=0,
-    closed_loop=true, trace=false, start="learned"))]
+    closed_loop=true, trace=false, start="learned", mcap=None))]
 #[allow(clippy::too_many_arguments)]
 fn run_trial<'py>(
     py: Python<'py>,
@@ -402,6 +404,7 @@ fn run_trial<'py>(
     closed_loop: bool,
     trace: bool,
     start: &str,
+    mcap: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use skillplan_sim::arm::collision::RobotCollider;
     use skillplan_sim::arm::world::run::{RunConfig, run_trial as sim_run_trial};
@@ -438,7 +441,7 @@ fn run_trial<'py>(
         ..RunConfig::default()
     };
     cfg.plan.effects = effects;
-    cfg.execute.trace = trace;
+    cfg.execute.trace = trace || mcap.is_some();
     let lib = library.inner.clone();
     let run = detached_sim(py, || {
         let collider = RobotCollider::new(model.robot())?;
@@ -447,7 +450,11 @@ fn run_trial<'py>(
             Some(o) => o,
             None => model.random_scene(seed)?,
         };
-        sim_run_trial(&model, &collider, &lib, &starts, objects, &cfg)
+        let run = sim_run_trial(&model, &collider, &lib, &starts, objects, &cfg)?;
+        if let Some(path) = &mcap {
+            ros::save_trial(path, &model, &run, &RosWriteOptions::default())?;
+        }
+        Ok(run)
     })?;
     let name = |i: usize| model.objects()[i].name.clone();
     let poses = |v: &[nalgebra::Isometry3<f64>]| {
