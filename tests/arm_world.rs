@@ -418,3 +418,57 @@ fn the_broad_start_fails_where_the_learned_start_succeeds() {
         assert!(!broad.success, "{task:?} {seed}: the broad start succeeded");
     }
 }
+
+#[test]
+fn a_placement_in_collision_is_an_honest_failed_trial() {
+    // The link lying through the node, then the node off the table's edge (x 0.35 +- 0.6):
+    // not scenes; the trial fails at once with the reason, nothing planned or executed.
+    let (model, collider, lib, starts) = learned(Task::Assembly);
+    let cases = [
+        (
+            vec![
+                model.resting(0, 0.45, 0.0, 0.0),
+                model.resting(1, 0.45, 0.05, 0.0),
+            ],
+            "'link' and 'node' overlap",
+        ),
+        (
+            vec![
+                model.resting(0, 0.45, 0.0, 0.0),
+                model.resting(1, 1.0, 0.2, 0.0),
+            ],
+            "'node' at (1.000, 0.200) is off the table",
+        ),
+    ];
+    for (objects, want) in cases {
+        let run = run_trial(
+            &model,
+            &collider,
+            &lib,
+            &starts,
+            objects,
+            &RunConfig::default(),
+        )
+        .unwrap();
+        assert!(!run.success);
+        assert_eq!(run.skills.len(), 1);
+        assert!(!run.skills[0].planned);
+        let why = run.failure.as_deref().unwrap();
+        assert!(
+            why.starts_with("placement: ") && why.contains(want),
+            "{why}"
+        );
+        assert_eq!(run.gripper.len(), 1);
+        assert_eq!(run.report.steps, 0);
+    }
+    // Touching is not overlapping: the random draws (footprints apart) are scenes.
+    let replica = skillplan::sim::arm::world::Replica::new(&model).unwrap();
+    for seed in [1000, 1001, 3000] {
+        let objects = model.random_scene(seed).unwrap();
+        let q = model.start_state(&replica, objects.clone()).unwrap().q;
+        assert_eq!(
+            model.placement_problem(&collider, &objects, &q).unwrap(),
+            None
+        );
+    }
+}

@@ -361,6 +361,9 @@ class NativeScene:
     """A workcell: the table and objects resting on it (immutable)."""
 
     @staticmethod
+    def from_task(task: "NativeTaskSpec", poses: _F64) -> "NativeScene":
+        """The scene of a task spec with its objects at ``poses`` ``(n_objects, 4, 4)``."""
+    @staticmethod
     def from_objects(objects: List[Tuple[str, float, float, float]]) -> "NativeScene": ...
     @staticmethod
     def assembly(
@@ -434,53 +437,6 @@ class NativeTaskSpec:
     def predicate_names(self) -> List[str]: ...
     def feature_names(self, skill: str) -> List[str]: ...
 
-class NativeArmDemonstrations:
-    """Seeded demonstrations of one arm task, with the task's robot (immutable)."""
-
-    def __init__(self, task: str, n: int, seed: int) -> None: ...
-    @property
-    def task(self) -> str: ...
-    @property
-    def seed(self) -> int: ...
-    def __len__(self) -> int: ...
-    def data(self) -> List[Dict[str, Any]]: ...
-    def learn(self, seed: int) -> NativeSkillLibrary: ...
-    def run_task(
-        self,
-        library: NativeSkillLibrary,
-        seed: int,
-        *,
-        scene: Optional[NativeScene] = None,
-        distances: bool = False,
-        n_samples: Optional[int] = None,
-        n_iter: Optional[int] = None,
-        alpha: Optional[float] = None,
-        beta: Optional[float] = None,
-        plan_seed: int = 0,
-        mcap: Optional[str] = None,
-        retries: int = 0,
-        search_start: str = "learned",
-        effects: bool = True,
-    ) -> Dict[str, Any]: ...
-    def plan_skill(
-        self,
-        library: NativeSkillLibrary,
-        skill: str,
-        seed: int,
-        *,
-        scene: Optional[NativeScene] = None,
-        start: Optional[Tuple[Any, ...]] = None,
-        goal: bool = True,
-        n_samples: Optional[int] = None,
-        n_iter: Optional[int] = None,
-        alpha: Optional[float] = None,
-        beta: Optional[float] = None,
-        plan_seed: int = 0,
-        search_start: str = "learned",
-        effects: bool = True,
-    ) -> Dict[str, Any]: ...
-
-def arm_task_skills(task: str) -> List[str]: ...
 def plan_task(
     task: NativeTaskSpec,
     library: NativeSkillLibrary,
@@ -489,8 +445,11 @@ def plan_task(
     *,
     n_samples: Optional[int] = None,
     n_iter: Optional[int] = None,
+    alpha: Optional[float] = None,
+    beta: Optional[float] = None,
     plan_seed: int = 0,
     effects: bool = True,
+    start: str = "learned",
 ) -> Dict[str, Any]: ...
 def run_trial(
     task: NativeTaskSpec,
@@ -508,10 +467,9 @@ def run_trial(
     retries: int = 0,
     closed_loop: bool = True,
     trace: bool = False,
+    start: str = "learned",
 ) -> Dict[str, Any]: ...
-def demonstration_recordings(
-    task: NativeTaskSpec, demonstrations: NativeArmDemonstrations
-) -> List[NativeRecording]: ...
+def demonstration_recordings(task: NativeTaskSpec, n: int, seed: int) -> List[NativeRecording]: ...
 
 # --- record (crates/py/src/record.rs) -------------------------------------------------------
 
@@ -520,22 +478,6 @@ def record_write_needle_trial(
 ) -> Dict[str, int]: ...
 def record_read_needle(path: _Path) -> Dict[str, Any]: ...
 def record_convert(input: _Path, output: _Path, level: Optional[_Path] = None) -> Dict[str, Any]: ...
-def record_write_arm_demonstration(
-    path: _Path, task: str, seed: int = 0, index: int = 0
-) -> Dict[str, int]: ...
-def record_read_arm(path: _Path) -> Dict[str, Any]: ...
-def record_write_arm_steps(
-    path: _Path,
-    task: str,
-    objects: List[Tuple[str, str]],
-    time: _F64,
-    q: _F64,
-    ee: _F64,
-    gripper_closed: Any,
-    object_poses: Any,
-    predicates: Any = None,
-    labels: Optional[List[str]] = None,
-) -> Dict[str, int]: ...
 def record_channels(path: _Path) -> Dict[str, Any]: ...
 
 class NativeRecording:

@@ -18,9 +18,23 @@ and objects resting on it (the magnetic kit's ``link`` and ``node``, a ``sander`
 ``vise``); :func:`in_collision`, :func:`colliding_pairs` and :func:`distance` check a
 configuration against it, :func:`execute` runs a trajectory in a physics world.
 
+Tasks are data (:class:`Task`, a TOML or JSON spec; the shipped ``assembly`` and
+``workshop``): demonstrations are :class:`Recording` of a task (from numpy arrays, from an
+MCAP log as ROS 2 records it, or the scripted :func:`demonstrations` of a shipped task);
+:func:`learn` learns a skill model per skill of the chain through the spec; :func:`plan`
+plans the chain in the spec's kinematic world; :func:`run` plans and executes one trial in
+the rapier physics, skill after skill, and returns a typed :class:`TrialResult`;
+:func:`trials` runs many and :func:`summarize` totals them. The planner's settings are one
+:class:`PlannerConfig`::
+
+    task = Task.builtin("workshop")
+    recordings = demonstrations(task)            # or Recording.from_mcap(task, path), ...
+    skills = learn(task, recordings)
+    trial = run(task, skills, recordings, seed=1000, config=PlannerConfig(beta=0.0))
+
 Errors: bad arguments (a wrong ``q`` length, a NaN, an unknown link name, a malformed URDF,
-IK that does not converge) raise ``ValueError`` naming the problem; a missing file raises
-``FileNotFoundError``.
+IK that does not converge, a recording of another task) raise ``ValueError`` naming the
+problem; a missing file raises ``FileNotFoundError``.
 """
 
 from __future__ import annotations
@@ -30,7 +44,7 @@ import json
 import math
 import os
 import warnings
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -39,39 +53,30 @@ from ._checks import check_int, check_seed
 from ._progress import progress_bar
 
 __all__ = [
+    "BUILTIN_DEMONSTRATIONS",
+    "FIGURE_PLANNER",
     "OBJECT_KINDS",
-    "Task",
+    "SEARCH_STARTS",
+    "TASKS",
+    "PlannerConfig",
+    "Recording",
     "Robot",
     "Scene",
+    "SkillResult",
+    "Task",
+    "TrialResult",
     "colliding_pairs",
+    "demonstrations",
     "distance",
     "execute",
     "in_collision",
-    "robots_dir",
-    "BUILTIN_DEMONSTRATIONS",
-    "Demonstrations",
-    "SKILL_KEYS",
-    "TASKS",
-    "TRIAL_KEYS",
-    "demonstrate",
     "learn",
-    "FIGURE_PLANNER",
-    "PLANNER_KEYS",
-    "SEARCH_STARTS",
-    "PlannerConfig",
-    "PLAN_KEYS",
-    "plan_skill",
-    "plot_costs",
-    "plot_distances",
-    "run_task",
-    "summarize",
-    "task_skills",
-    "trials",
-    "SkillResult",
-    "TrialResult",
-    "demonstrations",
+    "plan",
     "plot_trial",
+    "robots_dir",
     "run",
+    "summarize",
+    "trials",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -522,8 +527,9 @@ class Scene:
     """A workcell: a table (1.2 x 1.0 x 0.04, top at ``z = 0`` of the robot's base frame,
     centred at ``x = 0.35``) and objects resting upright on it.
 
-    Make one with :meth:`assembly`, :meth:`workshop`, :meth:`random`, :meth:`random_objects`
-    or :meth:`from_objects`. For collision checking its obstacles are the table and the
+    Make one with :meth:`from_task` (a task spec's objects at given poses),
+    :meth:`assembly`, :meth:`workshop`, :meth:`random`, :meth:`random_objects` or
+    :meth:`from_objects`. For collision checking its obstacles are the table and the
     objects (:attr:`obstacle_names`).
     """
 
@@ -532,10 +538,25 @@ class Scene:
     def __init__(self, native: "_native.NativeScene"):
         if not isinstance(native, _native.NativeScene):
             raise TypeError(
-                "Scene is made by Scene.assembly, Scene.workshop, Scene.random, "
+                "Scene is made by Scene.from_task, Scene.assembly, Scene.workshop, Scene.random, "
                 f"Scene.random_objects or Scene.from_objects, not from {type(native).__name__}"
             )
         self._native = native
+
+    @classmethod
+    def from_task(cls, task: Union["Task", str], poses: Any) -> "Scene":
+        """The scene of ``task`` (a :class:`Task` or a shipped task's name): its table and
+        objects, with their shapes, physics and mates from the spec, at ``poses``
+        (``(n_objects, 4, 4)`` in the order of :attr:`Task.objects`, or a dict name ->
+        pose), e.g. a trial's :attr:`TrialResult.scene`. Each object's kind is its spec
+        class. :func:`execute` in such a scene takes the grasping links, locks and damping
+        from the spec (``lock_distance``, ``lock_angle`` and ``rolling_damping`` are
+        refused) and needs the task's robot."""
+        task = _spec(task)
+        a = _scene_poses(task, poses)
+        if a is None:
+            raise ValueError("poses must be object poses (n_objects, 4, 4), got None")
+        return cls(_native.NativeScene.from_task(task.native, a))
 
     @classmethod
     def empty(cls) -> "Scene":
@@ -708,6 +729,12 @@ def execute(
     object between the closing fingers is grasped and follows the grasp frame; a link's end
     against a node's face locks magnetically.
 
+    In a task's scene (:meth:`Scene.from_task`) the objects' shapes, masses, friction,
+    damping, which are fixed and their mates, the grasping links and the grasp tolerance
+    (unless ``grasp_tolerance`` is given) come from the task's spec; ``lock_distance``,
+    ``lock_angle`` and ``rolling_damping`` are refused there, and ``robot`` must be the
+    task's robot.
+
     ``config``: ``substeps`` (4), ``grasp_tolerance`` (0.002 m), ``lock_distance`` (0.005
     m), ``lock_angle`` (0.05 rad), ``displacement_threshold`` (0.02 m), ``tip_threshold``
     (30 degrees), ``contact_tolerance`` (1e-3 m), ``release_grace_steps`` (25),
@@ -752,565 +779,135 @@ def execute(
 
 
 # ---------------------------------------------------------------------------------------
-# The arm tasks: demonstrations, learning, trials on novel placements.
+# Tasks from their spec: demonstrations, learning, planning and trials in the physics.
 
-#: The arm tasks: ``"assembly"`` (link onto node, on the WAM) and ``"workshop"`` (sander
-#: over the vise, on the UR5).
+#: The shipped tasks the scripted demonstrator knows (:func:`demonstrations`):
+#: ``"assembly"`` (link onto node, on the WAM) and ``"workshop"`` (sander over the vise, on
+#: the UR5).
 TASKS: Tuple[str, ...] = ("assembly", "workshop")
 
-#: The built-in demonstrations :func:`learn` uses when given none: this many, from this seed.
+#: The scripted demonstrations the command line learns a shipped task from when given none
+#: (``skillplan arm run TASK`` without ``--demos``): this many, from this seed (the defaults
+#: of :func:`demonstrations`).
 BUILTIN_DEMONSTRATIONS: Tuple[int, int] = (4, 11)
 
-#: The keys of a trial (:func:`run_task`) and of each of its skills.
-TRIAL_KEYS: Tuple[str, ...] = (
-    "task",
-    "seed",
-    "success",
-    "collisions",
-    "knocked_over",
-    "plan_seconds",
-    "dt",
-    "skills",
-)
-SKILL_KEYS: Tuple[str, ...] = (
-    "name",
-    "planned",
-    "success",
-    "position_error",
-    "angle_error",
-    "plan_seconds",
-    "costs",
-    "rejected",
-    "steps",
-    "failure",
-)
+#: Where each skill's search starts (:attr:`PlannerConfig.search_start`): ``learned`` from
+#: the demonstrations (where each skill's demonstrated segments ended, in its object's
+#: frame, mapped into the scene with their spread), ``broad`` (every waypoint at the skill's
+#: start pose, spread 0.15 m and 0.5 rad: knowing nothing of where a skill ends; an
+#: ablation).
+SEARCH_STARTS: Tuple[str, ...] = ("learned", "broad")
+
+_U64_MAX = 2**64 - 1
 
 
-def _task(task: Any) -> str:
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
-    return task
+def _count(value: Any, what: str, minimum: int) -> int:
+    """``value`` as an int in [minimum, 2**64), the error naming ``what``."""
+    v = check_int(value, what, minimum)
+    if v > _U64_MAX:
+        raise ValueError(f"{what} must be below 2**64, got {v}")
+    return v
 
 
-class Demonstrations(list):
-    """Demonstrations of one arm task: a list of plain dicts, one per demonstration.
-
-    Each dict: ``index``, ``attempts`` (draws until the demonstrator succeeded), ``time``
-    ``(n,)`` s, ``q`` ``(n, dof)``, ``ee`` ``(n, 4, 4)`` (the grasp frame), ``gripper``
-    ``(n,)`` bool (closed), ``objects`` ``(n, n_objects, 4, 4)``, ``object_kinds``,
-    ``segments`` (``[{"name", "start", "end"}]``, steps by skill, end exclusive). The
-    native demonstrations are kept with them, so that :func:`learn` and :func:`run_task`
-    use them exactly.
-    """
-
-    def __init__(self, native: "_native.NativeArmDemonstrations") -> None:
-        super().__init__(native.data())
-        self._native = native
-
-    @property
-    def task(self) -> str:
-        """The task's name."""
-        return self._native.task
-
-    @property
-    def seed(self) -> int:
-        """The seed they were drawn from."""
-        return self._native.seed
-
-    def __repr__(self) -> str:
-        return f"Demonstrations(task={self.task!r}, n={len(self)}, seed={self.seed})"
+def _seed(value: Any, what: str) -> int:
+    """``value`` as a seed in [0, 2**64), the error naming ``what``."""
+    return _count(value, what, 0)
 
 
-def demonstrate(task: str, n: int = 4, seed: int = 0) -> Demonstrations:
-    """``n`` scripted noisy teleoperation demonstrations of ``task`` (``"assembly"`` or
-    ``"workshop"``), each a whole task (every skill once), from ``seed``: the same seed gives
-    the same demonstrations. See :class:`Demonstrations` for the data."""
-    task = _task(task)
-    n = check_int(n, "n", 1)
-    return Demonstrations(_native.NativeArmDemonstrations(task, n, check_seed(seed)))
-
-
-_BUILTIN: Dict[str, Demonstrations] = {}
-
-
-def _builtin(task: str) -> Demonstrations:
-    if task not in _BUILTIN:
-        n, seed = BUILTIN_DEMONSTRATIONS
-        _BUILTIN[task] = demonstrate(task, n, seed)
-    return _BUILTIN[task]
-
-
-def _demos(task: str, demonstrations: Optional[Demonstrations]) -> Demonstrations:
-    if demonstrations is None:
-        return _builtin(task)
-    if not isinstance(demonstrations, Demonstrations):
-        raise ValueError(
-            "demonstrations must come from skillplan.arm.demonstrate, got "
-            f"{type(demonstrations).__name__}"
-        )
-    if demonstrations.task != task:
-        raise ValueError(f"demonstrations of {demonstrations.task!r}, not of {task!r}")
-    return demonstrations
-
-
-def learn(
-    task: Union[str, Task],
-    demonstrations: Optional[Union[Demonstrations, Sequence["Recording"]]] = None,
-    seed: int = 0,
-):
-    """A :class:`~skillplan.SkillLibrary` with one skill model (a 3-component GMM over
-    the end effector in the object's frame, gripper and time) per skill of ``task``, learned
-    from ``demonstrations`` (default: the built-in ones, :data:`BUILTIN_DEMONSTRATIONS`),
-    EM seeded by ``seed``.
-
-    Given a :class:`Task` or a list of :class:`Recording` (a user's demonstrations), it
-    learns from those recordings through the task's spec instead: ``learn(task,
-    recordings)`` is :func:`learn_recordings`."""
-    from ._skill import SkillLibrary
-
-    if isinstance(task, Task) or (
-        isinstance(demonstrations, (list, tuple))
-        and not isinstance(demonstrations, Demonstrations)
-        and all(isinstance(r, Recording) for r in demonstrations)
-    ):
-        return learn_recordings(task, demonstrations or [], seed)
-    task = _task(task)
-    demos = _demos(task, demonstrations)
-    lib = SkillLibrary._wrap(demos._native.learn(check_seed(seed)))
-    lib._arm_demonstrations = demos
-    return lib
-
-
-def _planner(planner: Dict[str, Any]) -> Dict[str, Any]:
-    unknown = set(planner) - set(PLANNER_KEYS)
-    if unknown:
-        raise ValueError(
-            f"unknown planner setting(s) {sorted(unknown)}; expected some of {list(PLANNER_KEYS)}"
-        )
-    out: Dict[str, Any] = {}
-    for k in ("n_samples", "n_iter"):
-        if planner.get(k) is not None:
-            out[k] = check_int(planner[k], k, 2 if k == "n_samples" else 1)
-    for k in ("alpha", "beta"):
-        if planner.get(k) is not None:
-            out[k] = float(planner[k])
-    if planner.get("plan_seed") is not None:
-        out["plan_seed"] = check_seed(planner["plan_seed"])
-    if planner.get("search_start") is not None:
-        if planner["search_start"] not in SEARCH_STARTS:
-            raise ValueError(
-                f"search_start must be one of {list(SEARCH_STARTS)}, "
-                f"got {planner['search_start']!r}"
-            )
-        out["search_start"] = planner["search_start"]
-    if planner.get("effects") is not None:
-        if not isinstance(planner["effects"], (bool, np.bool_)):
-            raise ValueError(f"effects must be True or False, got {planner['effects']!r}")
-        out["effects"] = bool(planner["effects"])
-    return out
-
-
-#: Planner settings :func:`run_task` and :func:`plan_skill` accept as keywords (``None``
-#: keeps the default: 60 samples, 8 iterations, alpha 0.7, beta 1, planner seed 0, the
-#: ``learned`` search start, declared effects on).
-PLANNER_KEYS: Tuple[str, ...] = (
-    "n_samples",
-    "n_iter",
-    "alpha",
-    "beta",
-    "plan_seed",
-    "search_start",
-    "effects",
-)
-
-#: Where each skill's search starts (planner setting ``search_start``): ``learned`` from the
-#: demonstrations (where each skill's demonstrated segments ended, in its object's frame,
-#: mapped into the scene with their spread), ``hint`` (hand-computed geometry of the two
-#: built-in tasks, the old default), ``broad`` (the skill's start pose, spread 0.15 m and
-#: 0.5 rad: knowing nothing). ``effects=False`` stops rejecting samples that miss a skill's
-#: declared effects.
-SEARCH_STARTS: Tuple[str, ...] = ("learned", "hint", "broad")
+def _flag(value: Any, what: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{what} must be True or False, got {value!r}")
+    return bool(value)
 
 
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
-    """The arm planner's settings, one object for :func:`run_task`, :func:`plan_skill`,
-    :func:`trials` and :func:`plan` (``config=``); a field left ``None`` keeps the default
-    (60 samples, 8 iterations, alpha 0.7, beta 1, planner seed 0, the learned search start,
-    declared effects on). The same settings as keywords (``beta=0``) still work; giving one
-    both ways is an error. Values are checked when the config is made.
+    """The arm planner's settings: the one way to give them to :func:`plan`, :func:`run`
+    and :func:`trials` (``config=``). Values are checked when the config is made
+    (``ValueError`` naming the field); a numeric field left ``None`` keeps the planner's
+    default (60 samples, 8 iterations, alpha 0.7, beta 1).
 
-    >>> PlannerConfig(beta=0.0, search_start="hint").as_dict()
-    {'beta': 0.0, 'search_start': 'hint'}
+    >>> PlannerConfig(beta=0.0, search_start="broad").as_dict()
+    {'beta': 0.0, 'plan_seed': 0, 'search_start': 'broad', 'effects': True}
     """
 
-    #: Accepted samples per iteration.
+    #: Accepted samples per iteration (>= 2).
     n_samples: Optional[int] = None
-    #: Iterations per skill.
+    #: Iterations per skill (>= 1).
     n_iter: Optional[int] = None
     #: Step size of the surrogate's update, in (0, 1].
     alpha: Optional[float] = None
-    #: Weight of the goal term (0 plans each skill without the next one's model).
+    #: Weight of the goal term, >= 0 (0 plans each skill without the next one's model).
     beta: Optional[float] = None
     #: Seed of the planner's random streams.
-    plan_seed: Optional[int] = None
+    plan_seed: int = 0
     #: Where each skill's search starts: one of :data:`SEARCH_STARTS`.
-    search_start: Optional[str] = None
-    #: Reject samples that miss a skill's declared effects.
-    effects: Optional[bool] = None
+    search_start: str = "learned"
+    #: Reject samples whose rollout misses a skill's declared effects (``False``: an
+    #: ablation, the likelihood alone chooses).
+    effects: bool = True
 
     def __post_init__(self) -> None:
-        _planner(self.as_dict())
+        if self.n_samples is not None:
+            _count(self.n_samples, "n_samples", 2)
+        if self.n_iter is not None:
+            _count(self.n_iter, "n_iter", 1)
+        for k in ("alpha", "beta"):
+            v = getattr(self, k)
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise ValueError(f"{k} must be a number, got {v!r}")
+            v = float(v)
+            if k == "alpha" and not (0.0 < v <= 1.0):
+                raise ValueError(f"alpha must be in (0, 1], got {v}")
+            if k == "beta" and not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"beta must be finite and >= 0, got {v}")
+            object.__setattr__(self, k, v)
+        _seed(self.plan_seed, "plan_seed")
+        if self.search_start not in SEARCH_STARTS:
+            raise ValueError(
+                f"search_start must be one of {list(SEARCH_STARTS)}, got {self.search_start!r}"
+            )
+        _flag(self.effects, "effects")
 
     def as_dict(self) -> Dict[str, Any]:
-        """The fields that are set, as planner keywords."""
+        """The settings, leaving out the numeric fields left at the planner's default."""
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
+    def _native(self) -> Dict[str, Any]:
+        """The keywords of the natives ``run_trial`` and ``plan_task``."""
+        return {
+            "n_samples": None if self.n_samples is None else int(self.n_samples),
+            "n_iter": None if self.n_iter is None else int(self.n_iter),
+            "alpha": self.alpha,
+            "beta": self.beta,
+            "plan_seed": int(self.plan_seed),
+            "effects": bool(self.effects),
+            "start": self.search_start,
+        }
 
-def _settings(config: Optional[PlannerConfig], planner: Dict[str, Any]) -> Dict[str, Any]:
-    """The planner keywords of ``config`` and ``planner`` together (a setting given both
-    ways is an error)."""
-    if config is None:
-        return dict(planner)
-    if not isinstance(config, PlannerConfig):
-        raise ValueError(f"config must be a PlannerConfig, got {type(config).__name__}")
-    both = set(config.as_dict()) & set(planner)
-    if both:
-        raise ValueError(f"planner setting(s) {sorted(both)} given both in config and as keywords")
-    return {**config.as_dict(), **planner}
 
 #: The planner of the paper's cost figure: 30 iterations with alpha 0.75.
-FIGURE_PLANNER: Dict[str, Any] = {"n_iter": 30, "alpha": 0.75}
+FIGURE_PLANNER = PlannerConfig(n_iter=30, alpha=0.75)
 
 
-def _skills_and_demos(task: str, skills, demonstrations: Optional[Demonstrations]):
+def _config(config: Optional[PlannerConfig]) -> PlannerConfig:
+    if config is None:
+        return PlannerConfig()
+    if not isinstance(config, PlannerConfig):
+        raise ValueError(f"config must be a PlannerConfig or None, got {type(config).__name__}")
+    return config
+
+
+def _library(skills: Any):
     from ._skill import SkillLibrary
 
     if not isinstance(skills, SkillLibrary):
-        raise ValueError(f"skills must be a SkillLibrary, got {type(skills).__name__}")
-    if demonstrations is None:
-        demonstrations = getattr(skills, "_arm_demonstrations", None)
-        if demonstrations is not None and demonstrations.task != task:
-            demonstrations = None
-    return _demos(task, demonstrations)
-
-
-def _task_scene(scene: Optional["Scene"]):
-    if scene is None:
-        return None
-    if not isinstance(scene, Scene):
-        raise ValueError(f"scene must be a skillplan.arm.Scene, got {type(scene).__name__}")
-    return scene.native
-
-
-def run_task(
-    task: str,
-    skills,
-    seed: int,
-    *,
-    scene: Optional["Scene"] = None,
-    demonstrations: Optional[Demonstrations] = None,
-    distances: bool = False,
-    mcap: Optional[PathLike] = None,
-    retries: int = 0,
-    config: Optional[PlannerConfig] = None,
-    **planner: Any,
-) -> Dict[str, Any]:
-    """One trial of ``task`` on the novel placement of ``seed`` (or on ``scene``, whose
-    first two objects must be the task's: link and node, or sander and vise): each skill
-    planned with ``skills`` (a :class:`~skillplan.SkillLibrary`) from the end of the
-    previous one (the next skill's model as goal), the whole trajectory run in rapier.
-
-    ``planner``: any of :data:`PLANNER_KEYS` (e.g. ``beta=0`` plans without the goal
-    term, ``**FIGURE_PLANNER`` as in the paper's cost figure), or the same settings as one
-    :class:`PlannerConfig` (``config=``). ``retries``: a skill whose
-    plan does not do its job is planned again on fresh random streams up to this many times
-    (0, the default, plans each skill once, as the paper does).
-
-    The per-skill errors are against the demonstrated skill ends of ``demonstrations``
-    (default: those ``skills`` were learned from by :func:`learn`, else the built-in ones).
-
-    Returns a dict (:data:`TRIAL_KEYS`): ``task``, ``seed``, ``success`` (every skill did
-    its job and rapier agrees, without robot-scene contact or anything knocked over),
-    ``collisions`` (robot-scene contact pairs), ``knocked_over``, ``plan_seconds``, and
-    ``skills``, the skills attempted in order (the run stops at the first that fails), each
-    (:data:`SKILL_KEYS`) ``name``, ``planned``, ``success``, ``position_error`` (m) and
-    ``angle_error`` (rad) against the demonstrated end (``None`` if not planned),
-    ``plan_seconds``, ``costs`` (per CEM iteration), ``rejected`` (samples by reason),
-    ``steps`` and ``failure`` (why it was not planned, or ``None``; a placement with
-    objects off the table or interpenetrating, or touching the robot's start pose, fails
-    its first skill with ``"placement: ..."``; one out of reach runs out of the planner's
-    rejection budget). With ``distances`` each skill also has ``distance``: the grasp
-    frame's distance (m) to the skill's object at each of its steps.
-
-    ``mcap`` (a path) receives the run as an MCAP log of ROS 2 messages (see
-    :mod:`skillplan.record`): the robot, joint states, every link's and object's frame (the
-    objects as rapier moved them), the scene, each step's skill and features, and each
-    skill's cost per planner iteration on ``/planner/iteration``. Logging changes nothing
-    of the run.
-    """
-    task = _task(task)
-    demos = _skills_and_demos(task, skills, demonstrations)
-    return demos._native.run_task(
-        skills._native,
-        check_seed(seed),
-        scene=_task_scene(scene),
-        distances=bool(distances),
-        mcap=None if mcap is None else os.fspath(mcap),
-        retries=check_int(retries, "retries", 0),
-        **_planner(_settings(config, planner)),
-    )
-
-
-#: Keys of a skill plan (:func:`plan_skill`).
-PLAN_KEYS: Tuple[str, ...] = (
-    "name",
-    "goal",
-    "success",
-    "plan_seconds",
-    "costs",
-    "rejected",
-    "dt",
-    "q",
-    "gripper",
-    "ee",
-    "objects",
-    "end",
-)
-
-
-def plan_skill(
-    task: str,
-    skills,
-    skill: str,
-    seed: int = 1000,
-    *,
-    scene: Optional["Scene"] = None,
-    start: Optional[Dict[str, Any]] = None,
-    goal: bool = True,
-    demonstrations: Optional[Demonstrations] = None,
-    config: Optional[PlannerConfig] = None,
-    **planner: Any,
-) -> Dict[str, Any]:
-    """Plans one ``skill`` of ``task`` with ``skills`` (the next skill's model as the goal
-    term unless ``goal=False``) on the placement of ``seed`` (or ``scene``), from ``start``
-    (the ``"end"`` of a previous plan, so that skills chain) or from the task's start pose
-    with the gripper open. The plan is rolled out with the planner's kinematic replica of
-    grasping and mating, not run in rapier (:func:`run_task` does that).
-
-    ``planner``: any of :data:`PLANNER_KEYS`.
-
-    Returns a dict (:data:`PLAN_KEYS`): ``name``, ``goal`` (the goal skill or ``None``),
-    ``success`` (the skill did its job), ``plan_seconds``, ``costs`` (per iteration),
-    ``rejected`` (samples by reason), ``dt`` (s per step), ``q`` ``(n, dof)``, ``gripper``
-    ``(n,)`` bool (closed), ``ee`` ``(n, 4, 4)`` (the grasp frame), ``objects`` ``(n,
-    n_objects, 4, 4)``, and ``end``: ``{"q", "gripper", "objects", "grasp", "mated",
-    "jaw"}`` (``grasp`` the held object in the grasp frame, or ``None``). Raises
-    :class:`~skillplan.InfeasibleError` when every sample is rejected within the budget.
-    """
-    task = _task(task)
-    demos = _skills_and_demos(task, skills, demonstrations)
-    if start is not None:
-        try:
-            start = (
-                [float(v) for v in np.asarray(start["q"], dtype=np.float64).ravel()],
-                bool(start["gripper"]),
-                np.ascontiguousarray(start["objects"], dtype=np.float64),
-                None
-                if start["grasp"] is None
-                else np.ascontiguousarray(start["grasp"], dtype=np.float64),
-                bool(start["mated"]),
-                float(start["jaw"]),
-            )
-        except (KeyError, TypeError) as e:
-            raise ValueError(
-                "start must be the 'end' of a plan: a dict with q, gripper, objects, grasp, "
-                f"mated, jaw ({e})"
-            ) from None
-    out = demos._native.plan_skill(
-        skills._native,
-        str(skill),
-        check_seed(seed),
-        scene=_task_scene(scene),
-        start=start,
-        goal=bool(goal),
-        **_planner(_settings(config, planner)),
-    )
-    q, gripper, objects, grasp, mated, jaw = out["end"]
-    out["end"] = {
-        "q": np.asarray(q),
-        "gripper": gripper,
-        "objects": objects,
-        "grasp": grasp,
-        "mated": mated,
-        "jaw": jaw,
-    }
-    return out
-
-
-def _median(values: Sequence[float]) -> Optional[float]:
-    v = [x for x in values if x is not None]
-    return float(np.median(v)) if v else None
-
-
-def summarize(task: str, trials: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
-    """Per skill of ``task`` over ``trials``: ``name``, ``attempted``, ``succeeded``,
-    medians ``position_error`` (m), ``angle_error`` (rad) and ``plan_seconds`` over the
-    trials that attempted it (``None`` if none did)."""
-    names = task_skills(task)
-    out = []
-    for name in names:
-        done = [s for t in trials for s in t["skills"] if s["name"] == name]
-        out.append(
-            {
-                "name": name,
-                "attempted": len(done),
-                "succeeded": sum(bool(s["success"]) for s in done),
-                "position_error": _median([s["position_error"] for s in done]),
-                "angle_error": _median([s["angle_error"] for s in done]),
-                "plan_seconds": _median([s["plan_seconds"] for s in done]),
-            }
+        raise ValueError(
+            f"skills must be a SkillLibrary (from arm.learn), got {type(skills).__name__}"
         )
-    return out
-
-
-def task_skills(task: str) -> List[str]:
-    """The skills of ``task``, in order."""
-    return list(_native.arm_task_skills(_task(task)))
-
-
-def trials(
-    task: str,
-    n_trials: int = 10,
-    seed: int = 1000,
-    *,
-    skills=None,
-    demonstrations: Optional[Demonstrations] = None,
-    progress: bool = False,
-    plots: Optional[PathLike] = None,
-    mcap: Optional[PathLike] = None,
-    retries: int = 0,
-    config: Optional[PlannerConfig] = None,
-    **planner: Any,
-) -> Dict[str, Any]:
-    """The paper's arm experiment: learn ``task``'s skills (unless ``skills`` is given) from
-    ``demonstrations`` (default: the built-in ones), then ``n_trials`` trials on the novel
-    placements of seeds ``seed, seed + 1, ...`` (:func:`run_task`, with ``retries`` and
-    ``planner``'s settings, e.g. ``beta=0``).
-
-    Returns ``{"task", "trials": [...], "success_rate", "skills": summarize(...),
-    "seconds"}``. ``progress`` shows a tqdm bar on stderr. ``plots`` (a folder) receives the
-    paper's two figures, from a run of the first placement planned as in the paper
-    (:data:`FIGURE_PLANNER`: 30 iterations, alpha 0.75, each skill with its goal):
-    ``<task>_costs.png`` (cost per iteration per skill) and ``<task>_distance.png`` (the
-    grasp frame's distance to each skill's object over time); needs matplotlib. That run
-    is returned as ``"figure_trial"`` and does not count among the trials. ``mcap`` (a
-    folder) receives each trial's log as ``<task>_<seed>.mcap`` (:func:`run_task`).
-    """
-    planner = _settings(config, planner)
-    import time
-
-    task = _task(task)
-    n_trials = check_int(n_trials, "n_trials", 1)
-    seed = check_seed(seed)
-    demos = _demos(task, demonstrations)
-    if skills is None:
-        skills = learn(task, demos)
-    t0 = time.perf_counter()
-    bar = progress_bar(n_trials, progress, "trial")
-    runs = []
-    try:
-        for i in range(n_trials):
-            log = None
-            if mcap is not None:
-                os.makedirs(os.fspath(mcap), exist_ok=True)
-                log = os.path.join(os.fspath(mcap), f"{task}_{seed + i}.mcap")
-            runs.append(
-                run_task(
-                    task,
-                    skills,
-                    seed + i,
-                    demonstrations=demos,
-                    mcap=log,
-                    retries=retries,
-                    **planner,
-                )
-            )
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(success=sum(r["success"] for r in runs))
-    finally:
-        if bar is not None:
-            bar.close()
-    out = {
-        "task": task,
-        "trials": runs,
-        "success_rate": sum(bool(r["success"]) for r in runs) / len(runs),
-        "skills": summarize(task, runs),
-        "seconds": time.perf_counter() - t0,
-    }
-    if plots is not None:
-        figure = dict(planner, **FIGURE_PLANNER)
-        fig_run = run_task(task, skills, seed, demonstrations=demos, distances=True, **figure)
-        os.makedirs(os.fspath(plots), exist_ok=True)
-        plot_costs(fig_run, os.path.join(os.fspath(plots), f"{task}_costs.png"))
-        plot_distances(fig_run, os.path.join(os.fspath(plots), f"{task}_distance.png"))
-        out["figure_trial"] = fig_run
-    return out
-
-
-def plot_costs(trial: Dict[str, Any], path: Optional[PathLike] = None):
-    """Cost per CEM iteration of each skill of one trial (:func:`run_task`), one curve per
-    skill; written to ``path`` (PNG or SVG) if given. Returns the matplotlib ``Figure``."""
-    from .needle import _import_matplotlib
-
-    Figure, FigureCanvasAgg = _import_matplotlib()
-    fig = Figure(figsize=(6.0, 4.0), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    for s in trial["skills"]:
-        if s["costs"]:
-            ax.plot(range(1, len(s["costs"]) + 1), s["costs"], marker=".", label=s["name"])
-    ax.set_xlabel("iteration")
-    # Costs of different skills differ by orders of magnitude (a few hundred to 1e20).
-    ax.set_yscale("symlog")
-    ax.set_ylabel("cost (symlog)")
-    ax.set_title(f"{trial['task']}: cost per iteration (seed {trial['seed']})")
-    if ax.lines:
-        ax.legend()
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(os.fspath(path))
-    return fig
-
-
-def plot_distances(trial: Dict[str, Any], path: Optional[PathLike] = None):
-    """The grasp frame's distance to each skill's object over time for one trial run with
-    ``distances=True`` (:func:`run_task`), ``trial["dt"]`` s a step. Written to ``path``
-    if given; returns the matplotlib ``Figure``."""
-    dt = float(trial["dt"])
-    from .needle import _import_matplotlib
-
-    Figure, FigureCanvasAgg = _import_matplotlib()
-    fig = Figure(figsize=(6.0, 4.0), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    t = 0.0
-    for s in trial["skills"]:
-        d = s.get("distance") or []
-        if d:
-            ts = t + dt * np.arange(1, len(d) + 1)
-            ax.plot(ts, d, label=s["name"])
-        t += dt * s["steps"]
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("grasp frame to the skill's object frame (m)")
-    ax.set_title(f"{trial['task']}: end effector to object (seed {trial['seed']})")
-    if ax.lines:
-        ax.legend()
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(os.fspath(path))
-    return fig
+    return skills._native
 
 
 # ---------------------------------------------------------------------------------------
@@ -1499,26 +1096,40 @@ class Recording:
         return f"Recording(task={self._task.name!r}, steps={len(self)})"
 
 
-def learn_recordings(
-    task: Union[Task, str], recordings: Sequence[Recording], seed: int = 0, n_components: int = 3
-):
-    """A :class:`~skillplan.SkillLibrary` with one skill model per skill of ``task``'s chain,
-    learned from the segments of ``recordings`` (:class:`Recording`, all of ``task``), EM
-    seeded by ``seed``."""
-    from ._skill import SkillLibrary
-
-    task = _spec(task)
-    recs = list(recordings)
+def _recordings(task: Task, recordings: Any) -> List["_native.NativeRecording"]:
+    """The native recordings of ``recordings``, each a :class:`Recording` of ``task``."""
+    if isinstance(recordings, Recording):
+        raise ValueError("recordings must be a list of Recording, not one Recording")
+    try:
+        recs = list(recordings)
+    except TypeError:
+        raise ValueError(
+            f"recordings must be a list of Recording, got {type(recordings).__name__}"
+        ) from None
     if not recs:
         raise ValueError("recordings: none given")
     for i, r in enumerate(recs):
         if not isinstance(r, Recording):
             raise ValueError(f"recordings[{i}] must be a Recording, got {type(r).__name__}")
+    return [r.native for r in recs]
+
+
+def learn(
+    task: Union[Task, str], recordings: Sequence[Recording], seed: int = 0, n_components: int = 3
+):
+    """A :class:`~skillplan.SkillLibrary` with one skill model per skill of ``task``'s chain
+    (a GMM of ``n_components`` components over the skill's features in the spec), learned
+    from the segments of ``recordings`` (:class:`Recording`, all of ``task``; e.g. from
+    :func:`demonstrations`, :meth:`Recording.from_arrays` or :meth:`Recording.from_mcap`),
+    EM seeded by ``seed``."""
+    from ._skill import SkillLibrary
+
+    task = _spec(task)
     native = _native.learn_recordings(
         task.native,
-        [r.native for r in recs],
-        check_seed(seed),
-        check_int(n_components, "n_components", 1),
+        _recordings(task, recordings),
+        _seed(seed, "seed"),
+        _count(n_components, "n_components", 1),
     )
     return SkillLibrary._wrap(native)
 
@@ -1529,56 +1140,45 @@ def plan(
     recordings: Sequence[Recording],
     seed: int,
     *,
-    n_samples: Optional[int] = None,
-    n_iter: Optional[int] = None,
-    plan_seed: int = 0,
-    effects: bool = True,
+    config: Optional[PlannerConfig] = None,
 ) -> Dict[str, Any]:
     """``task``'s chain planned from its spec alone on the random scene of ``seed`` (the
     spec's placement ranges): each skill with ``skills`` (a :class:`~skillplan.SkillLibrary`
-    learned from ``recordings``, e.g. by :func:`learn`), its search started where its
-    segments of ``recordings`` ended, the next skill's model as its goal. Planned in the
-    spec's kinematic world, not executed in the physics (that is still the built-in tasks'
-    :func:`run_task`).
+    learned from ``recordings``, e.g. by :func:`learn`), its search started as
+    ``config.search_start`` says (:class:`PlannerConfig`; by default where its segments of
+    ``recordings`` ended), the next skill's model as its goal. Planned in the spec's
+    kinematic world only, not executed in the physics (:func:`run` does that). ``config``'s
+    ``alpha`` and ``beta`` must be left ``None`` here.
 
     Returns ``{"task", "seed", "completed", "failure", "skills": [{"name", "goal", "costs",
     "q" (n, dof), "gripper" (n,) bool, "ee" (n, 4, 4), "held" (the object held at the end or
     None), "done" (whether the skill's ``done`` literals hold at its end)}]}``.
     """
     task = _spec(task)
-    recs = list(recordings)
-    for i, r in enumerate(recs):
-        if not isinstance(r, Recording):
-            raise ValueError(f"recordings[{i}] must be a Recording, got {type(r).__name__}")
-    return _native.plan_task(
-        task.native,
-        skills._native,
-        [r.native for r in recs],
-        check_seed(seed),
-        n_samples=None if n_samples is None else check_int(n_samples, "n_samples", 2),
-        n_iter=None if n_iter is None else check_int(n_iter, "n_iter", 1),
-        plan_seed=check_seed(plan_seed),
-        effects=bool(effects),
-    )
+    lib = _library(skills)
+    recs = _recordings(task, recordings)
+    kw = _config(config)._native()
+    return _native.plan_task(task.native, lib, recs, _seed(seed, "seed"), **kw)
 
 
-__all__ += ["Recording", "learn_recordings", "plan"]
-
-
-def demonstrations(task: Union[Task, str], n: int = 4, seed: int = 11) -> List[Recording]:
-    """``n`` scripted demonstrations of a shipped task (``"assembly"`` or ``"workshop"``)
-    from ``seed``, as :class:`Recording` of its spec: what a user's own recordings would be
-    (the demonstrator is a data generator; nothing downstream knows it)."""
+def demonstrations(
+    task: Union[Task, str], n: int = BUILTIN_DEMONSTRATIONS[0], seed: int = BUILTIN_DEMONSTRATIONS[1]
+) -> List[Recording]:
+    """``n`` scripted demonstrations of a shipped task (``"assembly"`` or ``"workshop"``,
+    :data:`TASKS`) from ``seed``, as :class:`Recording` of its spec, made through the path a
+    user's arrays take (:meth:`Recording.from_arrays`): what a user's own recordings would
+    be (the demonstrator is a data generator; nothing downstream knows it). The same seed
+    gives the same recordings. ``Recording.to_mcap`` writes them as ROS 2 logs."""
     task = _spec(task)
     if task.name not in TASKS:
         raise ValueError(
-            f"the built-in demonstrator knows the tasks {list(TASKS)}, not {task.name!r}; "
-            "record your own demonstrations (Recording.from_arrays / from_mcap)"
+            f"task: the scripted demonstrator knows the tasks {list(TASKS)}, not "
+            f"{task.name!r}; record your own demonstrations (Recording.from_arrays / from_mcap)"
         )
-    demos = _native.NativeArmDemonstrations(
-        task.name, check_int(n, "n", 1), check_seed(seed)
+    recs = _native.demonstration_recordings(
+        task.native, _count(n, "n", 1), _seed(seed, "seed")
     )
-    return [Recording(r, task) for r in _native.demonstration_recordings(task.native, demos)]
+    return [Recording(r, task) for r in recs]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1737,6 +1337,13 @@ class TrialResult:
 def _scene_poses(task: Task, scene: Any) -> Optional[np.ndarray]:
     if scene is None:
         return None
+    if isinstance(scene, Scene):
+        names = scene.object_names
+        if names != task.objects:
+            raise ValueError(
+                f"scene has the objects {names}, task {task.name!r} has {task.objects}"
+            )
+        return np.ascontiguousarray(np.stack([p for _, _, p in scene.objects]), dtype=np.float64)
     if isinstance(scene, Mapping):
         missing = [o for o in task.objects if o not in scene]
         extra = [k for k in scene if k not in task.objects]
@@ -1746,59 +1353,14 @@ def _scene_poses(task: Task, scene: Any) -> Optional[np.ndarray]:
                 + (f"missing {missing}" if missing else f"unknown {extra}")
             )
         scene = [scene[o] for o in task.objects]
-    return np.ascontiguousarray(scene, dtype=np.float64)
+    try:
+        return np.ascontiguousarray(scene, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"scene must be object poses (n_objects, 4, 4): {e}") from None
 
 
-def run(
-    task: Union[Task, str],
-    skills,
-    recordings: Sequence[Recording],
-    seed: int = 1000,
-    *,
-    scene: Any = None,
-    config: Optional[PlannerConfig] = None,
-    retries: int = 0,
-    closed_loop: bool = True,
-    trace: bool = False,
-    mcap: Optional[PathLike] = None,
-) -> TrialResult:
-    """One trial of ``task`` from its spec alone, in the rapier physics: the random scene of
-    ``seed`` (the spec's placement ranges) or ``scene`` (object poses ``(n_objects, 4, 4)``,
-    or a dict name -> pose); each skill planned with ``skills`` (learned from
-    ``recordings``, e.g. by :func:`learn`), its search started where its segments of
-    ``recordings`` ended, the next skill's model as its goal term; executed in the physics
-    at once, and the next skill planned from what the physics shows (``closed_loop=False``
-    plans from the planner's own kinematic world and runs the whole trajectory at the end).
-
-    ``config``: the planner (:class:`PlannerConfig`; ``search_start`` must be ``learned``).
-    ``retries``: a plan whose planned end misses its skill's ``done`` literals is planned
-    again on fresh random streams up to this many times (0, the default, as the paper).
-    ``trace`` keeps every object's pose per step (:attr:`TrialResult.objects`); ``mcap``
-    (a path) writes the trial as a ROS 2 MCAP recording (Foxglove opens it;
-    :meth:`Recording.from_mcap` reads it back).
-    """
-    task = _spec(task)
-    recs = list(recordings)
-    for i, r in enumerate(recs):
-        if not isinstance(r, Recording):
-            raise ValueError(f"recordings[{i}] must be a Recording, got {type(r).__name__}")
-    settings = _planner(_settings(config, {}))
-    if settings.pop("search_start", "learned") != "learned":
-        raise ValueError("arm.run starts every search from the demonstrations: search_start must be 'learned'")
-    if not isinstance(closed_loop, (bool, np.bool_)):
-        raise ValueError(f"closed_loop must be True or False, got {closed_loop!r}")
-    out = _native.run_trial(
-        task.native,
-        skills._native,
-        [r.native for r in recs],
-        check_seed(seed),
-        objects=_scene_poses(task, scene),
-        retries=check_int(retries, "retries", 0),
-        closed_loop=bool(closed_loop),
-        trace=bool(trace or mcap is not None),
-        **settings,
-    )
-    result = TrialResult(
+def _trial(out: Dict[str, Any]) -> TrialResult:
+    return TrialResult(
         task=out["task"],
         seed=out["seed"],
         success=out["success"],
@@ -1835,9 +1397,198 @@ def run(
             for s in out["skills"]
         ],
     )
+
+
+def run(
+    task: Union[Task, str],
+    skills,
+    recordings: Sequence[Recording],
+    seed: int = 1000,
+    *,
+    scene: Any = None,
+    config: Optional[PlannerConfig] = None,
+    retries: int = 0,
+    closed_loop: bool = True,
+    trace: bool = False,
+    mcap: Optional[PathLike] = None,
+) -> TrialResult:
+    """One trial of ``task`` from its spec alone, in the rapier physics: the random scene of
+    ``seed`` (the spec's placement ranges) or ``scene`` (object poses ``(n_objects, 4, 4)``,
+    a dict name -> pose, or a :class:`Scene` with the task's objects, e.g.
+    :meth:`Scene.from_task`); each skill planned with ``skills`` (learned from
+    ``recordings``, e.g. by :func:`learn`), its search started where its segments of
+    ``recordings`` ended (or, with ``config.search_start="broad"``, the broad ablation), the
+    next skill's model as its goal term; executed in the physics at once, and the next skill
+    planned from what the physics shows (``closed_loop=False`` plans from the planner's own
+    kinematic world and runs the whole trajectory at the end).
+
+    ``config``: the planner (:class:`PlannerConfig`; default ``PlannerConfig()``).
+    ``retries``: a plan whose planned end misses its skill's ``done`` literals is planned
+    again on fresh random streams up to this many times (0, the default, as the paper).
+    ``trace`` keeps every object's pose per step (:attr:`TrialResult.objects`); ``mcap``
+    (a path) writes the trial as a ROS 2 MCAP recording (Foxglove opens it;
+    :meth:`Recording.from_mcap` reads it back). Bad input raises ``ValueError`` naming the
+    argument.
+    """
+    task = _spec(task)
+    lib = _library(skills)
+    recs = _recordings(task, recordings)
+    kw = _config(config)._native()
+    out = _native.run_trial(
+        task.native,
+        lib,
+        recs,
+        _seed(seed, "seed"),
+        objects=_scene_poses(task, scene),
+        retries=_count(retries, "retries", 0),
+        closed_loop=_flag(closed_loop, "closed_loop"),
+        trace=_flag(trace, "trace") or mcap is not None,
+        **kw,
+    )
+    result = _trial(out)
     if mcap is not None:
         result.recording(task).to_mcap(mcap)
     return result
+
+
+def trials(
+    task: Union[Task, str],
+    skills,
+    recordings: Sequence[Recording],
+    seeds: Iterable[int],
+    *,
+    config: Optional[PlannerConfig] = None,
+    retries: int = 0,
+    closed_loop: bool = True,
+    progress: Union[None, bool, Callable[[TrialResult], Any]] = None,
+    mcap: Optional[PathLike] = None,
+) -> List[TrialResult]:
+    """One :func:`run` of ``task`` per seed of ``seeds`` (e.g. ``range(1000, 1020)``), in
+    order, with the same ``config``, ``retries`` and ``closed_loop``; see :func:`summarize`
+    for the totals.
+
+    ``progress``: ``True`` shows a tqdm bar on stderr (trials and successes so far); a
+    callable is called with each :class:`TrialResult` as it finishes. ``mcap`` (a folder,
+    made if missing) receives each trial as ``<task>_<seed>.mcap`` (:func:`run`).
+    """
+    task = _spec(task)
+    if isinstance(seeds, (int, np.integer, str, bytes)):
+        raise ValueError(
+            f"seeds must be a sequence of int seeds (e.g. range(1000, 1010)), got {seeds!r}"
+        )
+    try:
+        seeds = list(seeds)
+    except TypeError:
+        raise ValueError(
+            f"seeds must be a sequence of int seeds, got {type(seeds).__name__}"
+        ) from None
+    if not seeds:
+        raise ValueError("seeds: none given")
+    seeds = [_seed(s, f"seeds[{i}]") for i, s in enumerate(seeds)]
+    config = _config(config)
+    _library(skills)
+    _recordings(task, recordings)
+    retries = _count(retries, "retries", 0)
+    closed_loop = _flag(closed_loop, "closed_loop")
+    callback = None
+    if callable(progress):
+        callback = progress
+    elif progress is not None:
+        progress = _flag(progress, "progress")
+    folder = None if mcap is None else os.fspath(mcap)
+    if folder is not None:
+        os.makedirs(folder, exist_ok=True)
+    bar = progress_bar(len(seeds), progress is True, "trial")
+    out: List[TrialResult] = []
+    try:
+        for s in seeds:
+            t = run(
+                task,
+                skills,
+                recordings,
+                s,
+                config=config,
+                retries=retries,
+                closed_loop=closed_loop,
+                mcap=None if folder is None else os.path.join(folder, f"{task.name}_{s}.mcap"),
+            )
+            out.append(t)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(success=sum(x.success for x in out))
+            if callback is not None:
+                callback(t)
+    finally:
+        if bar is not None:
+            bar.close()
+    return out
+
+
+def _median(values: Sequence[float]) -> Optional[float]:
+    return float(np.median(values)) if len(values) else None
+
+
+def _p90(values: Sequence[float]) -> Optional[float]:
+    """The 90th percentile by nearest rank (the benchmark's and the README's)."""
+    if not len(values):
+        return None
+    v = sorted(values)
+    k = min(max(math.ceil(0.9 * len(v)), 1), len(v))
+    return float(v[k - 1])
+
+
+def summarize(trials: Sequence[TrialResult], task: Union[Task, str, None] = None) -> Dict[str, Any]:
+    """The totals of ``trials`` (:class:`TrialResult`, e.g. from :func:`trials`), plain
+    JSON-able data:
+
+    ``n``, ``successes``, ``success_rate``; ``trials_with_collisions``,
+    ``trials_knocked_over``; ``median_plan_seconds`` (a trial's planning time, median over
+    the trials); ``median_skill_plan_seconds`` and ``p90_skill_plan_seconds`` (a skill's
+    planning time over every skill of every trial; 90th percentile by nearest rank); and
+    ``skills``, per skill ``{"name", "attempted", "done", "median_plan_seconds",
+    "p90_plan_seconds"}`` (``None`` where no trial attempted it), in the order of ``task``'s
+    chain if given, else in the order the trials ran them.
+    """
+    ts = list(trials)
+    if not ts:
+        raise ValueError("trials: none given")
+    for i, t in enumerate(ts):
+        if not isinstance(t, TrialResult):
+            raise ValueError(f"trials[{i}] must be a TrialResult, got {type(t).__name__}")
+    if task is not None:
+        names = _spec(task).chain
+    else:
+        names = []
+    for t in ts:
+        for s in t.skills:
+            if s.name not in names:
+                names.append(s.name)
+    skills = []
+    for name in names:
+        runs = [s for t in ts for s in t.skills if s.name == name]
+        secs = [s.plan_seconds for s in runs]
+        skills.append(
+            {
+                "name": name,
+                "attempted": len(runs),
+                "done": sum(bool(s.done) for s in runs),
+                "median_plan_seconds": _median(secs),
+                "p90_plan_seconds": _p90(secs),
+            }
+        )
+    per_skill = [s.plan_seconds for t in ts for s in t.skills]
+    ok = sum(bool(t.success) for t in ts)
+    return {
+        "n": len(ts),
+        "successes": ok,
+        "success_rate": ok / len(ts),
+        "trials_with_collisions": sum(t.collisions > 0 for t in ts),
+        "trials_knocked_over": sum(bool(t.knocked_over) for t in ts),
+        "median_plan_seconds": _median([t.plan_seconds for t in ts]),
+        "median_skill_plan_seconds": _median(per_skill),
+        "p90_skill_plan_seconds": _p90(per_skill),
+        "skills": skills,
+    }
 
 
 def plot_trial(trial: TrialResult, path: Optional[PathLike] = None):

@@ -10,12 +10,10 @@ Commands (see the design notes; their JSON is a contract)::
                           [--mcap OUT.mcap]
     skillplan needle table [--skills SKILLS.json | --data DATA_DIR] [--levels 10]
                            [--obstacles 2] [--seed N] [--methods ...] [--json] [--plots DIR]
-    skillplan arm assembly [--trials N] [--seed N] [--beta B] [--retries N] [--start S] [--no-effects] [--json]
-                           [--plots DIR] [--mcap DIR]
-    skillplan arm workshop [--trials N] [--seed N] [--beta B] [--retries N] [--start S] [--no-effects] [--json]
-                           [--plots DIR] [--mcap DIR]
-    skillplan arm run TASK [--demos DIR] [--trials N] [--seed N] [--beta B] [--retries N]
-                      [--no-effects] [--open-loop] [--json] [--plots DIR] [--mcap DIR]
+    skillplan arm run TASK [--demos DIR] [--trials N] [--seed N] [--beta B] [--broad] [--no-effects]
+                      [--retries N] [--open-loop] [--json] [--plots DIR] [--mcap DIR]
+    skillplan arm assembly [OPTIONS]      the same as: skillplan arm run assembly [OPTIONS]
+    skillplan arm workshop [OPTIONS]      the same as: skillplan arm run workshop [OPTIONS]
     skillplan record convert IN OUT [--level LEVEL_FILE]     trial CSV <-> MCAP
     skillplan record arm-demos TASK OUT_DIR [-n N] [--seed N]
 
@@ -30,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -172,68 +169,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     arm = commands.add_parser(
         "arm",
-        help="the arm tasks (assembly, workshop)",
-        description="The arm tasks: learn from demonstrations, then plan novel placements.",
+        help="the arm tasks: trials of a task spec (assembly, workshop or yours)",
+        description=(
+            "The arm tasks from their spec: learn the skills from demonstrations, then plan "
+            "and run trials on novel scenes in rapier. 'arm assembly ...' and 'arm workshop "
+            "...' are the same as 'arm run assembly ...' and 'arm run workshop ...'."
+        ),
     )
     arm.set_defaults(func=lambda args: _help(arm))
     arm_sub = arm.add_subparsers(dest="arm_command", metavar="COMMAND")
-    for task, what in (
-        ("assembly", "link onto node with the WAM"),
-        ("workshop", "sander over the vise with the UR5"),
-    ):
-        tp = arm_sub.add_parser(
-            task,
-            help=f"the {task} task ({what})",
-            description=(
-                f"The {task} task ({what}): learn the skills from the built-in "
-                "demonstrations, then plan and run N trials on novel placements (trial i "
-                "has seed SEED + i); prints a table per skill."
-            ),
-        )
-        tp.add_argument("--trials", type=_pos_int, default=10, metavar="N", help="trials (default 10)")
-        tp.add_argument("--seed", type=_nonneg_int, default=1000, help="seed of the first placement (default 1000)")
-        tp.add_argument("--json", action="store_true", help="print the result as JSON")
-        tp.add_argument(
-            "--beta",
-            type=_nonneg_float,
-            default=1.0,
-            help="weight of the goal term (default 1; 0 plans each skill without the next one's model)",
-        )
-        tp.add_argument(
-            "--plots",
-            metavar="DIR",
-            help="write the paper's figures (cost per iteration over 30 iterations with alpha "
-            "0.75; grasp frame to object over time), from the first placement",
-        )
-        tp.add_argument(
-            "--retries",
-            type=_nonneg_int,
-            default=0,
-            metavar="N",
-            help="plan a skill again (fresh random streams) up to N times when its plan does not "
-            "do its job (default 0: once, as in the paper)",
-        )
-        tp.add_argument(
-            "--mcap",
-            metavar="DIR",
-            help="write each trial's run as an MCAP log (ROS 2 messages; opens in Foxglove): "
-            f"DIR/{task}_<seed>.mcap",
-        )
-        tp.add_argument(
-            "--start",
-            choices=("learned", "hint", "broad"),
-            default="learned",
-            help="where each skill's search starts: learned from the demonstrations (default), "
-            "hint (hand-computed geometry, the old start), broad (the skill's start pose, wide)",
-        )
-        tp.add_argument(
-            "--no-effects",
-            dest="effects",
-            action="store_false",
-            help="do not reject samples that miss a skill's declared effects",
-        )
-        tp.set_defaults(func=_arm_task, task=task)
-
     ar = arm_sub.add_parser(
         "run",
         help="trials of a task from its spec file (or a shipped task), run in rapier",
@@ -245,42 +189,24 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     ar.add_argument("task", metavar="TASK", help="a task spec file, or assembly / workshop")
-    ar.add_argument(
-        "--demos",
-        metavar="DIR",
-        help="the demonstrations: a folder of MCAP recordings (ROS 2: /joint_states, objects "
-        "on /tf); default for a shipped task: its 4 scripted demonstrations (seed 11)",
-    )
-    ar.add_argument("--trials", type=_pos_int, default=10, metavar="N", help="trials (default 10)")
-    ar.add_argument("--seed", type=_nonneg_int, default=1000, help="seed of the first scene (default 1000)")
-    ar.add_argument(
-        "--beta", type=_nonneg_float, default=1.0,
-        help="weight of the goal term (default 1; 0 plans without the next skill's model)",
-    )  # fmt: skip
-    ar.add_argument(
-        "--retries", type=_nonneg_int, default=0, metavar="N",
-        help="plan a skill again (fresh random streams) up to N times when its plan misses "
-        "its done literals (default 0, as in the paper)",
-    )  # fmt: skip
-    ar.add_argument(
-        "--no-effects", dest="effects", action="store_false",
-        help="do not reject samples that miss a skill's declared effects",
-    )  # fmt: skip
-    ar.add_argument(
-        "--open-loop", dest="closed_loop", action="store_false",
-        help="plan every skill in the planner's own world and run the whole trajectory at "
-        "the end (default: each skill from the physics' state)",
-    )  # fmt: skip
-    ar.add_argument("--json", action="store_true", help="print the result as JSON")
-    ar.add_argument(
-        "--plots", metavar="DIR",
-        help="write a picture per trial (path from above, costs): DIR/<task>_<seed>.png",
-    )  # fmt: skip
-    ar.add_argument(
-        "--mcap", metavar="DIR",
-        help="write each trial as an MCAP recording (opens in Foxglove): DIR/<task>_<seed>.mcap",
-    )  # fmt: skip
-    ar.set_defaults(func=_arm_run)
+    _arm_run_options(ar)
+    for task, what in (
+        ("assembly", "link onto node with the WAM"),
+        ("workshop", "sander over the vise with the UR5"),
+    ):
+        tp = arm_sub.add_parser(
+            task,
+            help=f"the shipped {task} task ({what}): 'arm run {task}'",
+            description=(
+                f"The shipped {task} task ({what}): the same as 'skillplan arm run {task}' "
+                "with the same options. Skills learned from the demonstrations (default: 4 "
+                "scripted ones, seed 11), then N trials on novel scenes, each skill planned "
+                "and run in rapier from where the physics left the previous one (trial i "
+                "has seed SEED + i)."
+            ),
+        )
+        _arm_run_options(tp)
+        tp.set_defaults(task=task)
 
     record = commands.add_parser(
         "record",
@@ -304,13 +230,27 @@ def build_parser() -> argparse.ArgumentParser:
     cv.set_defaults(func=_record_convert)
     ad = record_sub.add_parser(
         "arm-demos",
-        help="save the arm's scripted demonstrations as MCAP logs",
-        description="Run the scripted demonstrator of TASK and save each demonstration as OUT_DIR/<task>_<seed>_<i>.mcap.",
+        help="save a shipped arm task's scripted demonstrations as MCAP recordings",
+        description=(
+            "The scripted demonstrations of a shipped arm task (skillplan.arm.demonstrations), "
+            "each written as a ROS 2 MCAP recording (Recording.to_mcap: /joint_states, "
+            "objects on /tf, /gripper/command) to OUT_DIR/<task>_<seed>_<i>.mcap; "
+            "'skillplan arm run TASK --demos OUT_DIR' learns from them. The defaults are "
+            "the demonstrations 'arm run' uses without --demos."
+        ),
     )
+    from .arm import BUILTIN_DEMONSTRATIONS as demos
+
     ad.add_argument("task", choices=("assembly", "workshop"), metavar="TASK", help="assembly or workshop")
     ad.add_argument("output", metavar="OUT_DIR", help="folder to write")
-    ad.add_argument("-n", type=_pos_int, default=4, metavar="N", help="demonstrations (default 4)")
-    ad.add_argument("--seed", type=_nonneg_int, default=0, help="seed (default 0)")
+    ad.add_argument(
+        "-n", type=_pos_int, default=demos[0], metavar="N",
+        help=f"demonstrations (default {demos[0]})",
+    )  # fmt: skip
+    ad.add_argument(
+        "--seed", type=_nonneg_int, default=demos[1],
+        help=f"seed of the demonstrations (default {demos[1]})",
+    )  # fmt: skip
     ad.set_defaults(func=_record_arm_demos)
     return parser
 
@@ -332,10 +272,16 @@ def _record_convert(args: argparse.Namespace) -> int:
 
 
 def _record_arm_demos(args: argparse.Namespace) -> int:
-    from . import record
+    import os
 
-    for p in record.write_arm_demonstrations(args.output, args.task, n=args.n, seed=args.seed):
-        print(f"wrote {p}")
+    from . import arm
+
+    recordings = arm.demonstrations(arm.Task.builtin(args.task), n=args.n, seed=args.seed)
+    os.makedirs(args.output, exist_ok=True)
+    for i, rec in enumerate(recordings):
+        p = os.path.join(args.output, f"{args.task}_{args.seed}_{i}.mcap")
+        rec.to_mcap(p)
+        print(f"wrote {p} ({len(rec)} steps)")
     return 0
 
 
@@ -611,24 +557,73 @@ def _needle_table(args: argparse.Namespace) -> int:
     return 0
 
 
-def _fmt(v: Optional[float], scale: float, spec: str) -> str:
-    return "-" if v is None else format(scale * v, spec)
+def _arm_run_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``arm run`` (and of its shorthands ``arm assembly|workshop``)."""
+    from .arm import BUILTIN_DEMONSTRATIONS
+
+    n_demos, demo_seed = BUILTIN_DEMONSTRATIONS
+    p.add_argument(
+        "--demos",
+        metavar="DIR",
+        help="the demonstrations: a folder of MCAP recordings (ROS 2: /joint_states, objects "
+        f"on /tf); default for a shipped task: its {n_demos} scripted demonstrations (seed "
+        f"{demo_seed}; 'skillplan record arm-demos' writes them)",
+    )
+    p.add_argument("--trials", type=_pos_int, default=10, metavar="N", help="trials (default 10)")
+    p.add_argument("--seed", type=_nonneg_int, default=1000, help="seed of the first scene (default 1000)")
+    p.add_argument(
+        "--beta", type=_nonneg_float, default=1.0,
+        help="weight of the goal term (default 1; 0 plans without the next skill's model)",
+    )  # fmt: skip
+    p.add_argument(
+        "--broad", dest="start", action="store_const", const="broad", default="learned",
+        help="start each skill's search broad (every waypoint at the skill's start pose, "
+        "spread 0.15 m / 0.5 rad: the ablation) instead of where the demonstrations ended "
+        "(the default, learned)",
+    )  # fmt: skip
+    p.add_argument(
+        "--retries", type=_nonneg_int, default=0, metavar="N",
+        help="plan a skill again (fresh random streams) up to N times when its plan misses "
+        "its done literals (default 0, as in the paper)",
+    )  # fmt: skip
+    p.add_argument(
+        "--no-effects", dest="effects", action="store_false",
+        help="do not reject samples that miss a skill's declared effects",
+    )  # fmt: skip
+    p.add_argument(
+        "--open-loop", dest="closed_loop", action="store_false",
+        help="plan every skill in the planner's own world and run the whole trajectory at "
+        "the end (default: each skill from the physics' state)",
+    )  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument(
+        "--plots", metavar="DIR",
+        help="write a picture per trial (path from above, costs): DIR/<task>_<seed>.png",
+    )  # fmt: skip
+    p.add_argument(
+        "--mcap", metavar="DIR",
+        help="write each trial as an MCAP recording (opens in Foxglove): DIR/<task>_<seed>.mcap",
+    )  # fmt: skip
+    p.set_defaults(func=_arm_run)
 
 
-def format_arm_table(result: Dict[str, Any]) -> str:
-    """The per-skill table of an arm experiment (:func:`skillplan.arm.trials`)."""
-    n = len(result["trials"])
-    head = ("skill", "attempted", "succeeded", "pos err mm", "angle err rad", "plan s")
+def _fmt(v: Optional[float], spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def format_arm_table(summary: Dict[str, Any]) -> str:
+    """The per-skill table of :func:`skillplan.arm.summarize`."""
+    n = summary["n"]
+    head = ("skill", "attempted", "done", "plan s median", "plan s 90%")
     rows = [
         (
             s["name"],
             str(s["attempted"]),
-            f"{s['succeeded']}/{n}",
-            _fmt(s["position_error"], 1e3, ".1f"),
-            _fmt(s["angle_error"], 1.0, ".3f"),
-            _fmt(s["plan_seconds"], 1.0, ".2f"),
+            f"{s['done']}/{n}",
+            _fmt(s["median_plan_seconds"], ".2f"),
+            _fmt(s["p90_plan_seconds"], ".2f"),
         )
-        for s in result["skills"]
+        for s in summary["skills"]
     ]
     widths = [max(len(x) for x in col) for col in zip(head, *rows)]
     lines = []
@@ -640,106 +635,21 @@ def format_arm_table(result: Dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def format_arm_trial(trial: Dict[str, Any]) -> str:
-    """One line per arm trial (:func:`skillplan.arm.run_task`): outcome, planning time,
-    each skill with its end errors, or why it failed."""
-    parts = []
-    for s in trial["skills"]:
-        mark = "ok" if s["success"] else "FAIL"
-        if s["position_error"] is not None:
-            what = f"{1e3 * s['position_error']:.1f} mm, {s['angle_error']:.3f} rad"
-        else:
-            what = s["failure"] or "not planned"
-        parts.append(f"{s['name']} {mark} ({what})")
+def format_arm_trial(t) -> str:
+    """One line per trial (:class:`skillplan.arm.TrialResult`): outcome, planning time, each
+    skill done or not, and why it failed."""
+    parts = [f"{s.name} {'ok' if s.done else 'FAIL'}" for s in t.skills]
     extra = []
-    if trial["collisions"]:
-        extra.append(f"{trial['collisions']} collision(s)")
-    if trial["knocked_over"]:
+    if t.collisions:
+        extra.append(f"{t.collisions} collision(s)")
+    if t.knocked_over:
         extra.append("knocked over")
     return (
-        f"seed {trial['seed']}: {'success' if trial['success'] else 'failure'} in "
-        f"{trial['plan_seconds']:.2f} s{'; ' + ', '.join(extra) if extra else ''}: "
-        + "; ".join(parts)
+        f"seed {t.seed}: {'success' if t.success else 'failure'} in {t.plan_seconds:.2f} s: "
+        + ", ".join(parts)
+        + ("" if t.success else f" ({t.failure})")
+        + (f"; {', '.join(extra)}" if extra else "")
     )
-
-
-def _arm_json(result: Dict[str, Any]) -> Dict[str, Any]:
-    keys = (
-        "name",
-        "success",
-        "position_error",
-        "angle_error",
-        "plan_seconds",
-        "costs",
-        "failure",
-    )
-    return {
-        "trials": [
-            {
-                "seed": t["seed"],
-                "success": t["success"],
-                "collisions": t["collisions"],
-                "knocked_over": t["knocked_over"],
-                "plan_seconds": t["plan_seconds"],
-                "skills": [{k: s[k] for k in keys} for s in t["skills"]],
-            }
-            for t in result["trials"]
-        ],
-        "success_rate": result["success_rate"],
-        # Totals: per skill (attempted, succeeded, median errors and planning time) and
-        # over the trials.
-        "skills": result["skills"],
-        "trials_with_collisions": sum(t["collisions"] > 0 for t in result["trials"]),
-        "trials_knocked_over": sum(bool(t["knocked_over"]) for t in result["trials"]),
-        "median_plan_seconds": statistics.median(t["plan_seconds"] for t in result["trials"]),
-    }
-
-
-def _arm_task(args: argparse.Namespace) -> int:
-    from . import arm
-
-    progress = (not args.json) and sys.stderr.isatty()
-    result = arm.trials(
-        args.task,
-        n_trials=args.trials,
-        seed=args.seed,
-        progress=progress,
-        plots=args.plots,
-        mcap=args.mcap,
-        retries=args.retries,
-        beta=args.beta,
-        search_start=args.start,
-        effects=args.effects,
-    )
-    if args.json:
-        print(json.dumps(_arm_json(result), indent=2))
-        return 0
-    n = len(result["trials"])
-    n_demos, demo_seed = arm.BUILTIN_DEMONSTRATIONS
-    last = args.seed + n - 1
-    print(
-        f"{args.task}: {n} trial(s) on novel placements (seeds {args.seed}..{last}); "
-        f"skills learned from {n_demos} built-in demonstrations (seed {demo_seed})"
-        + ("" if args.beta == 1.0 else f"; goal weight {args.beta:g}")
-        + (f"; up to {args.retries} retries per skill" if args.retries else "")
-        + f"; {args.start} search start"
-        + ("" if args.effects else "; declared effects off")
-    )
-    for t in result["trials"]:
-        print(format_arm_trial(t))
-    print(format_arm_table(result))
-    ok = sum(bool(t["success"]) for t in result["trials"])
-    coll = sum(t["collisions"] > 0 for t in result["trials"])
-    knocked = sum(bool(t["knocked_over"]) for t in result["trials"])
-    print(
-        f"task success: {ok}/{n} ({100.0 * result['success_rate']:.0f}%); trials with "
-        f"collisions: {coll}; knocked over: {knocked}; time {result['seconds']:.1f} s"
-    )
-    if args.plots:
-        print(f"wrote figures to {args.plots}")
-    if args.mcap:
-        print(f"wrote {n} MCAP log(s) to {args.mcap}")
-    return 0
 
 
 def _arm_run_task(arg: str):
@@ -759,6 +669,8 @@ def _arm_demos(task, folder: Optional[str]):
     if folder is None:
         n, seed = arm.BUILTIN_DEMONSTRATIONS
         return arm.demonstrations(task, n=n, seed=seed), f"{n} scripted demonstrations (seed {seed})"
+    if not Path(folder).is_dir():
+        raise FileNotFoundError(f"{folder}: no such folder of .mcap recordings")
     files = sorted(Path(folder).glob("*.mcap"))
     if not files:
         raise FileNotFoundError(f"{folder}: no .mcap recordings")
@@ -775,63 +687,74 @@ def _arm_run(args: argparse.Namespace) -> int:
     task = _arm_run_task(args.task)
     recordings, source = _arm_demos(task, args.demos)
     skills = arm.learn(task, recordings)
-    config = arm.PlannerConfig(beta=args.beta, effects=args.effects)
-    for folder in (args.plots, args.mcap):
-        if folder:
-            os.makedirs(folder, exist_ok=True)
+    config = arm.PlannerConfig(beta=args.beta, effects=args.effects, search_start=args.start)
+    if args.plots:
+        from .needle import _import_matplotlib
+
+        _import_matplotlib()  # missing: exit 3 before any trial runs
+        os.makedirs(args.plots, exist_ok=True)
     bar = progress_bar(args.trials, (not args.json) and sys.stderr.isatty(), "trial")
-    trials = []
+    done: List[Any] = []
+
+    def progress(t) -> None:
+        done.append(t)
+        if args.plots:
+            arm.plot_trial(t, os.path.join(args.plots, f"{task.name}_{t.seed}.png"))
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(success=sum(x.success for x in done))
+
     started = time.perf_counter()
-    for i in range(args.trials):
-        seed = args.seed + i
-        name = f"{task.name}_{seed}"
-        t = arm.run(
+    try:
+        trials = arm.trials(
             task,
             skills,
             recordings,
-            seed,
+            range(args.seed, args.seed + args.trials),
             config=config,
             retries=args.retries,
             closed_loop=args.closed_loop,
-            mcap=None if not args.mcap else os.path.join(args.mcap, name + ".mcap"),
+            progress=progress,
+            mcap=args.mcap or None,
         )
-        if args.plots:
-            arm.plot_trial(t, os.path.join(args.plots, name + ".png"))
-        trials.append(t)
+    finally:
         if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
+            bar.close()
     seconds = time.perf_counter() - started
-    ok = sum(t.success for t in trials)
-    per_skill = [s.plan_seconds for t in trials for s in t.skills]
+    summary = arm.summarize(trials, task)
     if args.json:
         print(
             json.dumps(
                 {
                     "task": task.name,
                     "trials": [t.to_dict() for t in trials],
-                    "success_rate": ok / len(trials),
-                    "median_skill_plan_seconds": statistics.median(per_skill) if per_skill else None,
+                    "success_rate": summary["success_rate"],
+                    "median_skill_plan_seconds": summary["median_skill_plan_seconds"],
                 },
                 indent=2,
             )
         )
         return 0
+    settings = (
+        ("" if args.beta == 1.0 else f"; goal weight {args.beta:g}")
+        + ("" if args.start == "learned" else f"; {args.start} search start")
+        + ("" if args.effects else "; declared effects off")
+        + (f"; up to {args.retries} retries per skill" if args.retries else "")
+        + ("" if args.closed_loop else "; open loop")
+    )
     print(
         f"{task.name}: {len(trials)} trial(s), seeds {args.seed}..{args.seed + len(trials) - 1}; "
-        f"skills learned from {source}"
+        f"skills learned from {source}{settings}"
     )
     for t in trials:
-        parts = [f"{s.name} {'ok' if s.done else 'FAIL'}" for s in t.skills]
-        print(
-            f"seed {t.seed}: {'success' if t.success else 'failure'} in {t.plan_seconds:.2f} s: "
-            + ", ".join(parts)
-            + ("" if t.success else f" ({t.failure})")
-        )
+        print(format_arm_trial(t))
+    print(format_arm_table(summary))
+    med = summary["median_skill_plan_seconds"]
     print(
-        f"task success: {ok}/{len(trials)} ({100.0 * ok / len(trials):.0f}%); per-skill planning "
-        f"median {statistics.median(per_skill) if per_skill else float('nan'):.2f} s; "
+        f"task success: {summary['successes']}/{summary['n']} "
+        f"({100.0 * summary['success_rate']:.0f}%); trials with collisions: "
+        f"{summary['trials_with_collisions']}; knocked over: {summary['trials_knocked_over']}; "
+        f"per-skill planning median {float('nan') if med is None else med:.2f} s; "
         f"time {seconds:.1f} s"
     )
     for what, folder in (("pictures", args.plots), ("MCAP recordings", args.mcap)):

@@ -12,11 +12,13 @@ from skillplan import SkillLibrary, arm, record
 
 @pytest.fixture(scope="module")
 def workshop():
-    return arm.Task.builtin("workshop"), arm.demonstrate("workshop", n=2, seed=3)
+    task = arm.Task.builtin("workshop")
+    return task, arm.demonstrations(task, n=2, seed=3)
 
 
 def _arrays(d):
-    return d["time"], d["q"], d["gripper"], d["objects"]
+    """A recording's arrays, as a user would give them (copies, writeable)."""
+    return d.time.copy(), d.q.copy(), d.gripper.copy(), d.objects.copy()
 
 
 def _close(a, b, slack=2):
@@ -27,14 +29,21 @@ def _close(a, b, slack=2):
 
 
 def test_from_arrays_segments_as_the_demonstrator(workshop):
+    # The demonstrations came through from_arrays: their arrays given again are the same
+    # recording, bit for bit; the end frame is the robot's FK.
     task, demos = workshop
+    robot = arm.Robot.ur5()
     for d in demos:
         rec = arm.Recording.from_arrays(task, *_arrays(d))
-        assert len(rec) == len(d["time"])
-        _close(rec.segments, d["segments"])
-        np.testing.assert_array_equal(rec.q, d["q"])
-        np.testing.assert_allclose(rec.ee, d["ee"], atol=1e-9)
-        assert rec.objects.shape == d["objects"].shape
+        assert len(rec) == len(d)
+        assert rec.segments == d.segments
+        assert [s["name"] for s in rec.segments] == task.chain
+        np.testing.assert_array_equal(rec.q, d.q)
+        np.testing.assert_array_equal(rec.ee, d.ee)
+        for i in (0, len(rec) // 2, len(rec) - 1):
+            np.testing.assert_allclose(rec.ee[i], robot.fk(rec.q[i], "grasp_link"), atol=1e-9)
+        np.testing.assert_allclose(rec.objects, d.objects, atol=1e-12)
+        assert rec.held == d.held and rec.mated == d.mated
         # The sander is held from the grasp to the end; the vise never.
         held = rec.held
         assert held[0] is None and held[-1] == "sander"
@@ -47,7 +56,7 @@ def test_from_arrays_segments_as_the_demonstrator(workshop):
 def test_labels_take_precedence(workshop):
     task, demos = workshop
     d = demos[0]
-    n = len(d["time"])
+    n = len(d)
     labels = ["GRASP"] * (n // 2) + ["LIFT"] * (n - n // 2)
     rec = arm.Recording.from_arrays(task, *_arrays(d), labels=labels)
     assert rec.labels == labels
@@ -81,15 +90,28 @@ def test_mcap_round_trip_and_the_jaw(workshop, tmp_path):
     assert labelled.segments == [{"name": "LIFT", "start": 0, "end": n}]
 
 
-def test_our_own_arm_logs_read_as_ros_recordings(tmp_path):
-    """The library's demonstration logs carry /joint_states and the objects on /tf too."""
-    path = tmp_path / "demo.mcap"
-    record.write_arm_demonstration(path, "workshop", seed=7, index=0)
-    (d,) = record.read_demonstrations(path)
-    rec = arm.Recording.from_mcap("workshop", path)
-    np.testing.assert_array_equal(rec.q, d["q"])
-    names = [s["name"] for s in rec.segments]
-    assert names == ["APPROACH", "GRASP", "LIFT"]
+def test_the_clis_demonstration_logs_read_back_as_the_demonstrations(tmp_path, capsys):
+    """``skillplan record arm-demos`` writes arm.demonstrations as ROS 2 recordings; they read
+    back as the same recordings, and not as needle logs."""
+    from skillplan.cli import main
+
+    assert main(["record", "arm-demos", "workshop", str(tmp_path), "-n", "2", "--seed", "7"]) == 0
+    out = capsys.readouterr().out
+    files = sorted(tmp_path.glob("*.mcap"))
+    assert [f.name for f in files] == ["workshop_7_0.mcap", "workshop_7_1.mcap"]
+    assert out.count("wrote ") == 2
+    for f, d in zip(files, arm.demonstrations("workshop", n=2, seed=7)):
+        rec = arm.Recording.from_mcap("workshop", f)
+        np.testing.assert_array_equal(rec.q, d.q)
+        np.testing.assert_array_equal(rec.objects, d.objects)
+        np.testing.assert_array_equal(rec.gripper, d.gripper)
+        assert rec.segments == d.segments
+        assert [s["name"] for s in rec.segments] == ["APPROACH", "GRASP", "LIFT"]
+    with pytest.raises(ValueError, match=r"workshop_7_0\.mcap: an arm recording .*Recording\.from_mcap"):
+        record.read_demonstrations(files[0])
+    with pytest.raises(SystemExit) as e:
+        main(["record", "arm-demos", "kitchen", str(tmp_path)])
+    assert e.value.code == 2
 
 
 def test_mcap_errors_name_file_and_topic(needle_data, tmp_path):
@@ -105,7 +127,7 @@ def test_mcap_errors_name_file_and_topic(needle_data, tmp_path):
         arm.Recording.from_mcap("workshop", tmp_path / "none.mcap")
     # A log of the other task's robot: joints the UR5 does not have.
     demo = tmp_path / "assembly.mcap"
-    record.write_arm_demonstration(demo, "assembly", seed=7, index=0)
+    arm.demonstrations("assembly", n=1, seed=7)[0].to_mcap(demo)
     with pytest.raises(ValueError, match="which robot 'ur5' does not have"):
         arm.Recording.from_mcap("workshop", demo)
 
@@ -151,10 +173,17 @@ def test_learn_from_recordings(workshop):
     assert isinstance(lib, SkillLibrary)
     assert sorted(lib) == sorted(task.chain)
     assert list(lib["LIFT"].feature_names) == task.feature_names("LIFT")
-    same = arm.learn_recordings(task, recs)
-    assert same.to_json() == lib.to_json()
+    # The recordings rebuilt from the demonstrations' arrays learn the same models (the
+    # object poses passed through 4 x 4 matrices, a rounding apart).
+    same = arm.learn(task, demos)
+    for s in task.chain:
+        a, b = lib[s].gmm, same[s].gmm
+        np.testing.assert_allclose(a.weights_, b.weights_, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(a.means_, b.means_, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(a.covariances_, b.covariances_, rtol=1e-6, atol=1e-12)
+    assert not hasattr(arm, "learn_recordings")
     with pytest.raises(ValueError, match="not of 'assembly'"):
-        arm.learn_recordings("assembly", recs)
+        arm.learn("assembly", recs)
     with pytest.raises(ValueError, match="none given"):
         arm.learn(task, [])
 
@@ -174,5 +203,8 @@ def test_ros_layout_decodes_with_ros2_humbles_own_definitions(workshop, tmp_path
             msg = store.deserialize_cdr(message.data, schema.name)
             assert bytes(store.serialize_cdr(msg, schema.name)) == message.data, channel.topic
             seen.add(schema.name)
-    assert seen == {"std_msgs/msg/String", "std_msgs/msg/Bool", "sensor_msgs/msg/JointState",
-                    "tf2_msgs/msg/TFMessage"}
+    # What a reader needs; a viewer's extras (the scene's markers) are standard types too.
+    assert {"std_msgs/msg/String", "std_msgs/msg/Bool", "sensor_msgs/msg/JointState",
+            "tf2_msgs/msg/TFMessage"} <= seen
+    assert seen <= {"std_msgs/msg/String", "std_msgs/msg/Bool", "sensor_msgs/msg/JointState",
+                    "tf2_msgs/msg/TFMessage", "visualization_msgs/msg/MarkerArray"}

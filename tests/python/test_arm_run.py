@@ -76,10 +76,40 @@ def test_a_trial_on_a_given_scene_and_its_errors(workshop):
     bad[0, 0, 3] = np.nan
     with pytest.raises(ValueError, match="finite"):
         arm.run(task, skills, recs, scene=bad)
-    with pytest.raises(ValueError, match="learned"):
-        arm.run(task, skills, recs, 3002, config=arm.PlannerConfig(search_start="hint"))
+    other = arm.demonstrations("assembly", n=1)
+    with pytest.raises(ValueError, match=r"recordings\[0\] is a recording of task 'assembly', not of 'workshop'"):
+        arm.run(task, skills, other, 3002)
     with pytest.raises(ValueError, match="Recording"):
         arm.run(task, skills, [object()], 3002)
+
+
+def test_a_task_scene_checks_collisions_runs_the_physics_and_gives_the_trial(workshop):
+    task, recs, skills = workshop
+    base = arm.run(task, skills, recs, 3001)
+    scene = arm.Scene.from_task(task, base.scene)
+    assert scene.object_names == task.objects == ["sander", "vise"]
+    assert scene.obstacle_names == ["table", "sander", "vise"]
+    for i, (_, _, pose) in enumerate(scene.objects):
+        np.testing.assert_allclose(pose, base.scene[i], atol=1e-12)
+    robot = arm.Robot.ur5()
+    assert not arm.in_collision(robot, base.q[0], scene)
+    # The same trial from the Scene as from its poses.
+    again = arm.run(task, skills, recs, scene=scene)
+    np.testing.assert_allclose(again.q, base.q, atol=1e-9)
+    # The trial's trajectory run in the physics of the task's scene grasps the sander and
+    # holds it above the vise, touching nothing else.
+    rep = arm.execute(robot, scene, base.q, base.gripper, base.dt)
+    assert rep["grasped"] == "sander" and rep["collisions"] == 0 and not rep["knocked_over"]
+    sander, vise = rep["final_poses"][0, :3, 3], rep["final_poses"][1, :3, 3]
+    assert sander[2] > vise[2] + 0.05
+    with pytest.raises(ValueError, match="lock_distance comes from the task's spec"):
+        arm.execute(robot, scene, base.q, base.gripper, base.dt, lock_distance=0.01)
+    with pytest.raises(ValueError, match="whose robot is"):
+        arm.execute(arm.Robot.wam7(), scene, np.zeros((2, 8)), "open", 0.05)
+    with pytest.raises(ValueError, match=r"\(2, 4, 4\)"):
+        arm.Scene.from_task(task, base.scene[:1])
+    with pytest.raises(ValueError, match="has the objects"):
+        arm.run("assembly", skills, recs, scene=scene)
 
 
 def test_a_trial_that_fails_says_why(workshop):

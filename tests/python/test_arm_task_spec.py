@@ -95,8 +95,8 @@ def test_a_task_is_planned_from_its_spec_and_recordings():
     # chain planned from the spec alone: every skill planned and done at its end.
     task = arm.Task.builtin("workshop")
     recs = []
-    for d in arm.demonstrate("workshop", n=4, seed=11):
-        recs.append(arm.Recording.from_arrays(task, d["time"], d["q"], d["gripper"], d["objects"]))
+    for d in arm.demonstrations(task, n=4, seed=11):
+        recs.append(arm.Recording.from_arrays(task, d.time, d.q, d.gripper, d.objects))
     skills = arm.learn(task, recs)
     out = arm.plan(task, skills, recs, 3001)
     assert out["completed"] and out["failure"] is None
@@ -105,6 +105,16 @@ def test_a_task_is_planned_from_its_spec_and_recordings():
         assert s["done"], s["name"]
         n = len(s["gripper"])
         assert s["q"].shape == (n, 7) and s["ee"].shape == (n, 4, 4)
+        assert len(s["costs"]) == 8
     assert out["skills"][-1]["held"] == "sander"
+    # The config reaches the planner: 3 iterations; the broad start does not get past the
+    # first skill (as in the physics).
+    short = arm.plan(task, skills, recs, 3001, config=arm.PlannerConfig(n_iter=3))
+    assert short["completed"] and all(len(s["costs"]) == 3 for s in short["skills"])
+    broad = arm.plan(task, skills, recs, 3001, config=arm.PlannerConfig(search_start="broad"))
+    assert not broad["completed"] and broad["failure"].startswith("APPROACH")
     with pytest.raises(ValueError, match="recordings"):
         arm.plan(task, skills, [], 3001)
+    # beta reaches it too: without the goal term APPROACH's costs are its own likelihood's.
+    no_goal = arm.plan(task, skills, recs, 3001, config=arm.PlannerConfig(beta=0.0))
+    assert list(no_goal["skills"][0]["costs"]) != list(out["skills"][0]["costs"])

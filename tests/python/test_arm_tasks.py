@@ -1,8 +1,14 @@
-"""The arm tasks: demonstrations, learning and trials from Python, and ``skillplan arm``."""
+"""The shipped arm tasks on the spec path: scripted demonstrations as recordings, learning,
+trials in the physics with one ``PlannerConfig``, the ablations' known answers on
+development seeds (3000..), totals, and ``skillplan arm assembly|workshop`` as shorthands of
+``skillplan arm run``."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
+import statistics
 import subprocess
 import sys
 
@@ -20,246 +26,324 @@ def run(*args):
 
 
 @pytest.fixture(scope="module")
-def workshop_demos():
-    return arm.demonstrate("workshop", n=3, seed=5)
+def workshop():
+    task = arm.Task.builtin("workshop")
+    recs = arm.demonstrations(task)
+    return task, recs, arm.learn(task, recs)
 
 
 @pytest.fixture(scope="module")
-def workshop_skills(workshop_demos):
-    return arm.learn("workshop", workshop_demos, seed=0)
+def assembly():
+    task = arm.Task.builtin("assembly")
+    recs = arm.demonstrations(task)
+    return task, recs, arm.learn(task, recs)
 
 
-def test_demonstrations_are_plain_data_and_seeded(workshop_demos):
-    assert workshop_demos.task == "workshop" and len(workshop_demos) == 3
-    keys = {"index", "attempts", "time", "q", "ee", "gripper", "objects", "object_kinds",
-            "segments"}  # fmt: skip
-    for i, d in enumerate(workshop_demos):
-        assert set(d) == keys and d["index"] == i
-        n = d["time"].shape[0]
-        assert d["q"].shape == (n, arm.Robot.ur5().dof)
-        assert d["ee"].shape == (n, 4, 4) and d["gripper"].shape == (n,)
-        assert d["objects"].shape[0] == n and d["objects"].shape[2:] == (4, 4)
-        names = [s["name"] for s in d["segments"]]
-        assert set(names) >= set(arm.task_skills("workshop"))
-        assert all(0 <= s["start"] < s["end"] <= n for s in d["segments"])
-    again = arm.demonstrate("workshop", n=1, seed=5)
-    np.testing.assert_array_equal(again[0]["q"], workshop_demos[0]["q"])
+def test_demonstrations_are_seeded_recordings_of_the_spec():
+    task = arm.Task.builtin("workshop")
+    three = arm.demonstrations(task, n=3, seed=5)
+    assert len(three) == 3 and all(r.task is task for r in three)
+    for r in three:
+        n = len(r)
+        assert r.q.shape == (n, arm.Robot.ur5().dof) and r.objects.shape == (n, 2, 4, 4)
+        assert r.gripper.dtype == bool and r.gripper.shape == (n,)
+        assert [s["name"] for s in r.segments] == task.chain
+        assert r.held[0] is None and r.held[-1] == "sander"
+    # Demonstration i of a seed does not depend on how many were asked for; another seed
+    # gives other demonstrations.
+    (first,) = arm.demonstrations("workshop", n=1, seed=5)
+    np.testing.assert_array_equal(first.q, three[0].q)
+    np.testing.assert_array_equal(first.objects, three[0].objects)
+    assert not np.array_equal(three[0].q[-1], three[1].q[-1])
+    other = arm.demonstrations(task, n=1, seed=6)[0]
+    assert len(other) != len(first) or not np.array_equal(other.q, first.q)
+    # The defaults are the command line's.
+    assert len(arm.demonstrations(task)) == arm.BUILTIN_DEMONSTRATIONS[0] == 4
 
 
-def test_learn_gives_a_skill_library_per_skill(workshop_skills):
-    assert isinstance(workshop_skills, SkillLibrary)
-    assert list(workshop_skills) == arm.task_skills("workshop") == ["APPROACH", "GRASP", "LIFT"]
-    assert arm.task_skills("assembly")[-1] == "DISENGAGE"
+def test_learn_gives_a_skill_library_per_skill_of_the_chain(workshop, assembly):
+    task, recs, skills = workshop
+    assert isinstance(skills, SkillLibrary)
+    assert list(skills) == task.chain == ["APPROACH", "GRASP", "LIFT"]
+    assert list(skills["GRASP"].feature_names) == task.feature_names("GRASP")
+    assert list(assembly[2])[-1] == "DISENGAGE"
+    # The same recordings and seed: the same models, bit for bit.
+    assert arm.learn(task, recs).to_json() == skills.to_json()
+    two = arm.learn(task, recs, n_components=2)
+    assert all(two[s].gmm.n_components == 2 for s in two)
 
 
-def test_run_task_returns_the_documented_keys(workshop_skills):
-    r = arm.run_task("workshop", workshop_skills, 1000)
-    assert set(r) == set(arm.TRIAL_KEYS)
-    assert r["task"] == "workshop" and r["seed"] == 1000
-    assert isinstance(r["success"], bool) and isinstance(r["knocked_over"], bool)
-    assert isinstance(r["collisions"], int) and r["plan_seconds"] > 0
-    assert 1 <= len(r["skills"]) <= 3
-    for s in r["skills"]:
-        assert set(s) == set(arm.SKILL_KEYS)
-        assert s["plan_seconds"] >= 0 and all(np.isfinite(s["costs"]))
-        if s["planned"]:
-            assert s["position_error"] >= 0 and s["angle_error"] >= 0 and s["costs"]
-    again = arm.run_task("workshop", workshop_skills, 1000)
-    strip = lambda t: [(s["name"], s["success"], s["costs"]) for s in t["skills"]]  # noqa: E731
-    assert strip(again) == strip(r)
-
-
-def test_run_task_distances_per_step(workshop_skills):
-    r = arm.run_task("workshop", workshop_skills, 1001, distances=True)
-    for s in r["skills"]:
-        assert len(s["distance"]) == s["steps"]
-        assert all(d >= 0 for d in s["distance"])
-
-
-def test_bad_arguments():
-    with pytest.raises(ValueError, match="unknown task"):
-        arm.demonstrate("kitchen")
+def test_bad_arguments_are_value_errors_naming_the_argument(workshop):
+    task, recs, skills = workshop
+    with pytest.raises(ValueError, match="kitchen"):
+        arm.demonstrations("kitchen")
     with pytest.raises(ValueError, match="n must be an int >= 1"):
-        arm.demonstrate("workshop", n=0)
-    with pytest.raises(ValueError, match="SkillLibrary"):
-        arm.run_task("workshop", {}, 0)
+        arm.demonstrations(task, n=0)
+    with pytest.raises(ValueError, match="seed must be below 2\\*\\*64"):
+        arm.demonstrations(task, seed=2**64)
+    with pytest.raises(ValueError, match="skills must be a SkillLibrary"):
+        arm.run(task, {}, recs, 3000)
+    with pytest.raises(ValueError, match="recordings must be a list of Recording"):
+        arm.run(task, skills, recs[0], 3000)
+    with pytest.raises(ValueError, match="recordings: none given"):
+        arm.learn(task, [])
+    with pytest.raises(ValueError, match="n_components must be an int >= 1"):
+        arm.learn(task, recs, n_components=0)
+    with pytest.raises(ValueError, match="seed must be an int >= 0"):
+        arm.run(task, skills, recs, -1)
+    with pytest.raises(ValueError, match="retries must be an int >= 0"):
+        arm.run(task, skills, recs, 3000, retries=-1)
+    with pytest.raises(ValueError, match="retries must be below 2"):
+        arm.run(task, skills, recs, 3000, retries=2**70)
+    with pytest.raises(ValueError, match="n_samples must be below 2"):
+        arm.PlannerConfig(n_samples=2**64)
+    with pytest.raises(ValueError, match='skill "LIFT" not found'):
+        arm.run(task, arm.learn("assembly", arm.demonstrations("assembly", n=1)), recs, 3000)
+    with pytest.raises(ValueError, match="closed_loop must be True or False"):
+        arm.run(task, skills, recs, 3000, closed_loop="yes")
+    with pytest.raises(ValueError, match="config must be a PlannerConfig"):
+        arm.run(task, skills, recs, 3000, config={"beta": 0.0})
+    with pytest.raises(ValueError, match="seeds must be a sequence"):
+        arm.trials(task, skills, recs, 3000)
+    with pytest.raises(ValueError, match="seeds: none given"):
+        arm.trials(task, skills, recs, [])
+    with pytest.raises(ValueError, match=r"seeds\[1\] must be an int >= 0"):
+        arm.trials(task, skills, recs, [3000, -2])
+    with pytest.raises(ValueError, match="progress must be True or False"):
+        arm.trials(task, skills, recs, [3000], progress="bar")
+    with pytest.raises(ValueError, match="trials: none given"):
+        arm.summarize([])
+    with pytest.raises(ValueError, match=r"trials\[0\] must be a TrialResult"):
+        arm.summarize([{"success": True}])
 
 
-def test_cli_workshop_json_contract():
-    p = run("arm", "workshop", "--trials", 2, "--json")
-    assert p.returncode == 0, p.stderr
-    out = json.loads(p.stdout)
-    assert set(out) == {
-        "trials",
-        "success_rate",
-        "skills",
-        "trials_with_collisions",
-        "trials_knocked_over",
-        "median_plan_seconds",
-    } and len(out["trials"]) == 2
-    assert [s["name"] for s in out["skills"]] == arm.task_skills("workshop")
-    for s in out["skills"]:
-        done = [x for t in out["trials"] for x in t["skills"] if x["name"] == s["name"]]
-        assert s["attempted"] == len(done) and s["succeeded"] == sum(x["success"] for x in done)
-    assert out["trials_with_collisions"] == sum(t["collisions"] > 0 for t in out["trials"])
-    times = sorted(t["plan_seconds"] for t in out["trials"])
-    assert out["median_plan_seconds"] == pytest.approx(sum(times) / 2)
-    for t in out["trials"]:
-        assert {"success", "collisions", "knocked_over", "skills"} <= set(t)
-        for s in t["skills"]:
-            assert {"name", "success", "position_error", "angle_error", "plan_seconds"} <= set(s)
-    mean = sum(t["success"] for t in out["trials"]) / len(out["trials"])
-    assert out["success_rate"] == pytest.approx(mean)
+def test_planner_config_is_checked_frozen_and_is_what_the_planner_gets(workshop):
+    task, recs, skills = workshop
+    cfg = arm.PlannerConfig(n_iter=3, beta=0)
+    assert cfg.beta == 0.0 and isinstance(cfg.beta, float)
+    assert cfg.as_dict() == {"n_iter": 3, "beta": 0.0, "plan_seed": 0,
+                             "search_start": "learned", "effects": True}  # fmt: skip
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.beta = 1.0  # type: ignore[misc]
+    for bad, match in (
+        (dict(search_start="hint"), "search_start must be one of"),
+        (dict(alpha=1.5), "alpha must be in"),
+        (dict(beta=float("inf")), "beta must be finite"),
+        (dict(n_samples=1), "n_samples must be an int >= 2"),
+        (dict(n_iter=0), "n_iter must be an int >= 1"),
+        (dict(plan_seed=-1), "plan_seed must be an int >= 0"),
+        (dict(effects=0), "effects must be True or False"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            arm.PlannerConfig(**bad)
+    # The config reaches the planner: 3 iterations per skill, and the same config the same
+    # trial; another planner seed another one.
+    a = arm.run(task, skills, recs, 3001, config=cfg)
+    assert all(s.costs.shape == (3,) for s in a.skills)
+    b = arm.run(task, skills, recs, 3001, config=arm.PlannerConfig(n_iter=3, beta=0.0))
+    np.testing.assert_array_equal(a.q, b.q)
+    c = arm.run(task, skills, recs, 3001, config=dataclasses.replace(cfg, plan_seed=1))
+    assert not np.array_equal(a.q, c.q)
+    # No config is the default config.
+    d = arm.run(task, skills, recs, 3001)
+    e = arm.run(task, skills, recs, 3001, config=arm.PlannerConfig())
+    np.testing.assert_array_equal(d.q, e.q)
+    assert all(s.costs.shape == (8,) for s in d.skills)
 
 
-def test_cli_table_and_plots(tmp_path, capsys):
-    assert main(["arm", "workshop", "--trials", "1", "--plots", str(tmp_path)]) == 0
-    text = capsys.readouterr().out
-    for name in arm.task_skills("workshop"):
-        assert name in text
-    assert "task success:" in text
-    for f in ("workshop_costs.png", "workshop_distance.png"):
-        assert (tmp_path / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+def test_the_broad_start_fails_where_the_learned_start_succeeds(workshop, assembly):
+    # On the development seeds 3000-3001 of both tasks: every learned trial succeeds, every
+    # broad one runs out of the rejection budget on its first skill (the README's 0/20).
+    broad = arm.PlannerConfig(search_start="broad")
+    for task, recs, skills in (workshop, assembly):
+        learned = arm.trials(task, skills, recs, [3000, 3001])
+        assert [t.success for t in learned] == [True, True], [t.failure for t in learned]
+        for t in arm.trials(task, skills, recs, [3000, 3001], config=broad):
+            assert not t.success and len(t.skills) == 1, t.failure
+            (s,) = t.skills
+            assert s.name == "APPROACH" and not s.planned and "infeasible" in s.failure
+            assert sum(s.rejected.values()) >= 3000
 
 
-@pytest.mark.parametrize("bad", ["0", "-1", "x"])
-def test_cli_bad_trials_exits_2(bad):
-    p = run("arm", "workshop", "--trials", bad)
-    assert p.returncode == 2
-    assert "--trials" in p.stderr and "Traceback" not in p.stderr
+def test_without_the_goal_term_and_the_declared_effects_fewer_trials_succeed(workshop):
+    # Workshop, development seeds 3000-3005: 6/6 with the paper's planner, 4/6 with beta 0
+    # and the declared effects off (APPROACH then ends beside the grasp on 3000 and 3003).
+    task, recs, skills = workshop
+    seeds = range(3000, 3006)
+    full = arm.trials(task, skills, recs, seeds)
+    blind = arm.trials(task, skills, recs, seeds, config=arm.PlannerConfig(beta=0.0, effects=False))
+    assert [t.success for t in full] == [True] * 6, [t.failure for t in full]
+    assert [t.success for t in blind] == [False, True, True, False, True, True]
+    for t in blind:
+        if not t.success:
+            assert [s.name for s in t.skills] == ["APPROACH"]
+            assert "effects (near) does not hold in the physics" in t.failure
+    totals = arm.summarize(blind, task)
+    assert (totals["n"], totals["successes"]) == (6, 4)
+    assert totals["success_rate"] == pytest.approx(4 / 6)
+    by = {s["name"]: s for s in totals["skills"]}
+    assert (by["APPROACH"]["attempted"], by["APPROACH"]["done"]) == (6, 4)
+    assert (by["LIFT"]["attempted"], by["LIFT"]["done"]) == (4, 4)
 
 
-@pytest.fixture(scope="module")
-def assembly_skills():
-    return arm.learn("assembly")
+def test_retries_replan_a_skill_that_misses_its_job(workshop, capsys):
+    # Declared effects off, development seed 3010: APPROACH's plan ends beside the grasp;
+    # planned again once on fresh streams, the trial succeeds.
+    task, recs, skills = workshop
+    cfg = arm.PlannerConfig(effects=False)
+    once = arm.run(task, skills, recs, 3010, config=cfg)
+    assert not once.success and [s.name for s in once.skills] == ["APPROACH"]
+    (s,) = once.skills
+    assert s.planned and not s.planned_done and not s.done and s.attempt == (0, 0)
+    again = arm.run(task, skills, recs, 3010, config=cfg, retries=1)
+    assert again.success, again.failure
+    assert [s.attempt for s in again.skills] == [(1, 0), (0, 0), (0, 0)]
+    argv = ["arm", "workshop", "--trials", "1", "--seed", "3010", "--no-effects"]
+    assert main(argv + ["--retries", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "up to 1 retries per skill" in out and "declared effects off" in out
+    assert "task success: 1/1" in out
 
 
-def test_plan_skill_chains_the_workshop_from_end_to_start(workshop_skills):
-    robot = arm.Robot.ur5()
-    start = None
-    for name in arm.task_skills("workshop"):
-        p = arm.plan_skill("workshop", workshop_skills, name, 1003, start=start)
-        assert set(p) == set(arm.PLAN_KEYS)
-        n = p["q"].shape[0]
-        assert p["q"].shape == (n, robot.dof) and p["ee"].shape == (n, 4, 4)
-        assert p["objects"].shape == (n, 2, 4, 4) and p["gripper"].shape == (n,)
-        assert p["success"], (name, p["rejected"])
-        assert p["goal"] == {"APPROACH": "GRASP", "GRASP": "LIFT", "LIFT": None}[name]
-        # The rollout's grasp frame is the robot's FK of its joints.
-        for i in (0, n - 1):
-            np.testing.assert_allclose(robot.fk(p["q"][i], "grasp_link"), p["ee"][i], atol=1e-9)
-        if start is not None:
-            # Each skill starts where the last ended.
-            np.testing.assert_array_equal(p["q"][0], start["q"])
-        start = p["end"]
-    # LIFT ends holding the sander (object 0 in the grasp frame) above the vise.
-    assert start["grasp"] is not None and start["gripper"]
-    sander, vise = start["objects"][0], start["objects"][1]
-    assert sander[2, 3] > vise[2, 3] + 0.05
-    with pytest.raises(ValueError, match="not one of workshop's skills"):
-        arm.plan_skill("workshop", workshop_skills, "PLACE", 1003)
-    with pytest.raises(ValueError, match="start must be the 'end' of a plan"):
-        arm.plan_skill("workshop", workshop_skills, "GRASP", 1003, start={"q": [0.0]})
-    with pytest.raises(ValueError, match="unknown planner setting"):
-        arm.plan_skill("workshop", workshop_skills, "GRASP", 1003, iterations=3)
-    with pytest.raises(ValueError, match="alpha must be in"):
-        arm.plan_skill("workshop", workshop_skills, "GRASP", 1003, alpha=1.5)
-
-
-@pytest.mark.parametrize("task", ["workshop", "assembly"])
-def test_the_cost_falls_over_the_papers_thirty_iterations_for_every_skill(task, assembly_skills):
-    skills = assembly_skills if task == "assembly" else arm.learn("workshop")
-    r = arm.run_task(task, skills, 1000, **arm.FIGURE_PLANNER)
-    assert r["success"]
-    assert [s["name"] for s in r["skills"]] == arm.task_skills(task)
-    for s in r["skills"]:
-        c = np.asarray(s["costs"])
-        assert c.shape == (30,) and np.all(np.isfinite(c)), s["name"]
+@pytest.mark.parametrize("which", ["workshop", "assembly"])
+def test_the_cost_falls_over_the_papers_thirty_iterations_for_every_skill(which, workshop, assembly):
+    task, recs, skills = workshop if which == "workshop" else assembly
+    assert arm.FIGURE_PLANNER == arm.PlannerConfig(n_iter=30, alpha=0.75)
+    t = arm.run(task, skills, recs, 1000, config=arm.FIGURE_PLANNER)
+    assert t.success, t.failure
+    assert [s.name for s in t.skills] == task.chain
+    for s in t.skills:
+        c = s.costs
+        assert c.shape == (30,) and np.all(np.isfinite(c)), s.name
         # Lower at the end than at the start, and within 2% of the whole fall of the lowest
         # (the curve settles; later iterations do not climb back).
-        assert c[-1] < c[0], (s["name"], c)
-        assert c[-1] - c.min() <= 0.02 * (c[0] - c.min()), (s["name"], c)
+        assert c[-1] < c[0], (s.name, c)
+        assert c[-1] - c.min() <= 0.02 * (c[0] - c.min()), (s.name, c)
 
 
-def test_without_the_goal_term_fewer_workshop_trials_succeed():
-    # From the hand-computed start, as the paper's ablation: the goal term carries where the
-    # next skill begins. (From the learned start the workshop ties without it, 10/10: the
-    # demonstrated ends already say where each skill stops; see the README's ablations.)
-    full = arm.trials("workshop", 10, seed=1000, search_start="hint")
-    blind = arm.trials("workshop", 10, seed=1000, beta=0.0, search_start="hint")
-    ok = lambda r: sum(t["success"] for t in r["trials"])  # noqa: E731
-    assert ok(full) >= 9
-    assert ok(blind) < ok(full), (ok(blind), ok(full))
+def test_trials_are_runs_and_summarize_totals_them(workshop, tmp_path):
+    task, recs, skills = workshop
+    seen = []
+    ts = arm.trials(task, skills, recs, range(3001, 3003), progress=seen.append, mcap=tmp_path / "logs")
+    assert [t.seed for t in ts] == [3001, 3002] and seen == ts
+    # Each is the run of its seed.
+    for t in ts:
+        np.testing.assert_array_equal(t.q, arm.run(task, skills, recs, t.seed).q)
+    assert sorted(os.listdir(tmp_path / "logs")) == ["workshop_3001.mcap", "workshop_3002.mcap"]
+    back = arm.Recording.from_mcap(task, tmp_path / "logs" / "workshop_3002.mcap")
+    assert back.labels == ts[1].labels
+    s = arm.summarize(ts, task)
+    per_skill = [k.plan_seconds for t in ts for k in t.skills]
+    assert s["n"] == 2 and s["successes"] == sum(t.success for t in ts) == 2
+    assert s["success_rate"] == 1.0
+    assert s["trials_with_collisions"] == 0 and s["trials_knocked_over"] == 0
+    assert s["median_plan_seconds"] == pytest.approx(statistics.median(t.plan_seconds for t in ts))
+    assert s["median_skill_plan_seconds"] == pytest.approx(statistics.median(per_skill))
+    # 90th percentile by nearest rank: of 6 skill times, the 6th smallest.
+    assert s["p90_skill_plan_seconds"] == max(per_skill)
+    assert [k["name"] for k in s["skills"]] == task.chain
+    for k in s["skills"]:
+        mine = [x.plan_seconds for t in ts for x in t.skills if x.name == k["name"]]
+        assert (k["attempted"], k["done"]) == (2, 2)
+        assert k["median_plan_seconds"] == pytest.approx(statistics.median(mine))
+        assert k["p90_plan_seconds"] == max(mine)
+    json.dumps(s)
+    # Without the task, skills in the order the trials ran them; a skill no trial reached
+    # is listed with the task, with nothing measured.
+    short = dataclasses.replace(ts[0], skills=ts[0].skills[:1])
+    assert [k["name"] for k in arm.summarize([short])["skills"]] == ["APPROACH"]
+    lift = arm.summarize([short], "workshop")["skills"][2]
+    assert lift == {"name": "LIFT", "attempted": 0, "done": 0, "median_plan_seconds": None,
+                    "p90_plan_seconds": None}  # fmt: skip
 
 
-def test_a_placement_in_collision_fails_that_trial_only(assembly_skills):
-    through = arm.Scene.assembly((0.45, 0.0, 0.0), (0.45, 0.05, 0.0))
-    r = arm.run_task("assembly", assembly_skills, 0, scene=through)
-    assert not r["success"] and len(r["skills"]) == 1
-    assert r["skills"][0]["failure"].startswith("placement: the link and the node overlap")
-    far = arm.Scene.assembly((1.5, 0.0, 0.0), (0.45, 0.3, 0.0))
-    r = arm.run_task("assembly", assembly_skills, 0, scene=far)
-    assert not r["success"] and "off the table" in r["skills"][0]["failure"]
-    with pytest.raises(ValueError, match="needs a"):
-        arm.run_task("assembly", assembly_skills, 0, scene=arm.Scene.workshop((0.4, 0, 0), (0.5, 0.3, 0)))
+def _without_times(out):
+    for t in out["trials"]:
+        t.pop("plan_seconds")
+        for s in t["skills"]:
+            s.pop("plan_seconds")
+    out.pop("median_skill_plan_seconds")
+    return out
+
+
+def test_cli_workshop_is_arm_run_workshop_and_its_json_is_the_contract(capsys):
+    argv = ["--trials", "2", "--seed", "3000", "--beta", "0", "--no-effects", "--json"]
+    assert main(["arm", "workshop", *argv]) == 0
+    short = json.loads(capsys.readouterr().out)
+    assert main(["arm", "run", "workshop", *argv]) == 0
+    long = json.loads(capsys.readouterr().out)
+    assert set(short) == {"task", "trials", "success_rate", "median_skill_plan_seconds"}
+    per_skill = [s["plan_seconds"] for t in short["trials"] for s in t["skills"]]
+    assert short["median_skill_plan_seconds"] == pytest.approx(statistics.median(per_skill))
+    assert short["task"] == "workshop" and [t["seed"] for t in short["trials"]] == [3000, 3001]
+    # The ablation's known answers (see above): 3000 fails, 3001 succeeds.
+    assert [t["success"] for t in short["trials"]] == [False, True]
+    assert short["success_rate"] == 0.5
+    assert _without_times(short) == _without_times(long)
+
+
+def test_cli_recorded_demonstrations_give_the_default_run(tmp_path, capsys):
+    # 'record arm-demos' writes the demonstrations 'arm run' uses by default; learning from
+    # the MCAP files gives the same trial (the times passed through nanosecond stamps, a
+    # rounding apart).
+    assert main(["record", "arm-demos", "workshop", str(tmp_path)]) == 0
+    assert len(list(tmp_path.glob("workshop_11_*.mcap"))) == 4
+    capsys.readouterr()
+    argv = ["arm", "workshop", "--trials", "1", "--seed", "3001", "--json"]
+    assert main(argv) == 0
+    default = json.loads(capsys.readouterr().out)["trials"][0]
+    assert main(argv + ["--demos", str(tmp_path)]) == 0
+    recorded = json.loads(capsys.readouterr().out)["trials"][0]
+    assert default["success"] and recorded["success"]
+    assert [s["name"] for s in recorded["skills"]] == [s["name"] for s in default["skills"]]
+    for name, xyz in default["final_objects"].items():
+        assert recorded["final_objects"][name] == pytest.approx(xyz, abs=1e-6)
+
+
+def test_cli_text_has_a_line_per_trial_and_a_table_per_skill(capsys):
+    assert main(["arm", "workshop", "--trials", "1", "--seed", "3000", "--broad"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("workshop: 1 trial(s), seeds 3000..3000; skills learned from 4 "
+                           "scripted demonstrations (seed 11); broad search start")  # fmt: skip
+    assert "seed 3000: failure" in text and "APPROACH FAIL" in text
+    for name in ("APPROACH", "GRASP", "LIFT"):
+        assert name in text
+    assert "task success: 0/1 (0%)" in text
+
+
+@pytest.mark.parametrize("bad", [["--trials", "0"], ["--trials", "x"], ["--start", "hint"],
+                                 ["--beta", "-1"]])  # fmt: skip
+def test_cli_bad_options_exit_2(bad):
+    for cmd in (["arm", "workshop"], ["arm", "run", "assembly"]):
+        p = run(*cmd, *bad)
+        assert p.returncode == 2, p.stderr
+        assert bad[0] in p.stderr and "Traceback" not in p.stderr
 
 
 _THREADS_SCRIPT = """
 import hashlib, json
 from skillplan import arm
-lib = arm.learn("assembly")
-r = arm.run_task("assembly", lib, 1000)
-for s in r["skills"]:
+task = arm.Task.builtin("assembly")
+recs = arm.demonstrations(task)
+lib = arm.learn(task, recs)
+t = arm.run(task, lib, recs, 1000)
+d = t.to_dict()
+d.pop("plan_seconds")
+for s in d["skills"]:
     s.pop("plan_seconds")
-r.pop("plan_seconds")
-print(hashlib.sha256((lib.to_json() + json.dumps(r, sort_keys=True)).encode()).hexdigest())
+h = hashlib.sha256((lib.to_json() + json.dumps(d, sort_keys=True)).encode())
+h.update(t.q.tobytes())
+print(t.success, h.hexdigest())
 """
 
 
-def test_learning_and_an_assembly_run_do_not_depend_on_the_thread_count():
-    import os
-
-    digests = set()
+def test_learning_and_an_assembly_trial_do_not_depend_on_the_thread_count():
+    outs = set()
     for threads in ("1", "2"):
         env = {**os.environ, "RAYON_NUM_THREADS": threads}
         out = subprocess.run(
             [sys.executable, "-c", _THREADS_SCRIPT], env=env, capture_output=True, text=True, check=True
         )
-        digests.add(out.stdout.strip())
-    assert len(digests) == 1, digests
-
-
-def test_retries_replan_a_skill_that_misses_its_job(capsys):
-    from skillplan.cli import main as cli_main
-
-    # From the hint start, workshop seed 1038's APPROACH ends beside the grasp (from the
-    # learned start it does not: APPROACH's declared effect rejects such samples).
-    skills = arm.learn("workshop")
-    once = arm.run_task("workshop", skills, 1038, search_start="hint")
-    assert not once["success"] and once["skills"][0]["failure"] is None  # planned, not near
-    again = arm.run_task("workshop", skills, 1038, retries=2, search_start="hint")
-    assert again["success"]
-    assert arm.run_task("workshop", skills, 1038)["success"]
-    with pytest.raises(ValueError, match="retries must be an int >= 0"):
-        arm.run_task("workshop", skills, 1038, retries=-1)
-    with pytest.raises(ValueError, match="search_start must be one of"):
-        arm.run_task("workshop", skills, 1038, search_start="hints")
-    argv = ["arm", "workshop", "--trials", "1", "--seed", "1038", "--retries", "2"]
-    assert cli_main(argv + ["--start", "hint"]) == 0
-    out = capsys.readouterr().out
-    assert "up to 2 retries per skill" in out and "task success: 1/1" in out
-
-
-def test_planner_config_is_the_keywords(workshop_skills):
-    cfg = arm.PlannerConfig(n_iter=3, beta=0.0, search_start="hint")
-    assert cfg.as_dict() == {"n_iter": 3, "beta": 0.0, "search_start": "hint"}
-    a = arm.run_task("workshop", workshop_skills, 1003, config=cfg)
-    b = arm.run_task("workshop", workshop_skills, 1003, n_iter=3, beta=0.0, search_start="hint")
-    strip = lambda t: [(s["name"], s["success"], s["costs"]) for s in t["skills"]]  # noqa: E731
-    assert strip(a) == strip(b)
-    with pytest.raises(ValueError, match="both in config and as keywords"):
-        arm.run_task("workshop", workshop_skills, 1003, config=cfg, beta=1.0)
-    with pytest.raises(ValueError, match="search_start must be one of"):
-        arm.PlannerConfig(search_start="nowhere")
-    with pytest.raises(ValueError, match="config must be a PlannerConfig"):
-        arm.run_task("workshop", workshop_skills, 1003, config={"beta": 0.0})
+        outs.add(out.stdout.strip())
+    assert len(outs) == 1, outs
+    assert outs.pop().startswith("True ")

@@ -197,52 +197,54 @@ def test_cli_plan_with_mcap_prints_the_same_outcome(skills, tmp_path, capsys):
     assert len(topics["/needle/step"]) == sum(x["ticks"] for x in b["actions"])
 
 
-def test_arm_demonstration_every_message_decodes_to_what_was_logged(tmp_path):
+def _arm_recording(seed=7):
+    from skillplan import arm
+
+    return arm.demonstrations("workshop", n=1, seed=seed)[0]
+
+
+def test_an_arm_recording_every_message_decodes_to_what_was_logged(tmp_path):
+    """``Recording.to_mcap`` of a demonstration, decoded by mcap_ros2: the joint states, the
+    objects on /tf and the gripper command are the recording's, exactly."""
+    from skillplan import arm
+
+    rec = _arm_recording()
     p = tmp_path / "arm.mcap"
-    stats = record.write_arm_demonstration(p, "workshop", seed=7, index=0)
-    (d,) = record.read_demonstrations(p)
-    assert d["kind"] == "arm" and d["task"] == "workshop"
-    n = stats["steps"]
-    assert d["q"].shape[0] == n and d["ee"].shape == (n, 7)
-    assert d["object_poses"].shape == (n, 2, 7)
+    rec.to_mcap(p)
     topics, channels = decode_all(p)
-    assert stats["messages"] == sum(len(v) for v in topics.values())
+    assert {"/robot_description", "/tf_static", "/joint_states", "/tf", "/gripper/command"} <= set(topics)
+    assert "/needle/step" not in topics and "/skill" not in topics  # no labels given
+    robot = arm.Robot.ur5()
     desc = topics["/robot_description"][0][1].data
-    assert "<robot" in desc and desc == d["urdf"]
+    assert "<robot" in desc and f'name="{robot.name}"' in desc
     assert "durability: 1" in channels["/robot_description"][0].metadata["offered_qos_profiles"]
+    n = len(rec)
     js = topics["/joint_states"]
     assert len(js) == n
+    t0 = js[0][0]
     for k, (t, m) in enumerate(js):
-        assert np.array_equal(np.array(m.position), d["q"][k])
-        assert t == round(d["time"][k] * 1e9)
-        assert len(m.name) == d["q"].shape[1]
-    steps = topics["/arm/step"]
-    for k, (_, s) in enumerate(steps):
-        assert np.array_equal(np.array(s.ee), d["ee"][k])
-        assert np.array_equal(np.array(s.objects), d["object_poses"][k].ravel())
-        assert list(s.predicates) == list(d["predicates"][k])
-        assert s.gripper_closed == d["gripper_closed"][k]
-    # /tf: every link in its parent, the grasp frame and both objects in the base.
-    names = [o[0] for o in d["objects"]]
+        assert list(m.name) == robot.q_names
+        assert np.array_equal(np.array(m.position), rec.q[k])
+        assert t - t0 == round((rec.time[k] - rec.time[0]) * 1e9)
+    # /tf: every object in the base frame at each step (and the robot's links in their
+    # parents, as robot_state_publisher would).
+    names = rec.task.objects
     for k, (_, tf) in enumerate(topics["/tf"]):
         by_child = {t.child_frame_id: t for t in tf.transforms}
-        assert {"ee", *names} <= set(by_child)
-        sander = by_child[names[0]].transform
-        pose = d["object_poses"][k, 0]
-        assert [sander.translation.x, sander.translation.y, sander.translation.z] == pytest.approx(pose[:3], abs=1e-12)
-        ee = by_child["ee"].transform
-        assert [ee.rotation.x, ee.rotation.y, ee.rotation.z, ee.rotation.w] == pytest.approx(d["ee"][k, 3:], abs=1e-12)
-    static = topics["/tf_static"][0][1]
-    assert static.transforms[0].header.frame_id == "world"
-    scene = topics["/scene"][0][1]
-    ns = {m.ns for m in scene.markers}
-    assert {"table", *names} <= ns
-    table = next(m for m in scene.markers if m.ns == "table")
-    assert table.type == 1 and table.scale.x > 0.5
-    skills_ = [m.data for _, m in topics["/skill"]]
-    assert skills_ == d["labels"] and {"APPROACH", "GRASP", "LIFT"} <= set(skills_)
-    for (_, f), s in zip(topics["/features"], skills_):
-        assert f.action == s and len(f.values) == len(f.names) == (0 if s == "NONE" else 11)
+        assert set(names) <= set(by_child) and set(robot.link_names[1:]) <= set(by_child)
+        for o, name in enumerate(names):
+            tr = by_child[name]
+            assert tr.header.frame_id == robot.link_names[0]
+            xyz = [tr.transform.translation.x, tr.transform.translation.y, tr.transform.translation.z]
+            assert xyz == pytest.approx(rec.objects[k, o, :3, 3], abs=1e-12)
+    (_, static), = topics["/tf_static"]
+    assert (static.transforms[0].header.frame_id, static.transforms[0].child_frame_id) == ("world", robot.link_names[0])
+    # The gripper command at the start and at each change.
+    g = rec.gripper
+    changes = [0] + [k for k in range(1, n) if g[k] != g[k - 1]]
+    cmd = topics["/gripper/command"]
+    assert [m.data for _, m in cmd] == [bool(g[k]) for k in changes]
+    assert [t - t0 for t, _ in cmd] == [round((rec.time[k] - rec.time[0]) * 1e9) for k in changes]
 
 
 def test_damaged_and_foreign_files_give_clear_errors_or_a_warning(human, tmp_path):
@@ -273,7 +275,7 @@ def test_damaged_and_foreign_files_give_clear_errors_or_a_warning(human, tmp_pat
     with pytest.raises(FileNotFoundError):
         record.read_demonstrations(tmp_path / "absent.mcap")
     arm = tmp_path / "arm.mcap"
-    record.write_arm_demonstration(arm, "workshop", seed=7)
+    _arm_recording().to_mcap(arm)
     with pytest.raises(ValueError, match=r"arm\.mcap: no channel '/needle/step' \(skillplan_msgs/msg/NeedleStep\)"):
         needle.load_demonstrations(_only(tmp_path, arm))
 
@@ -322,89 +324,51 @@ def test_cli_table_writes_a_log_per_level_and_method(skills, tmp_path, capsys):
     assert {s.data for _, s in naive["/skill"]} <= ACTIONS
 
 
-def test_arm_arrays_round_trip_and_a_run_without_predicates(tmp_path):
-    p = tmp_path / "demo.mcap"
-    record.write_arm_demonstration(p, "assembly", seed=7)
-    (d,) = record.read_demonstrations(p)
-    assert d["task"] == "assembly" and d["q"].shape[1] >= 7
-    keys = ("time", "q", "ee", "gripper_closed", "object_poses")
-    again = tmp_path / "again.mcap"
-    record.write_arm_steps(again, d["task"], d["objects"], *(d[k] for k in keys), predicates=d["predicates"])
-    (e,) = record.read_demonstrations(again)
-    for k in keys + ("predicates",):
-        assert np.array_equal(d[k], e[k]), k
-    assert e["labels"] == d["labels"]
-    # A planned run: no predicates, labels given.
-    run = tmp_path / "run.mcap"
-    n = len(d["time"])
-    labels = ["APPROACH"] * (n // 2) + ["GRASP"] * (n - n // 2)
-    record.write_arm_steps(run, "assembly", d["objects"], *(d[k] for k in keys), labels=labels)
-    topics, channels = decode_all(run)
-    assert channels["/arm/step"][0].metadata["predicates"] == ""
-    assert all(len(m.predicates) == 0 for _, m in topics["/arm/step"])
-    assert [m.data for _, m in topics["/skill"]] == labels
-    feats = [m for _, m in topics["/features"]]
-    assert feats[0].values[0] == 0.0 and feats[n // 2].values[0] == 0.0  # time in the skill
-    assert feats[n // 2 + 1].values[0] == pytest.approx(d["time"][n // 2 + 1] - d["time"][n // 2])
-    (r,) = record.read_demonstrations(run)
-    assert np.array_equal(r["q"], d["q"]) and not r["predicates"].any()
-    with pytest.raises(ValueError, match=r"run2\.mcap: shapes"):
-        record.write_arm_steps(tmp_path / "run2.mcap", "assembly", d["objects"], d["time"][:-1], *(d[k] for k in keys[1:]))
-    with pytest.raises(ValueError, match="unknown kind"):
-        record.write_arm_steps(tmp_path / "run3.mcap", "assembly", [("a", "cube"), ("b", "node")], *(d[k] for k in keys))
-
-
-def test_an_arm_task_run_log_decodes_and_logging_changes_nothing(tmp_path):
+@pytest.fixture(scope="module")
+def workshop():
     from skillplan import arm
 
-    skills_ = arm.learn("workshop")
-    plain = arm.run_task("workshop", skills_, 1003)
+    task = arm.Task.builtin("workshop")
+    recs = arm.demonstrations(task)
+    return task, recs, arm.learn(task, recs)
+
+
+def test_an_arm_trial_recording_decodes_and_logging_changes_nothing(workshop, tmp_path):
+    from skillplan import arm
+
+    task, recs, skills = workshop
+    plain = arm.run(task, skills, recs, 3003)
     p = tmp_path / "run.mcap"
-    logged = arm.run_task("workshop", skills_, 1003, mcap=p)
+    logged = arm.run(task, skills, recs, 3003, mcap=p)
     drop = lambda t: {k: v for k, v in t.items() if k != "plan_seconds"}  # noqa: E731
     strip = lambda t: {**drop(t), "skills": [drop(s) for s in t["skills"]]}  # noqa: E731
-    assert strip(plain) == strip(logged) and logged["success"]
-    topics, channels = decode_all(p)
-    n = 1 + sum(s["steps"] for s in logged["skills"])
-    assert len(topics["/joint_states"]) == len(topics["/arm/step"]) == n
-    # Each step's skill is the one that planned it, in the task's order.
-    labels = [m.data for _, m in topics["/skill"]]
-    want = [logged["skills"][0]["name"]] + [s["name"] for s in logged["skills"] for _ in range(s["steps"])]
-    assert labels == want
-    # The replica's predicates travel with the steps: GRASP ends grasped.
-    order = channels["/arm/step"][0].metadata["predicates"].split(",")
-    steps = [m for _, m in topics["/arm/step"]]
-    end_of_grasp = 1 + sum(s["steps"] for s in logged["skills"][:2]) - 1
-    assert steps[end_of_grasp].predicates[order.index("grasped")]
-    # Each skill's planner trace: cost per iteration, in order, the surrogate mean (21
-    # parameters) and every sample drawn, accepted or rejected with its reason.
-    its = [m for _, m in topics["/planner/iteration"]]
-    assert [m.cost for m in its] == [c for s in logged["skills"] for c in s["costs"]]
-    assert [m.action for m in its] == [s["name"] for s in logged["skills"] for _ in s["costs"]]
-    assert all(len(m.mean) == 21 for m in its)
-    samples = [m for _, m in topics["/planner/samples"]]
-    assert len(samples) == len(its)
-    for it, sm in zip(its, samples):
-        assert (sm.action, sm.iteration, sm.dim) == (it.action, it.iteration, 21)
-        assert len(sm.params) == 21 * len(sm.accepted) and sum(sm.accepted) == it.accepted == 60
-        assert len(sm.accepted) - sum(sm.accepted) == it.rejected == sum(it.rejected_counts)
-        lw = np.asarray(sm.log_weights)
-        acc = np.asarray(sm.accepted)
-        assert np.all(np.isfinite(lw[acc])) and np.all(np.isnan(lw[~acc]))
-        assert max(lw[acc]) == it.best_log_weight
-        assert {r for r, a in zip(sm.reasons, acc) if not a} <= set(it.rejected_reasons)
-        # The cost is minus the mean log-weight of the accepted samples.
-        assert it.cost == pytest.approx(-lw[acc].mean(), rel=1e-12)
-    (d,) = record.read_demonstrations(p)
-    assert d["task"] == "workshop" and d["q"].shape[0] == n
+    assert strip(plain.to_dict()) == strip(logged.to_dict()) and logged.success
+    np.testing.assert_array_equal(plain.q, logged.q)
+    topics, _ = decode_all(p)
+    n = 1 + sum(s.steps for s in logged.skills)
+    assert len(topics["/joint_states"]) == len(topics["/tf"]) == n == len(logged.q)
+    for k, (_, m) in enumerate(topics["/joint_states"]):
+        assert np.array_equal(np.array(m.position), logged.q[k])
+    # /skill: the skill that planned each step, once per change, in the task's order.
+    assert [m.data for _, m in topics["/skill"]] == task.chain
+    starts = [t for t, _ in topics["/skill"]]
+    stamps = [t for t, _ in topics["/joint_states"]]
+    first = [logged.labels.index(name) for name in task.chain]
+    assert starts == [stamps[i] for i in first]
+    # The objects on /tf are rapier's: the sander where the physics left it.
+    by_child = {t.child_frame_id: t for t in topics["/tf"][-1][1].transforms}
+    x = by_child["sander"].transform.translation
+    assert [x.x, x.y, x.z] == pytest.approx(logged.final_objects[0, :3, 3], abs=1e-9)
 
 
-def test_cli_arm_with_mcap_writes_a_log_per_trial(tmp_path, capsys):
-    assert cli.main(["arm", "workshop", "--trials", "2", "--mcap", str(tmp_path)]) == 0
-    assert "wrote 2 MCAP log(s)" in capsys.readouterr().out
-    for seed in (1000, 1001):
-        (d,) = record.read_demonstrations(tmp_path / f"workshop_{seed}.mcap")
-        assert d["labels"][-1] == "LIFT"
+def test_cli_arm_with_mcap_writes_a_recording_per_trial(tmp_path, capsys):
+    from skillplan import arm
+
+    assert cli.main(["arm", "workshop", "--trials", "2", "--seed", "3001", "--mcap", str(tmp_path)]) == 0
+    assert f"wrote MCAP recordings to {tmp_path}" in capsys.readouterr().out
+    for seed in (3001, 3002):
+        rec = arm.Recording.from_mcap("workshop", tmp_path / f"workshop_{seed}.mcap")
+        assert rec.labels[-1] == "LIFT" and rec.held[-1] == "sander"
 
 
 def _same(a, b, where):
@@ -428,7 +392,7 @@ def _same(a, b, where):
         assert a == b, (where, a, b)
 
 
-def test_standard_messages_decode_with_ros2_humbles_own_definitions(human, tmp_path):
+def test_standard_messages_decode_with_ros2_humbles_own_definitions(human, skills, workshop, tmp_path):
     """The standard types (std_msgs, sensor_msgs, tf2_msgs, visualization_msgs) decode with
     ROS 2 Humble's definitions as shipped by rosbags, not our schema text, to the same values;
     our own types' schema text parses as ROS 2 .msg and decodes the same way."""
@@ -437,12 +401,16 @@ def test_standard_messages_decode_with_ros2_humbles_own_definitions(human, tmp_p
 
     store = typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
     level, trial = human
-    files = [tmp_path / n for n in ("trial.mcap", "arm.mcap", "run.mcap")]
+    files = [tmp_path / n for n in ("trial.mcap", "plan.mcap", "arm.mcap", "run.mcap")]
     record.write_needle_trial(files[0], level, trial)
-    record.write_arm_demonstration(files[1], "workshop", seed=7, index=0)
-    arm.run_task("workshop", arm.learn("workshop"), 1003, mcap=files[2])
-    standard = {"std_msgs/msg/String", "sensor_msgs/msg/JointState", "tf2_msgs/msg/TFMessage",
-                "visualization_msgs/msg/MarkerArray", "visualization_msgs/msg/Marker"}
+    lv = needle.random_level(3, 2, 2)
+    needle.plan(lv, skills, seed=5, start=needle.random_start(lv.width, lv.height), mcap=files[1])
+    _arm_recording().to_mcap(files[2])
+    task, recs, lib = workshop
+    arm.run(task, lib, recs, 3003, mcap=files[3])
+    standard = {"std_msgs/msg/String", "std_msgs/msg/Bool", "sensor_msgs/msg/JointState",
+                "tf2_msgs/msg/TFMessage", "visualization_msgs/msg/MarkerArray",
+                "visualization_msgs/msg/Marker"}
     seen = set()
     for path in files:
         ours = typesys.get_typestore(typesys.Stores.EMPTY)
@@ -460,5 +428,5 @@ def test_standard_messages_decode_with_ros2_humbles_own_definitions(human, tmp_p
                 _same(msg, decoded, f"{path.name}:{channel.topic}")
                 seen.add(schema.name)
     assert standard <= seen | {"visualization_msgs/msg/Marker"}
-    assert {"skillplan_msgs/msg/NeedleStep", "skillplan_msgs/msg/ArmStep", "skillplan_msgs/msg/Features",
+    assert {"skillplan_msgs/msg/NeedleStep", "skillplan_msgs/msg/Features",
             "skillplan_msgs/msg/PlannerIteration", "skillplan_msgs/msg/PlannerSamples"} <= seen

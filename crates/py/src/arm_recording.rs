@@ -292,7 +292,7 @@ fn recordings_of(model: &TaskModel, recordings: &Bound<'_, PyList>) -> PyResult<
 /// "gripper" (n,) bool, "ee" (n, 4, 4), "held", "done"}]}`.
 #[pyfunction]
 #[pyo3(signature = (task, library, recordings, seed, *, n_samples=None, n_iter=None,
-    plan_seed=0, effects=true, start="learned"))]
+    alpha=None, beta=None, plan_seed=0, effects=true, start="learned"))]
 #[allow(clippy::too_many_arguments)]
 fn plan_task<'py>(
     py: Python<'py>,
@@ -302,6 +302,8 @@ fn plan_task<'py>(
     seed: u64,
     n_samples: Option<usize>,
     n_iter: Option<usize>,
+    alpha: Option<f64>,
+    beta: Option<f64>,
     plan_seed: u64,
     effects: bool,
     start: &str,
@@ -309,7 +311,7 @@ fn plan_task<'py>(
     use skillplan_sim::arm::collision::RobotCollider;
     let model = compile(task)?;
     let recs = recordings_of(&model, recordings)?;
-    let mut cfg = plan_config(n_samples, n_iter, None, None, plan_seed, start)?;
+    let mut cfg = plan_config(n_samples, n_iter, alpha, beta, plan_seed, start)?;
     cfg.effects = effects;
     let lib = library.inner.clone();
     let run = detached_sim(py, || {

@@ -39,7 +39,7 @@ pub use learn::{
 pub use predicates::{Predicate, mate_within};
 pub use recording::Recording;
 pub use replica::{Replica, ReplicaState};
-pub use scene::{MAX_ATTEMPTS, SCENE_STREAM};
+pub use scene::{MAX_ATTEMPTS, PLACEMENT_PENETRATION, SCENE_STREAM};
 
 use crate::arm::execute::Gripper;
 use crate::arm::model::Robot;

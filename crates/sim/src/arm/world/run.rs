@@ -11,6 +11,10 @@
 //! `success` literals hold at the end and, by the task's `failure`, the robot touched
 //! nothing (`contacts`) and nothing was displaced or tipped beyond its thresholds.
 //!
+//! A scene that cannot be one (an object off the table, objects interpenetrating, the robot
+//! touching the scene at its start: [`TaskModel::placement_problem`]) fails its trial at
+//! once, `placement: ...`, before anything is planned.
+//!
 //! Fallbacks and retries, both driven by the same learned start: a skill whose search is
 //! infeasible through the nearest equivalent frame of its object is planned through the
 //! next ones (up to [`RunConfig::frame_fallbacks`]); with [`RunConfig::retries`], a plan
@@ -227,6 +231,40 @@ pub fn run_trial(
     )?;
     let chain: Vec<&str> = model.spec().task.chain.iter().map(String::as_str).collect();
     let start_ee = fk_link(model.robot(), &start.q, model.end_frame())?;
+    if let Some(why) = model.placement_problem(collider, &objects, &start.q)? {
+        // Not a scene: nothing is planned or executed, the first skill says why.
+        let failure = format!("placement: {why}");
+        let first = chain.first().map_or(String::new(), |s| s.to_string());
+        return Ok(TrialRun {
+            task: model.spec().name.clone(),
+            skills: vec![SkillRun {
+                name: first.clone(),
+                goal: chain.get(1).map(|s| s.to_string()),
+                planned: false,
+                planned_done: false,
+                done: false,
+                costs: Vec::new(),
+                rejected: Default::default(),
+                planning_time: Duration::ZERO,
+                steps: 0,
+                attempt: (0, 0),
+                failure: Some(failure.clone()),
+            }],
+            success: false,
+            task_done: false,
+            collisions: 0,
+            knocked_over: false,
+            report: execution.report(),
+            q: start.q.clone(),
+            gripper: vec![start.gripper],
+            ee: vec![start_ee],
+            labels: vec![first],
+            dt: cfg.plan.dt,
+            planning_time: Duration::ZERO,
+            failure: Some(failure),
+            scene: objects,
+        });
+    }
     let mut driver = Driver {
         model,
         collider,

@@ -12,9 +12,17 @@ use rand::Rng;
 use skillplan_core::rng;
 
 use super::TaskModel;
-use crate::arm::collision::{Obstacle, StaticScene};
+use parry3d::query;
+
+use crate::arm::collision::{Body, Obstacle, RobotCollider, StaticScene};
+use crate::arm::convert;
+use crate::arm::kinematics::fk_unchecked;
 use crate::arm::model::Shape;
 use crate::error::{Error, Result};
+
+/// Deepest overlap (m) of two objects a scene may have: touching is fine, interpenetrating
+/// bodies are not a scene.
+pub const PLACEMENT_PENETRATION: f64 = 0.001;
 
 /// The random stream of scene placements.
 pub const SCENE_STREAM: u64 = (1 << 63) + 0x5343;
@@ -123,5 +131,94 @@ impl TaskModel {
                 }),
         );
         StaticScene::new(obstacles)
+    }
+
+    /// Why objects at `objects` with the robot at `q` cannot be a trial's scene, if they
+    /// cannot: an object whose centre is off the table, two objects that interpenetrate
+    /// deeper than [`PLACEMENT_PENETRATION`], or the robot touching the scene at `q`. An
+    /// unreachable placement is not caught here; the planner finds it out within its
+    /// rejection budget. Errors: `objects` of another length than the spec's objects, an
+    /// unusable shape.
+    pub fn placement_problem(
+        &self,
+        collider: &RobotCollider,
+        objects: &[Isometry3<f64>],
+        q: &[f64],
+    ) -> Result<Option<String>> {
+        let models = self.objects();
+        if objects.len() != models.len() {
+            return Err(Error::Dimension {
+                what: "object poses (one per object of the task)",
+                expected: models.len(),
+                got: objects.len(),
+            });
+        }
+        let s = &self.spec().scene;
+        for (o, pose) in models.iter().zip(objects) {
+            let c = pose.translation.vector;
+            let dx = (c.x - s.table_centre[0]).abs() - 0.5 * s.table_size[0];
+            let dy = (c.y - s.table_centre[1]).abs() - 0.5 * s.table_size[1];
+            if dx > 0.0 || dy > 0.0 {
+                return Ok(Some(format!(
+                    "'{}' at ({:.3}, {:.3}) is off the table",
+                    o.name, c.x, c.y
+                )));
+            }
+        }
+        let parts = |i: usize| -> Vec<_> {
+            models[i]
+                .geometry
+                .shapes
+                .iter()
+                .filter_map(|(local, sh, _)| {
+                    convert::shape(sh).map(|(sh, fix)| (sh, objects[i] * local * fix))
+                })
+                .collect()
+        };
+        for i in 0..models.len() {
+            for j in i + 1..models.len() {
+                for (sa, pa) in parts(i) {
+                    for (sb, pb) in parts(j) {
+                        let c = query::contact(
+                            &convert::pose(&pa),
+                            &*sa,
+                            &convert::pose(&pb),
+                            &*sb,
+                            0.0,
+                        )
+                        .ok()
+                        .flatten();
+                        if let Some(c) =
+                            c.filter(|c| convert::real64(c.dist) < -PLACEMENT_PENETRATION)
+                        {
+                            return Ok(Some(format!(
+                                "'{}' and '{}' overlap by {:.1} mm",
+                                models[i].name,
+                                models[j].name,
+                                -1e3 * convert::real64(c.dist)
+                            )));
+                        }
+                    }
+                }
+            }
+        }
+        let scene = self.static_scene(objects, &[])?;
+        let mut poses = vec![Isometry3::identity(); self.robot().num_links()];
+        fk_unchecked(self.robot(), q, &mut poses);
+        if let Some((link, body)) = collider.colliding_pairs(&poses, &scene).first() {
+            let other = match body {
+                Body::Obstacle(k) => scene
+                    .obstacles()
+                    .get(*k)
+                    .map(|o| o.name.clone())
+                    .unwrap_or_default(),
+                Body::Link(l) => self.robot().link_name(*l).to_string(),
+            };
+            return Ok(Some(format!(
+                "the robot's start touches '{other}' (link '{}')",
+                self.robot().link_name(*link)
+            )));
+        }
+        Ok(None)
     }
 }
