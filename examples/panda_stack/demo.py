@@ -348,27 +348,19 @@ def all_done(result: Dict) -> bool:
 
 
 def main(argv: List[str]) -> int:
+    """Trials on seeds FIRST.. (default 1000, 20 of them): planned and executed in rapier."""
     first = int(argv[1]) if len(argv) > 1 else 1000
     count = int(argv[2]) if len(argv) > 2 else 20
     task = load_task()
     recordings = demonstrations(task, n=4, seed=0)
     skills = arm.learn(task, recordings)
-    ok = 0
-    seconds = []
-    for seed in range(first, first + count):
-        t0 = time.perf_counter()
-        result = arm.plan(task, skills, recordings, seed)
-        seconds.append(time.perf_counter() - t0)
-        good = all_done(result)
-        ok += good
-        missed = ", ".join(s["name"] for s in result["skills"] if not s["done"])
-        status = "ok" if good else (result["failure"] or f"not done: {missed}")
-        print(f"seed {seed}: {status} ({seconds[-1]:.2f} s)")
-    # arm.plan does not time its skills: the chain's time over its length.
-    per_skill = np.array(seconds) / len(task.chain)
-    med, p90 = np.median(per_skill), np.percentile(per_skill, 90)
-    print(f"{ok}/{count} plans with every skill done; planning time per skill "
-          f"median {med:.2f} s, 90th percentile {p90:.2f} s")
+    runs = arm.trials(task, skills, recordings, range(first, first + count))
+    for t in runs:
+        print(f"seed {t.seed}: {'ok' if t.success else t.failure} ({t.plan_seconds:.2f} s)")
+    s = arm.summarize(runs)
+    print(f"{s['successes']}/{s['n']} trials succeeded in rapier; planning time per skill "
+          f"median {s['median_skill_plan_seconds']:.2f} s, "
+          f"90th percentile {s['p90_skill_plan_seconds']:.2f} s")
     return 0
 
 
