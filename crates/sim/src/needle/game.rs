@@ -1,15 +1,18 @@
 //! The game's physics tick, gate status, tissue damage, end of level and score.
 //!
 //! One tick (20 ms), as the game does it:
-//! 1. the surface the tip is in: the *pre-move* tip truncated to integer pixels, tested
-//!    against every surface polygon; the last one in the level's list that contains it wins;
+//! 1. the surface the tip is in: the *pre-move* tip's pixel, tested at its centre
+//!    (`floor(x) + 0.5, floor(y) + 0.5`, [`pixel_centre`]) against every surface polygon
+//!    with an even-odd crossing test (Android's `Region.contains` on a rasterised path); the
+//!    last one in the level's list that contains it wins;
 //! 2. commands adjusted: outside tissue |movement| is clipped to 75 px; in normal tissue the
 //!    rotation is halved, and if |rotation / 2| > 0.01 the surface takes
 //!    `100 (|rotation / 2| - 0.01)` damage and the rotation becomes `0.02 sign(rotation)`; in
 //!    deep tissue nothing moves and the level fails;
 //! 3. `w += rotation`, then the tip moves `movement (cos w, sin w)` along the *new*
 //!    heading, then `w` is wrapped into `[0, 2 pi]`;
-//! 4. every gate's status is updated with the new tip position.
+//! 4. every gate's status is updated with the new tip position, its pixel centre tested
+//!    against the gate's and bars' rectangles the same way.
 
 use std::f64::consts::PI;
 
@@ -123,7 +126,7 @@ impl World {
     /// The medium at the tip, tested as the game does: truncated to integer pixels, the
     /// last containing surface winning.
     pub fn medium(&self, x: f64, y: f64) -> Medium {
-        let p = [x.trunc(), y.trunc()];
+        let p = pixel_centre(x, y);
         for (i, (deep, poly)) in self.surfaces.iter().enumerate().rev() {
             if point_in_polygon(p, poly) {
                 return if *deep {
@@ -193,23 +196,17 @@ pub fn step(world: &World, n: &mut Needle, movement: f64, rotation: f64) -> Tick
     }
 }
 
-/// Whether `p` is inside the rectangle given by 4 corners in order.
+/// The centre of the pixel a tip at `(x, y)` is in: the point the game tests against
+/// surfaces, gates and bars (`floor`, not truncation: a tip left of or above the screen is
+/// in a negative pixel).
+pub fn pixel_centre(x: f64, y: f64) -> P2 {
+    [x.floor() + 0.5, y.floor() + 0.5]
+}
+
+/// Whether a tip at `p` is inside the rectangle given by 4 corners in order, as the game
+/// decides it: its pixel centre ([`pixel_centre`]) by the even-odd rule.
 pub fn in_quad(p: P2, q: &[P2; 4]) -> bool {
-    // Inside iff on the same side of all four edges.
-    let mut sign = 0.0;
-    for i in 0..4 {
-        let (a, b) = (q[i], q[(i + 1) % 4]);
-        let c = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
-        if c == 0.0 {
-            continue;
-        }
-        if sign == 0.0 {
-            sign = c.signum();
-        } else if c.signum() != sign {
-            return false;
-        }
-    }
-    true
+    point_in_polygon(pixel_centre(p[0], p[1]), q)
 }
 
 /// A game in progress: the needle, gate statuses, damage, path length and time.
@@ -296,8 +293,11 @@ impl<'w> Game<'w> {
     /// Updates every gate with the tip where it is now.
     pub fn update_gates(&mut self) {
         let p = [self.needle.x, self.needle.y];
-        let next = self.next_gate();
         for (i, g) in self.world.level.gates.iter().enumerate() {
+            // NEXT is the first gate neither passed nor failed *now*: a gate passed (or
+            // broken) earlier in this loop makes the one after it next at once, so a tip
+            // that leaves one gate straight into the next enters it on the same tick.
+            let next = self.next_gate();
             let s = &mut self.gates[i];
             if *s != GateStatus::Passed && (in_quad(p, &g.top) || in_quad(p, &g.bottom)) {
                 *s = GateStatus::Failed;
