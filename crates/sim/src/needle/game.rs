@@ -123,8 +123,8 @@ impl World {
         Self { level, surfaces }
     }
 
-    /// The medium at the tip, tested as the game does: truncated to integer pixels, the
-    /// last containing surface winning.
+    /// The medium at the tip, tested as the game does: the centre of the tip's pixel
+    /// ([`pixel_centre`]), the last containing surface winning.
     pub fn medium(&self, x: f64, y: f64) -> Medium {
         let p = pixel_centre(x, y);
         for (i, (deep, poly)) in self.surfaces.iter().enumerate().rev() {
