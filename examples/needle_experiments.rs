@@ -16,7 +16,7 @@ use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_s
 use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
 use skillplan::sim::needle::skills::{
     BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig, builtin_demonstrations, learn,
-    load_demonstrations, pairs,
+    load_csv_demonstrations, pairs,
 };
 use skillplan::sim::needle::{Level, Needle, Trial, World};
 
@@ -134,7 +134,7 @@ fn random(n: usize) {
     let sources: Vec<(&str, SkillLibrary)> = vec![
         (
             "human trials, levels 0-11",
-            learn_from(&load_demonstrations(&data_dir(), |l| l <= 11).expect("shared data")),
+            learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data")),
         ),
         (
             "scripted demonstrator",
@@ -178,7 +178,7 @@ fn random(n: usize) {
 }
 
 fn lolo() {
-    let all = load_demonstrations(&data_dir(), |_| true).expect("shared data");
+    let all = load_csv_demonstrations(&data_dir(), |_| true).expect("shared data");
     println!(
         "leave-one-level-out: each real level planned with skills learned from the other levels' trials"
     );

@@ -315,3 +315,78 @@ fn hand_derived_outcomes_of_real_trials() {
     );
     assert!(r.outcome.damage > 0.0);
 }
+
+#[test]
+fn folder_loader_takes_the_mcap_reader_as_a_callback() {
+    // The needle reads level and trial files; MCAP files go to the reader it is given (the
+    // needle never depends on `record`: `record::needle::load_demonstrations` passes its
+    // own reader, see tests/record.rs).
+    use skillplan::sim::needle::skills::{load_csv_demonstrations, load_demonstrations_with};
+    let dir = std::env::temp_dir().join(format!("skillplan-needle-folder-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let level = Level::parse(LEVEL, "l.txt").unwrap();
+    level.save(dir.join("environment_3.txt")).unwrap();
+    let row = |t_ms, x| TrialRow {
+        t_ms,
+        x,
+        y: 200.0,
+        w: PI,
+        movement: -3.0,
+        rotation: 0.0,
+    };
+    let trial = Trial {
+        rows: vec![row(0, 100.0), row(20, 103.0)],
+    };
+    trial.save(dir.join("trial_3_1.csv")).unwrap();
+    let csv = load_csv_demonstrations(&dir, |_| true).unwrap();
+    assert_eq!(csv.len(), 1);
+    assert_eq!(csv[0].0, level);
+    assert_eq!(csv[0].1[0].to_text(), trial.to_text());
+
+    // An MCAP file of level 3 joins level 3 when its level is the same; the other one
+    // comes last, as a level of its own.
+    std::fs::write(dir.join("trial_3_2.MCAP"), b"not read by the needle").unwrap();
+    std::fs::write(dir.join("other.mcap"), b"not read by the needle").unwrap();
+    let mut asked = Vec::new();
+    let mut other = level.clone();
+    other.width = 1000.0;
+    let got = load_demonstrations_with(&dir, |l| l == 3, &mut |p| {
+        asked.push(p.file_name().unwrap().to_string_lossy().into_owned());
+        let lv = if p.ends_with("other.mcap") {
+            other.clone()
+        } else {
+            level.clone()
+        };
+        Ok((lv, trial.clone()))
+    })
+    .unwrap();
+    assert_eq!(asked, ["other.mcap", "trial_3_2.MCAP"]);
+    assert_eq!(got.len(), 2);
+    assert_eq!((got[0].0 == level, got[0].1.len()), (true, 2));
+    assert_eq!((got[1].0 == other, got[1].1.len()), (true, 1));
+    // A level `keep` refuses leaves its MCAP file unread.
+    let mut n = 0;
+    load_demonstrations_with(&dir, |l| l == 4, &mut |_| {
+        n += 1;
+        Ok((other.clone(), trial.clone()))
+    })
+    .unwrap();
+    assert_eq!(n, 1);
+
+    // Without a reader an MCAP file is an error naming it.
+    match load_csv_demonstrations(&dir, |_| true) {
+        Err(Error::Parse { path, message, .. }) => {
+            assert!(
+                path.extension().unwrap().eq_ignore_ascii_case("mcap"),
+                "{path:?}"
+            );
+            assert!(
+                message.contains("record::needle::load_demonstrations"),
+                "{message}"
+            );
+        }
+        other => panic!("expected an error naming the MCAP file, got {other:?}"),
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -8,7 +8,7 @@ use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
 use skillplan::sim::needle::replay::replay;
 use skillplan::sim::needle::skills::{
     Action, BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, GateFrame, LearnConfig,
-    builtin_demonstrations, chain, demo_steps, learn, load_demonstrations, pairs, segment,
+    builtin_demonstrations, chain, demo_steps, learn, load_csv_demonstrations, pairs, segment,
 };
 use skillplan::sim::needle::{Gate, Level, Outcome, Trial, World};
 
@@ -93,7 +93,7 @@ fn skills_from_human_trials_beat_table_one() {
     let Some(dir) = common::needle_data() else {
         return;
     };
-    let data = load_demonstrations(&dir, |l| l <= 11).unwrap();
+    let data = load_csv_demonstrations(&dir, |l| l <= 11).unwrap();
     let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
     check_table(&lib, "human skills");
@@ -112,7 +112,7 @@ fn human_trials_segment_into_the_chain_of_their_level() {
     let Some(dir) = common::needle_data() else {
         return;
     };
-    for (level, trials) in load_demonstrations(&dir, |_| true).unwrap() {
+    for (level, trials) in load_csv_demonstrations(&dir, |_| true).unwrap() {
         let world = World::new(level.clone());
         for t in &trials {
             let out = replay(&world, t).outcome;

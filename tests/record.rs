@@ -309,7 +309,7 @@ fn convert_turns_csv_into_mcap_and_back_losing_nothing() {
     let e = convert(&csv, &csv2, None).unwrap_err();
     assert!(e.to_string().contains(".mcap"), "{e}");
     // The learner reads a folder of MCAP demonstrations like one of CSVs.
-    use skillplan::sim::needle::skills::load_demonstrations;
+    use skillplan::sim::record::needle::load_demonstrations;
     let dir = tmp("mcap-demos");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::copy(&mcap, dir.join("trial_2_5.mcap")).unwrap();

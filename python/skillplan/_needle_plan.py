@@ -1,7 +1,8 @@
 """Needle Master skills and planning: segmentation, features, learning, the planner, Table I.
 
 Re-exported by :mod:`skillplan.needle`; see its docstring for the conventions (screen
-pixels, y down, trials as ``(n, 6)`` arrays).
+pixels, y down, trials as ``(n, 6)`` arrays). Builds on ``skillplan._needle_game`` and never
+imports :mod:`skillplan.needle` (which imports this module).
 """
 
 from __future__ import annotations
@@ -16,13 +17,14 @@ from . import _native
 from ._checks import check_int
 from ._progress import progress_bar
 from ._skill import SkillLibrary
-from .needle import (
+from ._needle_game import (
     OUTCOME_FIELDS,
     Level,
     PathLike,
     _as_level,
     _as_rows,
     _as_trial,
+    _import_matplotlib,
     random_level,
     random_start,
     render,
@@ -448,8 +450,6 @@ def plot_costs(result: Dict[str, Any], path: Optional[PathLike] = None, *, title
     ``J_t`` per iteration on a symmetric log scale. Saved to ``path``
     (PNG or SVG) if given. Returns the matplotlib ``Figure``; needs matplotlib.
     """
-    from .needle import _import_matplotlib
-
     Figure, FigureCanvasAgg = _import_matplotlib()
     fig = Figure(figsize=(6.0, 4.0), dpi=100)
     FigureCanvasAgg(fig)

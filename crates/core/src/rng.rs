@@ -16,17 +16,32 @@
 use rand::SeedableRng;
 pub use rand_chacha::ChaCha8Rng as StreamRng;
 
-/// Domain tags for the second word of a stream, so that library-internal streams never
-/// coincide with planner streams (whose second word is an action index).
+/// Second words of library-internal streams.
+///
+/// The planner's streams have an action index as their second word; every other stream of
+/// the library sets the top bit ([`INTERNAL`](crate::rng::domain::INTERNAL)) and puts a
+/// 16-bit tag below it ([`tag`](crate::rng::domain::tag)), so the two never coincide. Core
+/// declares its own tags here; each world declares its tags next to its code (the needle's
+/// in `skillplan_sim::needle::streams`), conventionally two ASCII letters
+/// (`tag(u16::from_be_bytes(*b"XY"))`), and keeps them distinct from the others.
 pub mod domain {
+    /// The top bit, set in the second word of every library-internal stream.
+    pub const INTERNAL: u64 = 1 << 63;
+
+    /// The second word of the library-internal streams tagged `code`.
+    ///
+    /// ```
+    /// use skillplan_core::rng::domain::{INTERNAL, tag};
+    /// assert_eq!(tag(u16::from_be_bytes(*b"AB")), INTERNAL + 0x4142);
+    /// ```
+    pub const fn tag(code: u16) -> u64 {
+        INTERNAL | code as u64
+    }
+
     /// Mixture initialisation (k-means++ seeding); third word: restart index.
-    pub const GMM_INIT: u64 = 1 << 63;
+    pub const GMM_INIT: u64 = tag(0);
     /// Mixture sampling.
-    pub const GMM_SAMPLE: u64 = (1 << 63) + 1;
-    /// Needle Master random levels; third word: attempt index.
-    pub const NEEDLE_LEVEL: u64 = (1 << 63) + 0x4e4c;
-    /// Needle Master scripted demonstrator.
-    pub const NEEDLE_DEMO: u64 = (1 << 63) + 0x4e44;
+    pub const GMM_SAMPLE: u64 = tag(1);
 }
 
 /// The random stream named `(seed, a, b, c)`.
@@ -56,5 +71,12 @@ mod tests {
             assert_ne!(base, s.random::<u64>());
         }
         assert_eq!(base, stream(1, 2, 3, 4).random::<u64>());
+    }
+
+    #[test]
+    fn core_tags_keep_their_values() {
+        // Every seeded result depends on these: they must never change.
+        assert_eq!(domain::GMM_INIT, 1 << 63);
+        assert_eq!(domain::GMM_SAMPLE, (1 << 63) + 1);
     }
 }

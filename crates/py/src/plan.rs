@@ -22,9 +22,10 @@ use skillplan_sim::needle::plan::{
 use skillplan_sim::needle::skills::{
     Action, BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig,
     builtin_demonstrations as sim_builtin, demo_steps, features_by_action, learn as sim_learn,
-    load_demonstrations_reporting, pairs, segment,
+    pairs, segment,
 };
 use skillplan_sim::needle::{Level, Needle, Trial, World};
+use skillplan_sim::record::needle::load_demonstrations_reporting;
 
 use crate::errors::{detached_sim, sim_to_py};
 use crate::needle::{PyLevel, trial_from_py, trial_to_py};

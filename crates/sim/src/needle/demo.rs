@@ -40,7 +40,7 @@ use super::level::{Level, P2};
 use super::trial::{Trial, TrialRow};
 
 /// Second word of the demonstrator's random stream (`rng::stream(seed, DEMO_STREAM, 0, 0)`).
-pub const DEMO_STREAM: u64 = skillplan_core::rng::domain::NEEDLE_DEMO;
+pub use super::streams::DEMO_STREAM;
 
 /// The largest rotation a finger produces, `1/15` rad per tick.
 pub const MAX_FINGER_ROTATION: f64 = 1.0 / 15.0;

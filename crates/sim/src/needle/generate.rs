@@ -29,7 +29,7 @@ use super::replay::replay;
 use crate::error::{Error, Result};
 
 /// Second word of the generator's random streams (`rng::stream(seed, LEVEL_STREAM, attempt, 0)`).
-pub const LEVEL_STREAM: u64 = skillplan_core::rng::domain::NEEDLE_LEVEL;
+pub use super::streams::LEVEL_STREAM;
 
 /// The paper's start state `(150, 950, -0.06)` (y up) on a 1920x1080 screen, in the game's
 /// screen convention: `from_paper(150, 950, -0.06, 1080)` = `(150, 130, pi + 0.06)`.

@@ -10,6 +10,7 @@ pub mod level;
 pub mod plan;
 pub mod replay;
 pub mod skills;
+pub mod streams;
 pub mod trial;
 
 pub use game::{Game, GateStatus, Medium, Needle, Outcome, World};

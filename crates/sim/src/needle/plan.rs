@@ -20,6 +20,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::game::{Game, GateStatus, Medium, Needle, Outcome, TICK_MS, World, step};
 use super::skills::{Action, FeatureMap, Predicates, Step, chain};
+use super::streams::RETRY_STREAM;
 use super::trial::{Trial, TrialRow};
 use crate::error::{Error, Result};
 
@@ -337,9 +338,6 @@ pub fn plan(
     }
     Ok(result)
 }
-
-/// Second word of the streams that seed retries.
-const RETRY_STREAM: u64 = skillplan_core::rng::domain::NEEDLE_LEVEL + 0x200;
 
 /// One pass of the CEM chain with streams from `seed`.
 fn plan_chain<'w>(

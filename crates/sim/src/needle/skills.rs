@@ -23,10 +23,9 @@ use skillplan_core::skill::{SkillLibrary, SkillModel};
 
 use super::game::{Game, Medium, Needle, World};
 use super::level::{Gate, Level, wrap_pi};
+use super::streams::TRAINING_STREAM;
 use super::trial::Trial;
 use crate::error::{Error, Result};
-#[cfg(feature = "record")]
-use crate::record::is_mcap;
 
 /// The five actions of a Needle Master task.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -571,37 +570,38 @@ pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibra
     Ok(lib)
 }
 
-/// Demonstrations grouped by level (as [`load_demonstrations`] and
-/// [`builtin_demonstrations`] give them) as the `(level, trial)` pairs [`learn`] takes.
+/// Demonstrations grouped by level (as [`load_demonstrations_with`],
+/// [`load_csv_demonstrations`], [`builtin_demonstrations`] and, with the `record` feature,
+/// `record::needle::load_demonstrations` give them) as the `(level, trial)` pairs [`learn`]
+/// takes.
 pub fn pairs(data: &[(Level, Vec<Trial>)]) -> Vec<(&Level, &Trial)> {
     data.iter()
         .flat_map(|(l, ts)| ts.iter().map(move |t| (l, t)))
         .collect()
 }
 
-/// Reads the level and trial files of a data folder (`environment_<L>.txt`,
-/// `trial_<L>_<ms>.csv`) and the MCAP demonstrations in it (`*.mcap`, see
-/// [`crate::record::needle`]) for the levels `keep` accepts; a damaged MCAP file's warning
-/// goes to stderr (see [`load_demonstrations_reporting`]). Reading MCAP files needs the
-/// crate's `record` feature; without it an MCAP file among those asked is an error.
-pub fn load_demonstrations(
-    dir: &Path,
-    keep: impl Fn(usize) -> bool,
-) -> Result<Vec<(Level, Vec<Trial>)>> {
-    load_demonstrations_reporting(dir, keep, &mut |w| eprintln!("warning: {w}"))
-}
+// The needle knows MCAP demonstrations only by their file name: reading one is the record
+// side's business (`record::needle` depends on the needle, never the reverse), so the loader
+// takes the reader as a callback. `record::needle::load_demonstrations` passes its own.
 
-/// [`load_demonstrations`], handing each warning (a damaged MCAP file read up to the
-/// damage: how much was lost) to `warn`.
+/// Reads the level and trial files of a data folder (`environment_<L>.txt`,
+/// `trial_<L>_<ms>.csv`) and the MCAP demonstrations in it (`*.mcap`, any case) for the
+/// levels `keep` accepts, each MCAP file through `read_mcap` (which gives its level and
+/// trial).
 ///
-/// An MCAP file carries its own level (`/needle/level`). One named `trial_<L>_<ms>.mcap`
-/// counts as level `L` for `keep` and joins the trials of `environment_<L>.txt` when its
-/// level is the same; any other `.mcap` file is always read, as a level of its own. Levels
-/// come in level-number order, then the other MCAP files by name.
-pub fn load_demonstrations_reporting(
+/// With the crate's `record` feature, `record::needle::load_demonstrations` (and
+/// `load_demonstrations_reporting`) call this with the MCAP reader of `record::needle`;
+/// [`load_csv_demonstrations`] calls it with a reader that refuses MCAP files.
+///
+/// An MCAP file carries its own level. One named `trial_<L>_<ms>.mcap` counts as level `L`
+/// for `keep` and joins the trials of `environment_<L>.txt` when its level is the same; any
+/// other `.mcap` file is always read, as a level of its own. Levels come in level-number
+/// order, then the other MCAP files by name. Fails when the folder holds no demonstration of
+/// the levels asked.
+pub fn load_demonstrations_with(
     dir: &Path,
     keep: impl Fn(usize) -> bool,
-    warn: &mut dyn FnMut(String),
+    read_mcap: &mut dyn FnMut(&Path) -> Result<(Level, Trial)>,
 ) -> Result<Vec<(Level, Vec<Trial>)>> {
     let entries = std::fs::read_dir(dir).map_err(|source| Error::Io {
         path: dir.to_path_buf(),
@@ -638,7 +638,7 @@ pub fn load_demonstrations_reporting(
     }
     mcaps.sort_by(|a, b| a.1.cmp(&b.1));
     for (l, p) in mcaps {
-        let (level, trial) = read_mcap_trial(&p, warn)?;
+        let (level, trial) = read_mcap(&p)?;
         match out
             .iter_mut()
             .find(|(n, lv, _)| l.is_some() && *n == l && *lv == level)
@@ -669,37 +669,32 @@ pub fn load_demonstrations_reporting(
     Ok(out.into_iter().map(|(_, l, t)| (l, t)).collect())
 }
 
-/// Reads an MCAP demonstration of a data folder, handing its warning (if damaged) to
-/// `warn`.
-#[cfg(feature = "record")]
-fn read_mcap_trial(path: &Path, warn: &mut dyn FnMut(String)) -> Result<(Level, Trial)> {
-    let demo = crate::record::needle::read_trial(path)?;
-    if let Some(w) = demo.warning(path) {
-        warn(w);
-    }
-    Ok((demo.level, demo.trial))
-}
-
-/// Without the `record` feature an MCAP demonstration is an error naming the file.
-#[cfg(not(feature = "record"))]
-fn read_mcap_trial(path: &Path, _warn: &mut dyn FnMut(String)) -> Result<(Level, Trial)> {
-    Err(Error::Parse {
-        path: path.to_path_buf(),
-        line: 0,
-        message: "an MCAP demonstration: reading it needs skillplan-sim's `record` feature".into(),
+/// [`load_demonstrations_with`] without an MCAP reader: the level and trial files of a data
+/// folder; an MCAP file among those asked is an error naming it (read such a folder with
+/// `record::needle::load_demonstrations`, which needs the crate's `record` feature).
+pub fn load_csv_demonstrations(
+    dir: &Path,
+    keep: impl Fn(usize) -> bool,
+) -> Result<Vec<(Level, Vec<Trial>)>> {
+    load_demonstrations_with(dir, keep, &mut |path| {
+        Err(Error::Parse {
+            path: path.to_path_buf(),
+            line: 0,
+            message: "an MCAP demonstration: load_csv_demonstrations reads level and trial files \
+                      only; record::needle::load_demonstrations (skillplan-sim's `record` \
+                      feature) reads MCAP ones too"
+                .into(),
+        })
     })
 }
 
-/// Whether `path` names an MCAP file (as `record::is_mcap` says).
-#[cfg(not(feature = "record"))]
+/// Whether `path` names an MCAP file (extension `.mcap`, any case; the same test as
+/// `record::is_mcap`).
 fn is_mcap(path: &Path) -> bool {
     path.extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
-
-/// Second word of the streams that pick the built-in training levels.
-const TRAINING_STREAM: u64 = skillplan_core::rng::domain::NEEDLE_LEVEL + 0x100;
 
 /// Training levels of the default built-in demonstrations (see [`builtin_demonstrations`]).
 ///

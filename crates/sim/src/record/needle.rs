@@ -20,7 +20,11 @@
 //! at the first row's time plus 20 ms per iteration counted over the whole plan, so a plot
 //! of `/planner/iteration.cost` is the cost curve of every action in turn.
 //!
-//! Reading back ([`read_trial`]) gives the level and the trial bit for bit.
+//! Reading back ([`read_trial`]) gives the level and the trial bit for bit;
+//! [`load_demonstrations`] reads a data folder of MCAP and CSV demonstrations for learning.
+//!
+//! This module depends on [`crate::needle`], never the reverse: the needle's folder loader
+//! ([`crate::needle::skills::load_demonstrations_with`]) takes the MCAP reader as a callback.
 
 use std::f64::consts::PI;
 use std::io::{Seek, Write};
@@ -37,7 +41,7 @@ use crate::error::{Error, Result};
 use crate::needle::game::{Game, GateStatus, Medium, Needle, TICK_MS, World};
 use crate::needle::level::{Level, wrap_pi};
 use crate::needle::plan::PlanResult;
-use crate::needle::skills::{Action, FeatureMap, Predicates};
+use crate::needle::skills::{Action, FeatureMap, Predicates, load_demonstrations_with};
 use crate::needle::trial::{Trial, TrialRow};
 
 /// Metres per screen pixel in the logs' 3D frames.
@@ -583,6 +587,37 @@ impl NeedleDemo {
 pub fn read_trial(path: impl AsRef<Path>) -> Result<NeedleDemo> {
     let path = path.as_ref();
     demo_from_log(&Log::read(path)?)
+}
+
+/// Reads the level and trial files of a data folder (`environment_<L>.txt`,
+/// `trial_<L>_<ms>.csv`) and the MCAP demonstrations in it (`*.mcap`, read by
+/// [`read_trial`]) for the levels `keep` accepts; a damaged MCAP file's warning goes to
+/// stderr (see [`load_demonstrations_reporting`]).
+///
+/// The folder layout and the order of the result are those of
+/// [`crate::needle::skills::load_demonstrations_with`]; without the `record` feature,
+/// [`crate::needle::skills::load_csv_demonstrations`] reads the level and trial files alone.
+pub fn load_demonstrations(
+    dir: &Path,
+    keep: impl Fn(usize) -> bool,
+) -> Result<Vec<(Level, Vec<Trial>)>> {
+    load_demonstrations_reporting(dir, keep, &mut |w| eprintln!("warning: {w}"))
+}
+
+/// [`load_demonstrations`], handing each warning (a damaged MCAP file read up to the
+/// damage: how much was lost) to `warn`.
+pub fn load_demonstrations_reporting(
+    dir: &Path,
+    keep: impl Fn(usize) -> bool,
+    warn: &mut dyn FnMut(String),
+) -> Result<Vec<(Level, Vec<Trial>)>> {
+    load_demonstrations_with(dir, keep, &mut |path| {
+        let demo = read_trial(path)?;
+        if let Some(w) = demo.warning(path) {
+            warn(w);
+        }
+        Ok((demo.level, demo.trial))
+    })
 }
 
 /// [`read_trial`] of a log already read.
