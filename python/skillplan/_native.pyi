@@ -275,6 +275,7 @@ def needle_plan(
     seed: int = 0,
     retries: Optional[int] = None,
     mcap: Optional[_Path] = None,
+    bar_contact: str = "reject",
 ) -> Dict[str, Any]:
     """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
     start_tick, ticks, costs, rejected``), ``failure``, ``attempts``. With ``mcap``, also
@@ -358,32 +359,26 @@ class NativeRobot:
     def self_collision_pairs(self) -> List[Tuple[int, int]]: ...
 
 class NativeScene:
-    """A workcell: the table and objects resting on it (immutable)."""
+    """A task's scene: its table and objects at given poses, or the table alone (immutable)."""
 
     @staticmethod
-    def from_task(task: "NativeTaskSpec", poses: _F64) -> "NativeScene":
-        """The scene of a task spec with its objects at ``poses`` ``(n_objects, 4, 4)``."""
+    def empty() -> "NativeScene":
+        """The table alone (the spec format's default table), no task."""
     @staticmethod
-    def from_objects(objects: List[Tuple[str, float, float, float]]) -> "NativeScene": ...
+    def from_task(
+        task: "NativeTaskSpec", objects: List[Union[_F64, Tuple[float, float, float]]]
+    ) -> "NativeScene":
+        """The scene of a task spec with each object (the spec's order) at a ``(4, 4)`` pose
+        or resting on the table at ``(x, y, yaw)``."""
     @staticmethod
-    def assembly(
-        link: Tuple[float, float, float], node: Tuple[float, float, float]
-    ) -> "NativeScene": ...
-    @staticmethod
-    def workshop(
-        sander: Tuple[float, float, float], vise: Tuple[float, float, float]
-    ) -> "NativeScene": ...
-    @staticmethod
-    def random(task: str, seed: int) -> "NativeScene": ...
-    @staticmethod
-    def random_objects(
-        seed: int,
-        objects: List[Tuple[str, Tuple[float, float], Tuple[float, float], Tuple[float, float]]],
-    ) -> "NativeScene": ...
+    def random(task: "NativeTaskSpec", seed: int) -> "NativeScene":
+        """The random scene of ``seed`` from the spec's placement ranges."""
     @property
     def objects(self) -> List[Tuple[str, str, _F64]]: ...
     @property
     def obstacle_names(self) -> List[str]: ...
+    @property
+    def task(self) -> Optional[str]: ...
     @property
     def table(self) -> Tuple[_F64, List[float]]: ...
 
@@ -403,13 +398,10 @@ def execute(
     *,
     substeps: Optional[int] = None,
     grasp_tolerance: Optional[float] = None,
-    lock_distance: Optional[float] = None,
-    lock_angle: Optional[float] = None,
     displacement_threshold: Optional[float] = None,
     tip_threshold: Optional[float] = None,
     contact_tolerance: Optional[float] = None,
     release_grace_steps: Optional[int] = None,
-    rolling_damping: Optional[float] = None,
 ) -> Dict[str, Any]: ...
 def robots_dir() -> str: ...
 

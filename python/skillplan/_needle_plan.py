@@ -32,6 +32,7 @@ from ._needle_game import (
 
 __all__ = [
     "ACTIONS",
+    "BAR_CONTACT",
     "FEATURE_NAMES",
     "METHODS",
     "TABLE_FIELDS",
@@ -362,6 +363,12 @@ def check_skills(skills, n_gates: int) -> None:
     _native.needle_check_library(_as_skills(skills)._native, check_int(n_gates, "n_gates", 0))
 
 
+#: What a sample whose tip touches a gate's bar is (``bar_contact=``): ``reject`` (a
+#: collision, as deep tissue; our default) or ``score`` (an outcome, "gates broken", as the
+#: paper scores it).
+BAR_CONTACT: Tuple[str, ...] = ("reject", "score")
+
+
 def plan(
     level: Union[Level, PathLike],
     skills,
@@ -369,6 +376,7 @@ def plan(
     seed: int = 0,
     start=None,
     mcap: Optional[PathLike] = None,
+    bar_contact: str = "reject",
 ) -> Dict[str, Any]:
     """Plans a level with learned skills and plays the plan in the simulator.
 
@@ -391,6 +399,10 @@ def plan(
         Also write the plan as an MCAP log (:mod:`skillplan.record`): the trajectory with
         its action labels and the planner's trace (per action and iteration the cost,
         mean and rejections, and every sample). Logging does not change the plan.
+    bar_contact : {"reject", "score"}, default "reject"
+        What a sample whose tip touches a gate's bar is: rejected as a collision (ours, so
+        a plan never breaks a gate), or kept and scored as the paper scores it ("gates
+        broken"): :data:`BAR_CONTACT`.
 
     Returns
     -------
@@ -414,10 +426,12 @@ def plan(
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     seed = check_int(seed, "seed", 0)
     s = _as_start(lv, start)
+    if bar_contact not in BAR_CONTACT:
+        raise ValueError(f"bar_contact must be one of {', '.join(BAR_CONTACT)}, got {bar_contact!r}")
     t0 = time.perf_counter()
     r = _native.needle_plan(
         lv.native, lib._native, s, method=method, seed=seed,
-        mcap=None if mcap is None else os.fspath(mcap),
+        mcap=None if mcap is None else os.fspath(mcap), bar_contact=bar_contact,
     )  # fmt: skip
     seconds = time.perf_counter() - t0
     o = r["outcome"]
@@ -439,6 +453,7 @@ def plan(
         "attempts": r["attempts"],
         "method": method,
         "seed": seed,
+        "bar_contact": bar_contact,
         "seconds": seconds,
     }
 
@@ -494,6 +509,7 @@ def table(
     plots: Optional[PathLike] = None,
     skills_source: Optional[str] = None,
     mcap: Optional[PathLike] = None,
+    bar_contact: str = "reject",
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -524,6 +540,8 @@ def table(
         (see :func:`plan`).
     skills_source : str, optional
         How to name the skills in the result (default: the path, or ``"builtin"``).
+    bar_contact : {"reject", "score"}, default "reject"
+        The protocol (:func:`plan`): bar contact rejected (ours) or scored (the paper's).
 
     Returns
     -------
@@ -566,7 +584,7 @@ def table(
                 if bar is not None:
                     bar.set_description(f"level {s} {m}")
                 log = None if mcap is None else os.path.join(os.fspath(mcap), f"level_{s}_{m}.mcap")
-                r = plan(lv, lib, method=m, seed=s, start=start, mcap=log)
+                r = plan(lv, lib, method=m, seed=s, start=start, mcap=log, bar_contact=bar_contact)
                 secs[m] += r["seconds"]
                 rec = {"seed": s, **r["outcome"]}
                 rec.update(failure=r["failure"], attempts=r["attempts"], seconds=r["seconds"])
@@ -597,5 +615,6 @@ def table(
     out["seeds"] = seeds
     out["skills"] = source
     out["n_obstacles"] = n_obstacles
+    out["bar_contact"] = bar_contact
     out["seconds"] = time.perf_counter() - t_start
     return out

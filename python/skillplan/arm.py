@@ -13,10 +13,11 @@ The shipped robots (``assets/robots``): :meth:`Robot.ur5` (a UR5 with a parallel
 7 dof: six arm joints and the jaw) and :meth:`Robot.wam7` (a 7-DOF Barrett WAM with a
 two-finger hand, 8 dof); both name their gripping frame ``grasp_link``.
 
-A :class:`Scene` is a workcell: a table whose top is the plane ``z = 0`` of the base frame,
-and objects resting on it (the magnetic kit's ``link`` and ``node``, a ``sander``, a
-``vise``); :func:`in_collision`, :func:`colliding_pairs` and :func:`distance` check a
-configuration against it, :func:`execute` runs a trajectory in a physics world.
+A :class:`Scene` is a task's scene: the table of a :class:`Task` spec and its objects (their
+shapes, physics and mates from the spec) at given poses or resting on the table, or at the
+random placements of a seed; :func:`in_collision`, :func:`colliding_pairs` and
+:func:`distance` check a configuration against it, :func:`execute` runs a trajectory in its
+physics world.
 
 Tasks are data (:class:`Task`, a TOML or JSON spec; the shipped ``assembly`` and
 ``workshop``): demonstrations are :class:`Recording` of a task (from numpy arrays, from an
@@ -55,7 +56,6 @@ from ._progress import progress_bar
 __all__ = [
     "BUILTIN_DEMONSTRATIONS",
     "FIGURE_PLANNER",
-    "OBJECT_KINDS",
     "SEARCH_STARTS",
     "TASKS",
     "PlannerConfig",
@@ -81,9 +81,6 @@ __all__ = [
 
 PathLike = Union[str, "os.PathLike[str]"]
 Link = Union[str, int]
-
-#: The kinds of workcell objects.
-OBJECT_KINDS: Tuple[str, ...] = ("link", "node", "sander", "vise")
 
 _IK_KEYS = (
     "max_iterations",
@@ -516,21 +513,16 @@ class Robot:
         return f"Robot(name={self.name!r}, dof={self.dof}, links={self.n_links})"
 
 
-def _placement(v: Any, what: str) -> Tuple[float, float, float]:
-    t = tuple(float(x) for x in v)
-    if len(t) != 3:
-        raise ValueError(f"{what} must be (x, y, yaw), got {v!r}")
-    return t  # type: ignore[return-value]
-
-
 class Scene:
-    """A workcell: a table (1.2 x 1.0 x 0.04, top at ``z = 0`` of the robot's base frame,
-    centred at ``x = 0.35``) and objects resting upright on it.
+    """A task's scene: the table of a :class:`Task` (its ``[scene]``; the shipped tasks':
+    1.2 x 1.0 x 0.04, top at ``z = 0`` of the robot's base frame, centred at ``x = 0.35``)
+    and the task's objects, with their shapes, physics and mates from the spec, at given
+    poses.
 
-    Make one with :meth:`from_task` (a task spec's objects at given poses),
-    :meth:`assembly`, :meth:`workshop`, :meth:`random`, :meth:`random_objects` or
-    :meth:`from_objects`. For collision checking its obstacles are the table and the
-    objects (:attr:`obstacle_names`).
+    Make one with :meth:`from_task` (poses or ``(x, y, yaw)`` placements on the table),
+    :meth:`random` (the spec's placement ranges: the scene of a trial's seed) or
+    :meth:`empty` (the table alone). For collision checking its obstacles are the table and
+    the objects (:attr:`obstacle_names`); :func:`execute` runs a trajectory in its physics.
     """
 
     __slots__ = ("_native",)
@@ -538,85 +530,41 @@ class Scene:
     def __init__(self, native: "_native.NativeScene"):
         if not isinstance(native, _native.NativeScene):
             raise TypeError(
-                "Scene is made by Scene.from_task, Scene.assembly, Scene.workshop, Scene.random, "
-                f"Scene.random_objects or Scene.from_objects, not from {type(native).__name__}"
+                "Scene is made by Scene.from_task, Scene.random or Scene.empty, "
+                f"not from {type(native).__name__}"
             )
         self._native = native
 
     @classmethod
     def from_task(cls, task: Union["Task", str], poses: Any) -> "Scene":
-        """The scene of ``task`` (a :class:`Task` or a shipped task's name): its table and
-        objects, with their shapes, physics and mates from the spec, at ``poses``
-        (``(n_objects, 4, 4)`` in the order of :attr:`Task.objects`, or a dict name ->
-        pose), e.g. a trial's :attr:`TrialResult.scene`. Each object's kind is its spec
-        class. :func:`execute` in such a scene takes the grasping links, locks and damping
-        from the spec (``lock_distance``, ``lock_angle`` and ``rolling_damping`` are
-        refused) and needs the task's robot."""
+        """The scene of ``task`` (a :class:`Task` or a shipped task's name) with its objects
+        at ``poses``, in the order of :attr:`Task.objects`: ``(n_objects, 4, 4)`` poses (e.g.
+        a trial's :attr:`TrialResult.scene`), ``(n_objects, 3)`` placements ``(x, y, yaw)``
+        (the object resting upright on the table at ``(x, y)``, turned by ``yaw`` about the
+        vertical), or a dict name -> either (one entry per object). Each object's kind in
+        :attr:`objects` is its spec class.
+
+        :func:`execute` in such a scene takes the grasping links, the objects' locks and
+        damping and the failure thresholds from the spec and needs the task's robot."""
         task = _spec(task)
-        a = _scene_poses(task, poses)
-        if a is None:
-            raise ValueError("poses must be object poses (n_objects, 4, 4), got None")
-        return cls(_native.NativeScene.from_task(task.native, a))
+        return cls(_native.NativeScene.from_task(task.native, _placements(task, poses)))
+
+    @classmethod
+    def random(cls, task: Union["Task", str], seed: int = 0) -> "Scene":
+        """The random scene of ``task`` (a :class:`Task` or a shipped task's name) for
+        ``seed``: each object at a uniform ``(x, y, yaw)`` within its spec's ``placement``
+        ranges, resting on the table, footprints kept apart by the scene's ``clearance``
+        (``ValueError`` for an object without ``placement`` or when 1000 draws all overlap).
+        It is the scene :func:`run` draws for the same seed."""
+        task = _spec(task)
+        return cls(_native.NativeScene.random(task.native, _seed(seed, "seed")))
 
     @classmethod
     def empty(cls) -> "Scene":
-        """The table alone."""
-        return cls(_native.NativeScene.from_objects([]))
-
-    @classmethod
-    def from_objects(cls, objects: Sequence[Tuple[str, float, float, float]]) -> "Scene":
-        """Objects ``[(kind, x, y, yaw), ...]`` (kinds :data:`OBJECT_KINDS`) resting on the
-        table; named by kind (``node``, ``node2``, ...)."""
-        objs = []
-        for o in objects:
-            if len(o) != 4:
-                raise ValueError(f"an object is (kind, x, y, yaw), got {o!r}")
-            objs.append((str(o[0]), float(o[1]), float(o[2]), float(o[3])))
-        return cls(_native.NativeScene.from_objects(objs))
-
-    @classmethod
-    def assembly(cls, link: Sequence[float], node: Sequence[float]) -> "Scene":
-        """The assembly cell: the beam (``link``) and a node at ``(x, y, yaw)`` each."""
-        return cls(
-            _native.NativeScene.assembly(_placement(link, "link"), _placement(node, "node"))
-        )
-
-    @classmethod
-    def workshop(cls, sander: Sequence[float], vise: Sequence[float]) -> "Scene":
-        """The workshop cell: a sander beside a vise at ``(x, y, yaw)`` each."""
-        return cls(
-            _native.NativeScene.workshop(
-                _placement(sander, "sander"), _placement(vise, "vise")
-            )
-        )
-
-    @classmethod
-    def random(cls, task: str = "assembly", seed: Optional[int] = None) -> "Scene":
-        """A random ``"assembly"`` cell (link and node in x 0.3..0.6, y -0.3..0.3, any yaw)
-        or ``"workshop"`` cell (sander in x 0.35..0.55, y -0.3..0, vise in y 0.1..0.35, yaw
-        within +-0.5), with non-overlapping footprints. Same seed, same placements."""
-        return cls(_native.NativeScene.random(str(task), check_seed(seed)))
-
-    @classmethod
-    def random_objects(
-        cls,
-        objects: Sequence[Tuple[str, Tuple[float, float], Tuple[float, float], Tuple[float, float]]],
-        seed: Optional[int] = None,
-    ) -> "Scene":
-        """Objects ``[(kind, (x0, x1), (y0, y1), (yaw0, yaw1)), ...]`` at uniform random,
-        non-overlapping placements within those ranges (``ValueError`` when 1000 draws all
-        overlap)."""
-        spec = []
-        for o in objects:
-            if len(o) != 4:
-                raise ValueError(f"an object is (kind, x_range, y_range, yaw_range), got {o!r}")
-            kind, *ranges = o
-            rs = []
-            for r in ranges:
-                lo, hi = (float(v) for v in r)
-                rs.append((lo, hi))
-            spec.append((str(kind), rs[0], rs[1], rs[2]))
-        return cls(_native.NativeScene.random_objects(check_seed(seed), spec))
+        """The table alone: a spec's default table (1.2 x 1.0 x 0.04, top at ``z = 0``,
+        centred at ``x = 0.35``), no objects, no task; for collision checks (:func:`execute`
+        refuses it: it has no task to take a hand from)."""
+        return cls(_native.NativeScene.empty())
 
     @property
     def native(self) -> "_native.NativeScene":
@@ -624,8 +572,13 @@ class Scene:
         return self._native
 
     @property
+    def task(self) -> Optional[str]:
+        """The name of the task whose scene this is (``None`` for :meth:`empty`)."""
+        return self._native.task
+
+    @property
     def objects(self) -> List[Tuple[str, str, np.ndarray]]:
-        """``[(name, kind, pose (4, 4)), ...]``."""
+        """``[(name, kind (the spec class), pose (4, 4)), ...]``."""
         return [(n, k, _readonly(p)) for n, k, p in self._native.objects]
 
     @property
@@ -638,6 +591,13 @@ class Scene:
         """The collision obstacles: ``table``, then the objects."""
         return self._native.obstacle_names
 
+    @property
+    def table(self) -> Tuple[np.ndarray, Tuple[float, float, float]]:
+        """The table: the pose ``(4, 4)`` of its box's centre and its size ``(x, y,
+        thickness)``."""
+        pose, size = self._native.table
+        return _readonly(pose), tuple(float(v) for v in size)  # type: ignore[return-value]
+
     def pose(self, name: str) -> np.ndarray:
         """The pose ``(4, 4)`` of the named object."""
         for n, _, p in self._native.objects:
@@ -646,7 +606,67 @@ class Scene:
         raise ValueError(f"the scene has no object '{name}' (it has {', '.join(self.object_names)})")
 
     def __repr__(self) -> str:
-        return f"Scene(objects={self.object_names})"
+        task = "" if self.task is None else f"{self.task!r}, "
+        return f"Scene({task}objects={self.object_names})"
+
+
+def _placement(name: str, value: Any) -> Any:
+    """One object's entry of :meth:`Scene.from_task`: a (4, 4) float64 pose or an ``(x, y,
+    yaw)`` tuple."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"the pose of {name!r} must be a (4, 4) pose or (x, y, yaw), got {value!r}"
+        ) from None
+    if a.shape == (4, 4):
+        return np.ascontiguousarray(a)
+    if a.shape == (3,):
+        return tuple(float(v) for v in a)
+    raise ValueError(
+        f"the pose of {name!r} must be a (4, 4) pose or (x, y, yaw), got shape {a.shape}"
+    )
+
+
+def _placements(task: Task, poses: Any) -> List[Any]:
+    """``poses`` of :meth:`Scene.from_task` as one entry per object of ``task``."""
+    names = task.objects
+    n = len(names)
+
+    def bad(got: str) -> ValueError:
+        return ValueError(
+            f"poses must be ({n}, 4, 4) poses or ({n}, 3) (x, y, yaw) placements "
+            f"(the task's objects: {', '.join(names)}), got {got}"
+        )
+
+    if poses is None:
+        raise bad("None")
+    if isinstance(poses, Scene):
+        poses = {o: p for o, _, p in poses.objects}
+    if isinstance(poses, Mapping):
+        missing = [o for o in names if o not in poses]
+        extra = [k for k in poses if k not in names]
+        if missing or extra:
+            raise ValueError(
+                f"poses must give a pose for each object of {task.name!r} ({', '.join(names)}); "
+                + (f"missing {missing}" if missing else f"unknown {extra}")
+            )
+        return [_placement(o, poses[o]) for o in names]
+    try:
+        a = np.asarray(poses, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None  # ragged: poses and placements mixed, one entry per object
+    if a is not None:
+        if a.shape not in ((n, 4, 4), (n, 3)):
+            raise bad(f"shape {a.shape}")
+        return [_placement(o, v) for o, v in zip(names, a)]
+    try:
+        entries = list(poses)
+    except TypeError:
+        raise bad(type(poses).__name__) from None
+    if len(entries) != n:
+        raise bad(f"{len(entries)} entries")
+    return [_placement(o, v) for o, v in zip(names, entries)]
 
 
 def _scene(scene: Optional[Scene]) -> Optional["_native.NativeScene"]:
@@ -710,6 +730,14 @@ def _gripper(gripper: Any, steps: int) -> List[bool]:
     return out
 
 
+#: The physics settings a task's spec gives, refused as :func:`execute` keywords.
+_SPEC_SETTINGS = {
+    "lock_distance": "objects[].mates[].distance",
+    "lock_angle": "objects[].mates[].angle",
+    "rolling_damping": "objects[].angular_damping",
+}
+
+
 def execute(
     robot: Robot,
     scene: Scene,
@@ -718,48 +746,52 @@ def execute(
     dt: float,
     **config: Any,
 ) -> Dict[str, Any]:
-    """Runs a joint trajectory ``(steps, dof)`` in a rapier world built from ``scene``: the
-    table and the vise fixed, the other objects dynamic, the robot's links kinematic,
-    following FK of each row (interpolated over ``substeps`` physics steps of ``dt /
-    substeps``).
+    """Runs a joint trajectory ``(steps, dof)`` in the rapier world of a task's ``scene``
+    (:meth:`Scene.from_task` or :meth:`Scene.random`): the table and the spec's fixed
+    objects fixed, the other objects dynamic, the robot's links kinematic, following FK of
+    each row (interpolated over ``substeps`` physics steps of ``dt / substeps``).
 
     ``gripper`` has one command per step: ``True``/``1``/``"close"`` or
-    ``False``/``0``/``"open"`` (or one string for all steps). The jaw entry of ``q`` is
-    driven by these commands at the joint's velocity limit, not by the trajectory; an
-    object between the closing fingers is grasped and follows the grasp frame; a link's end
-    against a node's face locks magnetically.
+    ``False``/``0``/``"open"`` (or one string for all steps). The spec's gripper joints are
+    driven by these commands at the joints' velocity limit, not by the trajectory; an object
+    between the closing fingers (the spec's ``robot.gripper.fingers``) is grasped and follows
+    the end frame; mates of the spec's objects lock when within their lock distance and angle.
 
-    In a task's scene (:meth:`Scene.from_task`) the objects' shapes, masses, friction,
-    damping, which are fixed and their mates, the grasping links and the grasp tolerance
-    (unless ``grasp_tolerance`` is given) come from the task's spec; ``lock_distance``,
-    ``lock_angle`` and ``rolling_damping`` are refused there, and ``robot`` must be the
-    task's robot.
+    The objects' shapes, masses, friction, damping, which are fixed and their mates, the
+    grasping links and the grasp tolerance come from the task's spec, as do the failure
+    thresholds (``task.failure``); ``robot`` must be the task's robot (the spec's URDF).
+    ``Scene.empty()`` has no task and is refused.
 
-    ``config``: ``substeps`` (4), ``grasp_tolerance`` (0.002 m), ``lock_distance`` (0.005
-    m), ``lock_angle`` (0.05 rad), ``displacement_threshold`` (0.02 m), ``tip_threshold``
-    (30 degrees), ``contact_tolerance`` (1e-3 m), ``release_grace_steps`` (25),
-    ``rolling_damping`` (50 1/s: the link's angular damping, standing in for the rolling
-    resistance the physics engine lacks, so that a link on its round end discs stays put).
+    ``config`` overrides: ``substeps`` (4), ``grasp_tolerance`` (m; the spec's
+    ``robot.gripper.grasp_tolerance``), ``displacement_threshold`` (m) and ``tip_threshold``
+    (rad; the spec's ``task.failure.displacement`` and ``.tilt``, by default 0.02 m and 30
+    degrees), ``contact_tolerance`` (1e-3 m), ``release_grace_steps`` (25).
+    ``lock_distance``, ``lock_angle`` and ``rolling_damping`` are the spec's
+    (``objects[].mates[].distance`` and ``.angle``, ``objects[].angular_damping``) and
+    refused here.
 
     Returns a dict: ``steps``; ``contacts`` (``[{"link", "other", "first_step",
     "steps"}]``, robot-to-scene contacts, not counting fingers on the object they grasp nor
     the base on the table); ``collisions`` (their number); ``contact_links``;
     ``displaced`` and ``tipped`` (objects moved or tipped without a grasp);
     ``knocked_over``; ``ever_grasped``; ``grasped`` (at the end, or ``None``); ``mated``
-    (``[(link object, node object)]``); ``object_names``; ``final_poses`` ``(n_objects, 4,
+    (``[(male object, female object)]``); ``object_names``; ``final_poses`` ``(n_objects, 4,
     4)``; ``max_height`` ``(n_objects,)``.
     """
     known = (
         "substeps",
         "grasp_tolerance",
-        "lock_distance",
-        "lock_angle",
         "displacement_threshold",
         "tip_threshold",
         "contact_tolerance",
         "release_grace_steps",
-        "rolling_damping",
     )
+    spec_given = [k for k in _SPEC_SETTINGS if k in config]
+    if spec_given:
+        k = spec_given[0]
+        raise ValueError(
+            f"{k} comes from the task's spec ({_SPEC_SETTINGS[k]}), not from execute"
+        )
     unknown = sorted(set(config) - set(known))
     if unknown:
         raise ValueError(
@@ -1269,7 +1301,8 @@ class TrialResult:
     held : str or None
         The object held at the end.
     objects : ndarray of shape (n, n_objects, 4, 4), or None
-        With ``trace`` (or ``mcap``): every object's pose in the physics at each step.
+        Every object's pose in the physics at each step (``None`` when run with
+        ``trace=False`` and no ``mcap``).
     skills : list of SkillResult
         The skills attempted, in order (the trial stops at the first not done).
     """
@@ -1325,9 +1358,10 @@ class TrialResult:
 
     def recording(self, task: Union[Task, str]) -> Recording:
         """The trial as a :class:`Recording` of ``task`` (its labels the planned skills),
-        e.g. to save as MCAP or to learn from; needs ``objects`` (``run(..., trace=True)``)."""
+        e.g. to save as MCAP or to learn from; needs ``objects`` (not kept by ``run(...,
+        trace=False)``)."""
         if self.objects is None:
-            raise ValueError("the trial has no object poses per step: run it with trace=True")
+            raise ValueError("the trial has no object poses per step: it was run with trace=False")
         n = len(self.gripper)
         return Recording.from_arrays(
             task, np.arange(n) * self.dt, self.q, self.gripper, self.objects, labels=self.labels
@@ -1409,7 +1443,7 @@ def run(
     config: Optional[PlannerConfig] = None,
     retries: int = 0,
     closed_loop: bool = True,
-    trace: bool = False,
+    trace: bool = True,
     mcap: Optional[PathLike] = None,
 ) -> TrialResult:
     """One trial of ``task`` from its spec alone, in the rapier physics: the random scene of
@@ -1425,10 +1459,11 @@ def run(
     ``config``: the planner (:class:`PlannerConfig`; default ``PlannerConfig()``).
     ``retries``: a plan whose planned end misses its skill's ``done`` literals is planned
     again on fresh random streams up to this many times (0, the default, as the paper).
-    ``trace`` keeps every object's pose per step (:attr:`TrialResult.objects`); ``mcap``
-    (a path) writes the trial as a ROS 2 MCAP recording (Foxglove opens it;
-    :meth:`Recording.from_mcap` reads it back). Bad input raises ``ValueError`` naming the
-    argument.
+    ``trace`` (the default) keeps every object's pose per step (:attr:`TrialResult.objects`,
+    which :meth:`TrialResult.recording` and :func:`plot_trial` use; 128 bytes per step and
+    object, no measurable time); ``mcap`` (a path) writes the trial as a ROS 2 MCAP
+    recording (Foxglove opens it; :meth:`Recording.from_mcap` reads it back). Bad input
+    raises ``ValueError`` naming the argument.
     """
     task = _spec(task)
     lib = _library(skills)
@@ -1592,24 +1627,45 @@ def summarize(trials: Sequence[TrialResult], task: Union[Task, str, None] = None
 
 
 def plot_trial(trial: TrialResult, path: Optional[PathLike] = None):
-    """One trial of :func:`run` in two panels: the end frame's path seen from above,
-    coloured by skill, with each object where it started (hollow) and ended (filled); and
-    each skill's cost per planner iteration. Written to ``path`` (PNG or SVG) if given;
-    returns the matplotlib ``Figure``."""
+    """One trial of :func:`run` in three panels, each coloured by skill: the end frame's path
+    seen from above, with each object where it started (hollow) and ended (filled); each
+    skill's cost per planner iteration; and the end frame's distance to each object's frame
+    over time (s), one line style per object. The distances follow the objects as the
+    physics moved them when the trial kept them (:attr:`TrialResult.objects`, ``run(...,
+    trace=True)``, the default); without them they are to the objects' start poses, and the
+    panel's title says so. Written to ``path`` (PNG or SVG) if given; returns the matplotlib
+    ``Figure``."""
     from .needle import _import_matplotlib
 
     Figure, FigureCanvasAgg = _import_matplotlib()
-    fig = Figure(figsize=(10.0, 4.2), dpi=100)
+    from matplotlib.lines import Line2D
+
+    fig = Figure(figsize=(15.0, 4.4), dpi=100)
     FigureCanvasAgg(fig)
-    top, costs = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    top, costs, dist = (fig.add_subplot(1, 3, i) for i in (1, 2, 3))
     xyz = trial.ee[:, :3, 3]
+    n = xyz.shape[0]
     labels = np.asarray(trial.labels)
+    if trial.objects is not None:
+        m = min(n, trial.objects.shape[0])
+        at = trial.objects[:m, :, :3, 3]
+        if m < n:  # (never: a trace has a row per step) hold the last poses
+            at = np.concatenate([at, np.repeat(at[-1:], n - m, axis=0)])
+        where = "objects as the physics moved them"
+    else:
+        at = np.broadcast_to(trial.scene[:, :3, 3], (n,) + trial.scene[:, :3, 3].shape)
+        where = "objects at their START poses (no trace)"
+    d = np.linalg.norm(xyz[:, None, :] - at, axis=2)  # (n, n_objects)
+    t = np.arange(n) * trial.dt
+    styles = ("-", "--", ":", "-.")
     for k, s in enumerate(trial.skills):
-        sel = np.flatnonzero(labels == s.name)
+        sel = np.flatnonzero(labels[:n] == s.name)
         if sel.size:
             # Join each skill's path to the step before it so that the path is unbroken.
             sel = np.concatenate([[max(sel[0] - 1, 0)], sel])
             top.plot(xyz[sel, 0], xyz[sel, 1], color=f"C{k}", label=s.name, lw=1.5)
+            for j in range(d.shape[1]):
+                dist.plot(t[sel], d[sel, j], color=f"C{k}", ls=styles[j % len(styles)], lw=1.4)
         if s.costs.size:
             costs.plot(range(1, s.costs.size + 1), s.costs, marker=".", color=f"C{k}", label=s.name)
     for i, name in enumerate(trial.object_names):
@@ -1627,6 +1683,16 @@ def plot_trial(trial: TrialResult, path: Optional[PathLike] = None):
     costs.set_yscale("symlog")
     costs.set_ylabel("cost (symlog)")
     costs.set_title("planner cost per iteration", fontsize=9)
+    dist.set_xlabel("time (s)")
+    dist.set_ylabel("distance (m)")
+    dist.margins(x=0.01, y=0.04)  # a held object's distance near 0 stays in view
+    dist.set_title(f"end frame to each object's frame\n({where})", fontsize=9)
+    dist.legend(
+        [Line2D([], [], color="k", ls=styles[j % len(styles)]) for j in range(d.shape[1])],
+        trial.object_names,
+        fontsize=7,
+        loc="best",
+    )
     fig.tight_layout()
     if path is not None:
         fig.savefig(os.fspath(path))

@@ -135,6 +135,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--mcap", metavar="OUT.mcap",
         help="write the plan and the planner's trace (every sample) as an MCAP log",
     )  # fmt: skip
+    pl.add_argument(
+        "--bar-contact", choices=("reject", "score"), default="reject",
+        help=(
+            "a sample whose tip touches a gate's bar: rejected as a collision (default, "
+            "ours) or kept and scored as a broken gate (the paper's protocol)"
+        ),
+    )  # fmt: skip
     pl.set_defaults(func=_needle_plan)
 
     tb = sub.add_parser(
@@ -164,6 +171,13 @@ def build_parser() -> argparse.ArgumentParser:
     tb.add_argument(
         "--mcap", metavar="DIR",
         help="write an MCAP log per level and method (level_<seed>_<method>.mcap) to DIR",
+    )  # fmt: skip
+    tb.add_argument(
+        "--bar-contact", choices=("reject", "score"), default="reject",
+        help=(
+            "a sample whose tip touches a gate's bar: rejected as a collision (default, "
+            "ours) or kept and scored as a broken gate (the paper's protocol)"
+        ),
     )  # fmt: skip
     tb.set_defaults(func=_needle_table)
 
@@ -440,7 +454,10 @@ def _needle_plan(args: argparse.Namespace) -> int:
     level, is_random = _level_arg(args.level)
     lib = _load_skills(args.skills, len(level.gates))
     start = "random" if (is_random or args.random_start) else None
-    r = needle.plan(level, lib, method=args.method, seed=args.seed, start=start, mcap=args.mcap)
+    r = needle.plan(
+        level, lib, method=args.method, seed=args.seed, start=start, mcap=args.mcap,
+        bar_contact=args.bar_contact,
+    )  # fmt: skip
     if args.trial:
         if len(r["trial"]) == 0:
             raise ValueError(f"{args.trial}: the plan played no tick; there is no trial to write")
@@ -537,6 +554,7 @@ def _needle_table(args: argparse.Namespace) -> int:
         plots=args.plots,
         skills_source=source,
         mcap=args.mcap,
+        bar_contact=args.bar_contact,
     )
     if args.json:
         print(json.dumps(result, indent=2))
@@ -544,7 +562,7 @@ def _needle_table(args: argparse.Namespace) -> int:
     n = args.levels
     print(
         f"Table I: {n} random 2-gate levels with {args.obstacles} deep-tissue blob(s), "
-        f"{2 * n} gates in all; skills: {source}"
+        f"{2 * n} gates in all; skills: {source}; bar contact: {args.bar_contact}"
     )
     print(format_table(result))
     print(f"seeds: {', '.join(map(str, result['seeds']))}")

@@ -49,6 +49,7 @@ from ._needle_game import (  # noqa: F401
 )
 from ._needle_plan import (
     ACTIONS,
+    BAR_CONTACT,
     FEATURE_NAMES,
     METHODS,
     TABLE_FIELDS,
@@ -67,6 +68,7 @@ from ._needle_plan import (
 
 __all__ = [
     "ACTIONS",
+    "BAR_CONTACT",
     "FEATURE_NAMES",
     "METHODS",
     "OUTCOME_FIELDS",

@@ -11,6 +11,7 @@ ourselves. Both builds are compared on every link frame.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import xml.etree.ElementTree as ET
@@ -445,7 +446,8 @@ def test_collision_known_cases():
 
 def test_collision_with_objects():
     r = arm.Robot.ur5()
-    scene = arm.Scene.assembly(link=(0.45, 0.1, 0.0), node=(0.45, -0.2, 0.0))
+    # The assembly task's objects resting on its table (any robot checks against a scene).
+    scene = arm.Scene.from_task("assembly", {"link": (0.45, 0.1, 0.0), "node": (0.45, -0.2, 0.0)})
     assert scene.obstacle_names == ["table", "link", "node"]
     # Grasp frame at the beam's centre height: the fingers straddle the beam, the palm or
     # fingers touch it.
@@ -460,23 +462,35 @@ def test_collision_with_objects():
 
 def test_scene_random_is_seeded():
     a, b = arm.Scene.random("assembly", seed=3), arm.Scene.random("assembly", seed=3)
-    c = arm.Scene.random("assembly", seed=4)
-    assert a.object_names == ["link", "node"]
+    c = arm.Scene.random(arm.Task.builtin("assembly"), seed=4)
+    assert a.object_names == ["link", "node"] and a.task == "assembly"
     assert all(np.array_equal(pa, pb) for (_, _, pa), (_, _, pb) in zip(a.objects, b.objects))
     assert not np.array_equal(a.pose("link"), c.pose("link"))
     w = arm.Scene.random("workshop", seed=1)
     assert w.object_names == ["sander", "vise"]
+    assert [kind for _, kind, _ in w.objects] == ["tool", "fixture"]  # the spec classes
     for _, kind, pose in w.objects:
         assert pose[2, 3] > 0  # resting on the table
-    s = arm.Scene.random_objects(
-        [("node", (0.3, 0.5), (-0.2, 0.2), (0, 0)), ("node", (0.3, 0.5), (-0.2, 0.2), (0, 0))],
-        seed=2,
-    )
-    assert s.object_names == ["node", "node2"]
-    with pytest.raises(ValueError, match="unknown task"):
+    # Two nodes drawn from the same ranges: a spec of its own (the assembly's, a second node).
+    spec = arm.Task.builtin("assembly").to_dict()
+    node = spec["objects"][1]
+    node["placement"] = {"x": [0.3, 0.5], "y": [-0.2, 0.2], "yaw": [0.0, 0.0]}
+    spec["objects"].append({**copy.deepcopy(node), "name": "node2"})
+    s = arm.Scene.random(arm.Task.from_dict(spec), seed=2)
+    assert s.object_names == ["link", "node", "node2"]
+    p, p2 = s.pose("node"), s.pose("node2")
+    for q in (p, p2):
+        assert 0.3 <= q[0, 3] <= 0.5 and -0.2 <= q[1, 3] <= 0.2
+        assert q[2, 3] == pytest.approx(0.028)  # the cube's centre on the table
+        np.testing.assert_allclose(q[:3, :3], np.eye(3), atol=1e-12)  # yaw 0
+    # Footprints (the cube's half diagonal) apart by the scene's clearance.
+    assert np.hypot(*(p[:2, 3] - p2[:2, 3])) >= 2 * 0.028 * math.sqrt(2) + 0.02 - 1e-9
+    with pytest.raises(ValueError, match="no shipped task 'kitchen'"):
         arm.Scene.random("kitchen")
-    with pytest.raises(ValueError, match="unknown object kind"):
-        arm.Scene.from_objects([("chair", 0.4, 0.0, 0.0)])
+    with pytest.raises(ValueError, match=r"unknown \['chair'\]"):
+        arm.Scene.from_task(
+            "assembly", {"link": (0.4, 0.0, 0.0), "node": (0.4, 0.2, 0.0), "chair": (0.4, -0.2, 0.0)}
+        )
     with pytest.raises(ValueError, match="no object"):
         w.pose("link")
 
@@ -484,9 +498,20 @@ def test_scene_random_is_seeded():
 # --- execution ----------------------------------------------------------------------------------
 
 
+def assembly_on_ur5() -> arm.Task:
+    """The assembly task's table and objects with the workshop's robot (the UR5 and its
+    gripper): a spec of its own, since execution takes the hand from the scene's spec."""
+    spec = arm.Task.builtin("assembly").to_dict()
+    spec["robot"] = arm.Task.builtin("workshop").to_dict()["robot"]
+    spec["name"] = "assembly_ur5"
+    return arm.Task.from_dict(spec)
+
+
 def test_execute_smoke():
     r = arm.Robot.ur5()
-    scene = arm.Scene.assembly(link=(0.45, 0.1, 0.0), node=(0.45, -0.2, 0.0))
+    scene = arm.Scene.from_task(
+        assembly_on_ur5(), {"link": (0.45, 0.1, 0.0), "node": (0.45, -0.2, 0.0)}
+    )
     above = ur5_down(r, 0.45, 0.1, 0.25)
     steps = 30
     rep = arm.execute(r, scene, np.tile(above, (steps, 1)), "open", dt=0.01)
@@ -508,7 +533,7 @@ def test_execute_smoke():
 
 def test_execute_bad_arguments():
     r = arm.Robot.ur5()
-    scene = arm.Scene.empty()
+    scene = arm.Scene.random("workshop", seed=1)  # the workshop's robot is the UR5
     traj = np.zeros((3, r.dof))
     with pytest.raises(ValueError, match="one command per trajectory step"):
         arm.execute(r, scene, traj, [True] * 2, dt=0.01)
@@ -520,6 +545,13 @@ def test_execute_bad_arguments():
         arm.execute(r, scene, traj, ["open", "grab", "open"], dt=0.01)
     with pytest.raises(ValueError, match="unknown execute setting"):
         arm.execute(r, scene, traj, "open", dt=0.01, substep=2)
+    with pytest.raises(ValueError, match=r"rolling_damping comes from the task's spec \(objects\[\]\.angular_damping\)"):
+        arm.execute(r, scene, traj, "open", dt=0.01, rolling_damping=10.0)
+    with pytest.raises(ValueError, match="grasp_tolerance must be a finite number >= 0"):
+        arm.execute(r, scene, traj, "open", dt=0.01, grasp_tolerance=-1.0)
+    # The table alone has no task to take a hand from.
+    with pytest.raises(ValueError, match=r"Scene\.empty\(\).*execute in a task's scene"):
+        arm.execute(r, arm.Scene.empty(), traj, "open", dt=0.01)
 
 
 def test_fk_into_a_preallocated_array_equals_fk():

@@ -4,6 +4,7 @@ verdict against the spec's literals, recordings of a trial, bad input, and the
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -87,6 +88,9 @@ def test_a_task_scene_checks_collisions_runs_the_physics_and_gives_the_trial(wor
     task, recs, skills = workshop
     base = arm.run(task, skills, recs, 3001)
     scene = arm.Scene.from_task(task, base.scene)
+    # The random scene of a seed is the one its trial drew.
+    drawn = arm.Scene.random(task, 3001)
+    np.testing.assert_allclose(np.stack([p for _, _, p in drawn.objects]), base.scene, atol=1e-12)
     assert scene.object_names == task.objects == ["sander", "vise"]
     assert scene.obstacle_names == ["table", "sander", "vise"]
     for i, (_, _, pose) in enumerate(scene.objects):
@@ -110,6 +114,29 @@ def test_a_task_scene_checks_collisions_runs_the_physics_and_gives_the_trial(wor
         arm.Scene.from_task(task, base.scene[:1])
     with pytest.raises(ValueError, match="has the objects"):
         arm.run("assembly", skills, recs, scene=scene)
+
+
+def test_a_trial_keeps_its_object_poses_and_plots_them(workshop):
+    pytest.importorskip("matplotlib")
+    task, recs, skills = workshop
+    t = arm.run(task, skills, recs, 3001)  # trace=True, the default
+    n = len(t.q)
+    assert t.objects.shape == (n, 2, 4, 4)
+    np.testing.assert_allclose(t.objects[0], t.scene, atol=1e-12)
+    np.testing.assert_allclose(t.objects[-1], t.final_objects, atol=1e-12)
+    top, costs, dist = arm.plot_trial(t).axes
+    assert "physics moved them" in dist.get_title()
+    assert dist.get_xlabel() == "time (s)"
+    # One line per skill and object, the sander's ending at the grasp (held: it follows).
+    assert len(dist.get_lines()) == len(t.skills) * 2
+    held = np.linalg.norm(t.ee[-1, :3, 3] - t.objects[-1, 0, :3, 3])
+    assert dist.get_lines()[-2].get_ydata()[-1] == pytest.approx(held)
+    assert held < 0.2
+    # Without the trace the panel uses the start poses and says so.
+    untraced = dataclasses.replace(t, objects=None)
+    assert "START poses" in arm.plot_trial(untraced).axes[2].get_title()
+    with pytest.raises(ValueError, match="trace=False"):
+        untraced.recording(task)
 
 
 def test_a_trial_that_fails_says_why(workshop):

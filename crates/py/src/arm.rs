@@ -1,5 +1,6 @@
-//! Arm workcells: the robot model and its kinematics, collision checking against a workcell
-//! and rapier execution of a joint trajectory, as thin wrappers of [`skillplan_sim::arm`].
+//! Arm workcells: the robot model and its kinematics, collision checking against a task's
+//! scene and rapier execution of a joint trajectory in it, as thin wrappers of
+//! [`skillplan_sim::arm`].
 //!
 //! Conventions at this boundary:
 //! - poses are `(4, 4)` homogeneous transforms (row-major numpy, base frame of the robot),
@@ -22,15 +23,15 @@ use std::sync::{Arc, OnceLock};
 
 use nalgebra::{Isometry3, Matrix3, Matrix6xX, Rotation3, Translation3, UnitQuaternion, Vector3};
 use numpy::IntoPyArray;
-use numpy::ndarray::{Array1, Array2, Array3, s};
+use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::prelude::*;
-use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
 use skillplan_sim::arm::collision::{Body, ClosestPair, RobotCollider, StaticScene};
-use skillplan_sim::arm::demo::{ObjectKind, Placement, SceneObject, Workcell, WorkcellRules};
-use skillplan_sim::arm::execute::{ExecuteConfig, Gripper, Hand, Stage, Touched, execute_stage};
+use skillplan_sim::arm::execute::{ExecuteConfig, Gripper, Touched, execute_stage};
+use skillplan_sim::arm::spec::SceneSpec;
 use skillplan_sim::arm::world::TaskModel;
 use skillplan_sim::arm::{
     IkConfig, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked, ik as sim_ik, jacobian_at,
@@ -603,17 +604,6 @@ impl PyRobot {
     }
 }
 
-fn kind_of(name: &str) -> PyResult<ObjectKind> {
-    ObjectKind::from_name(name).ok_or_else(|| {
-        PyValueError::new_err(format!(
-            "unknown object kind '{name}' (link, node, sander, vise)"
-        ))
-    })
-}
-
-/// `(kind, x range, y range, yaw range)` of a random placement.
-type RandomObject = (String, (f64, f64), (f64, f64), (f64, f64));
-
 fn finite3(v: [f64; 3], what: &str) -> PyResult<[f64; 3]> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(v)
@@ -624,11 +614,20 @@ fn finite3(v: [f64; 3], what: &str) -> PyResult<[f64; 3]> {
     }
 }
 
-/// Where a scene's objects come from: the demonstrator's workcells (objects by kind), or a
-/// task spec with object poses (the spec's shapes, physics and hand).
+/// One object's place in [`PyScene::from_task`]: a `(4, 4)` pose, or `(x, y, yaw)` resting
+/// upright on the table ([`TaskModel::resting`]).
+#[derive(FromPyObject)]
+enum Placed<'py> {
+    Pose(PyReadonlyArray2<'py, f64>),
+    Resting((f64, f64, f64)),
+}
+
+/// Where a scene's objects come from: nowhere (the table alone, `Scene.empty()`), or a task
+/// spec with object poses (the spec's table, shapes, physics and hand).
 #[derive(Debug)]
 enum SceneSource {
-    Workcell(Workcell),
+    /// The table of this scene spec, no objects.
+    Table(SceneSpec),
     Task {
         model: Arc<TaskModel>,
         poses: Vec<Isometry3<f64>>,
@@ -645,10 +644,10 @@ pub(crate) struct PyScene {
 }
 
 impl PyScene {
-    fn new(cell: Workcell) -> PyResult<Self> {
-        let scene = guarded_sim(|| cell.static_scene())?;
+    fn of_task(model: Arc<TaskModel>, poses: Vec<Isometry3<f64>>) -> PyResult<Self> {
+        let scene = guarded_sim(|| model.static_scene(&poses, &[]))?;
         Ok(PyScene {
-            source: SceneSource::Workcell(cell),
+            source: SceneSource::Task { model, poses },
             scene,
         })
     }
@@ -661,14 +660,10 @@ impl PyScene {
             .unwrap_or_else(|| format!("#{i}"))
     }
 
-    /// `(name, kind or class, pose)` of each object.
+    /// `(name, class, pose)` of each object.
     fn object_list(&self) -> Vec<(String, String, Isometry3<f64>)> {
         match &self.source {
-            SceneSource::Workcell(cell) => cell
-                .objects
-                .iter()
-                .map(|o| (o.name.clone(), ObjectKind::name(o.kind).to_string(), o.pose))
-                .collect(),
+            SceneSource::Table(_) => Vec::new(),
             SceneSource::Task { model, poses } => model
                 .spec()
                 .objects
@@ -680,120 +675,72 @@ impl PyScene {
     }
 }
 
+fn object_names(model: &TaskModel) -> String {
+    model
+        .objects()
+        .iter()
+        .map(|o| o.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 #[pymethods]
 impl PyScene {
-    /// The scene of `task` (its table and objects, their shapes, physics and mates from the
-    /// spec) with the objects at `poses` (`(n_objects, 4, 4)`, the spec's order).
+    /// The table alone: the task spec format's default table (`[scene]` of a spec that
+    /// gives none: 1.2 x 1.0 x 0.04, top at z = 0, centred at x = 0.35).
     #[staticmethod]
-    fn from_task(task: &PyTaskSpec, poses: PyReadonlyArray3<'_, f64>) -> PyResult<Self> {
-        let model = crate::arm_recording::compile(task)?;
-        let n = model.objects().len();
-        let a = poses.as_array();
-        if a.shape() != [n, 4, 4] {
-            return Err(PyValueError::new_err(format!(
-                "poses must be ({n}, 4, 4) (the task's objects: {}), got shape {:?}",
-                model
-                    .objects()
-                    .iter()
-                    .map(|o| o.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                a.shape()
-            )));
-        }
-        let poses = (0..n)
-            .map(|i| pose_from_view(a.slice(s![i, .., ..]), &format!("poses[{i}]")))
-            .collect::<PyResult<Vec<_>>>()?;
-        let scene = guarded_sim(|| model.static_scene(&poses, &[]))?;
+    fn empty() -> PyResult<Self> {
+        let spec = SceneSpec::default();
+        let scene = guarded_sim(|| StaticScene::new(vec![spec.table()]))?;
         Ok(PyScene {
-            source: SceneSource::Task { model, poses },
+            source: SceneSource::Table(spec),
             scene,
         })
     }
 
-    /// A table with objects `[(kind, x, y, yaw), ...]` resting on it (kinds `link`, `node`,
-    /// `sander`, `vise`; named by kind, numbered from the second of a kind on).
+    /// The scene of `task` (its table and objects, their shapes, physics and mates from the
+    /// spec) with each object, in the spec's order, at a `(4, 4)` pose or resting upright on
+    /// the table at `(x, y, yaw)`.
     #[staticmethod]
-    fn from_objects(objects: Vec<(String, f64, f64, f64)>) -> PyResult<Self> {
-        let mut counts: Vec<(ObjectKind, usize)> = Vec::new();
-        let mut objs = Vec::with_capacity(objects.len());
-        for (kind, x, y, yaw) in objects {
-            let k = kind_of(&kind)?;
-            finite3([x, y, yaw], &format!("placement of {kind}"))?;
-            let n = match counts.iter_mut().find(|(c, _)| *c == k) {
-                Some((_, n)) => {
-                    *n += 1;
-                    *n
-                }
-                None => {
-                    counts.push((k, 1));
-                    1
-                }
-            };
-            let name = if n == 1 {
-                kind.clone()
-            } else {
-                format!("{kind}{n}")
-            };
-            objs.push(SceneObject::resting(name, k, x, y, yaw));
+    fn from_task(task: &PyTaskSpec, objects: Vec<Placed<'_>>) -> PyResult<Self> {
+        let model = crate::arm_recording::compile(task)?;
+        let n = model.objects().len();
+        if objects.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "poses must be ({n}, 4, 4) poses or ({n}, 3) (x, y, yaw) placements (the \
+                 task's objects: {}), got {} object(s)",
+                object_names(&model),
+                objects.len()
+            )));
         }
-        Self::new(Workcell::new(objs))
-    }
-
-    /// The assembly cell: a link at `link` and a node at `node` (each `(x, y, yaw)`).
-    #[staticmethod]
-    fn assembly(link: [f64; 3], node: [f64; 3]) -> PyResult<Self> {
-        Self::new(Workcell::assembly(
-            finite3(link, "link")?,
-            finite3(node, "node")?,
-        ))
-    }
-
-    /// The workshop cell: a sander at `sander` beside a vise at `vise` (`(x, y, yaw)`).
-    #[staticmethod]
-    fn workshop(sander: [f64; 3], vise: [f64; 3]) -> PyResult<Self> {
-        Self::new(Workcell::workshop(
-            finite3(sander, "sander")?,
-            finite3(vise, "vise")?,
-        ))
-    }
-
-    /// A random assembly (`"assembly"`) or workshop (`"workshop"`) cell; the same seed
-    /// gives the same placements.
-    #[staticmethod]
-    fn random(task: &str, seed: u64) -> PyResult<Self> {
-        let cell = match task {
-            "assembly" => guarded_sim(|| Workcell::random_assembly(seed))?,
-            "workshop" => guarded_sim(|| Workcell::random_workshop(seed))?,
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "unknown task '{task}' (assembly, workshop)"
-                )));
-            }
-        };
-        Self::new(cell)
-    }
-
-    /// Objects `[(kind, (x0, x1), (y0, y1), (yaw0, yaw1)), ...]` at seeded random,
-    /// non-overlapping placements within those ranges.
-    #[staticmethod]
-    fn random_objects(seed: u64, objects: Vec<RandomObject>) -> PyResult<Self> {
-        let mut spec = Vec::with_capacity(objects.len());
-        for (kind, x, y, yaw) in objects {
-            let k = kind_of(&kind)?;
-            for (what, (lo, hi)) in [("x", x), ("y", y), ("yaw", yaw)] {
-                if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                    return Err(PyValueError::new_err(format!(
-                        "{kind}: the {what} range must be finite with low <= high, got ({lo}, {hi})"
-                    )));
+        let poses = objects
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let name = &model.objects()[i].name;
+                match p {
+                    Placed::Pose(a) => pose_from_py(a, &format!("the pose of '{name}'")),
+                    Placed::Resting((x, y, yaw)) => {
+                        let v = finite3([*x, *y, *yaw], &format!("the placement of '{name}'"))?;
+                        Ok(model.resting(i, v[0], v[1], v[2]))
+                    }
                 }
-            }
-            spec.push((k, Placement { x, y, yaw }));
-        }
-        Self::new(guarded_sim(|| Workcell::random(seed, &spec))?)
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        Self::of_task(model, poses)
     }
 
-    /// The objects: `[(name, kind (a task's: its class), pose (4, 4)), ...]`.
+    /// The random scene of `task` for `seed`: each object at a uniform `(x, y, yaw)` of its
+    /// spec's `placement` ranges, resting on the table, footprints apart by the scene's
+    /// clearance (`TaskModel::random_scene`; the scene of a trial of that seed).
+    #[staticmethod]
+    fn random(task: &PyTaskSpec, seed: u64) -> PyResult<Self> {
+        let model = crate::arm_recording::compile(task)?;
+        let poses = guarded_sim(|| model.random_scene(seed))?;
+        Self::of_task(model, poses)
+    }
+
+    /// The objects: `[(name, class, pose (4, 4)), ...]`.
     #[getter]
     fn objects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let list = PyList::empty(py);
@@ -813,19 +760,23 @@ impl PyScene {
             .collect()
     }
 
-    /// The table's pose `(4, 4)` and size `(x, y, thickness)`.
+    /// The name of the task whose scene this is (`None` for the table alone).
+    #[getter]
+    fn task(&self) -> Option<String> {
+        match &self.source {
+            SceneSource::Table(_) => None,
+            SceneSource::Task { model, .. } => Some(model.spec().name.clone()),
+        }
+    }
+
+    /// The table's pose `(4, 4)` (its box's centre) and size `(x, y, thickness)`.
     #[getter]
     fn table<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray2<f64>>, [f64; 3])> {
-        match &self.source {
-            SceneSource::Workcell(cell) => Ok((
-                pose_to_py(py, &cell.table.pose)?,
-                skillplan_sim::arm::demo::TABLE_SIZE,
-            )),
-            SceneSource::Task { model, .. } => Ok((
-                pose_to_py(py, &model.table().pose)?,
-                model.spec().scene.table_size,
-            )),
-        }
+        let spec = match &self.source {
+            SceneSource::Table(spec) => spec,
+            SceneSource::Task { model, .. } => &model.spec().scene,
+        };
+        Ok((pose_to_py(py, &spec.table().pose)?, spec.table_size))
     }
 
     fn __repr__(&self) -> String {
@@ -960,14 +911,13 @@ pub(crate) fn distance<'py>(
     Ok((d, pair_to_py(py, r, scene, &pair)?))
 }
 
-/// Runs a trajectory `(steps, dof)` with per-step gripper commands (`True`: close) in a
-/// rapier world built from `scene`, `dt` seconds per step (GIL released). A dict: see
-/// `skillplan.arm.execute`.
+/// Runs a trajectory `(steps, dof)` with per-step gripper commands (`True`: close) in the
+/// rapier world of a task's `scene` (the stage and the hand from its spec), `dt` seconds per
+/// step (GIL released). A dict: see `skillplan.arm.execute`.
 #[pyfunction]
 #[pyo3(signature = (robot, scene, trajectory, close, dt, *, substeps=None,
-    grasp_tolerance=None, lock_distance=None, lock_angle=None, displacement_threshold=None,
-    tip_threshold=None, contact_tolerance=None, release_grace_steps=None,
-    rolling_damping=None))]
+    grasp_tolerance=None, displacement_threshold=None, tip_threshold=None,
+    contact_tolerance=None, release_grace_steps=None))]
 pub(crate) fn execute<'py>(
     py: Python<'py>,
     robot: &PyRobot,
@@ -977,13 +927,10 @@ pub(crate) fn execute<'py>(
     dt: f64,
     substeps: Option<usize>,
     grasp_tolerance: Option<f64>,
-    lock_distance: Option<f64>,
-    lock_angle: Option<f64>,
     displacement_threshold: Option<f64>,
     tip_threshold: Option<f64>,
     contact_tolerance: Option<f64>,
     release_grace_steps: Option<usize>,
-    rolling_damping: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let r = &*robot.inner;
     let steps = trajectory.shape()[0];
@@ -999,7 +946,6 @@ pub(crate) fn execute<'py>(
             "dt must be a finite number > 0, got {dt}"
         )));
     }
-    let mut c = ExecuteConfig::default();
     let nonneg = |v: Option<f64>, what: &str| -> PyResult<Option<f64>> {
         match v {
             Some(x) if !(x.is_finite() && x >= 0.0) => Err(PyValueError::new_err(format!(
@@ -1008,74 +954,57 @@ pub(crate) fn execute<'py>(
             _ => Ok(v),
         }
     };
-    if let Some(v) = substeps {
-        if v == 0 {
-            return Err(PyValueError::new_err("substeps must be >= 1, got 0"));
+    if substeps == Some(0) {
+        return Err(PyValueError::new_err("substeps must be >= 1, got 0"));
+    }
+    let grasp_tolerance = nonneg(grasp_tolerance, "grasp_tolerance")?;
+    let displacement_threshold = nonneg(displacement_threshold, "displacement_threshold")?;
+    let tip_threshold = nonneg(tip_threshold, "tip_threshold")?;
+    let contact_tolerance = nonneg(contact_tolerance, "contact_tolerance")?;
+    let (model, poses) = match &scene.source {
+        SceneSource::Table(_) => {
+            return Err(PyValueError::new_err(
+                "the table alone (Scene.empty()) has no task to take the hand and the objects' \
+                 physics from: execute in a task's scene (Scene.from_task or Scene.random)",
+            ));
         }
+        SceneSource::Task { model, poses } => (model, poses),
+    };
+    if model.robot().urdf() != r.urdf() {
+        return Err(PyValueError::new_err(format!(
+            "the scene is task '{}''s, whose robot is '{}', not '{}'",
+            model.spec().name,
+            model.robot().name(),
+            r.name()
+        )));
+    }
+    // The spec says how its objects lock and roll, which links grasp and (task.failure)
+    // the displacement and tilt that count; the keywords given override the latter.
+    let mut hand = model.hand().map_err(sim_to_py)?;
+    if let Some(t) = grasp_tolerance {
+        hand.grasp_tolerance = t;
+    }
+    let mut c = model.execute_config(&ExecuteConfig::default());
+    if let Some(v) = substeps {
         c.substeps = v;
     }
-    let mut rules = WorkcellRules::default();
-    let grasp_tolerance = nonneg(grasp_tolerance, "grasp_tolerance")?;
-    if let Some(v) = nonneg(lock_distance, "lock_distance")? {
-        rules.lock_distance = v;
-    }
-    if let Some(v) = nonneg(lock_angle, "lock_angle")? {
-        rules.lock_angle = v;
-    }
-    if let Some(v) = nonneg(displacement_threshold, "displacement_threshold")? {
+    if let Some(v) = displacement_threshold {
         c.displacement_threshold = v;
     }
-    if let Some(v) = nonneg(tip_threshold, "tip_threshold")? {
+    if let Some(v) = tip_threshold {
         c.tip_threshold = v;
     }
-    if let Some(v) = nonneg(contact_tolerance, "contact_tolerance")? {
+    if let Some(v) = contact_tolerance {
         c.contact_tolerance = v;
     }
     if let Some(v) = release_grace_steps {
         c.release_grace_steps = v;
     }
-    if let Some(v) = nonneg(rolling_damping, "rolling_damping")? {
-        rules.rolling_damping = v;
-    }
     let grip: Vec<Gripper> = close
         .iter()
         .map(|&c| if c { Gripper::Close } else { Gripper::Open })
         .collect();
-    let (stage, hand) = match &scene.source {
-        SceneSource::Workcell(cell) => (
-            Stage::of_workcell(cell, &rules),
-            Hand::by_names(r, grasp_tolerance.unwrap_or(0.002)),
-        ),
-        SceneSource::Task { model, poses } => {
-            // The task's spec says how its objects lock and roll and which links grasp.
-            let given = [
-                ("lock_distance", lock_distance.is_some()),
-                ("lock_angle", lock_angle.is_some()),
-                ("rolling_damping", rolling_damping.is_some()),
-            ];
-            if let Some((name, _)) = given.iter().find(|g| g.1) {
-                return Err(PyValueError::new_err(format!(
-                    "{name} comes from the task's spec for a task's scene (objects[].mates, \
-                     objects[].angular_damping)"
-                )));
-            }
-            if model.robot().urdf() != r.urdf() {
-                return Err(PyValueError::new_err(format!(
-                    "the scene is task '{}''s, whose robot is '{}', not '{}'",
-                    model.spec().name,
-                    model.robot().name(),
-                    r.name()
-                )));
-            }
-            let mut hand = model.hand().map_err(sim_to_py)?;
-            if let Some(t) = grasp_tolerance {
-                hand.grasp_tolerance = t;
-            }
-            let cfg = model.execute_config(&c);
-            c = cfg;
-            (model.stage(poses), hand)
-        }
-    };
+    let stage = model.stage(poses);
     let rep = detached_sim(py, || execute_stage(r, &stage, hand, q, &grip, dt, &c))?;
 
     let objects = scene.object_list();

@@ -17,7 +17,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use skillplan_sim::needle::plan::{
-    Method, PlanConfig, check_library as sim_check_library, plan as sim_plan,
+    BarContact, Method, PlanConfig, check_library as sim_check_library, plan as sim_plan,
 };
 use skillplan_sim::needle::skills::{
     Action, BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig,
@@ -282,7 +282,9 @@ pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> P
 /// With `mcap`, the plan (trajectory, labels, and the planner's trace with every sample)
 /// is also written to that MCAP file; recording the samples does not change the plan.
 #[pyfunction]
-#[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None, mcap=None))]
+#[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None, mcap=None,
+    bar_contact="reject"))]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn needle_plan<'py>(
     py: Python<'py>,
     level: &PyLevel,
@@ -292,8 +294,14 @@ pub(crate) fn needle_plan<'py>(
     seed: u64,
     retries: Option<usize>,
     mcap: Option<PathBuf>,
+    bar_contact: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (x, y, w) = start;
+    let bar_contact = BarContact::from_name(bar_contact).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "bar_contact must be 'reject' or 'score', got {bar_contact:?}"
+        ))
+    })?;
     if ![x, y, w].iter().all(|v| v.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "start must be finite, found ({x}, {y}, {w})"
@@ -304,6 +312,7 @@ pub(crate) fn needle_plan<'py>(
         method: method_of(method)?,
         seed,
         retries: retries.unwrap_or(defaults.retries),
+        bar_contact,
         ..defaults
     };
     cfg.cem.record_samples = mcap.is_some();

@@ -48,6 +48,35 @@ impl Method {
     }
 }
 
+/// What a sample whose tip touches a gate's bar is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BarContact {
+    /// A collision with the gate: rejected, as samples entering deep tissue are (ours; a
+    /// plan then never breaks a gate).
+    #[default]
+    Reject,
+    /// An outcome, as the paper scores it ("gates broken"): the sample is kept and the
+    /// broken gate is what the likelihood makes of it.
+    Score,
+}
+
+impl BarContact {
+    /// The CLI's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            BarContact::Reject => "reject",
+            BarContact::Score => "score",
+        }
+    }
+
+    /// The rule of that name ([`BarContact::name`]).
+    pub fn from_name(name: &str) -> Option<BarContact> {
+        [BarContact::Reject, BarContact::Score]
+            .into_iter()
+            .find(|b| b.name() == name)
+    }
+}
+
 /// Settings of a plan.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanConfig {
@@ -65,9 +94,8 @@ pub struct PlanConfig {
     pub seed: u64,
     /// Tick budget of the naive baseline.
     pub naive_max_ticks: usize,
-    /// Reject samples whose tip touches a gate's bar (a collision with the gate), as
-    /// samples entering deep tissue are.
-    pub reject_bar_contact: bool,
+    /// What a sample whose tip touches a gate's bar is ([`BarContact`]).
+    pub bar_contact: BarContact,
     /// When an action cannot be planned from where the previous one ended, plan the whole
     /// level again with fresh random streams, up to this many more times.
     pub retries: usize,
@@ -92,7 +120,7 @@ impl Default for PlanConfig {
             max_arc_ticks: 150.0,
             seed: 0,
             naive_max_ticks: 1500,
-            reject_bar_contact: true,
+            bar_contact: BarContact::Reject,
             retries: 2,
         }
     }
@@ -199,7 +227,7 @@ impl<'w> ArcProblem<'w> {
             goal,
             arcs,
             max_arc_ticks: cfg.max_arc_ticks,
-            reject_bar_contact: cfg.reject_bar_contact,
+            reject_bar_contact: cfg.bar_contact == BarContact::Reject,
             init,
         })
     }

@@ -18,6 +18,7 @@ use crate::arm::collision::{Body, Obstacle, RobotCollider, StaticScene};
 use crate::arm::convert;
 use crate::arm::kinematics::fk_unchecked;
 use crate::arm::model::Shape;
+use crate::arm::spec::SceneSpec;
 use crate::error::{Error, Result};
 
 /// Deepest overlap (m) of two objects a scene may have: touching is fine, interpenetrating
@@ -31,6 +32,24 @@ pub const MAX_ATTEMPTS: u64 = 1000;
 
 fn uniform(r: &mut impl Rng, [lo, hi]: [f64; 2]) -> f64 {
     if hi > lo { r.random_range(lo..hi) } else { lo }
+}
+
+impl SceneSpec {
+    /// The table as an obstacle named `table`: a box of `table_size` whose top is centred at
+    /// `table_centre` at height `table_top`.
+    pub fn table(&self) -> Obstacle {
+        Obstacle::new(
+            "table",
+            Shape::Box {
+                half_extents: Vector3::from(self.table_size) * 0.5,
+            },
+            Isometry3::translation(
+                self.table_centre[0],
+                self.table_centre[1],
+                self.table_top - 0.5 * self.table_size[2],
+            ),
+        )
+    }
 }
 
 impl TaskModel {
@@ -93,20 +112,9 @@ impl TaskModel {
         })
     }
 
-    /// The table as an obstacle.
+    /// The table as an obstacle ([`SceneSpec::table`] of the spec's scene).
     pub fn table(&self) -> Obstacle {
-        let s = &self.spec().scene;
-        Obstacle::new(
-            "table",
-            Shape::Box {
-                half_extents: Vector3::from(s.table_size) * 0.5,
-            },
-            Isometry3::translation(
-                s.table_centre[0],
-                s.table_centre[1],
-                s.table_top - 0.5 * s.table_size[2],
-            ),
-        )
+        self.spec().scene.table()
     }
 
     /// The table and every object at `objects` except those in `skip` (a held one) as a
