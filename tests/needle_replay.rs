@@ -158,13 +158,13 @@ fn a_trial_whose_last_move_leaves_the_screen_is_finished() {
 }
 
 #[test]
-fn a_tip_that_leaves_a_gate_straight_into_the_next_enters_it_on_that_tick() {
+fn the_next_gate_is_the_one_before_the_tick() {
     use skillplan::sim::needle::game::{GateStatus, Needle};
     use skillplan::sim::needle::level::Gate;
-    // Two upright gates side by side (x 927.6-992.4 and 1023.6-1088.4, no tissue). The tip
-    // inside the first, then one move to x = 1050: the first is passed and the second is
-    // next at once (the first gate neither passed nor failed), so it is entered on the
-    // same tick; then out of it: passed.
+    // As the game's frame does it: NEXT is fixed before the gates are updated. Two upright
+    // gates side by side (x 927.6-992.4 and 1023.6-1088.4, no tissue); the tip inside the
+    // first, then one move to x = 1050: the first is passed, the second was not next
+    // during that tick and is not entered yet; one more tick inside it enters it.
     let mut level = Level::empty(1920.0, 1080.0);
     for fx in [0.5, 0.55] {
         level.gates.push(Gate::new(
@@ -187,6 +187,8 @@ fn a_tip_that_leaves_a_gate_straight_into_the_next_enters_it_on_that_tick() {
     g.update_gates();
     assert_eq!(g.gates, [GateStatus::Entered, GateStatus::Untouched]);
     g.tick(-90.0, 0.0);
+    assert_eq!(g.gates, [GateStatus::Passed, GateStatus::Untouched]);
+    g.tick(-10.0, 0.0);
     assert_eq!(g.gates, [GateStatus::Passed, GateStatus::Entered]);
     g.tick(-60.0, 0.0);
     assert_eq!(g.gates, [GateStatus::Passed, GateStatus::Passed]);

@@ -293,11 +293,8 @@ impl<'w> Game<'w> {
     /// Updates every gate with the tip where it is now.
     pub fn update_gates(&mut self) {
         let p = [self.needle.x, self.needle.y];
+        let next = self.next_gate();
         for (i, g) in self.world.level.gates.iter().enumerate() {
-            // NEXT is the first gate neither passed nor failed *now*: a gate passed (or
-            // broken) earlier in this loop makes the one after it next at once, so a tip
-            // that leaves one gate straight into the next enters it on the same tick.
-            let next = self.next_gate();
             let s = &mut self.gates[i];
             if *s != GateStatus::Passed && (in_quad(p, &g.top) || in_quad(p, &g.bottom)) {
                 *s = GateStatus::Failed;

@@ -275,6 +275,11 @@ impl<'w> Problem for ArcProblem<'w> {
                 }
             }
         }
+        if steps.is_empty() {
+            // The action starts where the level is already over (an earlier action's plan
+            // ran off the right edge past its gate): nothing to plan, every sample says so.
+            return Err(Rejection::new("level_over"));
+        }
         Ok(ArcRollout { game, steps })
     }
 
