@@ -140,3 +140,12 @@ def test_needle_help(capsys):
     assert main(["needle"]) == 0
     out = capsys.readouterr().out
     assert "replay" in out and "show" in out
+
+
+def test_table_takes_the_bar_protocol(capsys):
+    assert main(["needle", "table", "--levels", "1", "--methods", "full",
+                 "--bar-contact", "score", "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["bar_contact"] == "score" and out["full"]["gates_cleared"] == 2
+    r = run("needle", "table", "--levels", "1", "--bar-contact", "ignore")
+    assert r.returncode == 2 and "--bar-contact" in r.stderr

@@ -157,3 +157,18 @@ def test_learn_from_shared_human_trials(needle_data):
     assert list(lib) == list(needle.ACTIONS)
     r = needle.plan(needle.random_level(2), lib, seed=2, start="random")
     assert r["outcome"]["gates_cleared"] >= 1
+
+
+def test_bar_contact_is_a_protocol_switch(skills):
+    # Ours rejects a sample whose tip touches a bar ("gate_bar" among the rejections); the
+    # paper's keeps it, so no sample is ever rejected for it and the outcome scores it.
+    lv = needle.random_level(3, 2, 2)
+    start = needle.random_start(lv.width, lv.height)
+    ours = needle.plan(lv, skills, method="full", seed=3, start=start)
+    paper = needle.plan(lv, skills, method="full", seed=3, start=start, bar_contact="score")
+    assert ours["bar_contact"] == "reject" and paper["bar_contact"] == "score"
+    assert sum(a["rejected"].get("gate_bar", 0) for a in ours["actions"]) > 0
+    assert all("gate_bar" not in a["rejected"] for a in paper["actions"])
+    assert needle.BAR_CONTACT == ("reject", "score")
+    with pytest.raises(ValueError, match="bar_contact"):
+        needle.plan(lv, skills, start=start, bar_contact="ignore")
