@@ -324,3 +324,40 @@ fn responsibilities_must_be_rows_of_probabilities_and_unrun_fits_still_save() {
     assert_eq!(back.fit_info().lower_bound, f64::NEG_INFINITY);
     assert_eq!(g, back);
 }
+
+#[test]
+fn a_marginal_mixture_is_the_closed_form_over_the_kept_features() {
+    // Two correlated 3-D components; the marginal over (x2, x0) against the 2-D normal
+    // density written out by hand: -ln(2 pi) - ln(det)/2 - q/2.
+    let c0 = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.5, 0.3, 1.0, 0.2, 0.5, 0.2, 1.5]);
+    let c1 = DMatrix::from_row_slice(3, 3, &[1.0, -0.2, 0.1, -0.2, 0.8, 0.0, 0.1, 0.0, 0.6]);
+    let m0 = DVector::from_vec(vec![0.0, 1.0, -1.0]);
+    let m1 = DVector::from_vec(vec![2.0, -1.0, 0.5]);
+    let g = GaussianMixture::new(
+        vec![0.3, 0.7],
+        vec![m0.clone(), m1.clone()],
+        vec![c0.clone(), c1.clone()],
+    )
+    .unwrap();
+    let m = g.marginal(&[2, 0]).unwrap();
+    let n2 = |x: [f64; 2], mu: &DVector<f64>, c: &DMatrix<f64>| {
+        let (a, b, d) = (c[(2, 2)], c[(2, 0)], c[(0, 0)]);
+        let det = a * d - b * b;
+        let (u, v) = (x[0] - mu[2], x[1] - mu[0]);
+        let q = (d * u * u - 2.0 * b * u * v + a * v * v) / det;
+        (-(2.0 * std::f64::consts::PI).ln() - 0.5 * det.ln() - 0.5 * q).exp()
+    };
+    for x in [[0.0, 0.0], [-1.0, 1.5], [0.7, 2.2]] {
+        let want = (0.3 * n2(x, &m0, &c0) + 0.7 * n2(x, &m1, &c1)).ln();
+        assert!((m.log_pdf(&x).unwrap() - want).abs() < 1e-12);
+    }
+    // Keeping every feature in order is the mixture itself.
+    let all = g.marginal(&[0, 1, 2]).unwrap();
+    assert!(
+        (all.log_pdf(&[0.1, 0.2, 0.3]).unwrap() - g.log_pdf(&[0.1, 0.2, 0.3]).unwrap()).abs()
+            < 1e-12
+    );
+    assert!(g.marginal(&[]).is_err());
+    assert!(g.marginal(&[3]).is_err());
+    assert!(g.marginal(&[1, 1]).is_err());
+}

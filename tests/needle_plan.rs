@@ -10,7 +10,7 @@ use skillplan::sim::needle::skills::{
     Action, BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, GateFrame, LearnConfig,
     builtin_demonstrations, chain, demo_steps, learn, load_csv_demonstrations, pairs, segment,
 };
-use skillplan::sim::needle::{Gate, Level, Outcome, Trial, World};
+use skillplan::sim::needle::{Gate, Level, Needle, Outcome, Trial, World};
 
 #[derive(Debug, Default, PartialEq)]
 struct Totals {
@@ -173,7 +173,7 @@ fn gate_features_are_offsets_in_the_crossing_frame() {
 }
 
 #[test]
-fn a_library_without_an_action_and_a_level_without_gates_are_clear_errors() {
+fn a_library_without_an_action_is_a_clear_error() {
     let data = builtin_demonstrations(6, 2, 3).unwrap();
     let demos = pairs(&data);
     let lib = learn(&demos, &LearnConfig::default()).unwrap();
@@ -190,14 +190,50 @@ fn a_library_without_an_action_and_a_level_without_gates_are_clear_errors() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("CONNECT"), "{e}");
-    // No gates: nothing of the chain applies, and the error says so.
+}
+
+#[test]
+fn a_level_without_gates_is_planned_with_exit_alone() {
+    // Real level 0 has no gate: the chain is EXIT with DONE as its goal, EXIT planned with
+    // its model's marginal over the features that exist (no gate behind it). Skills from
+    // the other levels' human trials; planned from the human start, as every human did,
+    // it finishes.
+    let Some(dir) = common::needle_data() else {
+        return;
+    };
+    let data = load_csv_demonstrations(&dir, |l| l != 0).unwrap();
+    let lib = learn(&pairs(&data), &LearnConfig::default()).unwrap();
+    let level = Level::load(dir.join("environment_0.txt")).unwrap();
+    assert!(level.gates.is_empty());
+    let world = World::new(level);
+    let human = load_csv_demonstrations(&dir, |l| l == 0).unwrap();
+    let r0 = &human[0].1[0].rows[0];
+    let start = Needle {
+        x: r0.x,
+        y: r0.y,
+        w: r0.w,
+    };
+    for method in [Method::Full, Method::Naive] {
+        let cfg = PlanConfig {
+            method,
+            ..PlanConfig::default()
+        };
+        let r = plan(&world, start, &lib, &cfg).unwrap();
+        assert!(!r.outcome.deep_tissue, "{method:?}: {:?}", r.outcome);
+        assert!(r.labels.iter().all(|l| l == "EXIT"), "{method:?}");
+        // The naive baseline need not finish (measured: it does not); CEM does.
+        if method == Method::Full {
+            assert!(r.outcome.finished && r.failure.is_none(), "{:?}", r.outcome);
+        }
+    }
+    // An empty level of the paper's screen plans the same way.
     let empty = World::new(Level::empty(1920.0, 1080.0));
-    let e = plan(
+    let r = plan(
         &empty,
         random_start(1920.0, 1080.0),
         &lib,
         &PlanConfig::default(),
     )
-    .unwrap_err();
-    assert!(e.to_string().contains("no gates"), "{e}");
+    .unwrap();
+    assert!(r.outcome.finished);
 }

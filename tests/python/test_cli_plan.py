@@ -183,14 +183,16 @@ def test_damaged_skills_file_names_file_and_line(skills_file, tmp_path):
     assert str(bad) in line and "line 6" in line
 
 
-def test_level_without_gates_is_a_clear_error(skills_file, tmp_path):
+def test_level_without_gates_is_planned(skills_file, tmp_path):
     lv = tmp_path / "environment_empty.txt"
     lv.write_text("Dimensions: 1920,1080\nGates: 0\nSurfaces: 0\n")
     for m in ("full", "naive"):
         out = run("needle", "plan", lv, "--skills", skills_file, "--method", m, "--json")
-        assert out.returncode == 2, out.stdout
-        line = out.stderr.strip()
-        assert line.startswith("skillplan: ") and "no gates" in line and "\n" not in line
+        assert out.returncode == 0, out.stderr
+        r = json.loads(out.stdout)
+        assert [a["name"] for a in r["actions"]] == ["EXIT"] and r["failure"] is None
+        if m == "full":
+            assert r["finished"]
 
 
 def test_wrong_method_and_bad_level_specs(skills_file):

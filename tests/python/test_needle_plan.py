@@ -128,9 +128,10 @@ def test_plan_bad_input(skills):
         needle.plan(level, partial)
     with pytest.raises(ValueError, match="EXIT"):
         needle.check_skills(partial, 2)
+    # A level without gates is planned with EXIT alone (DONE its goal) and finishes.
     gateless = needle.Level.from_text("Dimensions: 1920,1080\nGates: 0\nSurfaces: 0\n")
-    with pytest.raises(ValueError, match="no gates"):
-        needle.plan(gateless, skills)
+    r = needle.plan(gateless, skills)
+    assert r["outcome"]["finished"] and set(r["labels"]) == {"EXIT"}
 
 
 def test_table_totals_and_ordering(skills, tmp_path):

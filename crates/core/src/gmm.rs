@@ -993,6 +993,56 @@ impl GaussianMixture {
         }
     }
 
+    /// The marginal mixture of the features `dims` (in that order): the same weights, each
+    /// component's mean and covariance restricted to them (the closed form of integrating
+    /// the other features out). Errors: no dims, a dim past the features, a repeated dim.
+    ///
+    /// ```
+    /// use nalgebra::{DMatrix, DVector};
+    /// use skillplan_core::gmm::GaussianMixture;
+    /// let cov = DMatrix::from_row_slice(2, 2, &[4.0, 1.0, 1.0, 2.0]);
+    /// let g = GaussianMixture::new(vec![1.0], vec![DVector::from_vec(vec![1.0, 2.0])], vec![cov])
+    ///     .unwrap();
+    /// let m = g.marginal(&[1]).unwrap();
+    /// // N(2, 2) at 2: -ln(sqrt(2 pi 2)).
+    /// let want = -0.5 * (2.0 * std::f64::consts::PI * 2.0).ln();
+    /// assert!((m.log_pdf(&[2.0]).unwrap() - want).abs() < 1e-12);
+    /// ```
+    pub fn marginal(&self, dims: &[usize]) -> Result<GaussianMixture> {
+        let d = self.n_features();
+        if dims.is_empty() {
+            return Err(Error::Empty {
+                what: "marginal dimensions",
+            });
+        }
+        for (i, &k) in dims.iter().enumerate() {
+            if k >= d {
+                return Err(Error::Dimension {
+                    what: "marginal dimension".into(),
+                    expected: d,
+                    got: k,
+                });
+            }
+            if dims[..i].contains(&k) {
+                return Err(Error::config(
+                    "dims",
+                    format!("dimension {k} appears twice in the marginal"),
+                ));
+            }
+        }
+        let means = self
+            .means()
+            .iter()
+            .map(|m| DVector::from_iterator(dims.len(), dims.iter().map(|&k| m[k])))
+            .collect();
+        let covs = self
+            .covariances()
+            .iter()
+            .map(|c| DMatrix::from_fn(dims.len(), dims.len(), |a, b| c[(dims[a], dims[b])]))
+            .collect();
+        GaussianMixture::new(self.weights().to_vec(), means, covs)
+    }
+
     /// Number of components.
     pub fn n_components(&self) -> usize {
         self.weights.len()

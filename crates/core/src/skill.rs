@@ -221,6 +221,41 @@ impl SkillModel {
         })
     }
 
+    /// The model of the features named `features` alone (in that order): the marginal of
+    /// its mixture ([`GaussianMixture::marginal`]) with their standardisation, for a
+    /// situation where the others do not exist (a level without the gate a feature is
+    /// about). Errors: a name the model does not have, a repeated name, no names.
+    pub fn marginal(&self, features: &[&str]) -> Result<SkillModel> {
+        let dims = features
+            .iter()
+            .map(|f| {
+                self.feature_names
+                    .iter()
+                    .position(|n| n == f)
+                    .ok_or_else(|| {
+                        Error::config(
+                            "features",
+                            format!(
+                                "skill {:?} has no feature {f:?} (it has {})",
+                                self.action,
+                                self.feature_names.join(", ")
+                            ),
+                        )
+                    })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let standardizer = Standardizer {
+            mean: dims.iter().map(|&k| self.standardizer.mean[k]).collect(),
+            scale: dims.iter().map(|&k| self.standardizer.scale[k]).collect(),
+        };
+        SkillModel::new(
+            self.action.clone(),
+            features.iter().map(|f| f.to_string()).collect(),
+            standardizer,
+            self.gmm.marginal(&dims)?,
+        )
+    }
+
     /// Learns a skill from demonstration features (one row per step).
     pub fn fit(
         action: impl Into<String>,

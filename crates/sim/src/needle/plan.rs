@@ -316,6 +316,26 @@ impl<'w> ActionProblem for ArcProblem<'w> {
     }
 }
 
+/// `library` with EXIT's model marginalised over everything but the previous gate's
+/// features (what EXIT knows on a level without gates).
+fn without_prev_gate(library: &SkillLibrary) -> Result<SkillLibrary> {
+    let mut out = SkillLibrary::new();
+    for m in library.skills() {
+        if m.action() == Action::Exit.name() {
+            let keep: Vec<&str> = m
+                .feature_names()
+                .iter()
+                .map(String::as_str)
+                .filter(|n| !n.starts_with("prev_"))
+                .collect();
+            out.insert(m.marginal(&keep)?)?;
+        } else {
+            out.insert(m.clone())?;
+        }
+    }
+    Ok(out)
+}
+
 /// Checks that `library` has every action a level with `n_gates` gates needs.
 pub fn check_library(library: &SkillLibrary, n_gates: usize) -> Result<()> {
     let mut needed: Vec<Action> = chain(n_gates).iter().map(|s| s.action).collect();
@@ -346,13 +366,16 @@ pub fn plan(
     cfg: &PlanConfig,
 ) -> Result<PlanResult> {
     let n_gates = world.level.gates.len();
-    if n_gates == 0 {
-        return Err(Error::Invalid {
-            field: "level",
-            reason: "it has no gates; the skills' chain (APPROACH, PASS, ..., EXIT) needs at least one, and EXIT's features are about the last gate".into(),
-        });
-    }
     check_library(library, n_gates)?;
+    // Without gates the chain is EXIT alone, with DONE as its goal, and EXIT has no gate
+    // behind it: it plans with its model's marginal over the other features.
+    let gateless;
+    let library = if n_gates == 0 {
+        gateless = without_prev_gate(library)?;
+        &gateless
+    } else {
+        library
+    };
     let mut game = Game::new(world, start);
     game.update_gates();
     if cfg.method == Method::Naive {

@@ -240,7 +240,8 @@ pub struct FeatureMap {
 
 impl FeatureMap {
     /// The map of `action` about gates `next` and `prev` of `level`. Fails when the action
-    /// needs a gate that is not given.
+    /// needs a gate that is not given (EXIT on a level without gates has none behind it
+    /// and maps without that group: [`FeatureMap::feature_names`]).
     pub fn new(
         level: &Level,
         action: Action,
@@ -272,18 +273,31 @@ impl FeatureMap {
                 };
                 Ok(Some(GateFrame::new(gate, level.height, from)))
             };
+        // A level without gates has no gate behind EXIT: its map leaves that group out
+        // (and plans with the model's marginal over the rest, see `plan::plan`).
+        let needs_prev = action.uses_prev_gate() && !level.gates.is_empty();
         Ok(Self {
             action,
             width: level.width,
             height: level.height,
             next: frame(next, action.uses_next_gate(), "next gate")?,
-            prev: frame(prev, action.uses_prev_gate(), "previous gate")?,
+            prev: frame(prev, needs_prev, "previous gate")?,
         })
     }
 
     /// The action.
     pub fn action(&self) -> Action {
         self.action
+    }
+
+    /// The names of the columns [`FeatureMap::push`] writes: the action's, without the
+    /// previous gate's group when there is no gate behind.
+    pub fn feature_names(&self) -> Vec<String> {
+        let mut names = self.action.feature_names();
+        if self.action.uses_prev_gate() && self.prev.is_none() {
+            names.retain(|n| !n.starts_with("prev_"));
+        }
+        names
     }
 
     /// Appends the features of a step: its pre-move needle, the medium it is in, the raw
