@@ -7,6 +7,8 @@
 //! learned from the other levels' trials only. Both read the shared data from
 //! `$SKILLPLAN_DATA` (default `../shared/data`). `... -- demo-seeds 16` plays the two
 //! 10-level sets of the tests with skills from the built-in demonstrations of seeds 0-15.
+//! `... -- filter 100` says how often the old demonstrator filter and the placement rule
+//! accept a draw.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -19,6 +21,41 @@ use skillplan::sim::needle::skills::{
     load_csv_demonstrations, pairs,
 };
 use skillplan::sim::needle::{Level, Needle, Trial, World};
+
+/// How often the old demonstrator filter accepts a draw that passes the geometric rules
+/// (off screen, overlaps), and how often the placement rule (no blob on a gate's approach)
+/// does, over the first attempt of seeds `0..n` of the 2-gate, 2-blob distribution.
+fn filter(n: u64) {
+    use skillplan::sim::needle::generate::{checked_draw, demonstrator_solves};
+    let old = RandomLevelConfig {
+        n_obstacles: 2,
+        solvable_by_demo: true,
+        ..RandomLevelConfig::default()
+    };
+    let new = RandomLevelConfig {
+        solvable_by_demo: false,
+        ..old.clone()
+    };
+    let (mut valid, mut solved, mut placed) = (0, 0, 0);
+    for seed in 0..n {
+        for attempt in 0..old.max_attempts {
+            if let Some(level) = checked_draw(&old, seed, attempt) {
+                valid += 1;
+                let start = random_start(level.width, level.height);
+                solved += usize::from(demonstrator_solves(&level, start, seed));
+                placed += usize::from(checked_draw(&new, seed, attempt).is_some());
+                break;
+            }
+        }
+    }
+    println!(
+        "of {valid} draws that pass the geometric rules (first per seed, seeds 0-{}): the \
+         demonstrator solves {solved} ({:.1}%), the placement rule keeps {placed} ({:.1}%)",
+        n - 1,
+        100.0 * solved as f64 / valid as f64,
+        100.0 * placed as f64 / valid as f64
+    );
+}
 
 fn data_dir() -> PathBuf {
     let root = std::env::var_os("SKILLPLAN_DATA")
@@ -230,10 +267,14 @@ fn main() {
                 .map_or(100, |s| s.parse().expect("a number of levels")),
         ),
         Some("lolo") => lolo(),
+        Some("filter") => filter(
+            args.get(2)
+                .map_or(100, |s| s.parse().expect("a number of seeds")),
+        ),
         Some("demo-seeds") => demo_seeds(
             args.get(2)
                 .map_or(16, |s| s.parse().expect("a number of seeds")),
         ),
-        _ => eprintln!("usage: needle_experiments random [N] | lolo | demo-seeds [N]"),
+        _ => eprintln!("usage: needle_experiments random [N] | lolo | demo-seeds [N] | filter [N]"),
     }
 }

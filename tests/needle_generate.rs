@@ -154,12 +154,16 @@ fn gate_and_blob_statistics_match_the_distribution() {
 }
 
 #[test]
-fn every_random_level_is_solved_by_the_demonstrator() {
+fn with_the_old_filter_every_random_level_is_solved_by_the_demonstrator() {
     let mut attempts = [0usize; 2];
     let mut other_seed_ok = [0usize; 2];
     for (oi, obstacles) in [0, 2].into_iter().enumerate() {
         for seed in 0..50 {
-            let (level, n) = random_level_with_attempts(&cfg(obstacles), seed).unwrap();
+            let old = RandomLevelConfig {
+                solvable_by_demo: true,
+                ..cfg(obstacles)
+            };
+            let (level, n) = random_level_with_attempts(&old, seed).unwrap();
             attempts[oi] += n;
             // Kept on screen, gates apart.
             for g in &level.gates {
@@ -345,4 +349,30 @@ fn demonstrator_does_not_loop() {
          {crossed} cross their own path; largest turn {worst:.2} rad"
     );
     assert_eq!((looped, crossed), (0, 0));
+}
+
+#[test]
+fn by_default_levels_follow_the_placement_rule_alone() {
+    use skillplan::sim::needle::generate::{checked_draw, demonstrator_solves};
+    // A default level is its seed's first draw that passes the placement rule, whether the
+    // demonstrator solves it or not: some it does not (the old filter would have redrawn
+    // them), and the old filter's level differs there.
+    let mut unsolved = 0;
+    for seed in 0..60 {
+        let (level, n) = random_level_with_attempts(&cfg(2), seed).unwrap();
+        assert_eq!(checked_draw(&cfg(2), seed, n - 1), Some(level.clone()));
+        assert!((0..n - 1).all(|k| checked_draw(&cfg(2), seed, k).is_none()));
+        if !demonstrator_solves(&level, RANDOM_START, seed) {
+            unsolved += 1;
+            let old = RandomLevelConfig {
+                solvable_by_demo: true,
+                ..cfg(2)
+            };
+            assert_ne!(random_level(&old, seed).unwrap(), level);
+        }
+    }
+    assert!(
+        unsolved > 0,
+        "every default level was demonstrator-solvable"
+    );
 }

@@ -230,6 +230,7 @@ def random_level(
     width: float = 1920.0,
     height: float = 1080.0,
     max_attempts: int = 100,
+    solvable_by_demo: bool = False,
 ) -> NativeLevel: ...
 def random_start(width: float = 1920.0, height: float = 1080.0) -> Tuple[float, float, float]: ...
 def demonstrate(

@@ -270,6 +270,12 @@ def replay(level: Union[Level, PathLike], trial: Any) -> Dict[str, Any]:
     return _native.replay(lv.native, _as_trial(trial))
 
 
+def _flag(v: Any, what: str) -> bool:
+    if not isinstance(v, (bool, np.bool_)):
+        raise ValueError(f"{what} must be True or False, got {v!r}")
+    return bool(v)
+
+
 def random_level(
     seed: int,
     n_gates: int = 2,
@@ -278,11 +284,15 @@ def random_level(
     height: float = 1080.0,
     *,
     max_attempts: int = 100,
+    solvable_by_demo: bool = False,
 ) -> Level:
     """A random level of the paper's test distribution: ``n_gates`` gates and
     ``n_obstacles`` deep-tissue blobs alternating left to right on a ``width x height``
-    screen, redrawn until the scripted demonstrator solves it from :func:`random_start`.
-    The same seed gives the same level; ``ValueError`` after ``max_attempts`` draws."""
+    screen, redrawn until it follows the placement rule (on screen, nothing overlapping, no
+    blob on a gate's approach: half a gate length before and after it), a rule no planner
+    or demonstrator takes part in. ``solvable_by_demo=True`` keeps the old filter instead:
+    redrawn until the scripted demonstrator solves it from :func:`random_start`. The same
+    seed gives the same level; ``ValueError`` after ``max_attempts`` draws."""
     seed = check_int(seed, "seed", 0)
     n_gates = check_int(n_gates, "n_gates", 0)
     n_obstacles = check_int(n_obstacles, "n_obstacles", 0)
@@ -295,6 +305,7 @@ def random_level(
             width=float(width),
             height=float(height),
             max_attempts=max_attempts,
+            solvable_by_demo=_flag(solvable_by_demo, "solvable_by_demo"),
         )
     )
 

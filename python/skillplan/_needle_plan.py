@@ -510,6 +510,7 @@ def table(
     skills_source: Optional[str] = None,
     mcap: Optional[PathLike] = None,
     bar_contact: str = "reject",
+    solvable_by_demo: bool = False,
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -542,6 +543,9 @@ def table(
         How to name the skills in the result (default: the path, or ``"builtin"``).
     bar_contact : {"reject", "score"}, default "reject"
         The protocol (:func:`plan`): bar contact rejected (ours) or scored (the paper's).
+    solvable_by_demo : bool, default False
+        Keep only levels the scripted demonstrator solves (the old filter) instead of the
+        placement rule (:func:`random_level`).
 
     Returns
     -------
@@ -578,7 +582,7 @@ def table(
     bar = progress_bar(n_levels * len(methods), progress, "plan")
     try:
         for s in seeds:
-            lv = random_level(s, 2, n_obstacles)
+            lv = random_level(s, 2, n_obstacles, solvable_by_demo=solvable_by_demo)
             start = random_start(lv.width, lv.height)
             for m in methods:
                 if bar is not None:
@@ -616,5 +620,6 @@ def table(
     out["skills"] = source
     out["n_obstacles"] = n_obstacles
     out["bar_contact"] = bar_contact
+    out["solvable_by_demo"] = bool(solvable_by_demo)
     out["seconds"] = time.perf_counter() - t_start
     return out

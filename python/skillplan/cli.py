@@ -179,6 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
             "ours) or kept and scored as a broken gate (the paper's protocol)"
         ),
     )  # fmt: skip
+    tb.add_argument(
+        "--solvable-by-demo", action="store_true",
+        help="keep only random levels the scripted demonstrator solves (the old filter)",
+    )  # fmt: skip
     tb.set_defaults(func=_needle_table)
 
     arm = commands.add_parser(
@@ -555,6 +559,7 @@ def _needle_table(args: argparse.Namespace) -> int:
         skills_source=source,
         mcap=args.mcap,
         bar_contact=args.bar_contact,
+        solvable_by_demo=args.solvable_by_demo,
     )
     if args.json:
         print(json.dumps(result, indent=2))
@@ -562,7 +567,8 @@ def _needle_table(args: argparse.Namespace) -> int:
     n = args.levels
     print(
         f"Table I: {n} random 2-gate levels with {args.obstacles} deep-tissue blob(s), "
-        f"{2 * n} gates in all; skills: {source}; bar contact: {args.bar_contact}"
+        f"{2 * n} gates in all; skills: {source}; bar contact: {args.bar_contact}; levels: "
+        f"{'solvable by the demonstrator' if args.solvable_by_demo else 'placement rule'}"
     )
     print(format_table(result))
     print(f"seeds: {', '.join(map(str, result['seeds']))}")

@@ -424,7 +424,8 @@ def test_demonstration_solves_random_levels():
     start = needle.random_start()
     assert start == pytest.approx((150.0, 130.0, math.pi + 0.06))
     for seed in range(4):
-        lv = needle.random_level(seed, n_obstacles=2)
+        # The old filter: levels the demonstrator solves (by default they need not be).
+        lv = needle.random_level(seed, n_obstacles=2, solvable_by_demo=True)
         rows = needle.demonstrate(lv, seed, start=start)
         assert rows.shape[1] == 6 and len(rows) > 10
         np.testing.assert_allclose(rows[0, 1:4], start)
@@ -434,6 +435,8 @@ def test_demonstration_solves_random_levels():
         r = needle.replay(lv, rows)
         assert r["max_deviation_px"] == 0.0
         assert (r["gates_cleared"], r["finished"], r["deep_tissue"]) == (2, True, False)
+    with pytest.raises(ValueError, match="solvable_by_demo"):
+        needle.random_level(0, solvable_by_demo="yes")
 
 
 def test_demonstration_of_a_human_level(needle_data, tmp_path):

@@ -303,10 +303,13 @@ pub(crate) fn replay<'py>(
     Ok(d)
 }
 
-/// A random level of the paper's test distribution that the scripted demonstrator solves
-/// (GIL released); `ValueError` after `max_attempts` rejected draws.
+/// A random level of the paper's test distribution under the placement rule (with
+/// `solvable_by_demo`, only levels the scripted demonstrator solves), GIL released;
+/// `ValueError` after `max_attempts` rejected draws.
 #[pyfunction]
-#[pyo3(signature = (seed, n_gates=2, n_obstacles=0, width=1920.0, height=1080.0, max_attempts=100))]
+#[pyo3(signature = (seed, n_gates=2, n_obstacles=0, width=1920.0, height=1080.0,
+    max_attempts=100, solvable_by_demo=false))]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn random_level(
     py: Python<'_>,
     seed: u64,
@@ -315,6 +318,7 @@ pub(crate) fn random_level(
     width: f64,
     height: f64,
     max_attempts: usize,
+    solvable_by_demo: bool,
 ) -> PyResult<PyLevel> {
     let cfg = RandomLevelConfig {
         width,
@@ -322,6 +326,7 @@ pub(crate) fn random_level(
         n_gates,
         n_obstacles,
         max_attempts,
+        solvable_by_demo,
     };
     detached_sim(py, || sim_random_level(&cfg, seed)).map(|inner| PyLevel { inner })
 }

@@ -1,4 +1,5 @@
-//! Random test levels: the paper's distribution, solvable by construction.
+//! Random test levels: the paper's distribution, under a placement rule that depends on no
+//! planner or demonstrator.
 //!
 //! A level has `n_gates` gates and `n_obstacles` deep-tissue blobs. Objects alternate gate,
 //! blob, gate, ... from left to right while both kinds remain (the rest follow in order);
@@ -11,10 +12,13 @@
 //! `N(0.05 H, 0.005 H)`.
 //!
 //! A draw is rejected when an object leaves the screen, two gates overlap, a gate overlaps
-//! a blob, or the scripted demonstrator ([`super::demo::demonstrate`] with the default
-//! settings and the level's seed, from [`random_start`]) does not clear every gate and
-//! finish without touching deep tissue. Attempt `k` draws from the stream
-//! `rng::stream(seed, LEVEL_STREAM, k, 0)`.
+//! a blob, or a blob overlaps a gate's approach (the gate's rectangle stretched by half a
+//! gate length on both sides along its crossing direction). With
+//! [`RandomLevelConfig::solvable_by_demo`] the approach rule is replaced by the old filter:
+//! the scripted demonstrator ([`super::demo::demonstrate`] with the default settings and
+//! the level's seed, from [`random_start`]) must clear every gate and finish without
+//! touching deep tissue (the training levels of the built-in demonstrations are drawn so).
+//! Attempt `k` draws from the stream `rng::stream(seed, LEVEL_STREAM, k, 0)`.
 
 use std::f64::consts::PI;
 
@@ -64,6 +68,9 @@ pub struct RandomLevelConfig {
     pub n_obstacles: usize,
     /// Draws tried before giving up.
     pub max_attempts: usize,
+    /// Keep only draws the scripted demonstrator solves (the old filter: it favours skills
+    /// learned from that demonstrator); otherwise a draw needs only the placement rule.
+    pub solvable_by_demo: bool,
 }
 
 impl Default for RandomLevelConfig {
@@ -74,6 +81,7 @@ impl Default for RandomLevelConfig {
             n_gates: 2,
             n_obstacles: 0,
             max_attempts: 100,
+            solvable_by_demo: false,
         }
     }
 }
@@ -117,6 +125,26 @@ fn convex_overlap(a: &[P2], b: &[P2]) -> bool {
         }
     }
     true
+}
+
+/// A gate's approach: its rectangle stretched along the crossing direction by half a gate
+/// length on each side, the corridor a needle crosses it through. (Half a length keeps
+/// 91.5% of the draws that pass the other rules, about as many as the old demonstrator
+/// filter's 96.5%; a whole length keeps 36.5%, emptying the space between the gates:
+/// `needle_experiments -- filter 200`.)
+fn approach(g: &Gate) -> [P2; 4] {
+    let c = g.centre();
+    let [p0, p1, p2, _] = g.corners;
+    // Corners go around the rectangle: p0 -> p1 along the gate, p1 -> p2 across it.
+    let along = [p1[0] - p0[0], p1[1] - p0[1]];
+    let across = [p2[0] - p1[0], p2[1] - p1[1]];
+    let len = along[0].hypot(along[1]);
+    let wid = across[0].hypot(across[1]);
+    let e = [along[0] / len, along[1] / len];
+    let n = [across[0] / wid, across[1] / wid];
+    let (a, b) = (0.5 * len, 0.5 * wid + 0.5 * len);
+    let p = |s: f64, t: f64| [c[0] + s * e[0] + t * n[0], c[1] + s * e[1] + t * n[1]];
+    [p(-a, -b), p(a, -b), p(a, b), p(-a, b)]
 }
 
 fn on_screen(poly: &[P2], w: f64, h: f64) -> bool {
@@ -175,6 +203,9 @@ fn draw(cfg: &RandomLevelConfig, r: &mut rng::StreamRng, check: bool) -> Option<
         if blobs.iter().any(|b| convex_overlap(b, &g.corners)) {
             return None;
         }
+        if !cfg.solvable_by_demo && blobs.iter().any(|b| convex_overlap(b, &approach(g))) {
+            return None;
+        }
     }
     if check && blobs.iter().any(|b| !on_screen(b, w, h)) {
         return None;
@@ -198,7 +229,7 @@ pub fn demonstrator_solves(level: &Level, start: Needle, seed: u64) -> bool {
 }
 
 /// A random level of the paper's test distribution (see the module docs), deterministic in
-/// `seed`, that the scripted demonstrator solves. Also returns how many draws were made.
+/// `seed`. Also returns how many draws were made.
 pub fn random_level_with_attempts(cfg: &RandomLevelConfig, seed: u64) -> Result<(Level, usize)> {
     if !(cfg.width > 0.0 && cfg.height > 0.0 && cfg.width.is_finite() && cfg.height.is_finite()) {
         return Err(Error::Invalid {
@@ -210,7 +241,7 @@ pub fn random_level_with_attempts(cfg: &RandomLevelConfig, seed: u64) -> Result<
     for attempt in 0..cfg.max_attempts {
         let mut r = rng::stream(seed, LEVEL_STREAM, attempt as u64, 0);
         if let Some(level) = draw(cfg, &mut r, true)
-            && demonstrator_solves(&level, start, seed)
+            && (!cfg.solvable_by_demo || demonstrator_solves(&level, start, seed))
         {
             return Ok((level, attempt + 1));
         }
@@ -218,17 +249,24 @@ pub fn random_level_with_attempts(cfg: &RandomLevelConfig, seed: u64) -> Result<
     Err(Error::Invalid {
         field: "RandomLevelConfig::max_attempts",
         reason: format!(
-            "no solvable level with {} gates and {} obstacles on {} x {} in {} attempts (seed {seed})",
+            "no level with {} gates and {} obstacles on {} x {} in {} attempts (seed {seed})",
             cfg.n_gates, cfg.n_obstacles, cfg.width, cfg.height, cfg.max_attempts
         ),
     })
 }
 
 /// A random level of the paper's test distribution (see the module docs), deterministic in
-/// `seed`, that the scripted demonstrator solves; `Error::Invalid` after `max_attempts`
-/// rejected draws.
+/// `seed`; `Error::Invalid` after `max_attempts` rejected draws.
 pub fn random_level(cfg: &RandomLevelConfig, seed: u64) -> Result<Level> {
     random_level_with_attempts(cfg, seed).map(|(l, _)| l)
+}
+
+/// Draw `attempt` of `seed` under `cfg`'s geometric rules (the placement rule, or without
+/// `solvable_by_demo` the approach rule too), before any demonstrator check: what
+/// [`random_level`] tries as its attempt `attempt`. `None` when the draw breaks a rule.
+pub fn checked_draw(cfg: &RandomLevelConfig, seed: u64, attempt: usize) -> Option<Level> {
+    let mut r = rng::stream(seed, LEVEL_STREAM, attempt as u64, 0);
+    draw(cfg, &mut r, true)
 }
 
 /// The raw draws of the distribution, without any check: `count` levels' worth of gates

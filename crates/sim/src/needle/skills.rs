@@ -735,9 +735,11 @@ pub fn builtin_demonstrations(
     let mut out = Vec::with_capacity(n_levels);
     for i in 0..n_levels {
         // Cycle through gate and blob counts so that every action has data.
+        // A demonstration is one that succeeded: training levels are those it solves.
         let cfg = RandomLevelConfig {
             n_gates: 1 + i % 3,
             n_obstacles: (i / 3) % 3,
+            solvable_by_demo: true,
             ..RandomLevelConfig::default()
         };
         let level_seed = skillplan_core::rng::stream(seed, TRAINING_STREAM, i as u64, 0);
