@@ -436,6 +436,7 @@ def plan_task(
     recordings: List[Any],
     seed: int,
     *,
+    objects: Optional[Any] = None,
     n_samples: Optional[int] = None,
     n_iter: Optional[int] = None,
     alpha: Optional[float] = None,

@@ -1170,17 +1170,19 @@ def plan(
     task: Union[Task, str],
     skills,
     recordings: Sequence[Recording],
-    seed: int,
+    seed: int = 1000,
     *,
+    scene: Any = None,
     config: Optional[PlannerConfig] = None,
 ) -> Dict[str, Any]:
     """``task``'s chain planned from its spec alone on the random scene of ``seed`` (the
-    spec's placement ranges): each skill with ``skills`` (a :class:`~skillplan.SkillLibrary`
+    spec's placement ranges) or on ``scene`` (a :class:`Scene` of the task, object poses
+    ``(n_objects, 4, 4)`` or a dict name -> pose, as :func:`run` takes it): each skill with
+    ``skills`` (a :class:`~skillplan.SkillLibrary`
     learned from ``recordings``, e.g. by :func:`learn`), its search started as
     ``config.search_start`` says (:class:`PlannerConfig`; by default where its segments of
     ``recordings`` ended), the next skill's model as its goal. Planned in the spec's
-    kinematic world only, not executed in the physics (:func:`run` does that). ``config``'s
-    ``alpha`` and ``beta`` must be left ``None`` here.
+    kinematic world only, not executed in the physics (:func:`run` does that).
 
     Returns ``{"task", "seed", "completed", "failure", "skills": [{"name", "goal", "costs",
     "q" (n, dof), "gripper" (n,) bool, "ee" (n, 4, 4), "held" (the object held at the end or
@@ -1190,7 +1192,9 @@ def plan(
     lib = _library(skills)
     recs = _recordings(task, recordings)
     kw = _config(config)._native()
-    return _native.plan_task(task.native, lib, recs, _seed(seed, "seed"), **kw)
+    return _native.plan_task(
+        task.native, lib, recs, _seed(seed, "seed"), objects=_scene_poses(task, scene), **kw
+    )
 
 
 def demonstrations(

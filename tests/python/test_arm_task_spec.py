@@ -100,6 +100,13 @@ def test_a_task_is_planned_from_its_spec_and_recordings():
     skills = arm.learn(task, recs)
     out = arm.plan(task, skills, recs, 3001)
     assert out["completed"] and out["failure"] is None
+    # The same scene given as a Scene plans the same chain (to rounding: the poses pass
+    # through 4 x 4 matrices).
+    same = arm.plan(task, skills, recs, 0, scene=arm.Scene.random(task, 3001))
+    for a, b in zip(same["skills"], out["skills"]):
+        np.testing.assert_allclose(a["costs"], b["costs"], rtol=1e-9)
+    with pytest.raises(ValueError, match="scene"):
+        arm.plan(task, skills, recs, scene=np.zeros((3, 4, 4)))
     assert [s["name"] for s in out["skills"]] == task.chain
     for s in out["skills"]:
         assert s["done"], s["name"]

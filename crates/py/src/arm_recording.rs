@@ -291,8 +291,8 @@ fn recordings_of(model: &TaskModel, recordings: &Bound<'_, PyList>) -> PyResult<
 /// `{"task", "seed", "completed", "failure", "skills": [{"name", "goal", "costs", "q" (n, dof),
 /// "gripper" (n,) bool, "ee" (n, 4, 4), "held", "done"}]}`.
 #[pyfunction]
-#[pyo3(signature = (task, library, recordings, seed, *, n_samples=None, n_iter=None,
-    alpha=None, beta=None, plan_seed=0, effects=true, start="learned"))]
+#[pyo3(signature = (task, library, recordings, seed, *, objects=None, n_samples=None,
+    n_iter=None, alpha=None, beta=None, plan_seed=0, effects=true, start="learned"))]
 #[allow(clippy::too_many_arguments)]
 fn plan_task<'py>(
     py: Python<'py>,
@@ -300,6 +300,7 @@ fn plan_task<'py>(
     library: &PySkillLibrary,
     recordings: &Bound<'py, PyList>,
     seed: u64,
+    objects: Option<numpy::PyReadonlyArray3<'_, f64>>,
     n_samples: Option<usize>,
     n_iter: Option<usize>,
     alpha: Option<f64>,
@@ -311,13 +312,17 @@ fn plan_task<'py>(
     use skillplan_sim::arm::collision::RobotCollider;
     let model = compile(task)?;
     let recs = recordings_of(&model, recordings)?;
+    let scene = scene_of(&model, objects)?;
     let mut cfg = plan_config(n_samples, n_iter, alpha, beta, plan_seed, start)?;
     cfg.effects = effects;
     let lib = library.inner.clone();
     let run = detached_sim(py, || {
         let collider = RobotCollider::new(model.robot())?;
         let starts = learn_starts(&model, &recs, LearnConfig::default().min_len)?;
-        let objects = model.random_scene(seed)?;
+        let objects = match scene {
+            Some(o) => o,
+            None => model.random_scene(seed)?,
+        };
         skillplan_sim::arm::world::plan::plan_chain(&model, &collider, &lib, &starts, objects, &cfg)
     })?;
     let out = PyDict::new(py);
@@ -378,6 +383,37 @@ fn plan_task<'py>(
     Ok(out)
 }
 
+/// A caller's object poses `(n_objects, 4, 4)` for `model`'s task, checked, or `None`.
+fn scene_of(
+    model: &TaskModel,
+    objects: Option<numpy::PyReadonlyArray3<'_, f64>>,
+) -> PyResult<Option<Vec<nalgebra::Isometry3<f64>>>> {
+    let n_obj = model.objects().len();
+    Ok(match objects {
+        None => None,
+        Some(a) => {
+            let a = a.as_array();
+            if a.shape() != [n_obj, 4, 4] {
+                return Err(PyValueError::new_err(format!(
+                    "scene must be ({n_obj}, 4, 4) object poses (the task's objects: {}), got shape {:?}",
+                    model
+                        .objects()
+                        .iter()
+                        .map(|o| o.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    a.shape()
+                )));
+            }
+            Some(
+                (0..n_obj)
+                    .map(|i| pose_from_view(a.slice(s![i, .., ..]), &format!("scene[{i}]")))
+                    .collect::<PyResult<Vec<_>>>()?,
+            )
+        }
+    })
+}
+
 /// [`run_trial`](skillplan_sim::arm::world::run::run_trial): one trial of `task` on the
 /// random scene of `seed` (or on `objects`, `(n_objects, 4, 4)`), each skill planned with
 /// `library` from where the physics left the previous one, run in rapier (GIL released).
@@ -413,29 +449,7 @@ fn run_trial<'py>(
     let model = compile(task)?;
     let recs = recordings_of(&model, recordings)?;
     let n_obj = model.objects().len();
-    let scene = match objects {
-        None => None,
-        Some(a) => {
-            let a = a.as_array();
-            if a.shape() != [n_obj, 4, 4] {
-                return Err(PyValueError::new_err(format!(
-                    "scene must be ({n_obj}, 4, 4) object poses (the task's objects: {}), got shape {:?}",
-                    model
-                        .objects()
-                        .iter()
-                        .map(|o| o.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                    a.shape()
-                )));
-            }
-            Some(
-                (0..n_obj)
-                    .map(|i| pose_from_view(a.slice(s![i, .., ..]), &format!("scene[{i}]")))
-                    .collect::<PyResult<Vec<_>>>()?,
-            )
-        }
-    };
+    let scene = scene_of(&model, objects)?;
     let mut cfg = RunConfig {
         plan: plan_config(n_samples, n_iter, alpha, beta, plan_seed, start)?,
         retries,
