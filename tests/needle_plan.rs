@@ -243,3 +243,46 @@ fn a_level_without_gates_is_planned_with_exit_alone() {
     .unwrap();
     assert!(r.outcome.finished);
 }
+
+#[test]
+fn a_gate_the_plan_misses_is_reported_and_tried_again() {
+    // Without the goal term and without retries some action ends beside its gate (seeds
+    // 0-9 with 2 blobs, built-in skills): the result names the gate instead of a silent
+    // skip. With the default retries the level is planned again and the best play kept,
+    // never fewer gates.
+    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0).unwrap();
+    let lib = learn(&pairs(&data), &LearnConfig::default()).unwrap();
+    let mut missed = 0;
+    for seed in 0..10 {
+        let cfg = RandomLevelConfig {
+            n_obstacles: 2,
+            ..RandomLevelConfig::default()
+        };
+        let world = World::new(random_level(&cfg, seed).unwrap());
+        let once = PlanConfig {
+            method: Method::NoGoals,
+            seed,
+            retries: 0,
+            ..PlanConfig::default()
+        };
+        let r = plan(&world, random_start(1920.0, 1080.0), &lib, &once).unwrap();
+        if r.outcome.gates_cleared < 2 {
+            missed += 1;
+            let why = r.failure.as_deref().unwrap_or_default();
+            assert!(why.contains("gate"), "seed {seed}: {why:?}");
+            let again = plan(
+                &world,
+                random_start(1920.0, 1080.0),
+                &lib,
+                &PlanConfig { retries: 2, ..once },
+            )
+            .unwrap();
+            assert!(again.attempts > 1, "seed {seed}");
+            assert!(
+                again.outcome.gates_cleared >= r.outcome.gates_cleared,
+                "seed {seed}"
+            );
+        }
+    }
+    assert!(missed > 0, "no-goals cleared every gate on its first try");
+}

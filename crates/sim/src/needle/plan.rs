@@ -389,7 +389,12 @@ pub fn plan(
         // Fresh streams for the retry: the plan seed's own stream, drawn `attempt` words in.
         let seed = skillplan_core::rng::stream(cfg.seed, RETRY_STREAM, attempt as u64, 0);
         let seed = rand::Rng::random::<u64>(&mut { seed });
-        result = plan_chain(game.clone(), library, cfg, seed)?;
+        let next = plan_chain(game.clone(), library, cfg, seed)?;
+        // Keep the better play: more gates cleared, then finished, then the first.
+        let rank = |r: &PlanResult| (r.outcome.gates_cleared, r.outcome.finished);
+        if rank(&next) > rank(&result) || next.failure.is_none() {
+            result = next;
+        }
         result.attempts = attempt + 1;
     }
     Ok(result)
@@ -460,10 +465,27 @@ fn plan_chain<'w>(
         });
         game = a.end_state.clone();
     }
-    let failure = res
-        .failure
-        .as_ref()
-        .map(|f| format!("{}: {}", f.action, f.error));
+    // A gate the played plan did not clear is a failure too, never a silent skip: it says
+    // which gate and how, and makes `plan` try the level again.
+    let missed: Vec<String> = game
+        .gates
+        .iter()
+        .enumerate()
+        .filter(|(_, g)| **g != GateStatus::Passed)
+        .map(|(i, g)| match g {
+            GateStatus::Failed => format!("gate {i} broken"),
+            _ => format!("gate {i} not reached"),
+        })
+        .collect();
+    let failure = [
+        res.failure
+            .as_ref()
+            .map(|f| format!("{}: {}", f.action, f.error)),
+        (!missed.is_empty()).then(|| missed.join(", ")),
+    ]
+    .into_iter()
+    .flatten()
+    .reduce(|a, b| format!("{a}; {b}"));
     Ok(PlanResult {
         outcome: game.outcome(rows.len() as f64 * TICK_MS),
         trial: Trial { rows },
