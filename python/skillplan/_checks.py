@@ -69,6 +69,13 @@ def check_nonneg_float(value, what: str) -> float:
     return value
 
 
+def check_flag(value, what: str) -> bool:
+    """``value`` as a bool (``True``/``False`` or a numpy bool, not 0/1 or a string)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{what} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def check_seed(random_state) -> int:
     """The stream seed of ``random_state``: ``None`` is seed 0, else an int in [0, 2**64)."""
     if random_state is None:

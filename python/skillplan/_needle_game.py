@@ -14,7 +14,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _native
-from ._checks import check_int
+from ._checks import check_flag, check_int
 
 __all__ = [
     "OUTCOME_FIELDS",
@@ -270,12 +270,6 @@ def replay(level: Union[Level, PathLike], trial: Any) -> Dict[str, Any]:
     return _native.replay(lv.native, _as_trial(trial))
 
 
-def _flag(v: Any, what: str) -> bool:
-    if not isinstance(v, (bool, np.bool_)):
-        raise ValueError(f"{what} must be True or False, got {v!r}")
-    return bool(v)
-
-
 def random_level(
     seed: int,
     n_gates: int = 2,
@@ -305,7 +299,7 @@ def random_level(
             width=float(width),
             height=float(height),
             max_attempts=max_attempts,
-            solvable_by_demo=_flag(solvable_by_demo, "solvable_by_demo"),
+            solvable_by_demo=check_flag(solvable_by_demo, "solvable_by_demo"),
         )
     )
 

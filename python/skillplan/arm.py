@@ -50,6 +50,7 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Seque
 import numpy as np
 
 from . import _native
+from ._checks import check_flag as _flag
 from ._checks import check_int, check_seed
 from ._progress import progress_bar
 
@@ -844,12 +845,6 @@ def _count(value: Any, what: str, minimum: int) -> int:
 def _seed(value: Any, what: str) -> int:
     """``value`` as a seed in [0, 2**64), the error naming ``what``."""
     return _count(value, what, 0)
-
-
-def _flag(value: Any, what: str) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{what} must be True or False, got {value!r}")
-    return bool(value)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -313,8 +313,7 @@ fn plan_task<'py>(
     let model = compile(task)?;
     let recs = recordings_of(&model, recordings)?;
     let scene = scene_of(&model, objects)?;
-    let mut cfg = plan_config(n_samples, n_iter, alpha, beta, plan_seed, start)?;
-    cfg.effects = effects;
+    let cfg = plan_config(n_samples, n_iter, alpha, beta, plan_seed, effects, start)?;
     let lib = library.inner.clone();
     let run = detached_sim(py, || {
         let collider = RobotCollider::new(model.robot())?;
@@ -451,12 +450,11 @@ fn run_trial<'py>(
     let n_obj = model.objects().len();
     let scene = scene_of(&model, objects)?;
     let mut cfg = RunConfig {
-        plan: plan_config(n_samples, n_iter, alpha, beta, plan_seed, start)?,
+        plan: plan_config(n_samples, n_iter, alpha, beta, plan_seed, effects, start)?,
         retries,
         closed_loop,
         ..RunConfig::default()
     };
-    cfg.plan.effects = effects;
     cfg.execute.trace = trace || mcap.is_some();
     let lib = library.inner.clone();
     let run = detached_sim(py, || {
@@ -555,6 +553,7 @@ fn plan_config(
     alpha: Option<f64>,
     beta: Option<f64>,
     seed: u64,
+    effects: bool,
     start: &str,
 ) -> PyResult<PlanConfig> {
     let mut pc = PlanConfig::default();
@@ -598,6 +597,7 @@ fn plan_config(
         }
     };
     pc.cem.seed = seed;
+    pc.effects = effects;
     Ok(pc)
 }
 
