@@ -377,6 +377,7 @@ def plan(
     start=None,
     mcap: Optional[PathLike] = None,
     bar_contact: str = "reject",
+    retries: Optional[int] = None,
 ) -> Dict[str, Any]:
     """Plans a level with learned skills and plays the plan in the simulator.
 
@@ -403,6 +404,10 @@ def plan(
         What a sample whose tip touches a gate's bar is: rejected as a collision (ours, so
         a plan never breaks a gate), or kept and scored as the paper scores it ("gates
         broken"): :data:`BAR_CONTACT`.
+    retries : int, optional
+        Plans of the level tried again with fresh streams when an action cannot be planned
+        or the played plan misses a gate (default 2; the best play is kept). 0 plans once,
+        as the paper does.
 
     Returns
     -------
@@ -432,6 +437,7 @@ def plan(
     r = _native.needle_plan(
         lv.native, lib._native, s, method=method, seed=seed,
         mcap=None if mcap is None else os.fspath(mcap), bar_contact=bar_contact,
+        retries=None if retries is None else check_int(retries, "retries", 0),
     )  # fmt: skip
     seconds = time.perf_counter() - t0
     o = r["outcome"]
@@ -511,6 +517,7 @@ def table(
     mcap: Optional[PathLike] = None,
     bar_contact: str = "reject",
     solvable_by_demo: bool = False,
+    retries: Optional[int] = None,
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -543,6 +550,8 @@ def table(
         How to name the skills in the result (default: the path, or ``"builtin"``).
     bar_contact : {"reject", "score"}, default "reject"
         The protocol (:func:`plan`): bar contact rejected (ours) or scored (the paper's).
+    retries : int, optional
+        Re-plans of a level (:func:`plan`; default 2, 0 plans once as the paper).
     solvable_by_demo : bool, default False
         Keep only levels the scripted demonstrator solves (the old filter) instead of the
         placement rule (:func:`random_level`).
@@ -588,7 +597,10 @@ def table(
                 if bar is not None:
                     bar.set_description(f"level {s} {m}")
                 log = None if mcap is None else os.path.join(os.fspath(mcap), f"level_{s}_{m}.mcap")
-                r = plan(lv, lib, method=m, seed=s, start=start, mcap=log, bar_contact=bar_contact)
+                r = plan(
+                    lv, lib, method=m, seed=s, start=start, mcap=log, bar_contact=bar_contact,
+                    retries=retries,
+                )  # fmt: skip
                 secs[m] += r["seconds"]
                 rec = {"seed": s, **r["outcome"]}
                 rec.update(failure=r["failure"], attempts=r["attempts"], seconds=r["seconds"])

@@ -142,6 +142,11 @@ def build_parser() -> argparse.ArgumentParser:
             "ours) or kept and scored as a broken gate (the paper's protocol)"
         ),
     )  # fmt: skip
+    pl.add_argument(
+        "--retries", type=_nonneg_int, default=None, metavar="N",
+        help="plan the level again up to N times when an action cannot be planned or the "
+        "play misses a gate (default 2, the best play kept; 0 plans once, as the paper)",
+    )  # fmt: skip
     pl.set_defaults(func=_needle_plan)
 
     tb = sub.add_parser(
@@ -182,6 +187,11 @@ def build_parser() -> argparse.ArgumentParser:
     tb.add_argument(
         "--solvable-by-demo", action="store_true",
         help="keep only random levels the scripted demonstrator solves (the old filter)",
+    )  # fmt: skip
+    tb.add_argument(
+        "--retries", type=_nonneg_int, default=None, metavar="N",
+        help="plan the level again up to N times when an action cannot be planned or the "
+        "play misses a gate (default 2, the best play kept; 0 plans once, as the paper)",
     )  # fmt: skip
     tb.set_defaults(func=_needle_table)
 
@@ -460,7 +470,7 @@ def _needle_plan(args: argparse.Namespace) -> int:
     start = "random" if (is_random or args.random_start) else None
     r = needle.plan(
         level, lib, method=args.method, seed=args.seed, start=start, mcap=args.mcap,
-        bar_contact=args.bar_contact,
+        bar_contact=args.bar_contact, retries=args.retries,
     )  # fmt: skip
     if args.trial:
         if len(r["trial"]) == 0:
@@ -560,6 +570,7 @@ def _needle_table(args: argparse.Namespace) -> int:
         mcap=args.mcap,
         bar_contact=args.bar_contact,
         solvable_by_demo=args.solvable_by_demo,
+        retries=args.retries,
     )
     if args.json:
         print(json.dumps(result, indent=2))

@@ -147,5 +147,9 @@ def test_table_takes_the_bar_protocol(capsys):
                  "--bar-contact", "score", "--json"]) == 0  # fmt: skip
     out = json.loads(capsys.readouterr().out)
     assert out["bar_contact"] == "score" and out["full"]["gates_cleared"] == 2
+    assert main(["needle", "table", "--levels", "1", "--methods", "no-goals",
+                 "--retries", "0", "--json"]) == 0  # fmt: skip
+    once = json.loads(capsys.readouterr().out)
+    assert all(lv["attempts"] == 1 for lv in once["no-goals"]["levels"])
     r = run("needle", "table", "--levels", "1", "--bar-contact", "ignore")
     assert r.returncode == 2 and "--bar-contact" in r.stderr
