@@ -1,5 +1,6 @@
 //! Needle Master benchmarks: simulator ticks per second, replay of the shared trials, the
-//! demonstrator, the random level generator, and planning one 2-gate level with `full`.
+//! demonstrator, the random level generator, and planning with `full`: one 2-gate level with
+//! 2 blobs, and one 6-gate tissue level (`generate::tissue_level`).
 //!
 //! `cargo bench --bench needle`; the tick rate is printed by criterion as a throughput
 //! (elements = ticks). The replay benchmark prints a skip line when the shared data is
@@ -10,7 +11,10 @@ use std::path::PathBuf;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use skillplan::sim::needle::demo::{DemoConfig, demonstrate};
-use skillplan::sim::needle::generate::{RANDOM_START, RandomLevelConfig, random_level};
+use skillplan::sim::needle::generate::{
+    RANDOM_START, RandomLevelConfig, TissueLevelConfig, random_level, tissue_gate_count,
+    tissue_level as random_tissue_level,
+};
 use skillplan::sim::needle::plan::{PlanConfig, plan};
 use skillplan::sim::needle::replay::replay;
 use skillplan::sim::needle::skills::{
@@ -200,6 +204,35 @@ fn plan_level(c: &mut Criterion) {
                     &lib,
                     &PlanConfig {
                         seed: k as u64,
+                        ..pc.clone()
+                    },
+                )
+                .expect("plan"),
+            )
+        })
+    });
+    // Six-gate tissue levels: the first seeds from 0 whose level has 6 gates.
+    let tissue_cfg = TissueLevelConfig::default();
+    let six: Vec<(u64, World)> = (0..)
+        .filter(|&s| tissue_gate_count(&tissue_cfg, s) == 6)
+        .take(5)
+        .map(|s| {
+            let level = random_tissue_level(&tissue_cfg, s).expect("level");
+            (s, World::new(level))
+        })
+        .collect();
+    g.bench_function("full_6_gate_tissue_level", |b| {
+        let mut k = 0;
+        b.iter(|| {
+            k = (k + 1) % six.len();
+            let (seed, w) = &six[k];
+            black_box(
+                plan(
+                    w,
+                    RANDOM_START,
+                    &lib,
+                    &PlanConfig {
+                        seed: *seed,
                         ..pc.clone()
                     },
                 )

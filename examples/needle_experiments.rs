@@ -8,7 +8,9 @@
 //! `$SKILLPLAN_DATA` (default `../shared/data`). `... -- demo-seeds 16` plays the two
 //! 10-level sets of the tests with skills from the built-in demonstrations of seeds 0-15.
 //! `... -- filter 100` says how often the old demonstrator filter and the placement rule
-//! accept a draw.
+//! accept a draw. `... -- deltas 100 7000` plans the 2-gate 2-blob levels of seeds
+//! 7000-7099 with `full` and skills learned without and with the delta features (both
+//! skill sources), and the real levels leave-one-level-out.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -64,8 +66,15 @@ fn data_dir() -> PathBuf {
 }
 
 fn learn_from(data: &[(Level, Vec<Trial>)]) -> SkillLibrary {
-    let demos = pairs(data);
-    learn(&demos, &LearnConfig::default()).expect("learning")
+    learn_with(data, false)
+}
+
+fn learn_with(data: &[(Level, Vec<Trial>)], deltas: bool) -> SkillLibrary {
+    let cfg = LearnConfig {
+        deltas,
+        ..LearnConfig::default()
+    };
+    learn(&pairs(data), &cfg).expect("learning")
 }
 
 /// Wilson score interval for `k` successes in `n` trials, 95%.
@@ -214,7 +223,226 @@ fn random(n: usize) {
     }
 }
 
-fn lolo() {
+/// `full` with and without the delta features: random 2-gate 2-blob levels of seeds
+/// `first..first + n` with both skill sources, and the real levels leave-one-level-out.
+fn deltas(n: u64, first: u64) {
+    let human = load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data");
+    let builtin = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
+        .expect("demonstrations");
+    println!(
+        "full on {n} random 2-gate levels with 2 blobs (seeds {first}-{}), {} gates",
+        first + n - 1,
+        2 * n
+    );
+    println!(
+        "{:<24} {:<7} {:>8} {:>7} {:>9} {:>5} {:>8}",
+        "skills", "deltas", "cleared", "broken", "finished", "deep", "s/level"
+    );
+    for (what, data) in [
+        ("human, levels 0-11", &human),
+        ("scripted demonstrator", &builtin),
+    ] {
+        for d in [false, true] {
+            let lib = learn_with(data, d);
+            let t0 = Instant::now();
+            let t = totals(&lib, Method::Full, 2, first..first + n);
+            println!(
+                "{:<24} {:<7} {:>8} {:>7} {:>9} {:>5} {:>8.3}",
+                what,
+                if d { "with" } else { "without" },
+                t.cleared,
+                t.broken,
+                t.finished,
+                t.deep,
+                t0.elapsed().as_secs_f64() / n as f64
+            );
+        }
+    }
+    let all = load_csv_demonstrations(&data_dir(), |_| true).expect("shared data");
+    let n_gates: usize = all.iter().map(|(l, _)| l.gates.len()).sum();
+    println!(
+        "\nreal levels 0-{} leave-one-level-out ({n_gates} gates)",
+        all.len() - 1
+    );
+    for d in [false, true] {
+        let (mut cleared, mut finished, mut deep) = (0, 0, 0);
+        for (i, (level, trials)) in all.iter().enumerate() {
+            let others: Vec<(Level, Vec<Trial>)> = all
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, x)| x.clone())
+                .collect();
+            let r0 = trials[0].rows[0];
+            let start = Needle {
+                x: r0.x,
+                y: r0.y,
+                w: r0.w,
+            };
+            let r = plan(
+                &World::new(level.clone()),
+                start,
+                &learn_with(&others, d),
+                &PlanConfig::default(),
+            )
+            .expect("plan");
+            cleared += r.outcome.gates_cleared;
+            finished += usize::from(r.outcome.finished);
+            deep += usize::from(r.outcome.deep_tissue);
+        }
+        println!(
+            "deltas {:<7}: {cleared} gates cleared, {finished} of {} finished, {deep} deep",
+            if d { "with" } else { "without" },
+            all.len()
+        );
+    }
+}
+
+/// Longer chains on the paper's distribution: `n` levels of seeds `first..first + n` for
+/// each gate count of `gates`, with 0 and 2 blobs, `full` with skills from the human
+/// trials (levels 0-11): gates cleared, levels finished, seconds per level.
+fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
+    let lib = learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data"));
+    println!(
+        "full, skills from the human trials (levels 0-11), level seeds {first}-{}",
+        first + n - 1
+    );
+    println!(
+        "{:>5} {:>5} {:>22} {:>22} {:>6} {:>8} {:>8}",
+        "gates", "blobs", "gates cleared", "levels finished", "deep", "s/level", "s/gate"
+    );
+    for &g in gates {
+        'blobs: for blobs in [0, 2] {
+            let (mut cleared, mut finished, mut deep, mut secs) = (0, 0, 0, 0.0);
+            let mut failures = Vec::new();
+            for seed in first..first + n {
+                // Long chains crowd the screen: 8 gates and 2 blobs pass the placement rule
+                // in 0.26% of draws (a draw takes microseconds), 10 and 2 in none of 20000.
+                let level_cfg = RandomLevelConfig {
+                    n_gates: g,
+                    n_obstacles: blobs,
+                    max_attempts: 100_000,
+                    ..RandomLevelConfig::default()
+                };
+                let Ok(level) = random_level(&level_cfg, seed) else {
+                    println!(
+                        "{g:>5} {blobs:>5}   no level passes the placement rule (seed {seed})"
+                    );
+                    continue 'blobs;
+                };
+                let world = World::new(level);
+                let t0 = Instant::now();
+                let r = plan(
+                    &world,
+                    random_start(1920.0, 1080.0),
+                    &lib,
+                    &PlanConfig {
+                        seed,
+                        ..cfg.clone()
+                    },
+                )
+                .expect("plan");
+                secs += t0.elapsed().as_secs_f64();
+                cleared += r.outcome.gates_cleared;
+                finished += usize::from(r.outcome.finished);
+                deep += usize::from(r.outcome.deep_tissue);
+                if let Some(f) = r.failure {
+                    failures.push(format!("{seed}: {f}"));
+                }
+            }
+            println!(
+                "{:>5} {:>5} {:>22} {:>22} {:>6} {:>8.3} {:>8.3}",
+                g,
+                blobs,
+                rate(cleared, g * n as usize),
+                rate(finished, n as usize),
+                deep,
+                secs / n as f64,
+                secs / (n as f64 * g as f64)
+            );
+            if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {
+                for f in failures {
+                    println!("      {f}");
+                }
+            }
+        }
+    }
+}
+
+/// The harder tissue levels of seeds `first..first + n` (3-6 tilted gates of different
+/// sizes, pink tissue around gates, deep tissue beside them), `full` with skills from the
+/// human trials (levels 0-11), as `cfg` sets it up: gates cleared and broken, levels
+/// finished, deep tissue, time per level (and per gate count).
+fn tissue(n: u64, first: u64, cfg: &PlanConfig) {
+    use skillplan::sim::needle::generate::{TissueLevelConfig, tissue_level};
+    let lib = learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data"));
+    let (mut gates, mut cleared, mut broken, mut finished, mut deep) = (0, 0, 0, 0, 0);
+    let mut by_count: std::collections::BTreeMap<usize, (usize, usize, usize, f64)> =
+        Default::default();
+    let mut failures = Vec::new();
+    for seed in first..first + n {
+        let level = tissue_level(&TissueLevelConfig::default(), seed).expect("level");
+        let world = World::new(level);
+        let t0 = Instant::now();
+        let r = plan(
+            &world,
+            random_start(1920.0, 1080.0),
+            &lib,
+            &PlanConfig {
+                seed,
+                ..cfg.clone()
+            },
+        )
+        .expect("plan");
+        let secs = t0.elapsed().as_secs_f64();
+        let g = world.level.gates.len();
+        let o = &r.outcome;
+        gates += g;
+        cleared += o.gates_cleared;
+        broken += o.gates_broken;
+        finished += usize::from(o.finished);
+        deep += usize::from(o.deep_tissue);
+        let e = by_count.entry(g).or_default();
+        *e = (
+            e.0 + 1,
+            e.1 + o.gates_cleared,
+            e.2 + usize::from(o.finished),
+            e.3 + secs,
+        );
+        if let Some(f) = r.failure {
+            failures.push(format!("{seed} ({g} gates): {f}"));
+        }
+    }
+    println!(
+        "full on {n} tissue levels (seeds {first}-{}), skills from the human trials (levels \
+         0-11)",
+        first + n - 1
+    );
+    println!(
+        "gates cleared {} ({cleared}/{gates}), broken {broken}, levels finished {}, deep \
+         tissue {deep}",
+        rate(cleared, gates),
+        rate(finished, n as usize)
+    );
+    println!(
+        "{:>5} {:>7} {:>9} {:>9} {:>8}",
+        "gates", "levels", "cleared", "finished", "s/level"
+    );
+    for (g, (levels, c, f, secs)) in by_count {
+        println!(
+            "{g:>5} {levels:>7} {:>8.1}% {f:>9} {:>8.3}",
+            100.0 * c as f64 / (g * levels) as f64,
+            secs / levels as f64
+        );
+    }
+    if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {
+        for f in failures {
+            println!("  {f}");
+        }
+    }
+}
+
+fn lolo(cfg: &PlanConfig) {
     let all = load_csv_demonstrations(&data_dir(), |_| true).expect("shared data");
     println!(
         "leave-one-level-out: each real level planned with skills learned from the other levels' trials"
@@ -239,7 +467,7 @@ fn lolo() {
         };
         let world = World::new(level.clone());
         let t0 = Instant::now();
-        match plan(&world, start, &lib, &PlanConfig::default()) {
+        match plan(&world, start, &lib, cfg) {
             Ok(r) => {
                 let o = r.outcome;
                 println!(
@@ -253,6 +481,9 @@ fn lolo() {
                     o.score,
                     t0.elapsed().as_secs_f64()
                 );
+                if let Some(f) = r.failure {
+                    println!("       {f}");
+                }
             }
             Err(e) => println!("{:<6} {:>6}  not planned: {e}", i, level.gates.len()),
         }
@@ -260,13 +491,49 @@ fn lolo() {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let mut args: Vec<String> = std::env::args().collect();
+    // `--gate-retries K` anywhere: the planner's in-plan retries (tissue, chains, lolo).
+    let mut cfg = PlanConfig::default();
+    if let Some(i) = args.iter().position(|a| a == "--gate-retries") {
+        cfg.gate_retries = args
+            .get(i + 1)
+            .and_then(|k| k.parse().ok())
+            .expect("--gate-retries K");
+        args.drain(i..i + 2);
+    }
     match args.get(1).map(String::as_str) {
         Some("random") => random(
             args.get(2)
                 .map_or(100, |s| s.parse().expect("a number of levels")),
         ),
-        Some("lolo") => lolo(),
+        Some("lolo") => lolo(&cfg),
+        Some("tissue") => tissue(
+            args.get(2)
+                .map_or(100, |s| s.parse().expect("a number of levels")),
+            args.get(3)
+                .map_or(5000, |s| s.parse().expect("a first seed")),
+            &cfg,
+        ),
+        Some("chains") => {
+            let gates: Vec<usize> = args.get(2).map_or(vec![2, 4, 6, 8, 10], |s| {
+                s.split(',')
+                    .map(|g| g.parse().expect("gate counts"))
+                    .collect()
+            });
+            chains(
+                &gates,
+                args.get(3)
+                    .map_or(20, |s| s.parse().expect("a number of levels")),
+                args.get(4).map_or(0, |s| s.parse().expect("a first seed")),
+                &cfg,
+            )
+        }
+        Some("deltas") => deltas(
+            args.get(2)
+                .map_or(100, |s| s.parse().expect("a number of levels")),
+            args.get(3)
+                .map_or(7000, |s| s.parse().expect("a first seed")),
+        ),
         Some("filter") => filter(
             args.get(2)
                 .map_or(100, |s| s.parse().expect("a number of seeds")),
@@ -275,6 +542,9 @@ fn main() {
             args.get(2)
                 .map_or(16, |s| s.parse().expect("a number of seeds")),
         ),
-        _ => eprintln!("usage: needle_experiments random [N] | lolo | demo-seeds [N] | filter [N]"),
+        _ => eprintln!(
+            "usage: needle_experiments [--gate-retries K] random [N] | lolo | demo-seeds [N] | filter [N] | \
+                   deltas [N] [FIRST] | chains [G,G,..] [N] [FIRST] | tissue [N] [FIRST]"
+        ),
     }
 }

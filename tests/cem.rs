@@ -584,3 +584,86 @@ fn a_chain_driver_falls_back_retries_observes_and_stops() {
     run(&mut again);
     assert_eq!(d.plans, again.plans);
 }
+
+#[test]
+fn a_chain_driver_backtracks_to_the_action_before() {
+    use skillplan::core::task::{Attempt, ChainDriver, Verdict, run_chain_with};
+    /// Action 1 is sent back twice as `Backtrack` (once after its plan, once as an
+    /// infeasible problem), then continued; action 0 is re-planned each time.
+    struct Driver {
+        asked: Vec<(usize, usize)>,
+        starts: Vec<[f64; 2]>,
+    }
+    impl ChainDriver for Driver {
+        type Problem = Walled;
+        fn problem(
+            &mut self,
+            at: Attempt<'_>,
+            state: &[f64; 2],
+        ) -> skillplan::core::Result<Option<Walled>> {
+            if at.fallback > 0 {
+                return Ok(None);
+            }
+            self.asked.push((at.index, at.retry));
+            if at.index == 1 {
+                self.starts.push(*state);
+            }
+            Ok(Some(Walled {
+                inner: Move { from: *state },
+                // Action 1's second try cannot be planned.
+                blocked: at.index == 1 && at.retry == 1,
+            }))
+        }
+        fn executed(
+            &mut self,
+            at: Attempt<'_>,
+            _: &Walled,
+            _: &[f64; 2],
+            planned_end: [f64; 2],
+        ) -> skillplan::core::Result<Verdict<[f64; 2]>> {
+            Ok(if at.index == 1 && at.retry == 0 {
+                Verdict::Backtrack
+            } else {
+                Verdict::Continue(planned_end)
+            })
+        }
+        fn backtrack_infeasible(
+            &mut self,
+            at: Attempt<'_>,
+            _: &skillplan::core::Error,
+        ) -> bool {
+            at.retry < 2
+        }
+    }
+    let mut lib = SkillLibrary::new();
+    lib.insert(gaussian_skill("SHIFT", &[2.0, 0.0], 1.0))
+        .unwrap();
+    lib.insert(gaussian_skill("PLACE", &[2.0, 1.5], 0.1))
+        .unwrap();
+    let cfg = ChainConfig {
+        cem: CemConfig {
+            n_iter: 5,
+            n_samples: 50,
+            max_rejections: 200,
+            seed: 9,
+            ..CemConfig::default()
+        },
+        ..ChainConfig::default()
+    };
+    let mut d = Driver {
+        asked: Vec::new(),
+        starts: Vec::new(),
+    };
+    let res = run_chain_with(&lib, &["SHIFT", "PLACE"], None, [0.0, 0.0], &cfg, &mut d).unwrap();
+    // Each send-back re-plans action 0 on its next retry, then action 1 on its next.
+    assert_eq!(d.asked, vec![(0, 0), (1, 0), (0, 1), (1, 1), (0, 2), (1, 2)]);
+    assert!(res.failure.is_none());
+    assert_eq!(res.actions.len(), 2);
+    assert_eq!(res.actions[0].attempt.0, 2);
+    assert_eq!(res.actions[1].attempt.0, 2);
+    // Action 1 always started where that plan of action 0 ended: three different places.
+    assert_eq!(d.starts.len(), 3);
+    assert_ne!(d.starts[0], d.starts[1]);
+    assert_ne!(d.starts[1], d.starts[2]);
+    assert_eq!(d.starts[2], res.actions[0].end_state);
+}

@@ -4,11 +4,12 @@ mod common;
 
 use skillplan::core::skill::SkillLibrary;
 use skillplan::sim::needle::generate::{RandomLevelConfig, random_level, random_start};
-use skillplan::sim::needle::plan::{Method, PlanConfig, plan};
+use skillplan::sim::needle::plan::{Method, PlanConfig, check_library, plan};
 use skillplan::sim::needle::replay::replay;
 use skillplan::sim::needle::skills::{
     Action, BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, GateFrame, LearnConfig,
     builtin_demonstrations, chain, demo_steps, learn, load_csv_demonstrations, pairs, segment,
+    segment_features,
 };
 use skillplan::sim::needle::{Gate, Level, Needle, Outcome, Trial, World};
 
@@ -200,10 +201,9 @@ fn a_library_without_an_action_is_a_clear_error() {
 
 #[test]
 fn a_level_without_gates_is_planned_with_exit_alone() {
-    // Real level 0 has no gate: the chain is EXIT with DONE as its goal, EXIT planned with
-    // its model's marginal over the features that exist (no gate behind it). Skills from
-    // the other levels' human trials; planned from the human start, as every human did,
-    // it finishes.
+    // Real level 0 has no gate: the chain is EXIT with DONE as its goal (EXIT is about the
+    // edge alone). Skills from the other levels' human trials; planned from the human
+    // start, as every human did, it finishes.
     let Some(dir) = common::needle_data() else {
         return;
     };
@@ -285,4 +285,106 @@ fn a_gate_the_plan_misses_is_reported_and_tried_again() {
         }
     }
     assert!(missed > 0, "no-goals cleared every gate on its first try");
+}
+
+#[test]
+fn delta_features_are_the_change_of_the_state_over_the_tick() {
+    // Every human trial, every segment: step i's delta of each state variable is the state
+    // at step i + 1 minus the state at step i (steps follow one another inside a
+    // segment), heading differences wrapped; the state columns are the features without
+    // deltas, unchanged.
+    let Some(dir) = common::needle_data() else {
+        return;
+    };
+    let mut checked = 0;
+    for (level, trials) in load_csv_demonstrations(&dir, |_| true).unwrap() {
+        let world = World::new(level.clone());
+        for t in &trials {
+            for seg in segment(&demo_steps(&world, t), level.gates.len(), 2) {
+                if !seg.has_objects() {
+                    continue;
+                }
+                let a = seg.action;
+                let plain = segment_features(&level, &seg, false).unwrap();
+                let with = segment_features(&level, &seg, true).unwrap();
+                let (n, m) = (a.n_features(), a.n_features_with(true));
+                let names = a.feature_names_with(true);
+                assert_eq!(names.len(), m);
+                assert_eq!(plain.len() / n, with.len() / m);
+                let rows = plain.len() / n;
+                // State columns other than time, speed and turn: the ones with a delta.
+                let states: Vec<usize> = (0..n).filter(|&j| ![0, 2, 3].contains(&j)).collect();
+                assert_eq!(m, n + states.len());
+                for i in 0..rows {
+                    assert_eq!(&with[i * m..i * m + n], &plain[i * n..(i + 1) * n]);
+                    if i + 1 == rows {
+                        continue;
+                    }
+                    for (k, &j) in states.iter().enumerate() {
+                        assert_eq!(names[n + k], format!("delta_{}", names[j]));
+                        let mut want = plain[(i + 1) * n + j] - plain[i * n + j];
+                        if names[j].ends_with("theta") {
+                            want = skillplan::sim::needle::level::wrap_pi(want);
+                        }
+                        let got = with[i * m + n + k];
+                        assert!(
+                            (got - want).abs() < 1e-9,
+                            "{}: {got} vs {want}",
+                            names[n + k]
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 10_000, "{checked}");
+}
+
+#[test]
+fn a_library_with_deltas_plans_with_them_and_mixed_ones_are_refused() {
+    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0).unwrap();
+    let cfg = LearnConfig {
+        deltas: true,
+        ..LearnConfig::default()
+    };
+    let lib = learn(&pairs(&data), &cfg).unwrap();
+    assert_eq!(
+        lib.get("CONNECT").unwrap().feature_names(),
+        Action::Connect.feature_names_with(true).as_slice()
+    );
+    assert!(check_library(&lib, 2).unwrap());
+    // Planned with the deltas the library has: it plays the level as the skills say.
+    let world = World::new(random_level(&RandomLevelConfig::default(), 3).unwrap());
+    let r = plan(
+        &world,
+        random_start(1920.0, 1080.0),
+        &lib,
+        &PlanConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(r.outcome.gates_cleared, 2, "{:?}", r.failure);
+    // One skill without them: refused, naming both feature sets.
+    let plain = learn(&pairs(&data), &LearnConfig::default()).unwrap();
+    assert!(!check_library(&plain, 2).unwrap());
+    let mut mixed = SkillLibrary::new();
+    for s in lib.skills() {
+        let s = if s.action() == "EXIT" {
+            plain.get("EXIT").unwrap().clone()
+        } else {
+            s.clone()
+        };
+        mixed.insert(s).unwrap();
+    }
+    let e = plan(
+        &world,
+        random_start(1920.0, 1080.0),
+        &mixed,
+        &PlanConfig::default(),
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("deltas") && e.to_string().contains("EXIT"),
+        "{e}"
+    );
 }

@@ -232,6 +232,14 @@ def random_level(
     max_attempts: int = 100,
     solvable_by_demo: bool = False,
 ) -> NativeLevel: ...
+def tissue_level(
+    seed: int,
+    min_gates: int = 3,
+    max_gates: int = 6,
+    width: float = 1920.0,
+    height: float = 1080.0,
+    max_attempts: int = 200,
+) -> NativeLevel: ...
 def random_start(width: float = 1920.0, height: float = 1080.0) -> Tuple[float, float, float]: ...
 def demonstrate(
     level: NativeLevel, seed: int, start: Optional[Tuple[float, float, float]] = None
@@ -241,12 +249,14 @@ def demonstrate(
 
 def needle_actions() -> List[str]:
     """``["APPROACH", "PASS", "CONNECT", "EXIT", "DONE"]``."""
-def needle_feature_names(action: str) -> List[str]: ...
+def needle_feature_names(action: str, deltas: bool = False) -> List[str]: ...
 def needle_chain(n_gates: int) -> List[Tuple[str, Optional[int], Optional[int]]]:
     """``(action, next, prev)`` per action of the chain."""
 def needle_segment(level: NativeLevel, rows: _F64, min_len: int = 2) -> List[Dict[str, Any]]:
     """``{action, next, prev, start, end}`` per segment (steps ``[start, end)``)."""
-def needle_features(level: NativeLevel, rows: _F64, min_len: int = 2) -> Dict[str, _F64]:
+def needle_features(
+    level: NativeLevel, rows: _F64, min_len: int = 2, deltas: bool = False
+) -> Dict[str, _F64]:
     """Action -> ``(n, d)`` features."""
 def needle_load_demonstrations(
     dir: _Path, levels: Optional[List[int]] = None
@@ -265,9 +275,10 @@ def needle_learn(
     reg_covar: float = 1e-5,
     min_len: int = 2,
     seed: int = 0,
+    deltas: bool = False,
 ) -> NativeSkillLibrary:
     """``n_components=None`` picks k in 1..=3 by BIC."""
-def needle_check_library(skills: NativeSkillLibrary, n_gates: int) -> None: ...
+def needle_check_library(skills: NativeSkillLibrary, n_gates: int) -> bool: ...
 def needle_plan(
     level: NativeLevel,
     skills: NativeSkillLibrary,
@@ -277,6 +288,7 @@ def needle_plan(
     retries: Optional[int] = None,
     mcap: Optional[_Path] = None,
     bar_contact: str = "reject",
+    gate_retries: Optional[int] = None,
 ) -> Dict[str, Any]:
     """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
     start_tick, ticks, costs, rejected``), ``failure``, ``attempts``. With ``mcap``, also

@@ -31,6 +31,7 @@ __all__ = [
     "render",
     "replay",
     "save_trial",
+    "tissue_level",
     "trial_level_of",
     "trial_to_text",
 ]
@@ -96,8 +97,8 @@ class Level:
     """A level of the game (immutable): screen size, gates in order, tissue surfaces.
 
     Read one with :func:`load_level` or :meth:`Level.from_text`, make one with
-    :func:`random_level`; write it with :meth:`save` or :meth:`to_text` (the game's own
-    ``environment_<L>.txt`` format).
+    :func:`random_level` or :func:`tissue_level`; write it with :meth:`save` or
+    :meth:`to_text` (the game's own ``environment_<L>.txt`` format).
     """
 
     __slots__ = ("_native", "_gates", "_surfaces")
@@ -105,7 +106,7 @@ class Level:
     def __init__(self, native: "_native.NativeLevel"):
         if not isinstance(native, _native.NativeLevel):
             raise TypeError(
-                "Level is made by load_level, Level.from_text or random_level, "
+                "Level is made by load_level, Level.from_text, random_level or tissue_level, "
                 f"not from {type(native).__name__}"
             )
         self._native = native
@@ -300,6 +301,54 @@ def random_level(
             height=float(height),
             max_attempts=max_attempts,
             solvable_by_demo=check_flag(solvable_by_demo, "solvable_by_demo"),
+        )
+    )
+
+
+def tissue_level(
+    seed: int,
+    *,
+    min_gates: int = 3,
+    max_gates: int = 6,
+    width: float = 1920.0,
+    height: float = 1080.0,
+    max_attempts: int = 200,
+) -> Level:
+    """A random "tissue level", harder than :func:`random_level`, like the later levels of
+    the real game, on a ``width x height`` screen.
+
+    It has ``min_gates`` to ``max_gates`` gates (uniform), placed left to right (the order
+    they must be taken in), each tilted by up to 60 degrees from upright and of scale 1 to 2
+    (long side ``0.1 * height * scale``); one or two areas of pink (normal) tissue, each a
+    band over the whole screen height or a convex region, each containing a whole gate; and
+    one to three deep-tissue blobs, each just beyond one of a gate's bars (10 to 60 px from
+    the gate). Deep surfaces come after the pink ones in :attr:`Level.surfaces`. A draw is
+    redrawn until it follows the placement rule, in which no planner or demonstrator takes
+    part: gates on screen and more than 40 px apart, pink tissue containing its gate and
+    more than 200 px from :func:`random_start`, blobs on screen, off every gate and its
+    approach (half a gate length before and after it) and more than 150 px from the start.
+    Nothing checks that the level can be solved. The precise distribution is documented in
+    the Rust module ``skillplan_sim::needle::generate`` ("Tissue levels"); about 59 % of
+    draws pass the rule with the defaults.
+
+    The same seed gives the same level. ``ValueError`` for bad arguments (``min_gates``
+    greater than ``max_gates``, a size that is not positive) and after ``max_attempts``
+    draws.
+    """
+    seed = check_int(seed, "seed", 0)
+    min_gates = check_int(min_gates, "min_gates", 1)
+    max_gates = check_int(max_gates, "max_gates", 1)
+    if min_gates > max_gates:
+        raise ValueError(f"min_gates ({min_gates}) must not exceed max_gates ({max_gates})")
+    max_attempts = check_int(max_attempts, "max_attempts", 1)
+    return Level(
+        _native.tissue_level(
+            seed,
+            min_gates=min_gates,
+            max_gates=max_gates,
+            width=float(width),
+            height=float(height),
+            max_attempts=max_attempts,
         )
     )
 

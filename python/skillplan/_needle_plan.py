@@ -14,7 +14,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _native
-from ._checks import check_int
+from ._checks import check_flag, check_int
 from ._progress import progress_bar
 from ._skill import SkillLibrary
 from ._needle_game import (
@@ -34,6 +34,7 @@ __all__ = [
     "ACTIONS",
     "BAR_CONTACT",
     "FEATURE_NAMES",
+    "DELTA_FEATURE_NAMES",
     "METHODS",
     "TABLE_FIELDS",
     "builtin_demonstrations",
@@ -55,6 +56,13 @@ ACTIONS: Tuple[str, ...] = tuple(_native.needle_actions())
 #: Feature names of each action, in column order.
 FEATURE_NAMES: Dict[str, Tuple[str, ...]] = {
     a: tuple(_native.needle_feature_names(a)) for a in ACTIONS
+}
+
+#: Feature names of each action with the deltas (``learn(..., deltas=True)``): the
+#: states, then ``delta_<name>`` for the change over the tick of each state variable (the
+#: in-tissue flag, the gate and exit features; time and the commands have none).
+DELTA_FEATURE_NAMES: Dict[str, Tuple[str, ...]] = {
+    a: tuple(_native.needle_feature_names(a, deltas=True)) for a in ACTIONS
 }
 
 #: The planners: CEM with the goal term, CEM without it, and the naive baseline.
@@ -123,7 +131,12 @@ def segment(
 
 
 def features(
-    level: Union[Level, PathLike], trial: Any, *, min_len: int = 2, names: bool = False
+    level: Union[Level, PathLike],
+    trial: Any,
+    *,
+    min_len: int = 2,
+    names: bool = False,
+    deltas: bool = False,
 ):
     """The per-action features of a trial, as learning sees them.
 
@@ -137,21 +150,29 @@ def features(
         Minimum segment length, as in :func:`segment`.
     names : bool, default False
         Also return the feature names.
+    deltas : bool, default False
+        Add the change of each state variable over the tick (the paper's "change in the
+        above variables"), as ``learn(..., deltas=True)`` does.
 
     Returns
     -------
     X : dict
         Action name -> float64 array ``(n_steps, n_features)`` (every action of
         :data:`ACTIONS` present, possibly with 0 rows), the columns named by
-        :data:`FEATURE_NAMES`. Segments lacking a gate their action's features are about
-        are left out.
+        :data:`FEATURE_NAMES` (:data:`DELTA_FEATURE_NAMES` with ``deltas``). Segments
+        lacking a gate their action's features are about are left out.
     feature_names : dict
         Action name -> tuple of feature names; only if ``names`` is true.
     """
     lv = _as_level(level)
-    X = dict(_native.needle_features(lv.native, _as_trial(trial), _check_min_len(min_len)))
+    deltas = check_flag(deltas, "deltas")
+    X = dict(
+        _native.needle_features(
+            lv.native, _as_trial(trial), _check_min_len(min_len), deltas=deltas
+        )
+    )
     if names:
-        return X, dict(FEATURE_NAMES)
+        return X, dict(DELTA_FEATURE_NAMES if deltas else FEATURE_NAMES)
     return X
 
 
@@ -263,6 +284,7 @@ def learn(
     n_init: int = 3,
     reg_covar: float = 1e-5,
     min_len: int = 2,
+    deltas: bool = False,
 ) -> SkillLibrary:
     """Learns one skill model per action from demonstrations.
 
@@ -291,6 +313,10 @@ def learn(
         Covariance floor in standardised units.
     min_len : int, default 2
         Minimum segment length.
+    deltas : bool, default False
+        Also learn the change of each state variable over a tick (the paper's "change in
+        the above variables": :data:`DELTA_FEATURE_NAMES`). The planner computes whichever
+        feature set a library was learned with. Off by default: see the README's ablation.
 
     Returns
     -------
@@ -327,6 +353,7 @@ def learn(
         reg_covar=float(reg_covar),
         min_len=_check_min_len(min_len),
         seed=seed,
+        deltas=check_flag(deltas, "deltas"),
     )
     return SkillLibrary._wrap(native)
 
@@ -357,10 +384,13 @@ def _as_start(level: Level, start) -> Tuple[float, float, float]:
     return (float(a[0]), float(a[1]), float(a[2]))
 
 
-def check_skills(skills, n_gates: int) -> None:
+def check_skills(skills, n_gates: int) -> bool:
     """Raises ``ValueError`` naming the first action a level with ``n_gates`` gates needs
-    that ``skills`` lacks (or has with other feature names than this build's)."""
-    _native.needle_check_library(_as_skills(skills)._native, check_int(n_gates, "n_gates", 0))
+    that ``skills`` lacks (or has with other feature names than this build's, or with
+    deltas where the others have none). Returns whether the skills have the deltas."""
+    return _native.needle_check_library(
+        _as_skills(skills)._native, check_int(n_gates, "n_gates", 0)
+    )
 
 
 #: What a sample whose tip touches a gate's bar is (``bar_contact=``): ``reject`` (a
@@ -378,6 +408,7 @@ def plan(
     mcap: Optional[PathLike] = None,
     bar_contact: str = "reject",
     retries: Optional[int] = None,
+    gate_retries: Optional[int] = None,
 ) -> Dict[str, Any]:
     """Plans a level with learned skills and plays the plan in the simulator.
 
@@ -408,6 +439,11 @@ def plan(
         Plans of the level tried again with fresh streams when an action cannot be planned
         or the played plan misses a gate (default 2; the best play is kept). 0 plans once,
         as the paper does.
+    gate_retries : int, optional
+        Within one plan, how often a PASS that did not enter its gate, or an EXIT short of
+        the edge, is planned again (a wider search with more arcs), then the action before
+        it with it, and how many more laps heading for a gate still missed (default 2). 0
+        is the paper's greedy chain.
 
     Returns
     -------
@@ -438,6 +474,7 @@ def plan(
         lv.native, lib._native, s, method=method, seed=seed,
         mcap=None if mcap is None else os.fspath(mcap), bar_contact=bar_contact,
         retries=None if retries is None else check_int(retries, "retries", 0),
+        gate_retries=None if gate_retries is None else check_int(gate_retries, "gate_retries", 0),
     )  # fmt: skip
     seconds = time.perf_counter() - t0
     o = r["outcome"]
@@ -518,6 +555,7 @@ def table(
     bar_contact: str = "reject",
     solvable_by_demo: bool = False,
     retries: Optional[int] = None,
+    gate_retries: Optional[int] = None,
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -552,6 +590,8 @@ def table(
         The protocol (:func:`plan`): bar contact rejected (ours) or scored (the paper's).
     retries : int, optional
         Re-plans of a level (:func:`plan`; default 2, 0 plans once as the paper).
+    gate_retries : int, optional
+        Re-plans of a missed gate within a plan (:func:`plan`; default 2, 0 as the paper).
     solvable_by_demo : bool, default False
         Keep only levels the scripted demonstrator solves (the old filter) instead of the
         placement rule (:func:`random_level`).
@@ -599,7 +639,7 @@ def table(
                 log = None if mcap is None else os.path.join(os.fspath(mcap), f"level_{s}_{m}.mcap")
                 r = plan(
                     lv, lib, method=m, seed=s, start=start, mcap=log, bar_contact=bar_contact,
-                    retries=retries,
+                    retries=retries, gate_retries=gate_retries,
                 )  # fmt: skip
                 secs[m] += r["seconds"]
                 rec = {"seed": s, **r["outcome"]}

@@ -109,6 +109,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--builtin-trials", type=_pos_int, default=_native.NEEDLE_BUILTIN_TRIALS_PER_LEVEL, metavar="N",
         help=f"demonstrations per built-in level (default {_native.NEEDLE_BUILTIN_TRIALS_PER_LEVEL})",
     )  # fmt: skip
+    ln.add_argument(
+        "--deltas", action="store_true",
+        help="also learn the change of each state variable over a tick (the paper's "
+        "'change in the above variables'; off by default, see the README's ablation)",
+    )  # fmt: skip
     ln.add_argument("-o", "--output", metavar="SKILLS.json", required=True, help="skill library to write")
     ln.set_defaults(func=_needle_learn)
 
@@ -147,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="plan the level again up to N times when an action cannot be planned or the "
         "play misses a gate (default 2, the best play kept; 0 plans once, as the paper)",
     )  # fmt: skip
+    _gate_retries_option(pl)
     pl.set_defaults(func=_needle_plan)
 
     tb = sub.add_parser(
@@ -193,6 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="plan the level again up to N times when an action cannot be planned or the "
         "play misses a gate (default 2, the best play kept; 0 plans once, as the paper)",
     )  # fmt: skip
+    _gate_retries_option(tb)
     tb.set_defaults(func=_needle_table)
 
     arm = commands.add_parser(
@@ -410,6 +417,15 @@ def _load_skills(path: str, n_gates: Optional[int] = None):
     return lib
 
 
+def _gate_retries_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--gate-retries", type=_nonneg_int, default=None, metavar="N",
+        help="within a plan, re-plan a PASS that missed its gate (or an EXIT short of the "
+        "edge) up to N times, then with the action before it, then N more laps for a gate "
+        "still missed (default 2; 0 is the paper's greedy chain)",
+    )  # fmt: skip
+
+
 def _needle_learn(args: argparse.Namespace) -> int:
     from . import needle
 
@@ -433,7 +449,9 @@ def _needle_learn(args: argparse.Namespace) -> int:
         levels = parse_levels(args.levels) if args.levels is not None else None
         demos = needle.load_demonstrations(args.data_dir, levels)
         source = f"{args.data_dir} ({len(demos)} levels)"
-    lib = needle.learn(demonstrations=demos, n_components=n_components, seed=args.seed)
+    lib = needle.learn(
+        demonstrations=demos, n_components=n_components, seed=args.seed, deltas=args.deltas
+    )
     lib.save(args.output)
     steps = needle.training_steps(demos)
     n_trials = sum(len(t) for _, t in demos)
@@ -470,7 +488,7 @@ def _needle_plan(args: argparse.Namespace) -> int:
     start = "random" if (is_random or args.random_start) else None
     r = needle.plan(
         level, lib, method=args.method, seed=args.seed, start=start, mcap=args.mcap,
-        bar_contact=args.bar_contact, retries=args.retries,
+        bar_contact=args.bar_contact, retries=args.retries, gate_retries=args.gate_retries,
     )  # fmt: skip
     if args.trial:
         if len(r["trial"]) == 0:
@@ -571,6 +589,7 @@ def _needle_table(args: argparse.Namespace) -> int:
         bar_contact=args.bar_contact,
         solvable_by_demo=args.solvable_by_demo,
         retries=args.retries,
+        gate_retries=args.gate_retries,
     )
     if args.json:
         print(json.dumps(result, indent=2))

@@ -44,6 +44,7 @@ from ._needle_game import (  # noqa: F401
     render,
     replay,
     save_trial,
+    tissue_level,
     trial_level_of,
     trial_to_text,
 )
@@ -96,6 +97,7 @@ __all__ = [
     "save_trial",
     "segment",
     "table",
+    "tissue_level",
     "training_steps",
     "trial_level_of",
     "trial_to_text",

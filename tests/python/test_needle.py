@@ -420,6 +420,56 @@ def test_random_level_refuses_bad_arguments():
         needle.random_level(0, width=-5.0)
 
 
+def test_tissue_level_is_deterministic_and_well_formed(tmp_path):
+    a = needle.tissue_level(7)
+    assert a == needle.tissue_level(7)
+    assert a != needle.tissue_level(8)
+    assert (a.width, a.height) == (1920.0, 1080.0)
+    counts = set()
+    for seed in range(30):
+        lv = needle.tissue_level(seed)
+        n = len(lv.gates)
+        assert 3 <= n <= 6
+        counts.add(n)
+        xs = [g.centre[0] for g in lv.gates]
+        assert xs == sorted(xs)
+        for g in lv.gates:
+            assert abs(g.angle - math.pi / 2) <= math.pi / 3
+            assert 1.0 - 1e-9 <= g.scale <= 2.0 + 1e-9
+            assert np.all((g.corners >= 0) & (g.corners <= [1920.0, 1080.0]))
+        deep = [s.deep for s in lv.surfaces]
+        n_pink = deep.index(True)
+        # Pink (normal) tissue first, then deep tissue.
+        assert 1 <= n_pink <= 2 and 1 <= len(deep) - n_pink <= 3
+        assert all(deep[n_pink:])
+    assert counts == {3, 4, 5, 6}
+    p = tmp_path / "environment_t.txt"
+    a.save(p)
+    _assert_same_level(a, needle.load_level(p))
+    b = needle.tissue_level(1, min_gates=2, max_gates=2, width=1280, height=720)
+    assert (b.width, b.height, len(b.gates)) == (1280.0, 720.0, 2)
+    assert "tissue_level" in needle.__all__
+
+
+def test_tissue_level_refuses_bad_arguments():
+    with pytest.raises(ValueError, match="seed"):
+        needle.tissue_level(-1)
+    with pytest.raises(ValueError, match="min_gates"):
+        needle.tissue_level(0, min_gates=0)
+    with pytest.raises(ValueError, match="max_gates"):
+        needle.tissue_level(0, max_gates=2.5)
+    with pytest.raises(ValueError, match="min_gates"):
+        needle.tissue_level(0, min_gates=5, max_gates=4)
+    with pytest.raises(ValueError, match="max_attempts"):
+        needle.tissue_level(0, max_attempts=0)
+    with pytest.raises(ValueError, match="width"):
+        needle.tissue_level(0, width=-5.0)
+    with pytest.raises(ValueError, match="height"):
+        needle.tissue_level(0, height=float("nan"))
+    with pytest.raises(TypeError):
+        needle.tissue_level(0, 3)  # the settings are keyword-only
+
+
 def test_demonstration_solves_random_levels():
     start = needle.random_start()
     assert start == pytest.approx((150.0, 130.0, math.pi + 0.06))

@@ -9,14 +9,13 @@ from skillplan import SkillLibrary, needle
 
 COMMON = ["time_ms", "in_tissue", "speed", "turn"]
 NEXT = ["next_dx", "next_dy", "next_dist", "next_dtheta"]
-PREV = ["prev_dx", "prev_dy", "prev_dist", "prev_dtheta"]
 EXIT = ["exit_dx", "exit_theta"]
-# The feature groups each action must have (CONNECT may add the previous gate's group).
+# The feature groups of each action (no action uses the gate behind it).
 FEATURES = {
     "APPROACH": COMMON + NEXT,
     "PASS": COMMON + NEXT,
     "CONNECT": COMMON + NEXT,
-    "EXIT": COMMON + PREV + EXIT,
+    "EXIT": COMMON + EXIT,
     "DONE": COMMON + EXIT,
 }
 
@@ -36,11 +35,7 @@ def test_learn_builtin_gives_the_five_actions_with_their_features(skills):
     assert needle.ACTIONS == tuple(skills)
     for a, names in FEATURES.items():
         assert skills[a].feature_names == list(needle.FEATURE_NAMES[a])
-        got = skills[a].feature_names
-        if a == "CONNECT":
-            assert got in (names, COMMON + NEXT + PREV)
-        else:
-            assert got == names
+        assert skills[a].feature_names == names
         assert skills[a].gmm.n_components == 3
 
 

@@ -122,6 +122,10 @@ pub enum Verdict<S> {
     Continue(S),
     /// Plan the action again, on fresh random streams.
     Retry,
+    /// Plan the previous action again on fresh random streams (its [`Attempt::retry`] one
+    /// up), then this one from where that leaves: for a plan that failed because of the
+    /// state it started from. On the first action, the same as [`Verdict::Retry`].
+    Backtrack,
     /// End the run: the action was planned and executed but did not do its job.
     Stop(String),
 }
@@ -149,6 +153,15 @@ pub trait ChainDriver {
         rollout: &<Self::Problem as Problem>::Rollout,
         planned_end: <Self::Problem as ActionProblem>::State,
     ) -> Result<Verdict<<Self::Problem as ActionProblem>::State>>;
+
+    /// Whether to plan the previous action again (as [`Verdict::Backtrack`] does) when `at`
+    /// cannot be planned from where it left (`error`, after every fallback), rather than
+    /// end the run with that failure. Asked only when there is a previous action. The
+    /// default never does.
+    fn backtrack_infeasible(&mut self, at: Attempt<'_>, error: &Error) -> bool {
+        let _ = (at, error);
+        false
+    }
 }
 
 /// The record of a [`run_chain_with`] run of driver `D`.
@@ -215,10 +228,11 @@ where
 /// [`run_chain`] with a driver that judges each plan: it may continue from another state
 /// than the planned end (what an executor observed), send the action back to be planned
 /// again on fresh random streams ([`Verdict::Retry`]; the driver keeps count through
-/// [`Attempt::retry`] and must stop asking), or stop the run ([`Verdict::Stop`], recorded as
-/// an [`Error::Unfinished`] failure after the action). An infeasible problem is offered to
-/// the driver again as a fallback ([`Attempt::fallback`]) until it has none; the first
-/// infeasibility is the failure told.
+/// [`Attempt::retry`] and must stop asking), send the previous action back
+/// ([`Verdict::Backtrack`]: the same count, kept per action across backtracking), or stop
+/// the run ([`Verdict::Stop`], recorded as an [`Error::Unfinished`] failure after the
+/// action). An infeasible problem is offered to the driver again as a fallback
+/// ([`Attempt::fallback`]) until it has none; the first infeasibility is the failure told.
 pub fn run_chain_with<D: ChainDriver>(
     library: &SkillLibrary,
     actions: &[&str],
@@ -230,19 +244,24 @@ pub fn run_chain_with<D: ChainDriver>(
     for a in actions.iter().chain(terminal_goal.iter()) {
         library.get(a)?;
     }
-    let mut state = start;
-    let mut done = Vec::with_capacity(actions.len());
-    for (k, &action) in actions.iter().enumerate() {
+    let mut done: Vec<ActionResult<_, _>> = Vec::with_capacity(actions.len());
+    // Retries of each action so far: kept when a later action sends it back, so that its
+    // streams are fresh every time and the driver's count only grows.
+    let mut retries = vec![0usize; actions.len()];
+    let mut k = 0;
+    while k < actions.len() {
+        let action = actions[k];
         let goal = actions.get(k + 1).copied().or(terminal_goal);
         let mut objective = Objective::new(library.get(action)?);
         if let Some(g) = goal {
             objective = objective.with_goal(library.get(g)?);
         }
+        let state = done.last().map_or(&start, |d| &d.end_state).clone();
         let mut at = Attempt {
             index: k,
             action,
             goal,
-            retry: 0,
+            retry: retries[k],
             fallback: 0,
         };
         let failure = |error| ActionFailure {
@@ -250,58 +269,70 @@ pub fn run_chain_with<D: ChainDriver>(
             action: action.to_string(),
             error,
         };
-        loop {
-            let (problem, cem) = match plan_action(driver, &objective, &state, &mut at, config)? {
-                Ok(planned) => planned,
-                Err(e) => {
-                    return Ok(TaskResult {
-                        actions: done,
-                        failure: Some(failure(e)),
-                    });
-                }
-            };
-            let xi = match (config.execute, &cem.mean_score) {
-                (Execute::Mean, Ok(_)) => cem.mean.clone(),
-                _ => cem.best.clone(),
-            };
-            let rollout = problem.rollout(&xi).map_err(|r| {
-                Error::Problem(format!(
-                    "action {action}: the executed parameters were accepted once but rejected on re-rollout ({}); rollouts must be deterministic",
-                    r.reason
-                ))
-            })?;
-            let planned_end = problem.end_state(&rollout);
-            let verdict = driver.executed(at, &problem, &rollout, planned_end.clone())?;
-            let end_state = match &verdict {
-                Verdict::Retry => {
-                    at.retry += 1;
-                    at.fallback = 0;
-                    continue;
-                }
-                Verdict::Continue(s) => s.clone(),
-                Verdict::Stop(_) => planned_end,
-            };
-            done.push(ActionResult {
-                action: action.to_string(),
-                goal: goal.map(str::to_string),
-                cem,
-                xi,
-                rollout,
-                end_state: end_state.clone(),
-                attempt: (at.retry, at.fallback),
-            });
-            if let Verdict::Stop(reason) = verdict {
+        let (problem, cem) = match plan_action(driver, &objective, &state, &mut at, config)? {
+            Ok(planned) => planned,
+            Err(e) if k > 0 && driver.backtrack_infeasible(at, &e) => {
+                retries[k] += 1;
+                done.pop();
+                k -= 1;
+                retries[k] += 1;
+                continue;
+            }
+            Err(e) => {
                 return Ok(TaskResult {
                     actions: done,
-                    failure: Some(failure(Error::Unfinished {
-                        action: action.to_string(),
-                        reason,
-                    })),
+                    failure: Some(failure(e)),
                 });
             }
-            state = end_state;
-            break;
+        };
+        let xi = match (config.execute, &cem.mean_score) {
+            (Execute::Mean, Ok(_)) => cem.mean.clone(),
+            _ => cem.best.clone(),
+        };
+        let rollout = problem.rollout(&xi).map_err(|r| {
+            Error::Problem(format!(
+                "action {action}: the executed parameters were accepted once but rejected on re-rollout ({}); rollouts must be deterministic",
+                r.reason
+            ))
+        })?;
+        let planned_end = problem.end_state(&rollout);
+        let verdict = driver.executed(at, &problem, &rollout, planned_end.clone())?;
+        let end_state = match &verdict {
+            Verdict::Retry => {
+                retries[k] += 1;
+                continue;
+            }
+            Verdict::Backtrack => {
+                retries[k] += 1;
+                if k > 0 {
+                    done.pop();
+                    k -= 1;
+                    retries[k] += 1;
+                }
+                continue;
+            }
+            Verdict::Continue(s) => s.clone(),
+            Verdict::Stop(_) => planned_end,
+        };
+        done.push(ActionResult {
+            action: action.to_string(),
+            goal: goal.map(str::to_string),
+            cem,
+            xi,
+            rollout,
+            end_state,
+            attempt: (at.retry, at.fallback),
+        });
+        if let Verdict::Stop(reason) = verdict {
+            return Ok(TaskResult {
+                actions: done,
+                failure: Some(failure(Error::Unfinished {
+                    action: action.to_string(),
+                    reason,
+                })),
+            });
         }
+        k += 1;
     }
     Ok(TaskResult {
         actions: done,

@@ -16,7 +16,10 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use skillplan_sim::needle::demo::{DemoConfig, demonstrate as sim_demonstrate};
-use skillplan_sim::needle::generate::{RandomLevelConfig, random_level as sim_random_level};
+use skillplan_sim::needle::generate::{
+    RandomLevelConfig, TissueLevelConfig, random_level as sim_random_level,
+    tissue_level as sim_tissue_level,
+};
 use skillplan_sim::needle::replay::replay as sim_replay;
 use skillplan_sim::needle::{Level, Needle, Trial, TrialRow, World};
 
@@ -331,6 +334,33 @@ pub(crate) fn random_level(
     detached_sim(py, || sim_random_level(&cfg, seed)).map(|inner| PyLevel { inner })
 }
 
+/// A random tissue level (`skillplan_sim::needle::generate`, "Tissue levels"): 3 to 6 tilted
+/// gates of scales 1 to 2, pink tissue around some, deep tissue beside some, redrawn until it
+/// follows the placement rule, GIL released; `ValueError` for bad arguments (naming the
+/// field) and after `max_attempts` rejected draws.
+#[pyfunction]
+#[pyo3(signature = (seed, min_gates=3, max_gates=6, width=1920.0, height=1080.0,
+    max_attempts=200))]
+pub(crate) fn tissue_level(
+    py: Python<'_>,
+    seed: u64,
+    min_gates: usize,
+    max_gates: usize,
+    width: f64,
+    height: f64,
+    max_attempts: usize,
+) -> PyResult<PyLevel> {
+    let cfg = TissueLevelConfig {
+        width,
+        height,
+        min_gates,
+        max_gates,
+        max_attempts,
+        ..TissueLevelConfig::default()
+    };
+    detached_sim(py, || sim_tissue_level(&cfg, seed)).map(|inner| PyLevel { inner })
+}
+
 /// The paper's start state `(x, y, w)` on a `width x height` screen (screen pixels, y
 /// down), the start random levels are checked from.
 #[pyfunction]
@@ -379,6 +409,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(trial_level_of, m)?)?;
     m.add_function(wrap_pyfunction!(replay, m)?)?;
     m.add_function(wrap_pyfunction!(random_level, m)?)?;
+    m.add_function(wrap_pyfunction!(tissue_level, m)?)?;
     m.add_function(wrap_pyfunction!(random_start, m)?)?;
     m.add_function(wrap_pyfunction!(demonstrate, m)?)?;
     Ok(())

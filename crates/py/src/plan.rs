@@ -94,10 +94,12 @@ pub(crate) fn needle_actions() -> Vec<&'static str> {
     Action::ALL.map(Action::name).to_vec()
 }
 
-/// Feature names of `action`, in column order.
+/// Feature names of `action`, in column order (with the deltas after the states when
+/// `deltas`).
 #[pyfunction]
-pub(crate) fn needle_feature_names(action: &str) -> PyResult<Vec<String>> {
-    Ok(action_of(action)?.feature_names())
+#[pyo3(signature = (action, deltas=false))]
+pub(crate) fn needle_feature_names(action: &str, deltas: bool) -> PyResult<Vec<String>> {
+    Ok(action_of(action)?.feature_names_with(deltas))
 }
 
 /// The action chain of a level with `n_gates` gates: `(action, next, prev)` per step.
@@ -148,19 +150,20 @@ pub(crate) fn needle_segment<'py>(
 /// action -> `(n, d)` array (every action present, possibly with 0 rows). Segments lacking
 /// a gate their action's features are about are left out, as in learning.
 #[pyfunction]
-#[pyo3(signature = (level, rows, min_len=2))]
+#[pyo3(signature = (level, rows, min_len=2, deltas=false))]
 pub(crate) fn needle_features<'py>(
     py: Python<'py>,
     level: &PyLevel,
     rows: PyReadonlyArray2<'py, f64>,
     min_len: usize,
+    deltas: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let trial = trial_from_py(&rows)?;
     let lv = &level.inner;
-    let data = detached_sim(py, || features_by_action(lv, &trial, min_len))?;
+    let data = detached_sim(py, || features_by_action(lv, &trial, min_len, deltas))?;
     let d = PyDict::new(py);
     for (a, v) in Action::ALL.into_iter().zip(data) {
-        let nf = a.n_features();
+        let nf = a.n_features_with(deltas);
         let arr = Array2::from_shape_vec((v.len() / nf, nf), v)
             .map_err(|e| PyValueError::new_err(format!("internal shape error: {e}")))?;
         d.set_item(a.name(), arr.into_pyarray(py))?;
@@ -239,7 +242,9 @@ pub(crate) fn needle_builtin_demonstrations<'py>(
 /// Learns one skill per action from `(NativeLevel, [trial, ...])` demonstrations (GIL
 /// released); `n_components=None` picks k in 1..=3 by BIC.
 #[pyfunction]
-#[pyo3(signature = (demos, n_components=Some(3), n_init=3, reg_covar=1e-5, min_len=2, seed=0))]
+#[pyo3(signature = (demos, n_components=Some(3), n_init=3, reg_covar=1e-5, min_len=2, seed=0,
+    deltas=false))]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn needle_learn(
     py: Python<'_>,
     demos: Vec<(PyRef<'_, PyLevel>, Vec<PyReadonlyArray2<'_, f64>>)>,
@@ -248,6 +253,7 @@ pub(crate) fn needle_learn(
     reg_covar: f64,
     min_len: usize,
     seed: u64,
+    deltas: bool,
 ) -> PyResult<PySkillLibrary> {
     let mut owned: Demos = Vec::with_capacity(demos.len());
     for (level, trials) in &demos {
@@ -263,14 +269,16 @@ pub(crate) fn needle_learn(
         reg_covar,
         min_len,
         seed,
+        deltas,
     };
     detached_sim(py, || sim_learn(&pairs(&owned), &cfg)).map(|inner| PySkillLibrary { inner })
 }
 
 /// Checks that `skills` has every action a level with `n_gates` gates needs, with this
-/// build's feature names; `ValueError` naming the first one missing or different.
+/// build's feature names (all with deltas or all without); `ValueError` naming the first
+/// one missing or different. Returns whether the library has the deltas.
 #[pyfunction]
-pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> PyResult<()> {
+pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> PyResult<bool> {
     sim_check_library(&skills.inner, n_gates).map_err(sim_to_py)
 }
 
@@ -283,7 +291,7 @@ pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> P
 /// is also written to that MCAP file; recording the samples does not change the plan.
 #[pyfunction]
 #[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None, mcap=None,
-    bar_contact="reject"))]
+    bar_contact="reject", gate_retries=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn needle_plan<'py>(
     py: Python<'py>,
@@ -295,6 +303,7 @@ pub(crate) fn needle_plan<'py>(
     retries: Option<usize>,
     mcap: Option<PathBuf>,
     bar_contact: &str,
+    gate_retries: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (x, y, w) = start;
     let bar_contact = BarContact::from_name(bar_contact).ok_or_else(|| {
@@ -312,6 +321,7 @@ pub(crate) fn needle_plan<'py>(
         method: method_of(method)?,
         seed,
         retries: retries.unwrap_or(defaults.retries),
+        gate_retries: gate_retries.unwrap_or(defaults.gate_retries),
         bar_contact,
         ..defaults
     };

@@ -14,13 +14,15 @@
 use serde::{Deserialize, Serialize};
 use skillplan_core::cem::{CemConfig, Problem, Rejection, Surrogate};
 use skillplan_core::skill::{SkillLibrary, SkillModel};
-use skillplan_core::task::{ActionProblem, ChainConfig, run_chain};
+use skillplan_core::task::{
+    ActionProblem, Attempt, ChainConfig, ChainDriver, Verdict, run_chain_with,
+};
 
 use nalgebra::{DMatrix, DVector};
 
 use super::game::{Game, GateStatus, Medium, Needle, Outcome, TICK_MS, World, step};
-use super::skills::{Action, FeatureMap, Predicates, Step, chain};
-use super::streams::RETRY_STREAM;
+use super::skills::{Action, FeatureMap, Predicates, Step, StepState, chain};
+use super::streams::{LAP_STREAM, RETRY_STREAM};
 use super::trial::{Trial, TrialRow};
 use crate::error::{Error, Result};
 
@@ -96,9 +98,15 @@ pub struct PlanConfig {
     pub naive_max_ticks: usize,
     /// What a sample whose tip touches a gate's bar is ([`BarContact`]).
     pub bar_contact: BarContact,
-    /// When an action cannot be planned from where the previous one ended, plan the whole
-    /// level again with fresh random streams, up to this many more times.
+    /// When an action cannot be planned from where the previous one ended, or the play
+    /// misses a gate or the edge, plan the whole level again with fresh random streams, up
+    /// to this many more times.
     pub retries: usize,
+    /// Within one plan, how often a PASS that did not enter its gate (or broke it), or an
+    /// EXIT that stopped short of the edge, is planned again before the chain goes on:
+    /// first the action itself this many times, each search wider, then as many times the
+    /// action before it with it. 0 is the paper's greedy chain.
+    pub gate_retries: usize,
 }
 
 impl Default for PlanConfig {
@@ -122,6 +130,7 @@ impl Default for PlanConfig {
             naive_max_ticks: 1500,
             bar_contact: BarContact::Reject,
             retries: 2,
+            gate_retries: 2,
         }
     }
 }
@@ -167,8 +176,8 @@ pub struct PlanResult {
 pub struct ArcRollout<'w> {
     /// The game after the action.
     pub game: Game<'w>,
-    /// Per tick: pre-move needle, in tissue, movement, rotation.
-    pub steps: Vec<(Needle, bool, f64, f64)>,
+    /// Per tick: the poses before and after it, whether each is in tissue, the commands.
+    pub steps: Vec<StepState>,
 }
 
 /// The planning problem of one action.
@@ -184,17 +193,40 @@ pub struct ArcProblem<'w> {
 }
 
 impl<'w> ArcProblem<'w> {
-    /// The problem of `step` from `start`, with the goal action's map if any.
-    pub fn new(start: Game<'w>, step: Step, goal: Option<Step>, cfg: &PlanConfig) -> Result<Self> {
+    /// The problem of `step` from `start`, with the goal action's map if any; the maps
+    /// compute the deltas when `deltas` (as the library was learned).
+    pub fn new(
+        start: Game<'w>,
+        step: Step,
+        goal: Option<Step>,
+        cfg: &PlanConfig,
+        deltas: bool,
+    ) -> Result<Self> {
+        Self::retried(start, step, goal, cfg, deltas, 0)
+    }
+
+    /// [`ArcProblem::new`] for retry `retry` of the action ([`PlanConfig::gate_retries`]): a
+    /// wider search, the first draws' spread `1 + retry / 2` times as large, with more arcs,
+    /// `(retry + 1) / 2` more (PASS: 1 more from the first retry on), for a different
+    /// optimum than the plans before.
+    pub fn retried(
+        start: Game<'w>,
+        step: Step,
+        goal: Option<Step>,
+        cfg: &PlanConfig,
+        deltas: bool,
+        retry: usize,
+    ) -> Result<Self> {
+        let widen = 1.0 + 0.5 * retry as f64;
         let level = &start.world().level;
-        let map = FeatureMap::new(level, step.action, step.next, step.prev)?;
+        let map = FeatureMap::new(level, step.action, step.next)?.with_deltas(deltas);
         let goal = goal
-            .map(|g| FeatureMap::new(level, g.action, g.next, g.prev))
+            .map(|g| FeatureMap::new(level, g.action, g.next).map(|m| m.with_deltas(deltas)))
             .transpose()?;
         let arcs = if step.action == Action::Pass {
-            cfg.pass_arcs
+            cfg.pass_arcs + retry.min(1)
         } else {
-            cfg.arcs
+            cfg.arcs + retry.div_ceil(2)
         };
         // Start the search at human-like speed, straight, for about the distance to cover.
         let n = &start.needle;
@@ -215,7 +247,7 @@ impl<'w> ArcProblem<'w> {
         // and close in x is only entered that way, and narrower draws found it for some
         // demonstration sets and not others.
         let sd: Vec<f64> = (0..arcs)
-            .flat_map(|_| [0.05, 3.0, 0.5 * per + 2.0])
+            .flat_map(|_| [0.05 * widen, 3.0 * widen, (0.5 * per + 2.0) * widen])
             .collect();
         let init = Surrogate::gaussian(
             DVector::from_vec(mean),
@@ -255,7 +287,19 @@ impl<'w> Problem for ArcProblem<'w> {
                 }
                 let pre = game.needle;
                 let t = game.tick(-speed, rotation);
-                steps.push((pre, matches!(t.medium, Medium::Tissue(_)), -speed, rotation));
+                if let Some(last) = steps.last_mut() {
+                    // The tick's medium is that of its pre-move tip: the last one's after.
+                    let last: &mut StepState = last;
+                    last.after_in_tissue = matches!(t.medium, Medium::Tissue(_));
+                }
+                steps.push(StepState {
+                    before: pre,
+                    before_in_tissue: matches!(t.medium, Medium::Tissue(_)),
+                    movement: -speed,
+                    rotation,
+                    after: game.needle,
+                    after_in_tissue: false,
+                });
                 if game.deep_tissue {
                     return Err(Rejection::new("deep_tissue"));
                 }
@@ -280,21 +324,27 @@ impl<'w> Problem for ArcProblem<'w> {
             // ran off the right edge past its gate): nothing to plan, every sample says so.
             return Err(Rejection::new("level_over"));
         }
+        if self.map.deltas()
+            && let Some(last) = steps.last_mut()
+        {
+            last.after_in_tissue = in_tissue(game.world(), &last.after);
+        }
         Ok(ArcRollout { game, steps })
     }
 
     fn step_features(&self, r: &ArcRollout<'w>, out: &mut Vec<f64>) {
-        for (i, (n, tissue, mv, rot)) in r.steps.iter().enumerate() {
-            self.map
-                .push(n, *tissue, *mv, *rot, i as f64 * TICK_MS, out);
+        for (i, s) in r.steps.iter().enumerate() {
+            self.map.push(s, i as f64 * TICK_MS, out);
         }
     }
 
     fn goal_features(&self, r: &ArcRollout<'w>, out: &mut Vec<f64>) {
-        if let (Some(g), Some(&(_, _, mv, rot))) = (&self.goal, r.steps.last()) {
-            let n = r.game.needle;
-            let tissue = matches!(r.game.world().medium(n.x, n.y), Medium::Tissue(_));
-            g.push(&n, tissue, mv, rot, 0.0, out);
+        if let (Some(g), Some(last)) = (&self.goal, r.steps.last()) {
+            g.push(
+                &goal_step(r.game.world(), r.game.needle, last, g.deltas()),
+                0.0,
+                out,
+            );
         }
     }
 }
@@ -316,46 +366,68 @@ impl<'w> ActionProblem for ArcProblem<'w> {
     }
 }
 
-/// `library` with EXIT's model marginalised over everything but the previous gate's
-/// features (what EXIT knows on a level without gates).
-fn without_prev_gate(library: &SkillLibrary) -> Result<SkillLibrary> {
-    let mut out = SkillLibrary::new();
-    for m in library.skills() {
-        if m.action() == Action::Exit.name() {
-            let keep: Vec<&str> = m
-                .feature_names()
-                .iter()
-                .map(String::as_str)
-                .filter(|n| !n.starts_with("prev_"))
-                .collect();
-            out.insert(m.marginal(&keep)?)?;
-        } else {
-            out.insert(m.clone())?;
-        }
-    }
-    Ok(out)
+fn in_tissue(world: &World, n: &Needle) -> bool {
+    matches!(world.medium(n.x, n.y), Medium::Tissue(_))
 }
 
-/// Checks that `library` has every action a level with `n_gates` gates needs.
-pub fn check_library(library: &SkillLibrary, n_gates: usize) -> Result<()> {
+/// The goal action's view of where an action ended: the final needle with the action's
+/// last commands, and (only when the goal map has deltas) one more tick of them.
+fn goal_step(world: &World, n: Needle, last: &StepState, deltas: bool) -> StepState {
+    let mut after = n;
+    if deltas {
+        step(world, &mut after, last.movement, last.rotation);
+    }
+    StepState {
+        before: n,
+        before_in_tissue: in_tissue(world, &n),
+        movement: last.movement,
+        rotation: last.rotation,
+        after,
+        after_in_tissue: deltas && in_tissue(world, &after),
+    }
+}
+
+/// Checks that `library` has every action a level with `n_gates` gates needs, all learned
+/// with this build's features, with deltas or all without; returns whether with.
+pub fn check_library(library: &SkillLibrary, n_gates: usize) -> Result<bool> {
     let mut needed: Vec<Action> = chain(n_gates).iter().map(|s| s.action).collect();
     needed.push(Action::Done);
+    let mut found: Option<(Action, bool)> = None;
     for a in needed {
         let m = library.get(a.name())?;
-        if m.feature_names() != a.feature_names().as_slice() {
+        let Some(deltas) = a.uses_deltas(m.feature_names()) else {
             return Err(Error::Invalid {
                 field: "skills",
                 reason: format!(
-                    "skill {} has features {:?}; this build's {} features are {:?}",
+                    "skill {} has features {:?}; this build's {} features are {:?} (or with \
+                     deltas {:?})",
                     a.name(),
                     m.feature_names(),
                     a.name(),
-                    a.feature_names()
+                    a.feature_names(),
+                    a.feature_names_with(true)
                 ),
             });
+        };
+        match found {
+            Some((b, d)) if d != deltas => {
+                let with = |d: bool| if d { "with" } else { "without" };
+                return Err(Error::Invalid {
+                    field: "skills",
+                    reason: format!(
+                        "skill {} was learned {} deltas and {} {}: one library has one \
+                         feature set",
+                        b.name(),
+                        with(d),
+                        a.name(),
+                        with(deltas)
+                    ),
+                });
+            }
+            _ => found = Some((a, deltas)),
         }
     }
-    Ok(())
+    Ok(found.is_some_and(|(_, d)| d))
 }
 
 /// Plans `world`'s level from `start` with `library` and plays the plan.
@@ -366,22 +438,14 @@ pub fn plan(
     cfg: &PlanConfig,
 ) -> Result<PlanResult> {
     let n_gates = world.level.gates.len();
-    check_library(library, n_gates)?;
-    // Without gates the chain is EXIT alone, with DONE as its goal, and EXIT has no gate
-    // behind it: it plans with its model's marginal over the other features.
-    let gateless;
-    let library = if n_gates == 0 {
-        gateless = without_prev_gate(library)?;
-        &gateless
-    } else {
-        library
-    };
+    let deltas = check_library(library, n_gates)?;
+    // Without gates the chain is EXIT alone, with DONE as its goal.
     let mut game = Game::new(world, start);
     game.update_gates();
     if cfg.method == Method::Naive {
-        return naive(game, library, cfg);
+        return naive(game, library, cfg, deltas);
     }
-    let mut result = plan_chain(game.clone(), library, cfg, cfg.seed)?;
+    let mut result = plan_chain(game.clone(), library, cfg, cfg.seed, deltas)?;
     for attempt in 1..=cfg.retries {
         if result.failure.is_none() {
             break;
@@ -389,7 +453,7 @@ pub fn plan(
         // Fresh streams for the retry: the plan seed's own stream, drawn `attempt` words in.
         let seed = skillplan_core::rng::stream(cfg.seed, RETRY_STREAM, attempt as u64, 0);
         let seed = rand::Rng::random::<u64>(&mut { seed });
-        let next = plan_chain(game.clone(), library, cfg, seed)?;
+        let next = plan_chain(game.clone(), library, cfg, seed, deltas)?;
         // Keep the better play: more gates cleared, then finished, then the first.
         let rank = |r: &PlanResult| (r.outcome.gates_cleared, r.outcome.finished);
         if rank(&next) > rank(&result) || next.failure.is_none() {
@@ -400,58 +464,107 @@ pub fn plan(
     Ok(result)
 }
 
+/// The chain from a play that has cleared the gates before `next`: heading for `next`
+/// (APPROACH when it is the first, else CONNECT), then as [`chain`] goes on.
+fn chain_from(next: usize, n_gates: usize) -> Vec<Step> {
+    let full = chain(n_gates);
+    if next == 0 {
+        return full;
+    }
+    // CONNECT to `next` is the full chain's step 2 next - 1 (APPROACH, PASS, then a
+    // CONNECT, PASS pair per gate).
+    full[2 * next..].to_vec()
+}
+
 /// One pass of the CEM chain with streams from `seed`.
 fn plan_chain<'w>(
     mut game: Game<'w>,
     library: &SkillLibrary,
     cfg: &PlanConfig,
     seed: u64,
+    deltas: bool,
 ) -> Result<PlanResult> {
     let n_gates = game.world().level.gates.len();
-    let steps = chain(n_gates);
-    let names: Vec<&str> = steps.iter().map(|s| s.action.name()).collect();
-    let chain_cfg = ChainConfig {
-        cem: CemConfig {
-            beta: if cfg.method == Method::NoGoals {
-                0.0
-            } else {
-                cfg.cem.beta
-            },
-            seed,
-            ..cfg.cem.clone()
-        },
-        ..ChainConfig::default()
-    };
     let done = Step {
         action: Action::Done,
         next: None,
         prev: n_gates.checked_sub(1),
     };
-    let res = run_chain(
-        library,
-        &names,
-        Some(Action::Done.name()),
-        game.clone(),
-        &chain_cfg,
-        |k, _, _, state: &Game<'_>| {
-            let goal = steps.get(k + 1).copied().or(Some(done));
-            ArcProblem::new(state.clone(), steps[k], goal, cfg)
-                .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
-        },
-    )?;
+    // Laps: when a gate is still missed after its retries (or an action cannot be planned
+    // at all), the chain stops there and goes on from where the play stands, heading for
+    // that gate again (CONNECT to it, around if need be), up to `gate_retries` times.
+    let mut start = game.clone();
+    let mut steps = chain(n_gates);
+    let mut played = Vec::new();
+    let mut failure = None;
+    for lap in 0..=cfg.gate_retries {
+        let names: Vec<&str> = steps.iter().map(|s| s.action.name()).collect();
+        let lap_seed = if lap == 0 {
+            seed
+        } else {
+            let s = skillplan_core::rng::stream(seed, LAP_STREAM, lap as u64, 0);
+            rand::Rng::random::<u64>(&mut { s })
+        };
+        let chain_cfg = ChainConfig {
+            cem: CemConfig {
+                beta: if cfg.method == Method::NoGoals {
+                    0.0
+                } else {
+                    cfg.cem.beta
+                },
+                seed: lap_seed,
+                ..cfg.cem.clone()
+            },
+            ..ChainConfig::default()
+        };
+        let last_lap = lap == cfg.gate_retries;
+        let mut driver = GateDriver {
+            steps: &steps,
+            done,
+            cfg,
+            deltas,
+            stop_on_miss: !last_lap,
+            world: std::marker::PhantomData,
+        };
+        let res = run_chain_with(
+            library,
+            &names,
+            Some(Action::Done.name()),
+            start.clone(),
+            &chain_cfg,
+            &mut driver,
+        )?;
+        let end = res
+            .actions
+            .last()
+            .map_or_else(|| start.clone(), |a| a.end_state.clone());
+        played.extend(res.actions);
+        failure = res.failure;
+        match (&failure, end.next_gate()) {
+            (Some(_), Some(g)) if !last_lap && !end.is_over() => {
+                steps = chain_from(g, n_gates);
+                start = end;
+            }
+            _ => break,
+        }
+    }
+    let res = skillplan_core::task::TaskResult {
+        actions: played,
+        failure,
+    };
     let mut rows = Vec::new();
     let mut labels = Vec::new();
     let mut actions = Vec::new();
     for a in &res.actions {
         let start_tick = rows.len();
-        for (n, _, mv, rot) in &a.rollout.steps {
+        for s in &a.rollout.steps {
             rows.push(TrialRow {
                 t_ms: (rows.len() as f64 * TICK_MS) as i64,
-                x: n.x,
-                y: n.y,
-                w: n.w,
-                movement: *mv,
-                rotation: *rot,
+                x: s.before.x,
+                y: s.before.y,
+                w: s.before.w,
+                movement: s.movement,
+                rotation: s.rotation,
             });
             labels.push(a.action.clone());
         }
@@ -477,11 +590,14 @@ fn plan_chain<'w>(
             _ => format!("gate {i} not reached"),
         })
         .collect();
+    // So is a play that stops short of the right edge with every action planned.
+    let short = res.failure.is_none() && missed.is_empty() && !game.finished();
     let failure = [
         res.failure
             .as_ref()
             .map(|f| format!("{}: {}", f.action, f.error)),
         (!missed.is_empty()).then(|| missed.join(", ")),
+        short.then(|| "the right edge not reached".to_string()),
     ]
     .into_iter()
     .flatten()
@@ -496,12 +612,86 @@ fn plan_chain<'w>(
     })
 }
 
+/// Builds each action's problem and sends back a PASS that did not take its gate, or an
+/// EXIT that stopped short of the edge ([`PlanConfig::gate_retries`]).
+struct GateDriver<'a, 'w> {
+    steps: &'a [Step],
+    done: Step,
+    cfg: &'a PlanConfig,
+    deltas: bool,
+    /// Stop the chain at a gate still missed after its retries (another lap follows)
+    /// rather than go on.
+    stop_on_miss: bool,
+    world: std::marker::PhantomData<&'w World>,
+}
+
+impl<'w> ChainDriver for GateDriver<'_, 'w> {
+    type Problem = ArcProblem<'w>;
+
+    fn problem(
+        &mut self,
+        at: Attempt<'_>,
+        state: &Game<'w>,
+    ) -> skillplan_core::Result<Option<ArcProblem<'w>>> {
+        if at.fallback > 0 {
+            return Ok(None);
+        }
+        let goal = self.steps.get(at.index + 1).copied().or(Some(self.done));
+        let step = self.steps[at.index];
+        ArcProblem::retried(state.clone(), step, goal, self.cfg, self.deltas, at.retry)
+            .map(Some)
+            .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
+    }
+
+    fn executed(
+        &mut self,
+        at: Attempt<'_>,
+        _: &ArcProblem<'w>,
+        _: &ArcRollout<'w>,
+        end: Game<'w>,
+    ) -> skillplan_core::Result<Verdict<Game<'w>>> {
+        let step = self.steps[at.index];
+        let missed = match (step.action, step.next) {
+            (Action::Pass, Some(g)) => {
+                !matches!(end.gates[g], GateStatus::Entered | GateStatus::Passed)
+            }
+            (Action::Exit, _) => !end.finished(),
+            _ => false,
+        };
+        let n = self.cfg.gate_retries;
+        Ok(if !missed {
+            Verdict::Continue(end)
+        } else if at.retry >= 2 * n {
+            match step.next {
+                Some(g) if self.stop_on_miss && step.action == Action::Pass => {
+                    Verdict::Stop(format!("gate {g} missed"))
+                }
+                _ => Verdict::Continue(end),
+            }
+        } else if at.retry < n || at.index == 0 {
+            Verdict::Retry
+        } else {
+            Verdict::Backtrack
+        })
+    }
+
+    /// An action that cannot be planned from where the previous one left (every sample
+    /// runs into deep tissue, say) sends that one back, as often as a missed gate does.
+    fn backtrack_infeasible(&mut self, at: Attempt<'_>, _: &skillplan_core::Error) -> bool {
+        at.retry < 2 * self.cfg.gate_retries
+    }
+}
+
 /// The naive baseline: every tick, the command of a grid whose one-step-ahead features the
 /// active skill (chosen by the predicates) likes best.
-fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result<PlanResult> {
+fn naive(
+    mut game: Game<'_>,
+    library: &SkillLibrary,
+    cfg: &PlanConfig,
+    deltas: bool,
+) -> Result<PlanResult> {
     let world = game.world();
     let level = &world.level;
-    let n_gates = level.gates.len();
     let rotations: Vec<f64> = (-6..=6).map(|i| i as f64 / 90.0).collect();
     let speeds = [4.0, 6.0, 8.0, 10.0, 12.0];
     let mut rows = Vec::new();
@@ -531,8 +721,7 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
                 trace: Vec::new(),
             });
         }
-        let prev = a.prev_gate(next, n_gates);
-        let map = FeatureMap::new(level, a, next, prev)?;
+        let map = FeatureMap::new(level, a, next)?.with_deltas(deltas);
         let skill: &SkillModel = library.get(a.name())?;
         let mut best = (f64::NEG_INFINITY, 0.0, 8.0);
         for &rot in &rotations {
@@ -543,14 +732,22 @@ fn naive(mut game: Game<'_>, library: &SkillLibrary, cfg: &PlanConfig) -> Result
                     continue;
                 }
                 buf.clear();
-                map.push(
-                    &n,
-                    matches!(t.medium, Medium::Tissue(_)),
-                    -speed,
-                    rot,
-                    (since + 1) as f64 * TICK_MS,
-                    &mut buf,
+                // The state one tick ahead, with the medium the tick was played in.
+                let mut ahead = goal_step(
+                    world,
+                    n,
+                    &StepState {
+                        before: n,
+                        before_in_tissue: false,
+                        movement: -speed,
+                        rotation: rot,
+                        after: n,
+                        after_in_tissue: false,
+                    },
+                    deltas,
                 );
+                ahead.before_in_tissue = matches!(t.medium, Medium::Tissue(_));
+                map.push(&ahead, (since + 1) as f64 * TICK_MS, &mut buf);
                 let ll = skill.log_pdf_unchecked(&buf);
                 if ll > best.0 {
                     best = (ll, rot, speed);

@@ -8,11 +8,28 @@
 //!
 //! Features of a step (its pre-move state and the commands of that tick), in the paper's
 //! y-up convention: time in the action (ms), in-tissue flag, speed `|v|`, turn `|u|`; for
-//! the action's next and previous gate: offsets along the gate's crossing direction (the
-//! gate normal pointing right) and along the gate, divided by the gate's length `h`, the
-//! distance over `h`, and the wrapped heading difference to the crossing direction; for the
-//! exit: `W - x` and the wrapped heading. Which groups an action uses is fixed by
-//! [`Action::feature_names`]; the names travel with the learned models.
+//! the gate the action heads for (APPROACH, PASS, CONNECT): offsets along the gate's
+//! crossing direction (the gate normal pointing right) and along the gate, divided by the
+//! gate's length `h`, the distance over `h`, and the wrapped heading difference to the
+//! crossing direction; for the exit (EXIT, DONE): `W - x` and the wrapped heading. Which
+//! groups an action uses is fixed by [`Action::feature_names`]; the names travel with the
+//! learned models.
+//!
+//! The paper also gives CONNECT and EXIT the previous gate's four features. Neither uses
+//! them here: in units of the gate's length they carry the training levels' geometry, not
+//! the skill. With them CONNECT missed 7% of random-level gates (the real levels' gates
+//! are large and close together, the random ones small and far apart: offsets 2-4
+//! standard deviations outside the human data), and EXIT, whose `W - x` and
+//! previous-gate offset sum to the same number on every training level of a gate, stopped
+//! 290 px short of the edge on real level 4 and on level 8 (leave-one-level-out: 11 of 13
+//! levels finished with them, 13 of 13 without, README).
+//!
+//! With deltas ([`LearnConfig::deltas`], the paper's "change in the above variables"), each
+//! step also has the change over its tick of every state variable: the in-tissue flag and
+//! every gate and exit feature, after the move minus before it (heading differences
+//! wrapped), named `delta_<feature>`. Time always changes by one tick and the speed and
+//! turn are rates already, so they have none. A library says by its feature names which
+//! set it was learned with, and the planner computes that set.
 
 use std::f64::consts::PI;
 use std::path::Path;
@@ -83,24 +100,19 @@ impl Action {
         matches!(self, Action::Approach | Action::Pass | Action::Connect)
     }
 
-    /// Whether the features include the previous gate's group.
-    ///
-    /// Only EXIT: CONNECT's previous-gate offsets, in units of the gate's length, do not
-    /// carry over between levels (the real levels' gates are large and close together,
-    /// the paper's random test gates small and far apart: offsets 2-4 standard deviations
-    /// outside the human data), and with them CONNECT missed 7% of random-level gates;
-    /// heading for the next gate is what the action is about.
-    pub fn uses_prev_gate(self) -> bool {
-        matches!(self, Action::Exit)
-    }
-
     /// Whether the features include the exit group.
     pub fn uses_exit(self) -> bool {
         matches!(self, Action::Exit | Action::Done)
     }
 
-    /// Feature names, in column order.
+    /// Feature names, in column order (without deltas: [`Action::feature_names_with`]).
     pub fn feature_names(self) -> Vec<String> {
+        self.feature_names_with(false)
+    }
+
+    /// Feature names, in column order, with the deltas after the states when `deltas`
+    /// (see the module docs).
+    pub fn feature_names_with(self, deltas: bool) -> Vec<String> {
         let mut v: Vec<String> = ["time_ms", "in_tissue", "speed", "turn"]
             .map(String::from)
             .to_vec();
@@ -108,20 +120,38 @@ impl Action {
         if self.uses_next_gate() {
             v.extend(gate("next"));
         }
-        if self.uses_prev_gate() {
-            v.extend(gate("prev"));
-        }
         if self.uses_exit() {
             v.extend(["exit_dx".to_string(), "exit_theta".to_string()]);
+        }
+        if deltas {
+            let changing: Vec<String> = v
+                .iter()
+                .filter(|n| !matches!(n.as_str(), "time_ms" | "speed" | "turn"))
+                .map(|n| format!("delta_{n}"))
+                .collect();
+            v.extend(changing);
         }
         v
     }
 
-    /// Number of features.
+    /// Number of features (without deltas).
     pub fn n_features(self) -> usize {
-        4 + 4 * usize::from(self.uses_next_gate())
-            + 4 * usize::from(self.uses_prev_gate())
-            + 2 * usize::from(self.uses_exit())
+        self.n_features_with(false)
+    }
+
+    /// Number of features, with the deltas when `deltas`.
+    pub fn n_features_with(self, deltas: bool) -> usize {
+        let states = 2 + 4 * usize::from(self.uses_next_gate()) + 2 * usize::from(self.uses_exit());
+        (2 + states) + if deltas { states - 1 } else { 0 }
+    }
+
+    /// Whether a skill of this action with features `names` was learned with deltas:
+    /// `Some(false)` or `Some(true)` when they are this build's names without or with
+    /// them, `None` when they are neither.
+    pub fn uses_deltas(self, names: &[String]) -> Option<bool> {
+        [false, true]
+            .into_iter()
+            .find(|&d| names == self.feature_names_with(d).as_slice())
     }
 }
 
@@ -235,54 +265,56 @@ pub struct FeatureMap {
     width: f64,
     height: f64,
     next: Option<GateFrame>,
-    prev: Option<GateFrame>,
+    deltas: bool,
 }
 
 impl FeatureMap {
-    /// The map of `action` about gates `next` and `prev` of `level`. Fails when the action
-    /// needs a gate that is not given (EXIT on a level without gates has none behind it
-    /// and maps without that group: [`FeatureMap::feature_names`]).
-    pub fn new(
-        level: &Level,
-        action: Action,
-        next: Option<usize>,
-        prev: Option<usize>,
-    ) -> Result<Self> {
-        let frame =
-            |g: Option<usize>, needed: bool, what: &'static str| -> Result<Option<GateFrame>> {
-                if !needed {
-                    return Ok(None);
+    /// The map of `action` heading for gate `next` of `level` (APPROACH, PASS and CONNECT
+    /// need it; EXIT and DONE are about the edge alone). Fails when the action needs a gate
+    /// that is not given or does not exist.
+    pub fn new(level: &Level, action: Action, next: Option<usize>) -> Result<Self> {
+        let next = if action.uses_next_gate() {
+            let what = "next gate";
+            let g = next.ok_or(Error::Invalid {
+                field: what,
+                reason: format!("{} needs a {what}", action.name()),
+            })?;
+            let gate = level.gates.get(g).ok_or(Error::Invalid {
+                field: what,
+                reason: format!(
+                    "gate {g} does not exist (the level has {})",
+                    level.gates.len()
+                ),
+            })?;
+            let from = match g.checked_sub(1) {
+                Some(p) => level.gates[p].centre(),
+                None => {
+                    let (x, y, _) = level.start();
+                    [x, y]
                 }
-                let g = g.ok_or(Error::Invalid {
-                    field: what,
-                    reason: format!("{} needs a {what}", action.name()),
-                })?;
-                let gate = level.gates.get(g).ok_or(Error::Invalid {
-                    field: what,
-                    reason: format!(
-                        "gate {g} does not exist (the level has {})",
-                        level.gates.len()
-                    ),
-                })?;
-                let from = match g.checked_sub(1) {
-                    Some(p) => level.gates[p].centre(),
-                    None => {
-                        let (x, y, _) = level.start();
-                        [x, y]
-                    }
-                };
-                Ok(Some(GateFrame::new(gate, level.height, from)))
             };
-        // A level without gates has no gate behind EXIT: its map leaves that group out
-        // (and plans with the model's marginal over the rest, see `plan::plan`).
-        let needs_prev = action.uses_prev_gate() && !level.gates.is_empty();
+            Some(GateFrame::new(gate, level.height, from))
+        } else {
+            None
+        };
         Ok(Self {
             action,
             width: level.width,
             height: level.height,
-            next: frame(next, action.uses_next_gate(), "next gate")?,
-            prev: frame(prev, needs_prev, "previous gate")?,
+            next,
+            deltas: false,
         })
+    }
+
+    /// The same map computing the deltas too when `deltas` (see the module docs).
+    pub fn with_deltas(mut self, deltas: bool) -> Self {
+        self.deltas = deltas;
+        self
+    }
+
+    /// Whether the map computes the deltas.
+    pub fn deltas(&self) -> bool {
+        self.deltas
     }
 
     /// The action.
@@ -290,44 +322,75 @@ impl FeatureMap {
         self.action
     }
 
-    /// The names of the columns [`FeatureMap::push`] writes: the action's, without the
-    /// previous gate's group when there is no gate behind.
+    /// The names of the columns [`FeatureMap::push`] writes.
     pub fn feature_names(&self) -> Vec<String> {
-        let mut names = self.action.feature_names();
-        if self.action.uses_prev_gate() && self.prev.is_none() {
-            names.retain(|n| !n.starts_with("prev_"));
-        }
-        names
+        self.action.feature_names_with(self.deltas)
     }
 
-    /// Appends the features of a step: its pre-move needle, the medium it is in, the raw
-    /// commands, and the time since the action began.
-    pub fn push(
+    /// Appends the features of a step: its pre-move state, the raw commands of its tick,
+    /// the time since the action began and (with deltas) the change to the state after
+    /// the move.
+    pub fn push(&self, step: &StepState, time_ms: f64, out: &mut Vec<f64>) {
+        let (mut before, mut angle) = ([0.0; STATE_MAX], [false; STATE_MAX]);
+        let n = self.state(&step.before, step.before_in_tissue, &mut before, &mut angle);
+        out.extend([time_ms, before[0], step.movement.abs(), step.rotation.abs()]);
+        out.extend_from_slice(&before[1..n]);
+        if self.deltas {
+            let mut after = [0.0; STATE_MAX];
+            self.state(&step.after, step.after_in_tissue, &mut after, &mut angle);
+            out.extend((0..n).map(|j| {
+                let d = after[j] - before[j];
+                if angle[j] { wrap_pi(d) } else { d }
+            }));
+        }
+    }
+
+    /// Writes the state variables of a pose (in-tissue flag, gate groups, exit group) into
+    /// `out`, marking the heading differences in `angle`; returns how many.
+    fn state(
         &self,
         n: &Needle,
         in_tissue: bool,
-        movement: f64,
-        rotation: f64,
-        time_ms: f64,
-        out: &mut Vec<f64>,
-    ) {
+        out: &mut [f64; STATE_MAX],
+        angle: &mut [bool; STATE_MAX],
+    ) -> usize {
         let (x, y, theta) = (n.x, self.height - n.y, wrap_pi(PI - n.w));
-        out.extend([
-            time_ms,
-            f64::from(u8::from(in_tissue)),
-            movement.abs(),
-            rotation.abs(),
-        ]);
+        out[0] = f64::from(u8::from(in_tissue));
+        let mut k = 1;
         if let Some(g) = &self.next {
-            out.extend(g.features(x, y, theta));
-        }
-        if let Some(g) = &self.prev {
-            out.extend(g.features(x, y, theta));
+            out[k..k + 4].copy_from_slice(&g.features(x, y, theta));
+            angle[k + 3] = true;
+            k += 4;
         }
         if self.action.uses_exit() {
-            out.extend([self.width - x, theta]);
+            out[k] = self.width - x;
+            out[k + 1] = theta;
+            angle[k + 1] = true;
+            k += 2;
         }
+        k
     }
+}
+
+/// Most state variables of any action: the in-tissue flag, two gate groups, the exit.
+const STATE_MAX: usize = 11;
+
+/// One tick as the features see it: the pose before and after the move, whether each is
+/// in normal tissue, and the raw commands.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepState {
+    /// Pre-move needle.
+    pub before: Needle,
+    /// Whether the pre-move tip is in normal tissue.
+    pub before_in_tissue: bool,
+    /// Raw movement command of the tick.
+    pub movement: f64,
+    /// Raw rotation command of the tick.
+    pub rotation: f64,
+    /// The needle after the move.
+    pub after: Needle,
+    /// Whether the tip after the move is in normal tissue.
+    pub after_in_tissue: bool,
 }
 
 /// Predicates of one step.
@@ -388,14 +451,33 @@ pub struct DemoStep {
     pub rotation: f64,
     /// Whether the tip was in normal tissue.
     pub in_tissue: bool,
+    /// The needle after the move.
+    pub after: Needle,
+    /// Whether the tip after the move is in normal tissue.
+    pub after_in_tissue: bool,
     /// Predicates of the pre-move state.
     pub predicates: Predicates,
     /// Index of the next gate, before the move.
     pub next_gate: Option<usize>,
 }
 
+impl DemoStep {
+    /// The tick as the features see it.
+    pub fn state(&self) -> StepState {
+        StepState {
+            before: self.needle,
+            before_in_tissue: self.in_tissue,
+            movement: self.movement,
+            rotation: self.rotation,
+            after: self.after,
+            after_in_tissue: self.after_in_tissue,
+        }
+    }
+}
+
 /// Replays a trial in the simulator and records every step, plus the final state past the
-/// last move (its commands repeated, as the finger was still moving).
+/// last move (its commands repeated, as the finger was still moving; its `after` is one
+/// more such tick).
 pub fn demo_steps(world: &World, trial: &Trial) -> Vec<DemoStep> {
     let Some(first) = trial.rows.first() else {
         return Vec::new();
@@ -410,20 +492,26 @@ pub fn demo_steps(world: &World, trial: &Trial) -> Vec<DemoStep> {
     );
     game.update_gates();
     let mut out = Vec::with_capacity(trial.rows.len() + 1);
-    let record = |g: &Game<'_>, movement: f64, rotation: f64| DemoStep {
-        needle: g.needle,
-        movement,
-        rotation,
-        in_tissue: matches!(world.medium(g.needle.x, g.needle.y), Medium::Tissue(_)),
-        predicates: Predicates::of(g),
-        next_gate: g.next_gate(),
+    let in_tissue = |n: &Needle| matches!(world.medium(n.x, n.y), Medium::Tissue(_));
+    let mut record = |g: &mut Game<'_>, movement: f64, rotation: f64| {
+        let (needle, predicates, next_gate) = (g.needle, Predicates::of(g), g.next_gate());
+        g.tick(movement, rotation);
+        out.push(DemoStep {
+            needle,
+            movement,
+            rotation,
+            in_tissue: in_tissue(&needle),
+            after: g.needle,
+            after_in_tissue: in_tissue(&g.needle),
+            predicates,
+            next_gate,
+        });
     };
     for r in &trial.rows {
-        out.push(record(&game, r.movement, r.rotation));
-        game.tick(r.movement, r.rotation);
+        record(&mut game, r.movement, r.rotation);
     }
     let last = trial.rows[trial.rows.len() - 1];
-    out.push(record(&game, last.movement, last.rotation));
+    record(&mut game, last.movement, last.rotation);
     out
 }
 
@@ -443,13 +531,10 @@ pub struct DemoSegment {
 }
 
 impl DemoSegment {
-    /// Whether the segment has every object its action's features are about (EXIT on a
-    /// level without gates has no previous gate).
+    /// Whether the segment has every object its action's features are about (a gate to
+    /// head for, for APPROACH, PASS and CONNECT).
     pub fn has_objects(&self) -> bool {
-        let a = self.action;
-        let missing = (a.uses_next_gate() && self.next.is_none())
-            || (a.uses_prev_gate() && self.prev.is_none());
-        !missing
+        !(self.action.uses_next_gate() && self.next.is_none())
     }
 }
 
@@ -479,33 +564,31 @@ pub fn segment(steps: &[DemoStep], n_gates: usize, min_len: usize) -> Vec<DemoSe
     out
 }
 
-/// The features of every step of a segment.
-pub fn segment_features(level: &Level, seg: &DemoSegment) -> Result<Vec<f64>> {
-    let map = FeatureMap::new(level, seg.action, seg.next, seg.prev)?;
-    let mut out = Vec::with_capacity(seg.steps.len() * seg.action.n_features());
+/// The features of every step of a segment, with the deltas when `deltas`.
+pub fn segment_features(level: &Level, seg: &DemoSegment, deltas: bool) -> Result<Vec<f64>> {
+    let map = FeatureMap::new(level, seg.action, seg.next)?.with_deltas(deltas);
+    let mut out = Vec::with_capacity(seg.steps.len() * seg.action.n_features_with(deltas));
     for (i, s) in seg.steps.iter().enumerate() {
-        map.push(
-            &s.needle,
-            s.in_tissue,
-            s.movement,
-            s.rotation,
-            i as f64 * super::game::TICK_MS,
-            &mut out,
-        );
+        map.push(&s.state(), i as f64 * super::game::TICK_MS, &mut out);
     }
     Ok(out)
 }
 
 /// The features of one demonstration as learning uses them, per action (indexed by
-/// `Action as usize`, row-major): segments lacking an object their action is about are
-/// left out.
-pub fn features_by_action(level: &Level, trial: &Trial, min_len: usize) -> Result<Vec<Vec<f64>>> {
+/// `Action as usize`, row-major; with the deltas when `deltas`): segments lacking an object
+/// their action is about are left out.
+pub fn features_by_action(
+    level: &Level,
+    trial: &Trial,
+    min_len: usize,
+    deltas: bool,
+) -> Result<Vec<Vec<f64>>> {
     let world = World::new(level.clone());
     let steps = demo_steps(&world, trial);
     let mut data: Vec<Vec<f64>> = vec![Vec::new(); Action::ALL.len()];
     for seg in segment(&steps, level.gates.len(), min_len) {
         if seg.has_objects() {
-            data[seg.action as usize].extend(segment_features(level, &seg)?);
+            data[seg.action as usize].extend(segment_features(level, &seg, deltas)?);
         }
     }
     Ok(data)
@@ -524,6 +607,9 @@ pub struct LearnConfig {
     pub min_len: usize,
     /// Seed of EM's initialisation.
     pub seed: u64,
+    /// Add the paper's "change in the above variables" to the features (see the module
+    /// docs); the planner follows the library's feature names.
+    pub deltas: bool,
 }
 
 impl Default for LearnConfig {
@@ -534,21 +620,22 @@ impl Default for LearnConfig {
             reg_covar: 1e-5,
             min_len: 2,
             seed: 0,
+            deltas: false,
         }
     }
 }
 
 /// Learns one skill per action from `(level, trial)` demonstrations.
 ///
-/// A segment that lacks an object its action's features are about (EXIT on a level with
-/// no gate has no previous gate) is left out of that action's data. Fails when an action
+/// A segment that lacks the gate its action's features are about is left out of that
+/// action's data. Fails when an action
 /// has no training step, naming it.
 pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibrary> {
     let mut data: Vec<Vec<f64>> = vec![Vec::new(); Action::ALL.len()];
     for (level, trial) in demos {
-        for (all, new) in data
-            .iter_mut()
-            .zip(features_by_action(level, trial, cfg.min_len)?)
+        for (all, new) in
+            data.iter_mut()
+                .zip(features_by_action(level, trial, cfg.min_len, cfg.deltas)?)
         {
             all.extend(new);
         }
@@ -562,7 +649,8 @@ pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibra
                 reason: format!("no step of action {} in the demonstrations", a.name()),
             });
         }
-        let x = Rows::from_vec(v, a.n_features())?;
+        let x = Rows::from_vec(v, a.n_features_with(cfg.deltas))?;
+        let names = a.feature_names_with(cfg.deltas);
         let gmm = GmmConfig::new(cfg.n_components.unwrap_or(1))
             .n_init(cfg.n_init)
             .reg_covar(cfg.reg_covar)
@@ -570,14 +658,14 @@ pub fn learn(demos: &[(&Level, &Trial)], cfg: &LearnConfig) -> Result<SkillLibra
         let model = match cfg.n_components {
             Some(k) => SkillModel::fit(
                 a.name(),
-                a.feature_names(),
+                names,
                 &x,
                 &GmmConfig {
                     n_components: k.min(x.n_rows()),
                     ..gmm
                 },
             )?,
-            None => SkillModel::fit_by_bic(a.name(), a.feature_names(), &x, 1..=3, &gmm)?,
+            None => SkillModel::fit_by_bic(a.name(), names, &x, 1..=3, &gmm)?,
         };
         lib.insert(model)?;
     }

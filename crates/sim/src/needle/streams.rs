@@ -22,6 +22,14 @@ pub const TRAINING_STREAM: u64 = LEVEL_STREAM + 0x100;
 /// [`LEVEL_STREAM`] + `0x200`.
 pub const RETRY_STREAM: u64 = LEVEL_STREAM + 0x200;
 
+/// The seeds of a plan's later laps, when a gate was still missed after its retries
+/// (`rng::stream(attempt_seed, LAP_STREAM, lap, 0)`): [`LEVEL_STREAM`] + `0x400`.
+pub const LAP_STREAM: u64 = LEVEL_STREAM + 0x400;
+
+/// The harder random levels with tissue (`rng::stream(seed, TISSUE_LEVEL_STREAM, attempt,
+/// 0)`): [`LEVEL_STREAM`] + `0x300`.
+pub const TISSUE_LEVEL_STREAM: u64 = LEVEL_STREAM + 0x300;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -34,6 +42,8 @@ mod tests {
         assert_eq!(DEMO_STREAM, (1 << 63) + 0x4e44);
         assert_eq!(TRAINING_STREAM, (1 << 63) + 0x4e4c + 0x100);
         assert_eq!(RETRY_STREAM, (1 << 63) + 0x4e4c + 0x200);
+        assert_eq!(TISSUE_LEVEL_STREAM, (1 << 63) + 0x4e4c + 0x300);
+        assert_eq!(LAP_STREAM, (1 << 63) + 0x4e4c + 0x400);
     }
 
     #[test]
@@ -45,6 +55,8 @@ mod tests {
             DEMO_STREAM,
             TRAINING_STREAM,
             RETRY_STREAM,
+            TISSUE_LEVEL_STREAM,
+            LAP_STREAM,
         ];
         for (i, a) in all.iter().enumerate() {
             for b in &all[i + 1..] {

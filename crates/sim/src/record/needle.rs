@@ -41,7 +41,7 @@ use crate::error::{Error, Result};
 use crate::needle::game::{Game, GateStatus, Medium, Needle, TICK_MS, World};
 use crate::needle::level::{Level, wrap_pi};
 use crate::needle::plan::PlanResult;
-use crate::needle::skills::{Action, FeatureMap, Predicates, load_demonstrations_with};
+use crate::needle::skills::{Action, FeatureMap, Predicates, StepState, load_demonstrations_with};
 use crate::needle::trial::{Trial, TrialRow};
 
 /// Metres per screen pixel in the logs' 3D frames.
@@ -343,7 +343,6 @@ pub fn write_trial<W: Write + Seek>(
             .collect(),
         None => replayed.iter().map(|r| r.action).collect(),
     };
-    let n_gates = level.gates.len();
     let mut path = marker(t0, "path", 0, marker_type::LINE_STRIP, 0.003, PATH);
     let mut last_scene: Option<(Vec<GateStatus>, Option<usize>)> = None;
     let mut map: Option<FeatureMap> = None;
@@ -392,7 +391,7 @@ pub fn write_trial<W: Write + Seek>(
         let a = actions[k];
         if k == 0 || actions[k - 1] != a {
             run_start = k;
-            map = FeatureMap::new(level, a, rep.next, a.prev_gate(rep.next, n_gates)).ok();
+            map = FeatureMap::new(level, a, rep.next).ok();
         }
         w.write(
             SKILL_TOPIC,
@@ -403,18 +402,22 @@ pub fn write_trial<W: Write + Seek>(
         )?;
         feats.clear();
         if let Some(m) = &map {
-            m.push(
-                &Needle {
-                    x: row.x,
-                    y: row.y,
-                    w: row.w,
-                },
-                matches!(rep.medium, Medium::Tissue(_)),
-                row.movement,
-                row.rotation,
-                (k - run_start) as f64 * TICK_MS,
-                &mut feats,
-            );
+            // The state features only (the map has no deltas): no after-move pose needed.
+            let n = Needle {
+                x: row.x,
+                y: row.y,
+                w: row.w,
+            };
+            let tissue = matches!(rep.medium, Medium::Tissue(_));
+            let step = StepState {
+                before: n,
+                before_in_tissue: tissue,
+                movement: row.movement,
+                rotation: row.rotation,
+                after: n,
+                after_in_tissue: tissue,
+            };
+            m.push(&step, (k - run_start) as f64 * TICK_MS, &mut feats);
         }
         w.write(
             FEATURES_TOPIC,
