@@ -627,11 +627,7 @@ fn a_chain_driver_backtracks_to_the_action_before() {
                 Verdict::Continue(planned_end)
             })
         }
-        fn backtrack_infeasible(
-            &mut self,
-            at: Attempt<'_>,
-            _: &skillplan::core::Error,
-        ) -> bool {
+        fn backtrack_infeasible(&mut self, at: Attempt<'_>, _: &skillplan::core::Error) -> bool {
             at.retry < 2
         }
     }
@@ -656,7 +652,10 @@ fn a_chain_driver_backtracks_to_the_action_before() {
     };
     let res = run_chain_with(&lib, &["SHIFT", "PLACE"], None, [0.0, 0.0], &cfg, &mut d).unwrap();
     // Each send-back re-plans action 0 on its next retry, then action 1 on its next.
-    assert_eq!(d.asked, vec![(0, 0), (1, 0), (0, 1), (1, 1), (0, 2), (1, 2)]);
+    assert_eq!(
+        d.asked,
+        vec![(0, 0), (1, 0), (0, 1), (1, 1), (0, 2), (1, 2)]
+    );
     assert!(res.failure.is_none());
     assert_eq!(res.actions.len(), 2);
     assert_eq!(res.actions[0].attempt.0, 2);

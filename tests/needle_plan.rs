@@ -27,6 +27,7 @@ fn run(
     method: Method,
     obstacles: usize,
     seeds: std::ops::Range<u64>,
+    base: &PlanConfig,
 ) -> Totals {
     let mut t = Totals::default();
     for seed in seeds {
@@ -42,7 +43,7 @@ fn run(
             &PlanConfig {
                 method,
                 seed,
-                ..PlanConfig::default()
+                ..base.clone()
             },
         )
         .unwrap();
@@ -76,17 +77,25 @@ fn replay_outcome(world: &World, trial: &Trial, original: &Trial) -> Outcome {
 /// no-goals on gates cleared or levels finished.
 fn check_table(lib: &SkillLibrary, what: &str) {
     for obstacles in [0, 2] {
-        let full = run(lib, Method::Full, obstacles, 0..10);
-        let no_goals = run(lib, Method::NoGoals, obstacles, 0..10);
-        let naive = run(lib, Method::Naive, obstacles, 0..10);
-        let ctx = format!(
-            "{what}, {obstacles} obstacles: full {full:?}, no-goals {no_goals:?}, naive {naive:?}"
-        );
+        let ours = PlanConfig::default();
+        let full = run(lib, Method::Full, obstacles, 0..10, &ours);
+        let naive = run(lib, Method::Naive, obstacles, 0..10, &ours);
+        let ctx = format!("{what}, {obstacles} obstacles: full {full:?}, naive {naive:?}");
         assert!(full.cleared >= 19 && full.broken <= 1, "{ctx}");
         assert_eq!((full.finished, full.deep), (10, 0), "{ctx}");
         assert!(full.cleared > naive.cleared, "{ctx}");
         // Without the goal term the actions end where their own features like, not where
-        // the next one can start: fewer gates, or as many and fewer levels finished.
+        // the next one can start: fewer gates, or as many and fewer levels finished. Shown
+        // on the paper's greedy chain (our retries make up for much of it).
+        let greedy = PlanConfig {
+            retries: 0,
+            gate_retries: 0,
+            ..PlanConfig::default()
+        };
+        let full = run(lib, Method::Full, obstacles, 0..10, &greedy);
+        let no_goals = run(lib, Method::NoGoals, obstacles, 0..10, &greedy);
+        let ctx =
+            format!("{what}, {obstacles} obstacles, greedy: full {full:?}, no-goals {no_goals:?}");
         assert!(full.cleared >= no_goals.cleared, "{ctx}");
         assert!(
             full.cleared > no_goals.cleared || full.finished > no_goals.finished,
