@@ -59,6 +59,21 @@ fn filter(n: u64) {
     );
 }
 
+/// With `$SKILLPLAN_SAVE` set to a folder, writes a failed plan's level and trial there
+/// (`NAME.txt`, `NAME.csv`) for a look with `skillplan needle show`.
+fn save_failure(level: &Level, trial: &Trial, name: &str) {
+    if let Some(dir) = std::env::var_os("SKILLPLAN_SAVE") {
+        let dir = PathBuf::from(dir);
+        std::fs::create_dir_all(&dir).expect("the SKILLPLAN_SAVE folder");
+        level
+            .save(dir.join(format!("{name}.txt")))
+            .expect("level file");
+        trial
+            .save(dir.join(format!("{name}.csv")))
+            .expect("trial file");
+    }
+}
+
 fn data_dir() -> PathBuf {
     let root = std::env::var_os("SKILLPLAN_DATA")
         .map_or_else(|| PathBuf::from("../shared/data"), PathBuf::from);
@@ -348,6 +363,7 @@ fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
                 deep += usize::from(r.outcome.deep_tissue);
                 if let Some(f) = r.failure {
                     failures.push(format!("{seed}: {f}"));
+                    save_failure(&world.level, &r.trial, &format!("chain{g}_{blobs}_{seed}"));
                 }
             }
             println!(
@@ -411,6 +427,7 @@ fn tissue(n: u64, first: u64, cfg: &PlanConfig) {
         );
         if let Some(f) = r.failure {
             failures.push(format!("{seed} ({g} gates): {f}"));
+            save_failure(&world.level, &r.trial, &format!("tissue_{seed}"));
         }
     }
     println!(
@@ -492,14 +509,42 @@ fn lolo(cfg: &PlanConfig) {
 
 fn main() {
     let mut args: Vec<String> = std::env::args().collect();
-    // `--gate-retries K` anywhere: the planner's in-plan retries (tissue, chains, lolo).
+    // Planner settings anywhere on the line (tissue, chains, lolo): `--retries K`, `--gate-retries K`,
+    // `--beta B`, `--arcs A`, `--pass-arcs P`, `--samples N`, `--iterations N`.
     let mut cfg = PlanConfig::default();
-    if let Some(i) = args.iter().position(|a| a == "--gate-retries") {
-        cfg.gate_retries = args
+    let mut take = |flag: &str| -> Option<String> {
+        let i = args.iter().position(|a| a == flag)?;
+        let v = args
             .get(i + 1)
-            .and_then(|k| k.parse().ok())
-            .expect("--gate-retries K");
+            .cloned()
+            .unwrap_or_else(|| panic!("{flag} needs a value"));
         args.drain(i..i + 2);
+        Some(v)
+    };
+    let num = |v: String| -> f64 { v.parse().expect("a number") };
+    if let Some(v) = take("--gate-retries") {
+        cfg.gate_retries = num(v) as usize;
+    }
+    if let Some(v) = take("--retries") {
+        cfg.retries = num(v) as usize;
+    }
+    if let Some(v) = take("--beta") {
+        cfg.cem.beta = num(v);
+    }
+    if let Some(v) = take("--arcs") {
+        cfg.arcs = num(v) as usize;
+    }
+    if let Some(v) = take("--pass-arcs") {
+        cfg.pass_arcs = num(v) as usize;
+    }
+    if let Some(v) = take("--samples") {
+        cfg.cem.n_samples = num(v) as usize;
+    }
+    if let Some(v) = take("--max-rejections") {
+        cfg.cem.max_rejections = num(v) as usize;
+    }
+    if let Some(v) = take("--iterations") {
+        cfg.cem.n_iter = num(v) as usize;
     }
     match args.get(1).map(String::as_str) {
         Some("random") => random(
@@ -543,7 +588,8 @@ fn main() {
                 .map_or(16, |s| s.parse().expect("a number of seeds")),
         ),
         _ => eprintln!(
-            "usage: needle_experiments [--gate-retries K] random [N] | lolo | demo-seeds [N] | filter [N] | \
+            "usage: needle_experiments [--retries K] [--gate-retries K] [--beta B] [--arcs A] [--pass-arcs P] \
+                   [--samples N] [--iterations N] [--max-rejections N] random [N] | lolo | demo-seeds [N] | filter [N] | \
                    deltas [N] [FIRST] | chains [G,G,..] [N] [FIRST] | tissue [N] [FIRST]"
         ),
     }

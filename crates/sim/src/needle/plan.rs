@@ -205,10 +205,10 @@ impl<'w> ArcProblem<'w> {
         Self::retried(start, step, goal, cfg, deltas, 0)
     }
 
-    /// [`ArcProblem::new`] for retry `retry` of the action ([`PlanConfig::gate_retries`]): a
-    /// wider search, the first draws' spread `1 + retry / 2` times as large, with more arcs,
-    /// `(retry + 1) / 2` more (PASS: 1 more from the first retry on), for a different
-    /// optimum than the plans before.
+    /// [`ArcProblem::new`] for retry `retry` of the action ([`PlanConfig::gate_retries`]),
+    /// for a different optimum than the plans before: slower first draws (speed
+    /// `9 / (1 + retry / 2)` px a tick), their spread `1 + retry / 2` times as large, and
+    /// more arcs, `(retry + 1) / 2` more (PASS: 1 more from the first retry on).
     pub fn retried(
         start: Game<'w>,
         step: Step,
@@ -235,7 +235,10 @@ impl<'w> ArcProblem<'w> {
             None => [level.width + 20.0, n.y],
         };
         let dist = (target[0] - n.x).hypot(target[1] - n.y);
-        let speed = 9.0;
+        // Retries start slower too, for tighter turns at the same rotation (9, 6, 4.5 px a
+        // tick ...): crowded gates are missed at human speed, and a wider search around it
+        // finds the same optimum again.
+        let speed = 9.0 / (1.0 + 0.5 * retry as f64);
         let total = match step.action {
             Action::Pass => level.gates[step.next.unwrap_or(0)].width() / speed + 3.0,
             _ => dist / speed + 2.0,
@@ -524,6 +527,7 @@ fn plan_chain<'w>(
             cfg,
             deltas,
             stop_on_miss: !last_lap,
+            lap,
             world: std::marker::PhantomData,
         };
         let res = run_chain_with(
@@ -622,6 +626,9 @@ struct GateDriver<'a, 'w> {
     /// Stop the chain at a gate still missed after its retries (another lap follows)
     /// rather than go on.
     stop_on_miss: bool,
+    /// Which lap this is: a lap's first two actions (back to the missed gate, through it)
+    /// start as the retries after the last lap's would.
+    lap: usize,
     world: std::marker::PhantomData<&'w World>,
 }
 
@@ -638,7 +645,12 @@ impl<'w> ChainDriver for GateDriver<'_, 'w> {
         }
         let goal = self.steps.get(at.index + 1).copied().or(Some(self.done));
         let step = self.steps[at.index];
-        ArcProblem::retried(state.clone(), step, goal, self.cfg, self.deltas, at.retry)
+        let retry = if at.index < 2 {
+            at.retry + 2 * self.cfg.gate_retries * self.lap
+        } else {
+            at.retry
+        };
+        ArcProblem::retried(state.clone(), step, goal, self.cfg, self.deltas, retry)
             .map(Some)
             .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
     }
