@@ -547,3 +547,96 @@ fn an_arm_trial_is_logged_with_its_skills_and_costs() {
     );
     assert!(!p.exists());
 }
+
+/// A small log written by the `mcap` crate itself: channels `a` then `b`, one message on each
+/// (in that order), chunked or not, compressed or not.
+fn two_channel_log(chunks: bool, zstd: bool) -> Vec<u8> {
+    let mut w = mcap::WriteOptions::new()
+        .use_chunks(chunks)
+        .compression(zstd.then_some(mcap::Compression::Zstd))
+        .create(std::io::Cursor::new(Vec::new()))
+        .unwrap();
+    let meta = std::collections::BTreeMap::new();
+    for (seq, topic) in ["a", "b"].into_iter().enumerate() {
+        let id = w.add_channel(0, topic, "cdr", &meta).unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: seq as u32,
+            log_time: seq as u64,
+            publish_time: seq as u64,
+        };
+        w.write_to_known_channel(&header, &[0, 1, 0, 0, seq as u8])
+            .unwrap();
+        if chunks {
+            w.flush().unwrap(); // one chunk per channel and message
+        }
+    }
+    w.finish().unwrap();
+    w.into_inner().into_inner()
+}
+
+/// Every length a file declares is checked against what the file holds before anything is
+/// allocated: a huge string length in a channel record, a chunk declaring a huge uncompressed
+/// size, and a huge record length inside an uncompressed chunk are each a damage at the
+/// record that declares them (what precedes it is kept), never an allocation of that size
+/// (the `mcap` crate's own record parser reserves a string's declared length; a chunk's
+/// declared size used to reach an allocation of 1.3e18 bytes).
+#[test]
+fn declared_lengths_beyond_the_file_are_damage_not_allocations() {
+    // A string length: the second channel's topic claims 4 GiB.
+    let mut b = two_channel_log(false, false);
+    let chans: Vec<_> = records(&b).into_iter().filter(|r| r.1 == 0x04).collect();
+    assert!(
+        chans.len() >= 2,
+        "the data section and the summary list the channels"
+    );
+    let at = chans[1].0;
+    b[at + 9 + 4..at + 9 + 8].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
+    let log = Log::from_bytes(&b, "string.mcap").unwrap();
+    let d = log.damage.as_ref().expect("damage reported");
+    assert_eq!(d.offset, at as u64);
+    assert!(d.cause.contains("string"), "{}", d.cause);
+    assert_eq!((log.channels.len(), log.messages.len()), (1, 1));
+    assert_eq!(log.channels[0].topic, "a");
+
+    // A chunk's uncompressed size: the second chunk claims 2^60 bytes.
+    let mut b = two_channel_log(true, true);
+    let chunks: Vec<_> = records(&b).into_iter().filter(|r| r.1 == 0x06).collect();
+    assert_eq!(chunks.len(), 2);
+    let at = chunks[1].0;
+    b[at + 9 + 16..at + 9 + 24].copy_from_slice(&(1u64 << 60).to_le_bytes());
+    let log = Log::from_bytes(&b, "chunk.mcap").unwrap();
+    let d = log.damage.as_ref().expect("damage reported");
+    assert_eq!(d.offset, at as u64);
+    assert!(d.cause.contains("declares"), "{}", d.cause);
+    assert_eq!((log.channels.len(), log.messages.len()), (1, 1));
+    // The summary is intact: one message lost.
+    assert_eq!(d.messages_lost, Some(1));
+
+    // A record inside an uncompressed chunk (its CRC cleared, so nothing checks the bytes)
+    // claims 2^62 bytes.
+    let mut b = two_channel_log(true, false);
+    let chunks: Vec<_> = records(&b).into_iter().filter(|r| r.1 == 0x06).collect();
+    let at = chunks[1].0;
+    let body = at + 9;
+    b[body + 24..body + 28].copy_from_slice(&0u32.to_le_bytes());
+    // Chunk body: start, end, uncompressed size, CRC, compression "" (4), compressed size.
+    let first = body + 8 + 8 + 8 + 4 + 4 + 8;
+    assert_eq!(b[first], 0x04, "the chunk starts with its channel record");
+    b[first + 1..first + 9].copy_from_slice(&(1u64 << 62).to_le_bytes());
+    let log = Log::from_bytes(&b, "inner.mcap").unwrap();
+    let d = log.damage.as_ref().expect("damage reported");
+    assert_eq!(d.offset, at as u64);
+    assert!(d.cause.contains("corrupted chunk"), "{}", d.cause);
+    assert_eq!((log.channels.len(), log.messages.len()), (1, 1));
+
+    // The same damage in the first record: nothing to keep, an error naming the file.
+    let mut b = two_channel_log(false, false);
+    let at = records(&b).into_iter().find(|r| r.1 == 0x04).unwrap().0;
+    b[at + 9 + 4..at + 9 + 8].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
+    let e = Log::from_bytes(&b, "first.mcap").unwrap_err();
+    assert!(
+        e.to_string().contains("first.mcap") && e.to_string().contains("before any channel"),
+        "{e}"
+    );
+}

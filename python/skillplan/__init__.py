@@ -21,6 +21,14 @@ Notation
     trajectory parameters of the planner; ``pi(xi | v)`` its sampling distribution;
     ``l_j`` the log-weight of sample ``j``; ``alpha`` the step size; ``beta`` the goal weight.
 
+Arrays: every array argument is checked the same way, and refused with a ``ValueError``
+naming the argument. Any array-like of real numbers is taken (a numpy array of an int or
+float dtype in any memory layout, a list, a tuple) and becomes C-contiguous float64, as
+scikit-learn's ``check_array`` does; bools (except for gripper commands, which are bools),
+complex numbers, strings and objects are refused, as are NaN and infinite values, a wrong
+number of dimensions and a wrong size. The native module ``skillplan._native`` is
+stricter: it takes C-contiguous float64 numpy arrays only, copying nothing.
+
 Randomness: every random choice takes an int seed (``random_state``), ``None`` meaning 0;
 the same seed gives the same bits on any number of threads.
 """

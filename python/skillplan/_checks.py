@@ -1,14 +1,32 @@
-"""Argument checks shared by the estimators.
+"""Argument checks shared by the whole package.
 
 The native module takes C-contiguous float64 arrays of a fixed number of dimensions and
 plain non-negative integers; everything a user may pass is converted or refused here, with a
 ``ValueError`` that names the argument.
+
+Array arguments follow one policy (:func:`as_float_array`, :func:`as_bool_array`), as
+scikit-learn's ``check_array`` does for its estimators:
+
+- any array-like of real numbers is taken: a numpy array of an int, uint or float dtype in
+  any memory layout (a strided view such as ``a[:, ::2]``, a Fortran-ordered array), a list,
+  a tuple, nested sequences, an object with ``__array__``; it becomes a C-contiguous
+  float64 array, copied only when it is not one already;
+- bools, complex numbers, strings, objects and dates are refused, as are ragged sequences
+  (a bool argument, the gripper commands, takes bools only);
+- NaN and infinite values are refused;
+- a wrong number of dimensions or a wrong size is refused.
+
+Every refusal is a ``ValueError`` naming the argument. The native module itself is
+stricter: it takes C-contiguous float64 numpy arrays only and copies nothing, refusing
+anything else with a ``ValueError`` naming its argument; these functions make the arrays it
+takes.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+from typing import Optional, Tuple, Union
 
 import numpy as np
 
@@ -26,27 +44,114 @@ class NotFittedError(ValueError, AttributeError):
     """
 
 
-def as_float_array(x, what: str, ndim: int) -> np.ndarray:
-    """``x`` as a C-contiguous float64 array of exactly ``ndim`` dimensions."""
-    try:
-        arr = np.asarray(x, dtype=np.float64, order="C")
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{what} must be convertible to a float64 array: {e}") from e
-    if arr.ndim != ndim:
-        if ndim == 2:
-            hint = (
-                "; use X.reshape(-1, 1) for one feature or X.reshape(1, -1) for one sample"
-                if arr.ndim == 1
-                else ""
-            )
+def _describe(kind: str) -> str:
+    return {
+        "b": "bool",
+        "c": "complex",
+        "U": "str",
+        "S": "bytes",
+        "O": "object",
+        "M": "datetime",
+        "m": "timedelta",
+        "V": "structured",
+    }.get(kind, kind)
+
+
+def _ndim_text(ndim: Tuple[int, ...]) -> str:
+    return " or ".join(f"{n}-D" for n in ndim)
+
+
+def _check_ndim(arr: np.ndarray, what: str, ndim: Optional[Tuple[int, ...]]) -> None:
+    if ndim is None or arr.ndim in ndim:
+        return
+    if what == "X" and ndim == (2,):
+        hint = (
+            "; use X.reshape(-1, 1) for one feature or X.reshape(1, -1) for one sample"
+            if arr.ndim == 1
+            else ""
+        )
+        raise ValueError(
+            f"X must be a 2-D array of shape (n_samples, n_features), got a "
+            f"{arr.ndim}-D array of shape {arr.shape}{hint}"
+        )
+    raise ValueError(
+        f"{what} must be a {_ndim_text(ndim)} array, got a {arr.ndim}-D array of shape "
+        f"{arr.shape}"
+    )
+
+
+def _fmt(v: float) -> str:
+    # As the Rust core writes them, so that messages read the same from both sides.
+    if math.isnan(v):
+        return "NaN"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return repr(v)
+
+
+def check_finite(arr: np.ndarray, what: str) -> None:
+    """Refuses the first NaN or infinite entry of a float64 array, naming ``what`` and where
+    it is (the core's wording: ``X has a non-finite value (NaN) at row 4, column 1``)."""
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if not bad.size:
+        return
+    idx = tuple(int(i) for i in np.unravel_index(int(bad[0]), arr.shape))
+    if len(idx) == 1:
+        at = f"entry {idx[0]}"
+    elif len(idx) == 2:
+        at = f"row {idx[0]}, column {idx[1]}"
+    else:
+        at = f"index {list(idx)}"
+    raise ValueError(f"{what} has a non-finite value ({_fmt(float(arr[idx]))}) at {at}")
+
+
+def as_float_array(
+    x, what: str, ndim: Union[int, Tuple[int, ...], None], *, finite: bool = True
+) -> np.ndarray:
+    """``x`` as a C-contiguous float64 array of ``ndim`` dimensions (an int, a tuple of the
+    numbers allowed, or ``None`` when the caller checks the shape), by the policy of the
+    module docstring. ``finite=False`` leaves the finiteness to a later check whose message
+    names ``what`` in its own words (the native's or the core's)."""
+    dims = (ndim,) if isinstance(ndim, int) else None if ndim is None else tuple(ndim)
+    if isinstance(x, np.ndarray):
+        arr = x
+    else:
+        try:
+            arr = np.asarray(x)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{what} must be convertible to a float64 array: {e}") from e
+    if arr.dtype.kind not in "iuf":
+        if isinstance(x, np.ndarray):
             raise ValueError(
-                f"{what} must be a 2-D array of shape (n_samples, n_features), got a "
-                f"{arr.ndim}-D array of shape {arr.shape}{hint}"
+                f"{what} must be a float array (real numbers, taken as float64), got dtype "
+                f"{arr.dtype}"
             )
         raise ValueError(
-            f"{what} must be a {ndim}-D array, got a {arr.ndim}-D array of shape {arr.shape}"
+            f"{what} must be convertible to a float64 array: it holds "
+            f"{_describe(arr.dtype.kind)} values, not real numbers"
         )
+    _check_ndim(arr, what, dims)
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if finite:
+        check_finite(arr, what)
     return arr
+
+
+def as_bool_array(x, what: str, ndim: int = 1) -> np.ndarray:
+    """``x`` as a C-contiguous bool array of ``ndim`` dimensions: a numpy array of dtype bool
+    (any layout) or a sequence of bools."""
+    try:
+        arr = np.asarray(x)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{what} must be convertible to a bool array: {e}") from e
+    if arr.dtype.kind != "b":
+        raise ValueError(
+            f"{what} must be a bool array, got "
+            + (f"dtype {arr.dtype}" if isinstance(x, np.ndarray) else
+               f"{_describe(arr.dtype.kind)} values")
+        )
+    _check_ndim(arr, what, (ndim,))
+    return np.ascontiguousarray(arr)
 
 
 def check_int(value, what: str, minimum: int) -> int:

@@ -189,7 +189,12 @@ class GaussianMixture:
         """
         p = self._checked_params()
         X = as_float_array(X, "X", 2)
-        sw = None if sample_weight is None else as_float_array(sample_weight, "sample_weight", 1)
+        # The core checks the weights' values, naming sample_weight.
+        sw = (
+            None
+            if sample_weight is None
+            else as_float_array(sample_weight, "sample_weight", 1, finite=False)
+        )
         resp = None
         if resp_init is not None:
             resp = _check_resp(resp_init, X.shape[0], p["n_components"])
@@ -245,10 +250,11 @@ class GaussianMixture:
         GaussianMixture
             ``n_iter_`` is 0 and ``lower_bounds_`` is empty.
         """
+        # The native checks the values and sizes, naming the argument (and the component).
         native = _native.NativeGaussianMixture(
-            as_float_array(weights, "weights", 1),
-            as_float_array(means, "means", 2),
-            as_float_array(covariances, "covariances", 3),
+            as_float_array(weights, "weights", 1, finite=False),
+            as_float_array(means, "means", 2, finite=False),
+            as_float_array(covariances, "covariances", 3, finite=False),
         )
         return cls._from_native(native)
 

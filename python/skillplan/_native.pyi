@@ -1,9 +1,11 @@
 """Type stubs of the Rust extension ``skillplan._native``.
 
-Thin wrappers of the core crate: arrays must be C-contiguous float64 of the stated number
-of dimensions (the ``skillplan`` package converts user input before calling these). Core
-errors are raised as ``ValueError``; file errors as ``OSError`` (``FileNotFoundError`` for a
-missing file); a failure inside user code as ``RuntimeError``.
+Thin wrappers of the core crate. Array arguments (``_F64``) must be numpy arrays of dtype
+float64, C-contiguous, of the stated number of dimensions and sizes and (inputs) finite;
+anything else is refused with a ``ValueError`` naming the argument, never cast or copied
+(the ``skillplan`` package converts lists before calling these). Core errors are raised as
+``ValueError``; file errors as ``OSError`` (``FileNotFoundError`` for a missing file); a
+failure inside user code as ``RuntimeError``.
 """
 
 from os import PathLike
@@ -379,7 +381,7 @@ class NativeScene:
         """The table alone (the spec format's default table), no task."""
     @staticmethod
     def from_task(
-        task: "NativeTaskSpec", objects: List[Union[_F64, Tuple[float, float, float]]]
+        task: "NativeTaskSpec", poses: List[Union[_F64, Tuple[float, float, float]]]
     ) -> "NativeScene":
         """The scene of a task spec with each object (the spec's order) at a ``(4, 4)`` pose
         or resting on the table at ``(x, y, yaw)``."""
@@ -448,7 +450,7 @@ def plan_task(
     recordings: List[Any],
     seed: int,
     *,
-    objects: Optional[Any] = None,
+    scene: Optional[_F64] = None,
     n_samples: Optional[int] = None,
     n_iter: Optional[int] = None,
     alpha: Optional[float] = None,
@@ -463,7 +465,7 @@ def run_trial(
     recordings: List[Any],
     seed: int,
     *,
-    objects: Optional[np.ndarray] = None,
+    scene: Optional[_F64] = None,
     n_samples: Optional[int] = None,
     n_iter: Optional[int] = None,
     alpha: Optional[float] = None,
@@ -474,6 +476,7 @@ def run_trial(
     closed_loop: bool = True,
     trace: bool = False,
     start: str = "learned",
+    mcap: Optional[_Path] = None,
 ) -> Dict[str, Any]: ...
 def demonstration_recordings(task: NativeTaskSpec, n: int, seed: int) -> List[NativeRecording]: ...
 

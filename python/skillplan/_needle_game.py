@@ -14,7 +14,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _native
-from ._checks import check_flag, check_int
+from ._checks import as_float_array, check_flag, check_int
 
 __all__ = [
     "OUTCOME_FIELDS",
@@ -212,23 +212,27 @@ def _as_level(level: Union[Level, PathLike]) -> Level:
 
 
 def _as_rows(rows: Any, what: str = "trial") -> np.ndarray:
-    """``rows`` as a C-contiguous float64 ``(n, 6)`` array."""
-    try:
-        a = np.asarray(rows, dtype=np.float64, order="C")
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{what} must be convertible to a float64 array: {e}") from e
+    """``rows`` as a C-contiguous float64 ``(n, 6)`` array of finite values (the package's
+    array policy, ``skillplan._checks``), errors naming the argument ``what``."""
+    a = as_float_array(rows, what, None, finite=False)
     if a.ndim != 2 or a.shape[1] != 6:
         raise ValueError(
             f"{what} must have shape (n, 6) with columns {', '.join(TRIAL_COLUMNS)}; "
             f"got shape {a.shape}"
         )
+    bad = np.argwhere(~np.isfinite(a))
+    if bad.size:
+        i, j = (int(v) for v in bad[0])
+        raise ValueError(
+            f"{what} row {i}: column {j} ({TRIAL_COLUMNS[j]}) is not finite: {a[i, j]}"
+        )
     return a
 
 
-def _as_trial(trial: Any) -> np.ndarray:
+def _as_trial(trial: Any, what: str = "trial") -> np.ndarray:
     if isinstance(trial, (str, os.PathLike)):
         return load_trial(trial)
-    return _as_rows(trial)
+    return _as_rows(trial, what)
 
 
 def load_trial(path: PathLike) -> np.ndarray:
@@ -246,12 +250,12 @@ def save_trial(path: PathLike, rows: Any) -> None:
 
     ``t_ms`` must hold whole numbers and every value must be finite.
     """
-    _native.save_trial(os.fspath(path), _as_rows(rows))
+    _native.save_trial(os.fspath(path), _as_rows(rows, "rows"))
 
 
 def trial_to_text(rows: Any) -> str:
     """The text of the trial file for ``(n, 6)`` rows."""
-    return _native.trial_to_text(_as_rows(rows))
+    return _native.trial_to_text(_as_rows(rows, "rows"))
 
 
 def trial_level_of(path: PathLike) -> Optional[int]:
@@ -375,18 +379,19 @@ def demonstrate(
     lv = _as_level(level)
     seed = check_int(seed, "seed", 0)
     if start is not None:
-        s = tuple(float(v) for v in start)
-        if len(s) != 3 or not all(np.isfinite(s)):
+        s = as_float_array(start, "start", 1, finite=False)
+        if s.shape != (3,) or not np.all(np.isfinite(s)):
             raise ValueError(f"start must be 3 finite numbers (x, y, w), got {start!r}")
-        start = s
+        start = (float(s[0]), float(s[1]), float(s[2]))
     return _native.demonstrate(lv.native, seed, start=start)
 
 
-def _tip_path(t: Any) -> np.ndarray:
-    a = np.asarray(t, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] not in (2, 6):
+def _tip_path(t: Any, what: str) -> np.ndarray:
+    a = as_float_array(t, what, 2)
+    if a.shape[1] not in (2, 6):
         raise ValueError(
-            f"a trajectory must have shape (n, 6) (trial rows) or (n, 2) (tip x, y); got {a.shape}"
+            f"{what}: a trajectory must have shape (n, 6) (trial rows) or (n, 2) (tip x, y); "
+            f"got {a.shape}"
         )
     return a[:, 1:3] if a.shape[1] == 6 else a
 
@@ -427,7 +432,7 @@ def render(
     from matplotlib.patches import Polygon, Rectangle
 
     lv = _as_level(level)
-    paths = [_tip_path(t) for t in trajectories]
+    paths = [_tip_path(t, f"trajectories[{i}]") for i, t in enumerate(trajectories)]
     if labels is not None:
         labels = list(labels)
         if len(labels) != len(paths):

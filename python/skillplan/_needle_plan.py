@@ -14,7 +14,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _native
-from ._checks import check_flag, check_int
+from ._checks import as_float_array, check_flag, check_int
 from ._progress import progress_bar
 from ._skill import SkillLibrary
 from ._needle_game import (
@@ -249,14 +249,19 @@ def builtin_demonstrations(
 
 def _as_demos(demonstrations) -> List[Tuple[Any, List[np.ndarray]]]:
     out = []
-    for item in demonstrations:
+    for i, item in enumerate(demonstrations):
         try:
             level, trials = item
         except (TypeError, ValueError) as e:
             raise ValueError("demonstrations must be (level, [trial, ...]) pairs") from e
         if isinstance(trials, np.ndarray) and trials.ndim == 2:
             trials = [trials]
-        out.append((_as_level(level).native, [_as_trial(t) for t in trials]))
+        out.append(
+            (
+                _as_level(level).native,
+                [_as_trial(t, f"demonstrations[{i}] trial {j}") for j, t in enumerate(trials)],
+            )
+        )
     return out
 
 
@@ -373,11 +378,11 @@ def _as_start(level: Level, start) -> Tuple[float, float, float]:
         if start == "random":
             return random_start(level.width, level.height)
         raise ValueError(f"start must be (x, y, w), a trial, 'random' or None, got {start!r}")
-    a = np.asarray(start, dtype=np.float64)
+    a = as_float_array(start, "start", (1, 2), finite=False)
     if a.ndim == 2:
-        a = _as_rows(a, "start trial")
+        a = _as_rows(a, "start")
         if a.shape[0] == 0:
-            raise ValueError("the start trial has no rows")
+            raise ValueError("start: the trial has no rows")
         a = a[0, 1:4]
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ValueError(f"start must be 3 finite numbers (x, y, w), got {start!r}")

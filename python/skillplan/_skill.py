@@ -26,7 +26,7 @@ class Standardizer:
     Attributes
     ----------
     mean : ndarray, shape (n_features,)
-        Per-feature mean of the training data.
+        Per-feature mean of the training data (float64, finite: checked when made).
     scale : ndarray, shape (n_features,)
         Per-feature population standard deviation, or 1 for a feature that is constant in
         the training data.
@@ -34,6 +34,19 @@ class Standardizer:
 
     mean: np.ndarray
     scale: np.ndarray
+
+    def __post_init__(self) -> None:
+        # Checked when made (float64, finite, one value per feature); whether the scales are
+        # positive is the core's to say when a model is assembled from them.
+        mean = as_float_array(self.mean, "mean", 1)
+        scale = as_float_array(self.scale, "scale", 1)
+        if mean.shape != scale.shape:
+            raise ValueError(
+                f"mean and scale must have one entry per feature: mean has {mean.size}, "
+                f"scale has {scale.size}"
+            )
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "scale", scale)
 
     def transform(self, X) -> np.ndarray:
         """Standardises ``X``.
@@ -46,7 +59,12 @@ class Standardizer:
         -------
         Z : ndarray, shape (n_samples, n_features)
         """
-        return (as_float_array(X, "X", 2) - self.mean) / self.scale
+        X = as_float_array(X, "X", 2)
+        if X.shape[1] != self.mean.size:
+            raise ValueError(
+                f"X has {X.shape[1]} features, the standardizer {self.mean.size}"
+            )
+        return (X - self.mean) / self.scale
 
 
 def _check_init(init_params) -> str:
@@ -128,6 +146,11 @@ class SkillModel:
             raise ValueError(f"action must be a str, got {action!r}")
         names = _names(feature_names)
         X = as_float_array(X, "X", 2)
+        if X.shape[1] != len(names):
+            raise ValueError(
+                f"X: feature names against feature columns: expected {X.shape[1]}, got "
+                f"{len(names)}"
+            )
         kw = dict(
             max_iter=check_int(max_iter, "max_iter", 1),
             tol=check_nonneg_float(tol, "tol"),

@@ -50,8 +50,8 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Seque
 import numpy as np
 
 from . import _native
+from ._checks import as_bool_array, as_float_array, check_int, check_seed
 from ._checks import check_flag as _flag
-from ._checks import check_int, check_seed
 from ._progress import progress_bar
 
 __all__ = [
@@ -237,24 +237,28 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+# The natives check the sizes and the values, naming the same argument and the entry.
 def _vector(q: Any, what: str) -> np.ndarray:
-    try:
-        a = np.ascontiguousarray(q, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{what} must be convertible to a float64 array: {e}") from e
-    if a.ndim != 1:
-        raise ValueError(f"{what} must be a 1-D array of joint values, got shape {a.shape}")
-    return a
+    return as_float_array(q, what, 1, finite=False)
+
+
+def _fast_vector(q: Any, what: str) -> np.ndarray:
+    """As :func:`_vector`; a float64 C-contiguous array goes to Rust as it is (it checks the
+    same things, at a fraction of the cost: FK of one configuration takes a microsecond)."""
+    if type(q) is np.ndarray and q.dtype == np.float64 and q.flags.c_contiguous:
+        return q
+    return _vector(q, what)
 
 
 def _matrix(x: Any, what: str) -> np.ndarray:
-    try:
-        a = np.ascontiguousarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{what} must be convertible to a float64 array: {e}") from e
-    if a.ndim != 2:
-        raise ValueError(f"{what} must be a 2-D array, got shape {a.shape}")
-    return a
+    return as_float_array(x, what, 2, finite=False)
+
+
+def _point(p: Any, what: str = "point") -> Tuple[float, float, float]:
+    a = as_float_array(p, what, 1)
+    if a.shape != (3,):
+        raise ValueError(f"{what} must have 3 coordinates, got {a.size}")
+    return (float(a[0]), float(a[1]), float(a[2]))
 
 
 def _link(link: Any) -> Link:
@@ -422,43 +426,25 @@ class Robot:
         """Forward kinematics: poses of all links ``(n_links, 4, 4)``, or of ``link``
         ``(4, 4)``. With ``out`` (a C-contiguous float64 ``(n_links, 4, 4)`` array) the poses
         of all links are written into it and it is returned: nothing is allocated."""
+        q = _fast_vector(q, "q")
         if out is not None:
             if link is not None:
                 raise ValueError("out= fills the poses of all links; give no link")
             if not isinstance(out, np.ndarray):
                 raise ValueError("out must be a numpy array")
-            try:
-                self._native.fk_into(q, out)
-            except TypeError:
-                self._native.fk_into(_vector(q, "q"), out)
+            self._native.fk_into(q, out)
             return out
-        # Fast path: a float64 1-D array goes straight to Rust (which checks the length and
-        # finiteness); anything else is converted first.
-        try:
-            if link is None:
-                return self._native.fk(q)
-            if isinstance(link, str):
-                return self._native.fk_link(q, link)
-        except TypeError:
-            pass
-        q = _vector(q, "q")
         if link is None:
             return self._native.fk(q)
-        return self._native.fk_link(q, _link(link))
+        return self._native.fk_link(q, link if isinstance(link, str) else _link(link))
 
     def jacobian(self, q: Any, link: Link, point: Optional[Sequence[float]] = None) -> np.ndarray:
         """Geometric Jacobian ``(6, dof)`` of ``link``'s frame origin (or of ``point``, given
         in the link frame): rows 0-2 the linear velocity, rows 3-5 the angular velocity, both
         in the base frame, per unit of each ``q`` entry."""
-        if point is None and isinstance(link, str):
-            try:
-                return self._native.jacobian(q, link)
-            except TypeError:
-                pass
-        p = None if point is None else tuple(float(v) for v in point)
-        if p is not None and len(p) != 3:
-            raise ValueError(f"point must have 3 coordinates, got {len(p)}")
-        return self._native.jacobian(_vector(q, "q"), _link(link), p)
+        q = _fast_vector(q, "q")
+        p = None if point is None else _point(point)
+        return self._native.jacobian(q, link if isinstance(link, str) else _link(link), p)
 
     def ik(self, link: Link, target: Any, q0: Any = None, **config: Any) -> Dict[str, Any]:
         """Inverse kinematics: joint values that bring ``link`` (or ``config['point']`` of
@@ -488,10 +474,7 @@ class Robot:
             if key in config:
                 kw[key] = float(config[key])
         if "point" in config:
-            p = tuple(float(v) for v in config["point"])
-            if len(p) != 3:
-                raise ValueError(f"point must have 3 coordinates, got {len(p)}")
-            kw["point"] = p
+            kw["point"] = _point(config["point"])
         if "seed" in config:
             kw["seed"] = check_seed(config["seed"])
         t = _matrix(target, "target")
@@ -611,21 +594,16 @@ class Scene:
         return f"Scene({task}objects={self.object_names})"
 
 
-def _placement(name: str, value: Any) -> Any:
+def _placement(name: str, value: Any, what: str) -> Any:
     """One object's entry of :meth:`Scene.from_task`: a (4, 4) float64 pose or an ``(x, y,
-    yaw)`` tuple."""
-    try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"the pose of {name!r} must be a (4, 4) pose or (x, y, yaw), got {value!r}"
-        ) from None
+    yaw)`` tuple; the native checks the values (finite, a rigid transform)."""
+    a = as_float_array(value, what, None, finite=False)
     if a.shape == (4, 4):
-        return np.ascontiguousarray(a)
+        return a
     if a.shape == (3,):
         return tuple(float(v) for v in a)
     raise ValueError(
-        f"the pose of {name!r} must be a (4, 4) pose or (x, y, yaw), got shape {a.shape}"
+        f"{what}: the pose of {name!r} must be a (4, 4) pose or (x, y, yaw), got shape {a.shape}"
     )
 
 
@@ -652,22 +630,19 @@ def _placements(task: Task, poses: Any) -> List[Any]:
                 f"poses must give a pose for each object of {task.name!r} ({', '.join(names)}); "
                 + (f"missing {missing}" if missing else f"unknown {extra}")
             )
-        return [_placement(o, poses[o]) for o in names]
-    try:
-        a = np.asarray(poses, dtype=np.float64)
-    except (TypeError, ValueError):
-        a = None  # ragged: poses and placements mixed, one entry per object
-    if a is not None:
+        return [_placement(o, poses[o], f"poses[{o!r}]") for o in names]
+    if isinstance(poses, np.ndarray):
+        a = as_float_array(poses, "poses", (2, 3), finite=False)
         if a.shape not in ((n, 4, 4), (n, 3)):
             raise bad(f"shape {a.shape}")
-        return [_placement(o, v) for o, v in zip(names, a)]
+        return [_placement(o, v, f"poses[{i}]") for i, (o, v) in enumerate(zip(names, a))]
     try:
         entries = list(poses)
     except TypeError:
         raise bad(type(poses).__name__) from None
     if len(entries) != n:
         raise bad(f"{len(entries)} entries")
-    return [_placement(o, v) for o, v in zip(names, entries)]
+    return [_placement(o, v, f"poses[{i}]") for i, (o, v) in enumerate(zip(names, entries))]
 
 
 def _scene(scene: Optional[Scene]) -> Optional["_native.NativeScene"]:
@@ -714,6 +689,8 @@ def distance(
 
 
 def _gripper(gripper: Any, steps: int) -> List[bool]:
+    if isinstance(gripper, np.ndarray):
+        return as_bool_array(gripper, "gripper").tolist()
     if isinstance(gripper, str):
         gripper = [gripper] * steps
     out = []
@@ -753,10 +730,11 @@ def execute(
     each row (interpolated over ``substeps`` physics steps of ``dt / substeps``).
 
     ``gripper`` has one command per step: ``True``/``1``/``"close"`` or
-    ``False``/``0``/``"open"`` (or one string for all steps). The spec's gripper joints are
-    driven by these commands at the joints' velocity limit, not by the trajectory; an object
-    between the closing fingers (the spec's ``robot.gripper.fingers``) is grasped and follows
-    the end frame; mates of the spec's objects lock when within their lock distance and angle.
+    ``False``/``0``/``"open"`` (or one string for all steps; a numpy array of commands is a
+    bool array ``(steps,)``). The spec's gripper joints are driven by these commands at the
+    joints' velocity limit, not by the trajectory; an object between the closing fingers
+    (the spec's ``robot.gripper.fingers``) is grasped and follows the end frame; mates of the
+    spec's objects lock when within their lock distance and angle.
 
     The objects' shapes, masses, friction, damping, which are fixed and their mates, the
     grasping links and the grasp tolerance come from the task's spec, as do the failure
@@ -950,10 +928,7 @@ def _spec(task: Any) -> Task:
 
 
 def _float_array(x: Any, what: str, ndim: int, shape: str) -> np.ndarray:
-    a = np.asarray(x)
-    if a.dtype == np.bool_ or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
-        raise ValueError(f"{what} must be a float array of shape {shape}, got dtype {a.dtype}")
-    a = np.ascontiguousarray(a, dtype=np.float64)
+    a = as_float_array(x, what, None, finite=False)
     if a.ndim != ndim:
         raise ValueError(f"{what} must have shape {shape}, got shape {a.shape}")
     bad = np.argwhere(~np.isfinite(a))
@@ -1006,9 +981,7 @@ class Recording:
         qa = _float_array(q, "q", 2, "(n, dof)")
         if qa.shape[0] != n:
             raise ValueError(f"q has {qa.shape[0]} rows, time has {n} steps")
-        g = np.asarray(gripper)
-        if g.dtype != np.bool_:
-            raise ValueError(f"gripper must be a bool array of shape (n,) (True closed), got dtype {g.dtype}")
+        g = as_bool_array(gripper, "gripper")
         if g.shape != (n,):
             raise ValueError(f"gripper must have shape ({n},), got {g.shape}")
         obj = _float_array(objects, "objects", 4, "(n, n_objects, 4, 4)")
@@ -1021,9 +994,7 @@ class Recording:
             if isinstance(labels, str):
                 raise ValueError("labels must be a sequence of skill names, one per step")
             labels = [str(x) for x in labels]
-        native = _native.NativeRecording.from_arrays(
-            task.native, t, qa, [bool(x) for x in g], obj, labels
-        )
+        native = _native.NativeRecording.from_arrays(task.native, t, qa, g.tolist(), obj, labels)
         return cls(native, task)
 
     @classmethod
@@ -1188,7 +1159,7 @@ def plan(
     recs = _recordings(task, recordings)
     kw = _config(config)._native()
     return _native.plan_task(
-        task.native, lib, recs, _seed(seed, "seed"), objects=_scene_poses(task, scene), **kw
+        task.native, lib, recs, _seed(seed, "seed"), scene=_scene_poses(task, scene), **kw
     )
 
 
@@ -1385,11 +1356,13 @@ def _scene_poses(task: Task, scene: Any) -> Optional[np.ndarray]:
                 f"scene must give a pose for each object of {task.name!r} ({', '.join(task.objects)}); "
                 + (f"missing {missing}" if missing else f"unknown {extra}")
             )
-        scene = [scene[o] for o in task.objects]
-    try:
-        return np.ascontiguousarray(scene, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"scene must be object poses (n_objects, 4, 4): {e}") from None
+        poses = [as_float_array(scene[o], f"scene[{o!r}]", 2, finite=False) for o in task.objects]
+        for o, p in zip(task.objects, poses):
+            if p.shape != (4, 4):
+                raise ValueError(f"scene[{o!r}] must be a (4, 4) pose, got shape {p.shape}")
+        return np.stack(poses)
+    # The native checks the shape (n_objects, 4, 4) and each pose, naming scene[i].
+    return as_float_array(scene, "scene", 3, finite=False)
 
 
 def _trial(out: Dict[str, Any]) -> TrialResult:
@@ -1473,7 +1446,7 @@ def run(
         lib,
         recs,
         _seed(seed, "seed"),
-        objects=_scene_poses(task, scene),
+        scene=_scene_poses(task, scene),
         retries=_count(retries, "retries", 0),
         closed_loop=_flag(closed_loop, "closed_loop"),
         trace=_flag(trace, "trace") or mcap is not None,

@@ -43,6 +43,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from . import _native
+from ._checks import as_float_array
 from ._gmm import GaussianMixture
 from ._skill import SkillModel
 
@@ -255,6 +256,8 @@ def optimize(
     diag_initial, diag_decay : float
         Diagonal term ``lambda_t = diag_initial * diag_decay**t`` added each iteration,
         times ``param_scale**2`` per parameter.
+    param_scale : array-like, shape (d,), optional
+        Scale of each parameter (finite) in the diagonal term.
     max_rejections : int
         Rejections allowed over the action before :class:`InfeasibleError`.
     tol, patience : float, int
@@ -296,7 +299,7 @@ def optimize(
         diag_decay=float(diag_decay),
         param_scale=None
         if param_scale is None
-        else [float(v) for v in np.asarray(param_scale, dtype=np.float64).ravel()],
+        else as_float_array(param_scale, "param_scale", 1).tolist(),
         max_rejections=int(max_rejections),
         tol=None if tol is None else float(tol),
         patience=int(patience),
@@ -319,14 +322,15 @@ def optimize(
     else:
         if mean is None or cov is None:
             raise ValueError("give the initial surrogate: mean and cov, or mixture")
-        m = np.ascontiguousarray(np.asarray(mean, dtype=np.float64))
-        c = np.ascontiguousarray(np.asarray(cov, dtype=np.float64))
-        if m.ndim != 1 or m.size == 0:
+        m = as_float_array(mean, "mean", 1)
+        c = as_float_array(cov, "cov", 2)
+        if m.size == 0:
             raise ValueError(f"mean must be a non-empty 1-D array, got shape {m.shape}")
         if c.shape != (m.size, m.size):
-            raise ValueError(f"cov must have shape ({m.size}, {m.size}), got {c.shape}")
-        if not (np.all(np.isfinite(m)) and np.all(np.isfinite(c))):
-            raise ValueError("mean and cov must be finite")
+            raise ValueError(
+                f"cov must have shape ({m.size}, {m.size}) for a mean of length {m.size}, "
+                f"got {c.shape}"
+            )
         kwargs.update(mean=m, cov=c)
         dim = m.size
     raw = _native.cem_optimize(

@@ -49,6 +49,7 @@ from ._needle_game import (  # noqa: F401
     trial_to_text,
 )
 from ._needle_plan import (
+    DELTA_FEATURE_NAMES,
     ACTIONS,
     BAR_CONTACT,
     FEATURE_NAMES,
@@ -70,6 +71,7 @@ from ._needle_plan import (
 __all__ = [
     "ACTIONS",
     "BAR_CONTACT",
+    "DELTA_FEATURE_NAMES",
     "FEATURE_NAMES",
     "METHODS",
     "OUTCOME_FIELDS",

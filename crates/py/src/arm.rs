@@ -11,13 +11,15 @@
 //! - Jacobians are `(6, dof)`: linear velocity rows first, then angular, both in the base
 //!   frame;
 //! - `q` must be finite: a NaN or infinity is refused here with a `ValueError` naming the
-//!   entry (the kinematics functions do not check it).
+//!   entry (the kinematics functions do not check it);
+//! - array arguments are checked by [`crate::arrays::f64_array`]: float64 numpy arrays of
+//!   the stated dimensions, C-contiguous (a strided `q` is refused, not copied), each error
+//!   a `ValueError` naming the argument.
 //!
 //! Single FK / Jacobian calls keep the GIL (they take well under a microsecond, less than
 //! releasing it costs); batches, IK, collision queries, building the collider and execution
 //! release it. A panic (a bug) becomes `RuntimeError`.
 
-use std::borrow::Cow;
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
@@ -25,7 +27,7 @@ use nalgebra::{Isometry3, Matrix3, Matrix6xX, Rotation3, Translation3, UnitQuate
 use numpy::IntoPyArray;
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::prelude::*;
-use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{Ix1, Ix2, Ix3, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
@@ -38,6 +40,7 @@ use skillplan_sim::arm::{
 };
 
 use crate::arm_spec::PyTaskSpec;
+use crate::arrays;
 use crate::errors::{detached_sim, guarded, sim_to_py};
 
 fn shape_err(e: impl std::fmt::Display) -> PyErr {
@@ -73,16 +76,15 @@ fn link_of(robot: &Robot, link: &Bound<'_, PyAny>) -> PyResult<usize> {
     }
 }
 
-/// Borrows `q` (copies a strided one) and checks its length and that every entry is finite.
-fn q_of<'a>(
+/// The configuration argument `what`, checked: a float64 `(dof,)` array, every entry
+/// finite.
+fn q_of<'py>(
     robot: &Robot,
-    q: &'a PyReadonlyArray1<'_, f64>,
+    obj: &Bound<'py, PyAny>,
     what: &str,
-) -> PyResult<Cow<'a, [f64]>> {
-    let q = match q.as_slice() {
-        Ok(s) => Cow::Borrowed(s),
-        Err(_) => Cow::Owned(q.as_array().to_vec()),
-    };
+) -> PyResult<PyReadonlyArray1<'py, f64>> {
+    let arr = arrays::f64_array::<Ix1>(obj, what)?;
+    let q = arrays::slice1(&arr, what)?;
     if q.len() != robot.dof() {
         return Err(PyValueError::new_err(format!(
             "{what} must have {} entries (robot '{}': {}), got {}",
@@ -92,8 +94,8 @@ fn q_of<'a>(
             q.len()
         )));
     }
-    check_finite(&q, what, robot.dof())?;
-    Ok(q)
+    check_finite(q, what, robot.dof())?;
+    Ok(arr)
 }
 
 /// The first non-finite entry of a flat `(rows, d)` buffer as a `ValueError`.
@@ -112,8 +114,13 @@ fn check_finite(v: &[f64], what: &str, d: usize) -> PyResult<()> {
     Ok(())
 }
 
-/// Borrows a `(m, dof)` batch and checks its width and finiteness.
-fn qs_of<'a>(robot: &Robot, qs: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<&'a [f64]> {
+/// The batch argument `what`, checked: a float64 `(m, dof)` array, every entry finite.
+fn qs_of<'py>(
+    robot: &Robot,
+    obj: &Bound<'py, PyAny>,
+    what: &str,
+) -> PyResult<PyReadonlyArray2<'py, f64>> {
+    let qs = arrays::f64_array::<Ix2>(obj, what)?;
     let cols = qs.shape()[1];
     if cols != robot.dof() {
         return Err(PyValueError::new_err(format!(
@@ -124,11 +131,8 @@ fn qs_of<'a>(robot: &Robot, qs: &'a PyReadonlyArray2<'_, f64>, what: &str) -> Py
             qs.shape()
         )));
     }
-    let v = qs
-        .as_slice()
-        .map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))?;
-    check_finite(v, what, robot.dof().max(1))?;
-    Ok(v)
+    check_finite(arrays::slice(&qs, what)?, what, robot.dof().max(1))?;
+    Ok(qs)
 }
 
 /// Row-major 4x4 of an isometry.
@@ -402,13 +406,14 @@ impl PyRobot {
     fn fk<'py>(
         &self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let robot = &*self.inner;
-        let q = q_of(robot, &q, "q")?;
+        let q = q_of(robot, q, "q")?;
+        let q = arrays::slice1(&q, "q")?;
         let mut out = vec![Isometry3::identity(); robot.num_links()];
         guarded(|| {
-            fk_unchecked(robot, &q, &mut out);
+            fk_unchecked(robot, q, &mut out);
             Ok(())
         })?;
         poses_to_py(py, &out)
@@ -416,13 +421,11 @@ impl PyRobot {
 
     /// Poses of every link written into `out` `(n_links, 4, 4)`, C-contiguous float64: no
     /// allocation, like Pinocchio's `forwardKinematics` filling its `Data`.
-    fn fk_into(
-        &self,
-        q: PyReadonlyArray1<'_, f64>,
-        mut out: numpy::PyReadwriteArray3<'_, f64>,
-    ) -> PyResult<()> {
+    fn fk_into(&self, q: &Bound<'_, PyAny>, out: &Bound<'_, PyAny>) -> PyResult<()> {
         let robot = &*self.inner;
-        let q = q_of(robot, &q, "q")?;
+        let q = q_of(robot, q, "q")?;
+        let q = arrays::slice1(&q, "q")?;
+        let mut out = arrays::f64_array_mut::<Ix3>(out, "out")?;
         let n = robot.num_links();
         if out.shape() != [n, 4, 4] {
             return Err(PyValueError::new_err(format!(
@@ -432,10 +435,10 @@ impl PyRobot {
         }
         let dst = out
             .as_slice_mut()
-            .map_err(|_| PyValueError::new_err("out must be a C-contiguous float64 array"))?;
+            .map_err(|_| PyValueError::new_err("out must be a C-contiguous array"))?;
         let mut poses = vec![Isometry3::identity(); n];
         guarded(|| {
-            fk_unchecked(robot, &q, &mut poses);
+            fk_unchecked(robot, q, &mut poses);
             Ok(())
         })?;
         for (chunk, p) in dst.chunks_exact_mut(16).zip(&poses) {
@@ -448,13 +451,14 @@ impl PyRobot {
     fn fk_link<'py>(
         &self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'py, PyAny>,
         link: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let robot = &*self.inner;
-        let q = q_of(robot, &q, "q")?;
+        let q = q_of(robot, q, "q")?;
+        let q = arrays::slice1(&q, "q")?;
         let link = link_of(robot, link)?;
-        let pose = guarded_sim(|| fk_link(robot, &q, link))?;
+        let pose = guarded_sim(|| fk_link(robot, q, link))?;
         pose_to_py(py, &pose)
     }
 
@@ -464,12 +468,13 @@ impl PyRobot {
     fn jacobian<'py>(
         &self,
         py: Python<'py>,
-        q: PyReadonlyArray1<'_, f64>,
+        q: &Bound<'py, PyAny>,
         link: &Bound<'_, PyAny>,
         point: Option<[f64; 3]>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let robot = &*self.inner;
-        let q = q_of(robot, &q, "q")?;
+        let q = q_of(robot, q, "q")?;
+        let q = arrays::slice1(&q, "q")?;
         let link = link_of(robot, link)?;
         let p = point.unwrap_or([0.0; 3]);
         if !p.iter().all(|v| v.is_finite()) {
@@ -478,7 +483,7 @@ impl PyRobot {
             )));
         }
         let mut j = Matrix6xX::zeros(robot.dof());
-        guarded_sim(|| jacobian_at(robot, &q, link, &Vector3::from(p), &mut j))?;
+        guarded_sim(|| jacobian_at(robot, q, link, &Vector3::from(p), &mut j))?;
         jacobian_to_py(py, &j)
     }
 
@@ -492,8 +497,8 @@ impl PyRobot {
         &self,
         py: Python<'py>,
         link: &Bound<'_, PyAny>,
-        target: PyReadonlyArray2<'_, f64>,
-        q0: Option<PyReadonlyArray1<'_, f64>>,
+        target: &Bound<'_, PyAny>,
+        q0: Option<&Bound<'_, PyAny>>,
         max_iterations: Option<usize>,
         restarts: Option<usize>,
         position_tolerance: Option<f64>,
@@ -506,9 +511,9 @@ impl PyRobot {
     ) -> PyResult<Bound<'py, PyDict>> {
         let robot = self.inner.clone();
         let link = link_of(&robot, link)?;
-        let target = pose_from_py(&target, "target")?;
-        let q0: Vec<f64> = match &q0 {
-            Some(q) => q_of(&robot, q, "q0")?.to_vec(),
+        let target = pose_from_py(&arrays::f64_array::<Ix2>(target, "target")?, "target")?;
+        let q0: Vec<f64> = match q0 {
+            Some(q) => q_of(&robot, q, "q0")?.as_array().to_vec(),
             None => robot.q_mid(),
         };
         let mut c = IkConfig::default();
@@ -570,13 +575,14 @@ impl PyRobot {
     fn fk_batch<'py>(
         &self,
         py: Python<'py>,
-        qs: PyReadonlyArray2<'_, f64>,
+        qs: &Bound<'py, PyAny>,
         link: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let robot = &*self.inner;
+        let qs = qs_of(robot, qs, "qs")?;
         let link = link_of(robot, link)?;
         let m = qs.shape()[0];
-        let flat = qs_of(robot, &qs, "qs")?;
+        let flat = arrays::slice(&qs, "qs")?;
         if m == 0 {
             return poses_to_py(py, &[]);
         }
@@ -614,12 +620,26 @@ fn finite3(v: [f64; 3], what: &str) -> PyResult<[f64; 3]> {
     }
 }
 
-/// One object's place in [`PyScene::from_task`]: a `(4, 4)` pose, or `(x, y, yaw)` resting
-/// upright on the table ([`TaskModel::resting`]).
-#[derive(FromPyObject)]
-enum Placed<'py> {
-    Pose(PyReadonlyArray2<'py, f64>),
-    Resting((f64, f64, f64)),
+/// Entry `i` of [`PyScene::from_task`]'s `poses` for `model`'s object `i`: a `(4, 4)` pose
+/// (a numpy array), or `(x, y, yaw)` resting upright on the table ([`TaskModel::resting`]).
+fn placed(model: &TaskModel, i: usize, p: &Bound<'_, PyAny>) -> PyResult<Isometry3<f64>> {
+    let name = &model.objects()[i].name;
+    if p.cast::<numpy::PyUntypedArray>().is_ok() {
+        let a = arrays::f64_array::<Ix2>(p, &format!("poses[{i}]"))?;
+        return pose_from_py(&a, &format!("poses[{i}]: the pose of '{name}'"));
+    }
+    let (x, y, yaw): (f64, f64, f64) = p.extract().map_err(|_| {
+        PyValueError::new_err(format!(
+            "poses[{i}]: the pose of '{name}' must be a (4, 4) float64 array or (x, y, yaw), \
+             got {}",
+            p.repr().map(|r| r.to_string()).unwrap_or_default()
+        ))
+    })?;
+    let v = finite3(
+        [x, y, yaw],
+        &format!("poses[{i}]: the placement of '{name}'"),
+    )?;
+    Ok(model.resting(i, v[0], v[1], v[2]))
 }
 
 /// Where a scene's objects come from: nowhere (the table alone, `Scene.empty()`), or a task
@@ -699,33 +719,24 @@ impl PyScene {
     }
 
     /// The scene of `task` (its table and objects, their shapes, physics and mates from the
-    /// spec) with each object, in the spec's order, at a `(4, 4)` pose or resting upright on
-    /// the table at `(x, y, yaw)`.
+    /// spec) with each object, in the spec's order, at a `(4, 4)` pose (a float64 array) or
+    /// resting upright on the table at `(x, y, yaw)`.
     #[staticmethod]
-    fn from_task(task: &PyTaskSpec, objects: Vec<Placed<'_>>) -> PyResult<Self> {
+    fn from_task(task: &PyTaskSpec, poses: Vec<Bound<'_, PyAny>>) -> PyResult<Self> {
         let model = crate::arm_recording::compile(task)?;
         let n = model.objects().len();
-        if objects.len() != n {
+        if poses.len() != n {
             return Err(PyValueError::new_err(format!(
                 "poses must be ({n}, 4, 4) poses or ({n}, 3) (x, y, yaw) placements (the \
                  task's objects: {}), got {} object(s)",
                 object_names(&model),
-                objects.len()
+                poses.len()
             )));
         }
-        let poses = objects
+        let poses = poses
             .iter()
             .enumerate()
-            .map(|(i, p)| {
-                let name = &model.objects()[i].name;
-                match p {
-                    Placed::Pose(a) => pose_from_py(a, &format!("the pose of '{name}'")),
-                    Placed::Resting((x, y, yaw)) => {
-                        let v = finite3([*x, *y, *yaw], &format!("the placement of '{name}'"))?;
-                        Ok(model.resting(i, v[0], v[1], v[2]))
-                    }
-                }
-            })
+            .map(|(i, p)| placed(&model, i, p))
             .collect::<PyResult<Vec<_>>>()?;
         Self::of_task(model, poses)
     }
@@ -812,15 +823,16 @@ fn body_name(robot: &Robot, scene: Option<&PyScene>, b: Body) -> (&'static str, 
 pub(crate) fn in_collision(
     py: Python<'_>,
     robot: &PyRobot,
-    q: PyReadonlyArray1<'_, f64>,
+    q: &Bound<'_, PyAny>,
     scene: Option<&PyScene>,
 ) -> PyResult<bool> {
     let collider = robot.collider(py)?;
     let r = &*robot.inner;
-    let q = q_of(r, &q, "q")?;
+    let q = q_of(r, q, "q")?;
+    let q = arrays::slice1(&q, "q")?;
     let s = scene.map(|s| &s.scene);
     detached_sim(py, || {
-        let poses = poses_at(r, &q);
+        let poses = poses_at(r, q);
         Ok(match s {
             Some(s) => collider.in_collision(&poses, s),
             None => collider.in_self_collision(&poses),
@@ -835,14 +847,15 @@ pub(crate) fn in_collision(
 pub(crate) fn colliding_pairs(
     py: Python<'_>,
     robot: &PyRobot,
-    q: PyReadonlyArray1<'_, f64>,
+    q: &Bound<'_, PyAny>,
     scene: Option<&PyScene>,
 ) -> PyResult<Vec<(String, String, &'static str)>> {
     let collider = robot.collider(py)?;
     let r = &*robot.inner;
-    let q = q_of(r, &q, "q")?;
+    let q = q_of(r, q, "q")?;
+    let q = arrays::slice1(&q, "q")?;
     let s = scene_or_empty(scene);
-    let pairs = detached_sim(py, || Ok(collider.colliding_pairs(&poses_at(r, &q), &s)))?;
+    let pairs = detached_sim(py, || Ok(collider.colliding_pairs(&poses_at(r, q), &s)))?;
     Ok(pairs
         .into_iter()
         .map(|(l, b)| {
@@ -882,13 +895,14 @@ fn pair_to_py<'py>(
 pub(crate) fn distance<'py>(
     py: Python<'py>,
     robot: &PyRobot,
-    q: PyReadonlyArray1<'_, f64>,
+    q: &Bound<'_, PyAny>,
     scene: Option<&PyScene>,
     which: &str,
 ) -> PyResult<(f64, Bound<'py, PyDict>)> {
     let collider = robot.collider(py)?;
     let r = &*robot.inner;
-    let q = q_of(r, &q, "q")?;
+    let q = q_of(r, q, "q")?;
+    let q = arrays::slice1(&q, "q")?;
     let s = scene_or_empty(scene);
     let which = match which {
         "all" => 0,
@@ -901,7 +915,7 @@ pub(crate) fn distance<'py>(
         }
     };
     let (d, pair) = detached_sim(py, || {
-        let poses = poses_at(r, &q);
+        let poses = poses_at(r, q);
         Ok(match which {
             0 => collider.min_distance(&poses, &s),
             1 => collider.min_scene_distance(&poses, &s),
@@ -922,7 +936,7 @@ pub(crate) fn execute<'py>(
     py: Python<'py>,
     robot: &PyRobot,
     scene: &PyScene,
-    trajectory: PyReadonlyArray2<'_, f64>,
+    trajectory: &Bound<'_, PyAny>,
     close: Vec<bool>,
     dt: f64,
     substeps: Option<usize>,
@@ -933,8 +947,9 @@ pub(crate) fn execute<'py>(
     release_grace_steps: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let r = &*robot.inner;
+    let trajectory = qs_of(r, trajectory, "trajectory")?;
     let steps = trajectory.shape()[0];
-    let q = qs_of(r, &trajectory, "trajectory")?;
+    let q = arrays::slice(&trajectory, "trajectory")?;
     if close.len() != steps {
         return Err(PyValueError::new_err(format!(
             "gripper must have one command per trajectory step ({steps}), got {}",

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use numpy::ndarray::{Array1, Array2, Array3, Array4, s};
 use numpy::prelude::*;
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray4};
+use numpy::{Ix1, Ix2, Ix3, Ix4};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -22,6 +22,7 @@ use skillplan_sim::record::ros::{self, RosWriteOptions};
 
 use crate::arm::{homogeneous, pose_from_view};
 use crate::arm_spec::PyTaskSpec;
+use crate::arrays;
 use crate::errors::{detached_sim, sim_to_py};
 use crate::skill::PySkillLibrary;
 
@@ -51,15 +52,32 @@ impl PyRecording {
     fn from_arrays(
         py: Python<'_>,
         task: &PyTaskSpec,
-        time: PyReadonlyArray1<'_, f64>,
-        q: PyReadonlyArray2<'_, f64>,
+        time: &Bound<'_, PyAny>,
+        q: &Bound<'_, PyAny>,
         gripper: Vec<bool>,
-        objects: PyReadonlyArray4<'_, f64>,
+        objects: &Bound<'_, PyAny>,
         labels: Option<Vec<String>>,
     ) -> PyResult<Self> {
+        // The simulator checks the values and the lengths, naming the field and the step.
+        let time = arrays::f64_array::<Ix1>(time, "time")?;
+        let q = arrays::f64_array::<Ix2>(q, "q")?;
+        let objects = arrays::f64_array::<Ix4>(objects, "objects")?;
         let model = compile(task)?;
+        if objects.shape()[1] != model.objects().len() {
+            return Err(PyValueError::new_err(format!(
+                "objects must have shape (n, {}, 4, 4) (objects {}), got {:?}",
+                model.objects().len(),
+                model
+                    .objects()
+                    .iter()
+                    .map(|o| o.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                objects.shape()
+            )));
+        }
         let time = time.as_array().to_vec();
-        let q: Vec<f64> = q.as_array().iter().copied().collect();
+        let q: Vec<f64> = arrays::slice(&q, "q")?.to_vec();
         let gripper: Vec<Gripper> = gripper
             .into_iter()
             .map(|c| if c { Gripper::Close } else { Gripper::Open })
@@ -291,7 +309,7 @@ fn recordings_of(model: &TaskModel, recordings: &Bound<'_, PyList>) -> PyResult<
 /// `{"task", "seed", "completed", "failure", "skills": [{"name", "goal", "costs", "q" (n, dof),
 /// "gripper" (n,) bool, "ee" (n, 4, 4), "held", "done"}]}`.
 #[pyfunction]
-#[pyo3(signature = (task, library, recordings, seed, *, objects=None, n_samples=None,
+#[pyo3(signature = (task, library, recordings, seed, *, scene=None, n_samples=None,
     n_iter=None, alpha=None, beta=None, plan_seed=0, effects=true, start="learned"))]
 #[allow(clippy::too_many_arguments)]
 fn plan_task<'py>(
@@ -300,7 +318,7 @@ fn plan_task<'py>(
     library: &PySkillLibrary,
     recordings: &Bound<'py, PyList>,
     seed: u64,
-    objects: Option<numpy::PyReadonlyArray3<'_, f64>>,
+    scene: Option<&Bound<'py, PyAny>>,
     n_samples: Option<usize>,
     n_iter: Option<usize>,
     alpha: Option<f64>,
@@ -312,7 +330,7 @@ fn plan_task<'py>(
     use skillplan_sim::arm::collision::RobotCollider;
     let model = compile(task)?;
     let recs = recordings_of(&model, recordings)?;
-    let scene = scene_of(&model, objects)?;
+    let scene = scene_of(&model, scene)?;
     let cfg = plan_config(n_samples, n_iter, alpha, beta, plan_seed, effects, start)?;
     let lib = library.inner.clone();
     let run = detached_sim(py, || {
@@ -382,15 +400,17 @@ fn plan_task<'py>(
     Ok(out)
 }
 
-/// A caller's object poses `(n_objects, 4, 4)` for `model`'s task, checked, or `None`.
+/// A caller's object poses `scene` `(n_objects, 4, 4)` for `model`'s task, checked, or
+/// `None`.
 fn scene_of(
     model: &TaskModel,
-    objects: Option<numpy::PyReadonlyArray3<'_, f64>>,
+    scene: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Option<Vec<nalgebra::Isometry3<f64>>>> {
     let n_obj = model.objects().len();
-    Ok(match objects {
+    Ok(match scene {
         None => None,
         Some(a) => {
+            let a = arrays::f64_array::<Ix3>(a, "scene")?;
             let a = a.as_array();
             if a.shape() != [n_obj, 4, 4] {
                 return Err(PyValueError::new_err(format!(
@@ -414,13 +434,13 @@ fn scene_of(
 }
 
 /// [`run_trial`](skillplan_sim::arm::world::run::run_trial): one trial of `task` on the
-/// random scene of `seed` (or on `objects`, `(n_objects, 4, 4)`), each skill planned with
+/// random scene of `seed` (or on `scene`, `(n_objects, 4, 4)`), each skill planned with
 /// `library` from where the physics left the previous one, run in rapier (GIL released).
 /// With `mcap`, the trial is written there ([`ros::save_trial`]: the recording, `/scene`, the
 /// planner costs on `/planner/iteration`). Returns plain data; `skillplan.arm.run` makes it
 /// typed.
 #[pyfunction]
-#[pyo3(signature = (task, library, recordings, seed, *, objects=None, n_samples=None,
+#[pyo3(signature = (task, library, recordings, seed, *, scene=None, n_samples=None,
     n_iter=None, alpha=None, beta=None, plan_seed=0, effects=true, retries=0,
     closed_loop=true, trace=false, start="learned", mcap=None))]
 #[allow(clippy::too_many_arguments)]
@@ -430,7 +450,7 @@ fn run_trial<'py>(
     library: &PySkillLibrary,
     recordings: &Bound<'py, PyList>,
     seed: u64,
-    objects: Option<numpy::PyReadonlyArray3<'_, f64>>,
+    scene: Option<&Bound<'py, PyAny>>,
     n_samples: Option<usize>,
     n_iter: Option<usize>,
     alpha: Option<f64>,
@@ -448,7 +468,7 @@ fn run_trial<'py>(
     let model = compile(task)?;
     let recs = recordings_of(&model, recordings)?;
     let n_obj = model.objects().len();
-    let scene = scene_of(&model, objects)?;
+    let scene = scene_of(&model, scene)?;
     let mut cfg = RunConfig {
         plan: plan_config(n_samples, n_iter, alpha, beta, plan_seed, effects, start)?,
         retries,

@@ -1,28 +1,138 @@
-//! numpy <-> core conversions. No numerics here: shapes and copies only.
+//! numpy <-> core conversions and the checks every array argument passes. No numerics here:
+//! shapes, checks and copies only.
+//!
+//! An array argument is taken as `&Bound<PyAny>` and checked by [`f64_array`] (or
+//! [`f64_array_mut`] for an output buffer) rather than extracted as a `PyReadonlyArray`:
+//! pyo3's extraction raises `TypeError` without the argument's name, while these raise
+//! `ValueError` naming it. The policy: a numpy array (nothing else) of dtype float64 in
+//! native byte order, of the expected number of dimensions and C-contiguous; nothing is
+//! cast or copied behind the caller's back. Finiteness is checked by [`finite`] (or by the
+//! core, where its message names the argument) and sizes by each caller, which knows them.
 
 use nalgebra::{DMatrix, DVector};
-use numpy::ndarray::{Array2, Array3};
+use numpy::ndarray::{Array2, Array3, Dimension};
 use numpy::prelude::*;
-use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use numpy::{
+    PyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray, PyReadonlyArray1, PyReadonlyArray2,
+    PyReadonlyArray3, PyReadwriteArray, PyUntypedArray,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use skillplan_core::gmm::Rows;
 
 use crate::errors::IntoPy;
 
-/// Borrows a C-contiguous `(n_samples, n_features)` array as core rows.
-pub(crate) fn rows<'a>(a: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Rows<'a>> {
-    let d = a.shape()[1];
-    let data = a
-        .as_slice()
-        .map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))?;
-    Rows::new(data, d).py_err()
+/// The dtype, dimension and layout checks shared by [`f64_array`] and [`f64_array_mut`].
+fn checked<'a, 'py, D: Dimension>(
+    obj: &'a Bound<'py, PyAny>,
+    what: &str,
+) -> PyResult<&'a Bound<'py, PyArray<f64, D>>> {
+    let py = obj.py();
+    let arr = obj.cast::<PyUntypedArray>().map_err(|_| {
+        let ty = obj
+            .get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_else(|_| "?".into());
+        PyValueError::new_err(format!(
+            "{what} must be a numpy array of dtype float64, got {ty}"
+        ))
+    })?;
+    let dt = arr.dtype();
+    if !dt.is_equiv_to(&numpy::dtype::<f64>(py)) {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be a float array (dtype float64), got dtype {dt}"
+        )));
+    }
+    if let Some(n) = D::NDIM.filter(|&n| n != arr.ndim()) {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be a {n}-D array, got a {}-D array of shape {:?}",
+            arr.ndim(),
+            arr.shape()
+        )));
+    }
+    if !arr.is_c_contiguous() {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be a C-contiguous array (a strided view such as a[:, ::2] or a \
+             Fortran-ordered array is not; numpy.ascontiguousarray copies one)"
+        )));
+    }
+    obj.cast::<PyArray<f64, D>>()
+        .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
 }
 
-/// Borrows a contiguous 1-D array.
-pub(crate) fn slice1<'a>(a: &'a PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<&'a [f64]> {
+/// `obj` as a float64 array of `D`'s dimensions, checked as the module docs say.
+pub(crate) fn f64_array<'py, D: Dimension>(
+    obj: &Bound<'py, PyAny>,
+    what: &str,
+) -> PyResult<PyReadonlyArray<'py, f64, D>> {
+    checked::<D>(obj, what)?
+        .try_readonly()
+        .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
+}
+
+/// `obj` as a writeable float64 output buffer of `D`'s dimensions (its values are not read,
+/// so they need not be finite).
+pub(crate) fn f64_array_mut<'py, D: Dimension>(
+    obj: &Bound<'py, PyAny>,
+    what: &str,
+) -> PyResult<PyReadwriteArray<'py, f64, D>> {
+    checked::<D>(obj, what)?
+        .try_readwrite()
+        .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
+}
+
+/// An optional array argument: `None` stays `None`.
+pub(crate) fn f64_array_opt<'py, D: Dimension>(
+    obj: Option<&Bound<'py, PyAny>>,
+    what: &str,
+) -> PyResult<Option<PyReadonlyArray<'py, f64, D>>> {
+    obj.map(|o| f64_array(o, what)).transpose()
+}
+
+/// Fails on the first NaN or infinite entry, naming `what` and where it is (the core's
+/// wording: `X has a non-finite value (NaN) at row 4, column 1`).
+pub(crate) fn finite<D: Dimension>(a: &PyReadonlyArray<'_, f64, D>, what: &str) -> PyResult<()> {
+    let v = a.as_array();
+    let Some((k, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) else {
+        return Ok(());
+    };
+    // The logical (row-major) index of the k-th element.
+    let mut idx = vec![0; v.ndim()];
+    let mut rest = k;
+    for (i, &n) in v.shape().iter().enumerate().rev() {
+        idx[i] = rest % n;
+        rest /= n;
+    }
+    let at = match idx.as_slice() {
+        [i] => format!("entry {i}"),
+        [r, c] => format!("row {r}, column {c}"),
+        more => format!("index {more:?}"),
+    };
+    Err(PyValueError::new_err(format!(
+        "{what} has a non-finite value ({x}) at {at}"
+    )))
+}
+
+/// Borrows a checked `(n_samples, n_features)` array as core rows, refusing NaN and inf.
+pub(crate) fn rows<'a>(a: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Rows<'a>> {
+    finite(a, what)?;
+    let d = a.shape()[1];
+    Rows::new(slice(a, what)?, d).py_err()
+}
+
+/// The values of a checked (hence C-contiguous) array, in order.
+pub(crate) fn slice<'a, D: Dimension>(
+    a: &'a PyReadonlyArray<'_, f64, D>,
+    what: &str,
+) -> PyResult<&'a [f64]> {
     a.as_slice()
-        .map_err(|_| PyValueError::new_err(format!("{what} must be a contiguous array")))
+        .map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))
+}
+
+/// Borrows a checked 1-D array.
+pub(crate) fn slice1<'a>(a: &'a PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<&'a [f64]> {
+    slice(a, what)
 }
 
 /// Copies a 2-D array into an nalgebra matrix of the same shape.

@@ -7,7 +7,7 @@
 //! module only converts; the planner is the core's [`optimize_with`].
 
 use nalgebra::{DMatrix, DVector};
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{Ix1, Ix2, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -101,14 +101,18 @@ pub(crate) fn cem_optimize<'py>(
     evaluate: Bound<'py, PyAny>,
     dim: usize,
     config: &str,
-    mean: Option<PyReadonlyArray1<'py, f64>>,
-    cov: Option<PyReadonlyArray2<'py, f64>>,
+    mean: Option<&Bound<'py, PyAny>>,
+    cov: Option<&Bound<'py, PyAny>>,
     mixture: Option<PyRef<'py, PyGaussianMixture>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let config: CemConfig = serde_json::from_str(config)
         .map_err(|e| PyValueError::new_err(format!("planner settings: {e}")))?;
+    let mean = arrays::f64_array_opt::<Ix1>(mean, "mean")?;
+    let cov = arrays::f64_array_opt::<Ix2>(cov, "cov")?;
     let init = match (mean, cov, mixture) {
         (Some(m), Some(c), None) => {
+            arrays::finite(&m, "mean")?;
+            arrays::finite(&c, "cov")?;
             let m = DVector::from_column_slice(arrays::slice1(&m, "mean")?);
             let c = arrays::matrix(&c);
             if c.shape() != (m.len(), m.len()) {

@@ -104,6 +104,16 @@ pub(crate) fn guarded<T>(f: impl FnOnce() -> skillplan_core::Result<T>) -> PyRes
         .py_err()
 }
 
+/// `e` with `what: ` before its message when it is a plain `ValueError`: a core error about
+/// the one array argument `what` of a call (a feature count, an empty array) then names it.
+pub(crate) fn about(py: Python<'_>, what: &str, e: PyErr) -> PyErr {
+    if e.get_type(py).is(py.get_type::<PyValueError>()) {
+        PyValueError::new_err(format!("{what}: {}", e.value(py)))
+    } else {
+        e
+    }
+}
+
 fn panic_to_py(payload: Box<dyn std::any::Any + Send>) -> PyErr {
     let what = payload
         .downcast_ref::<&str>()

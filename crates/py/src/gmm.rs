@@ -2,14 +2,15 @@
 
 use std::path::PathBuf;
 
-use numpy::IntoPyArray;
-use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use numpy::prelude::*;
+use numpy::{Ix1, Ix2, Ix3, PyArray1, PyArray2, PyArray3};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use skillplan_core::Error;
 use skillplan_core::gmm::{GaussianMixture, GmmConfig, Init};
 
 use crate::arrays;
-use crate::errors::{detached, guarded};
+use crate::errors::{about, detached, guarded};
 
 /// A fitted full-covariance Gaussian mixture (immutable).
 #[pyclass(module = "skillplan._native", name = "NativeGaussianMixture", frozen)]
@@ -58,12 +59,42 @@ pub(crate) fn init_method(name: &str) -> PyResult<Init> {
 #[pymethods]
 impl PyGaussianMixture {
     /// A mixture from its parameters: weights `(k,)`, means `(k, d)`, covariances `(k, d, d)`.
+    /// The core checks the values and the numbers of components, naming the argument; the
+    /// finiteness of means and covariances and their agreement on `d` are checked here, so
+    /// that those errors name theirs too.
     #[new]
     fn new(
-        weights: PyReadonlyArray1<'_, f64>,
-        means: PyReadonlyArray2<'_, f64>,
-        covariances: PyReadonlyArray3<'_, f64>,
+        weights: &Bound<'_, PyAny>,
+        means: &Bound<'_, PyAny>,
+        covariances: &Bound<'_, PyAny>,
     ) -> PyResult<Self> {
+        let weights = arrays::f64_array::<Ix1>(weights, "weights")?;
+        let means = arrays::f64_array::<Ix2>(means, "means")?;
+        let covariances = arrays::f64_array::<Ix3>(covariances, "covariances")?;
+        for (what, v) in [
+            ("means", means.as_array().into_dyn()),
+            ("covariances", covariances.as_array().into_dyn()),
+        ] {
+            if let Some((c, x)) = v
+                .outer_iter()
+                .enumerate()
+                .find_map(|(c, comp)| comp.iter().find(|x| !x.is_finite()).map(|x| (c, *x)))
+            {
+                return Err(PyValueError::new_err(format!(
+                    "{what}: component {c} has a non-finite value ({x})"
+                )));
+            }
+        }
+        let d = means.shape()[1];
+        let cs = &covariances.shape()[1..];
+        if means.shape()[0] > 0 && covariances.shape()[0] > 0 && cs != [d, d] {
+            let got = if cs[0] != d { cs[0] } else { cs[1] };
+            return Err(PyValueError::new_err(format!(
+                "covariances[0] size: expected {d}, got {got} (covariances must be (k, d, d) \
+                 for means of shape (k, d) = {:?})",
+                means.shape()
+            )));
+        }
         let w = arrays::slice1(&weights, "weights")?.to_vec();
         let m = arrays::vectors(&means);
         let c = arrays::matrices(&covariances);
@@ -76,7 +107,7 @@ impl PyGaussianMixture {
     #[pyo3(signature = (x, n_components, *, max_iter, tol, reg_covar, n_init, seed, init, sample_weight=None, resp_init=None))]
     fn fit(
         py: Python<'_>,
-        x: PyReadonlyArray2<'_, f64>,
+        x: &Bound<'_, PyAny>,
         n_components: usize,
         max_iter: usize,
         tol: f64,
@@ -84,16 +115,30 @@ impl PyGaussianMixture {
         n_init: usize,
         seed: u64,
         init: &str,
-        sample_weight: Option<PyReadonlyArray1<'_, f64>>,
-        resp_init: Option<PyReadonlyArray2<'_, f64>>,
+        sample_weight: Option<&Bound<'_, PyAny>>,
+        resp_init: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
+        // The core checks the weights' length and values, naming sample_weight.
+        let sample_weight = arrays::f64_array_opt::<Ix1>(sample_weight, "sample_weight")?;
         let sw = match &sample_weight {
             Some(a) => Some(arrays::slice1(a, "sample_weight")?),
             None => None,
         };
+        let resp_init = arrays::f64_array_opt::<Ix2>(resp_init, "resp_init")?;
         let init = match &resp_init {
-            Some(r) => Init::Responsibilities(arrays::matrix(r)),
+            Some(r) => {
+                arrays::finite(r, "resp_init")?;
+                if r.shape() != [rows.n_rows(), n_components] {
+                    return Err(PyValueError::new_err(format!(
+                        "resp_init must have shape (n_samples, n_components) = ({}, {n_components}), got {:?}",
+                        rows.n_rows(),
+                        r.shape()
+                    )));
+                }
+                Init::Responsibilities(arrays::matrix(r))
+            }
             None => init_method(init)?,
         };
         let cfg = GmmConfig::new(n_components)
@@ -176,29 +221,33 @@ impl PyGaussianMixture {
     fn score_samples<'py>(
         &self,
         py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
+        x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
         let g = &self.inner;
-        Ok(detached(py, || g.score_samples(&rows))?.into_pyarray(py))
+        let s = detached(py, || g.score_samples(&rows)).map_err(|e| about(py, "X", e))?;
+        Ok(s.into_pyarray(py))
     }
 
     /// Mean log-density of the rows of `x` (GIL released).
-    fn score(&self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>) -> PyResult<f64> {
+    fn score(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
         let g = &self.inner;
-        detached(py, || g.score(&rows))
+        detached(py, || g.score(&rows)).map_err(|e| about(py, "X", e))
     }
 
     /// Posterior of each component, shape `(n, k)` (GIL released).
     fn predict_proba<'py>(
         &self,
         py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
+        x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
         let g = &self.inner;
-        let p = detached(py, || g.predict_proba(&rows))?;
+        let p = detached(py, || g.predict_proba(&rows)).map_err(|e| about(py, "X", e))?;
         arrays::rows_to_py(py, p)
     }
 
@@ -206,11 +255,12 @@ impl PyGaussianMixture {
     fn predict<'py>(
         &self,
         py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
+        x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
         let g = &self.inner;
-        let l = detached(py, || g.predict(&rows))?;
+        let l = detached(py, || g.predict(&rows)).map_err(|e| about(py, "X", e))?;
         Ok(arrays::labels_to_py(py, l))
     }
 
@@ -222,10 +272,11 @@ impl PyGaussianMixture {
     }
 
     /// Bayesian information criterion on `x` (GIL released).
-    fn bic(&self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>) -> PyResult<f64> {
+    fn bic(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
         let g = &self.inner;
-        detached(py, || g.bic(&rows))
+        detached(py, || g.bic(&rows)).map_err(|e| about(py, "X", e))
     }
 
     /// The core's JSON document of the mixture.

@@ -5,9 +5,11 @@
 //! back. The Pythonic API (scikit-learn vocabulary, argument checking, docstrings) lives in
 //! the pure-Python package `skillplan`.
 //!
-//! Arrays arrive as C-contiguous `float64` (the Python layer calls
-//! `numpy.asarray(x, dtype=float64, order="C")`); a non-contiguous array is refused with a
-//! `ValueError` rather than copied silently. While the GIL is released the input arrays are
+//! Array arguments are checked by [`arrays::f64_array`]: a numpy array of dtype float64,
+//! C-contiguous, of the stated number of dimensions, then its sizes and (for inputs) its
+//! finiteness. Anything else (a list, another dtype, a strided view, a NaN) is refused with
+//! a `ValueError` naming the argument, never a `TypeError`, and nothing is cast or copied;
+//! the Python layer converts user input first. While the GIL is released the input arrays are
 //! read without a copy, so another Python thread must not write to them meanwhile (the same
 //! contract as numpy's own GIL-free loops).
 //!

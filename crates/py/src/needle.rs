@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use numpy::IntoPyArray;
 use numpy::ndarray::{Array1, Array2, Array3};
-use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use numpy::{Ix2, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -23,6 +23,7 @@ use skillplan_sim::needle::generate::{
 use skillplan_sim::needle::replay::replay as sim_replay;
 use skillplan_sim::needle::{Level, Needle, Trial, TrialRow, World};
 
+use crate::arrays;
 use crate::errors::{detached_sim, sim_to_py};
 
 /// A level of the game (immutable).
@@ -197,30 +198,43 @@ pub(crate) fn trial_to_py<'py>(py: Python<'py>, t: &Trial) -> PyResult<Bound<'py
         .into_pyarray(py))
 }
 
-/// An `(n, 6)` array as a trial; `t_ms` must be whole, every value finite, `n >= 1`.
-pub(crate) fn trial_from_py(rows: &PyReadonlyArray2<'_, f64>) -> PyResult<Trial> {
+/// The columns of a trial array.
+const TRIAL_COLUMNS: [&str; 6] = ["t_ms", "x", "y", "w", "movement", "rotation"];
+
+/// The trial array argument `what` (checked by [`arrays::f64_array`], then as
+/// [`trial_from_py`] says).
+pub(crate) fn trial_arg(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Trial> {
+    trial_from_py(&arrays::f64_array::<Ix2>(obj, what)?, what)
+}
+
+/// An `(n, 6)` array as a trial; `t_ms` must be whole, every value finite, `n >= 1`. Errors
+/// name the argument `what`.
+pub(crate) fn trial_from_py(rows: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Trial> {
     let a = rows.as_array();
     if a.ncols() != 6 {
         return Err(PyValueError::new_err(format!(
-            "trial rows must have 6 columns (t_ms, x, y, w, movement, rotation), found {}",
+            "{what}: trial rows must have 6 columns (t_ms, x, y, w, movement, rotation), \
+             found {}",
             a.ncols()
         )));
     }
     if a.nrows() == 0 {
-        return Err(PyValueError::new_err("the trial has no rows"));
+        return Err(PyValueError::new_err(format!(
+            "{what}: the trial has no rows"
+        )));
     }
     let mut out = Vec::with_capacity(a.nrows());
     for (i, r) in a.rows().into_iter().enumerate() {
         if let Some(j) = r.iter().position(|v| !v.is_finite()) {
             return Err(PyValueError::new_err(format!(
-                "trial row {i}: column {j} is not finite: {}",
-                r[j]
+                "{what} row {i}: column {j} ({}) is not finite: {}",
+                TRIAL_COLUMNS[j], r[j]
             )));
         }
         let t = r[0];
         if t.fract() != 0.0 || t.abs() > 9.0e15 {
             return Err(PyValueError::new_err(format!(
-                "trial row {i}: t_ms must be a whole number of milliseconds, found {t}"
+                "{what} row {i}: t_ms must be a whole number of milliseconds, found {t}"
             )));
         }
         out.push(TrialRow {
@@ -256,19 +270,15 @@ pub(crate) fn parse_trial<'py>(
 
 /// Writes `(n, 6)` rows as a trial file (floats in shortest round-trip form).
 #[pyfunction]
-pub(crate) fn save_trial(
-    py: Python<'_>,
-    path: PathBuf,
-    rows: PyReadonlyArray2<'_, f64>,
-) -> PyResult<()> {
-    let t = trial_from_py(&rows)?;
+pub(crate) fn save_trial(py: Python<'_>, path: PathBuf, rows: &Bound<'_, PyAny>) -> PyResult<()> {
+    let t = trial_arg(rows, "rows")?;
     detached_sim(py, || t.save(&path))
 }
 
 /// The text of a trial file for `(n, 6)` rows.
 #[pyfunction]
-pub(crate) fn trial_to_text(rows: PyReadonlyArray2<'_, f64>) -> PyResult<String> {
-    Ok(trial_from_py(&rows)?.to_text())
+pub(crate) fn trial_to_text(rows: &Bound<'_, PyAny>) -> PyResult<String> {
+    Ok(trial_arg(rows, "rows")?.to_text())
 }
 
 /// The level number in a file name `trial_<L>_<ms>.csv`, or `None`.
@@ -283,9 +293,9 @@ pub(crate) fn trial_level_of(path: PathBuf) -> Option<usize> {
 pub(crate) fn replay<'py>(
     py: Python<'py>,
     level: &PyLevel,
-    rows: PyReadonlyArray2<'_, f64>,
+    rows: &Bound<'_, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let trial = trial_from_py(&rows)?;
+    let trial = trial_arg(rows, "rows")?;
     let lv = level.inner.clone();
     let r = detached_sim(py, move || {
         let world = World::new(lv);

@@ -11,7 +11,6 @@
 use std::path::PathBuf;
 
 use numpy::IntoPyArray;
-use numpy::PyReadonlyArray2;
 use numpy::ndarray::Array2;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -28,7 +27,7 @@ use skillplan_sim::needle::{Level, Needle, Trial, World};
 use skillplan_sim::record::needle::load_demonstrations_reporting;
 
 use crate::errors::{detached_sim, sim_to_py};
-use crate::needle::{PyLevel, trial_from_py, trial_to_py};
+use crate::needle::{PyLevel, trial_arg, trial_to_py};
 use crate::skill::PySkillLibrary;
 
 fn action_of(name: &str) -> PyResult<Action> {
@@ -120,10 +119,10 @@ pub(crate) fn needle_chain(n_gates: usize) -> Vec<(&'static str, Option<usize>, 
 pub(crate) fn needle_segment<'py>(
     py: Python<'py>,
     level: &PyLevel,
-    rows: PyReadonlyArray2<'py, f64>,
+    rows: &Bound<'py, PyAny>,
     min_len: usize,
 ) -> PyResult<Bound<'py, PyList>> {
-    let trial = trial_from_py(&rows)?;
+    let trial = trial_arg(rows, "rows")?;
     let lv = &level.inner;
     let kept = detached_sim(py, || {
         let world = World::new(lv.clone());
@@ -154,11 +153,11 @@ pub(crate) fn needle_segment<'py>(
 pub(crate) fn needle_features<'py>(
     py: Python<'py>,
     level: &PyLevel,
-    rows: PyReadonlyArray2<'py, f64>,
+    rows: &Bound<'py, PyAny>,
     min_len: usize,
     deltas: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let trial = trial_from_py(&rows)?;
+    let trial = trial_arg(rows, "rows")?;
     let lv = &level.inner;
     let data = detached_sim(py, || features_by_action(lv, &trial, min_len, deltas))?;
     let d = PyDict::new(py);
@@ -247,7 +246,7 @@ pub(crate) fn needle_builtin_demonstrations<'py>(
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn needle_learn(
     py: Python<'_>,
-    demos: Vec<(PyRef<'_, PyLevel>, Vec<PyReadonlyArray2<'_, f64>>)>,
+    demos: Vec<(PyRef<'_, PyLevel>, Vec<Bound<'_, PyAny>>)>,
     n_components: Option<usize>,
     n_init: usize,
     reg_covar: f64,
@@ -256,10 +255,11 @@ pub(crate) fn needle_learn(
     deltas: bool,
 ) -> PyResult<PySkillLibrary> {
     let mut owned: Demos = Vec::with_capacity(demos.len());
-    for (level, trials) in &demos {
+    for (i, (level, trials)) in demos.iter().enumerate() {
         let ts = trials
             .iter()
-            .map(trial_from_py)
+            .enumerate()
+            .map(|(j, t)| trial_arg(t, &format!("demos[{i}] trial {j}")))
             .collect::<PyResult<Vec<_>>>()?;
         owned.push((level.inner.clone(), ts));
     }

@@ -4,13 +4,12 @@
 
 use std::path::PathBuf;
 
-use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use skillplan_sim::record::needle as rn;
 
 use crate::errors::detached_sim;
-use crate::needle::{PyLevel, trial_from_py, trial_to_py};
+use crate::needle::{PyLevel, trial_arg, trial_to_py};
 
 fn stats_to_py<'py>(py: Python<'py>, s: &rn::WriteStats) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
@@ -28,10 +27,10 @@ pub(crate) fn record_write_needle_trial<'py>(
     py: Python<'py>,
     path: PathBuf,
     level: &PyLevel,
-    rows: PyReadonlyArray2<'_, f64>,
+    rows: &Bound<'_, PyAny>,
     labels: Option<Vec<String>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let trial = trial_from_py(&rows)?;
+    let trial = trial_arg(rows, "rows")?;
     let lv = &level.inner;
     let s = detached_sim(py, || {
         let mut w = skillplan_sim::record::LogWriter::create(&path)?;

@@ -2,13 +2,14 @@
 
 use std::path::PathBuf;
 
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, Ix1, Ix2, PyArray1};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use skillplan_core::gmm::GmmConfig;
 use skillplan_core::skill::{SkillLibrary, SkillModel, Standardizer};
 
 use crate::arrays;
-use crate::errors::{detached, guarded};
+use crate::errors::{about, detached, guarded};
 use crate::gmm::{PyGaussianMixture, from_json, init_method, to_json};
 
 /// A skill: action name, feature names, standardiser and mixture (immutable).
@@ -36,6 +37,19 @@ fn config(
         .init(init_method(init)?))
 }
 
+/// One column of `X` per feature name.
+fn columns_match(rows: &skillplan_core::gmm::Rows<'_>, names: &[String]) -> PyResult<()> {
+    if rows.n_cols() == names.len() {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "X: feature names against feature columns: expected {}, got {}",
+            rows.n_cols(),
+            names.len()
+        )))
+    }
+}
+
 #[pymethods]
 impl PySkillModel {
     /// Assembles a skill from its parts: `mean` and `scale` `(d,)`, a fitted mixture over
@@ -44,10 +58,14 @@ impl PySkillModel {
     fn new(
         action: String,
         feature_names: Vec<String>,
-        mean: PyReadonlyArray1<'_, f64>,
-        scale: PyReadonlyArray1<'_, f64>,
+        mean: &Bound<'_, PyAny>,
+        scale: &Bound<'_, PyAny>,
         gmm: &PyGaussianMixture,
     ) -> PyResult<Self> {
+        // The core checks the values (finite, scales > 0) and the lengths, naming
+        // standardizer.mean and standardizer.scale.
+        let mean = arrays::f64_array::<Ix1>(mean, "mean")?;
+        let scale = arrays::f64_array::<Ix1>(scale, "scale")?;
         let standardizer = Standardizer {
             mean: arrays::slice1(&mean, "mean")?.to_vec(),
             scale: arrays::slice1(&scale, "scale")?.to_vec(),
@@ -64,7 +82,7 @@ impl PySkillModel {
         py: Python<'_>,
         action: String,
         feature_names: Vec<String>,
-        x: PyReadonlyArray2<'_, f64>,
+        x: &Bound<'_, PyAny>,
         n_components: usize,
         max_iter: usize,
         tol: f64,
@@ -73,7 +91,9 @@ impl PySkillModel {
         seed: u64,
         init: &str,
     ) -> PyResult<Self> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
+        columns_match(&rows, &feature_names)?;
         let cfg = config(n_components, max_iter, tol, reg_covar, n_init, seed, init)?;
         detached(py, || SkillModel::fit(action, feature_names, &rows, &cfg))
             .map(|inner| Self { inner })
@@ -87,7 +107,7 @@ impl PySkillModel {
         py: Python<'_>,
         action: String,
         feature_names: Vec<String>,
-        x: PyReadonlyArray2<'_, f64>,
+        x: &Bound<'_, PyAny>,
         ks: Vec<usize>,
         max_iter: usize,
         tol: f64,
@@ -96,7 +116,9 @@ impl PySkillModel {
         seed: u64,
         init: &str,
     ) -> PyResult<Self> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
+        columns_match(&rows, &feature_names)?;
         let cfg = config(1, max_iter, tol, reg_covar, n_init, seed, init)?;
         detached(py, || {
             SkillModel::fit_by_bic(action, feature_names, &rows, ks, &cfg)
@@ -143,20 +165,24 @@ impl PySkillModel {
     }
 
     /// Log-density of one feature vector `(d,)` in raw units.
-    fn log_pdf(&self, x: PyReadonlyArray1<'_, f64>) -> PyResult<f64> {
+    fn log_pdf(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let x = arrays::f64_array::<Ix1>(x, "x")?;
+        arrays::finite(&x, "x")?;
         let x = arrays::slice1(&x, "x")?;
-        guarded(|| self.inner.log_pdf(x))
+        guarded(|| self.inner.log_pdf(x)).map_err(|e| about(py, "x", e))
     }
 
     /// Log-density of each row of `x` `(n, d)` in raw units, shape `(n,)` (GIL released).
     fn score_samples<'py>(
         &self,
         py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
+        x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows(&x, "X")?;
         let s = &self.inner;
-        Ok(detached(py, || s.score_samples(&rows))?.into_pyarray(py))
+        let out = detached(py, || s.score_samples(&rows)).map_err(|e| about(py, "X", e))?;
+        Ok(out.into_pyarray(py))
     }
 
     /// The core's JSON document of the skill.

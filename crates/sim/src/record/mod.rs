@@ -365,10 +365,14 @@ impl Log {
                 break;
             }
             let body = &buf[pos + 9..pos + 9 + len as usize];
-            let record = match mcap::parse_record(op, body) {
-                Ok(r) => r,
-                Err(e) => {
-                    damage = Some((pos, format!("unreadable {} record: {e}", op_name(op))));
+            let record = match parse_record(op, body) {
+                Ok(Some(r)) => r,
+                Ok(None) => {
+                    pos += 9 + len as usize;
+                    continue;
+                }
+                Err(cause) => {
+                    damage = Some((pos, cause));
                     break;
                 }
             };
@@ -376,30 +380,39 @@ impl Log {
             match record {
                 Record::Header(h) => log.profile = h.profile,
                 Record::Chunk { header, data } => {
-                    let mut pending = Vec::new();
-                    let reader = match mcap::read::ChunkReader::new(header, &data) {
+                    let chunk = chunk_records(&header, &data);
+                    let records = match chunk
+                        .as_ref()
+                        .map_err(Clone::clone)
+                        .and_then(ChunkBytes::records)
+                    {
                         Ok(r) => r,
-                        Err(e) => {
-                            damage = Some((pos, format!("unreadable chunk: {e}")));
+                        Err(cause) => {
+                            damage = Some((pos, format!("corrupted chunk: {cause}")));
                             break;
                         }
                     };
+                    // A chunk is kept whole or not at all: its records came from one write.
+                    let before = (log.channels.len(), log.messages.len(), log.metadata.len());
                     let mut bad = None;
-                    for r in reader {
-                        match r {
-                            Ok(r) => pending.push(r),
-                            Err(e) => {
-                                bad = Some(e);
-                                break;
-                            }
+                    for (op, body) in records {
+                        let taken = match parse_record(op, body) {
+                            Ok(Some(r)) => log.take(r, &mut schemas, &mut by_id),
+                            Ok(None) => Ok(()),
+                            Err(cause) => Err(format!("{cause} (in a chunk)")),
+                        };
+                        if let Err(cause) = taken {
+                            bad = Some(cause);
+                            break;
                         }
                     }
-                    if let Some(e) = bad {
-                        damage = Some((pos, format!("corrupted chunk: {e}")));
+                    if let Some(cause) = bad {
+                        log.channels.truncate(before.0);
+                        by_id.retain(|_, i| *i < before.0);
+                        log.messages.truncate(before.1);
+                        log.metadata.truncate(before.2);
+                        damage = Some((pos, cause));
                         break;
-                    }
-                    for r in pending {
-                        log.take(r, &mut schemas, &mut by_id)?;
                     }
                 }
                 Record::Footer(_) => {
@@ -408,7 +421,12 @@ impl Log {
                     break;
                 }
                 Record::DataEnd(_) => data_end = true,
-                r => log.take(r, &mut schemas, &mut by_id)?,
+                r => {
+                    if let Err(cause) = log.take(r, &mut schemas, &mut by_id) {
+                        damage = Some((pos, cause));
+                        break;
+                    }
+                }
             }
             pos += 9 + len as usize;
         }
@@ -422,10 +440,7 @@ impl Log {
                     format!("damaged at byte {at} before any channel or message: {cause}"),
                 ));
             }
-            let total = mcap::Summary::read(buf)
-                .ok()
-                .flatten()
-                .and_then(|s| s.stats.map(|s| s.message_count));
+            let total = summary_message_count(buf);
             log.damage = Some(Damage {
                 offset: at as u64,
                 file_len: buf.len() as u64,
@@ -447,7 +462,7 @@ impl Log {
         r: mcap::records::Record<'_>,
         schemas: &mut Schemas,
         by_id: &mut HashMap<u16, usize>,
-    ) -> Result<()> {
+    ) -> std::result::Result<(), String> {
         use mcap::records::Record;
         match r {
             Record::Schema { header, .. } => {
@@ -461,12 +476,9 @@ impl Log {
                     (String::new(), String::new())
                 } else {
                     schemas.get(&c.schema_id).cloned().ok_or_else(|| {
-                        Error::mcap(
-                            &self.path,
-                            format!(
-                                "channel '{}' names schema {} before any schema record of that id",
-                                c.topic, c.schema_id
-                            ),
+                        format!(
+                            "channel '{}' names schema {} before any schema record of that id",
+                            c.topic, c.schema_id
                         )
                     })?
                 };
@@ -482,12 +494,9 @@ impl Log {
             }
             Record::Message { header, data } => {
                 let channel = *by_id.get(&header.channel_id).ok_or_else(|| {
-                    Error::mcap(
-                        &self.path,
-                        format!(
-                            "message {} is on channel {}, which no channel record defines",
-                            header.sequence, header.channel_id
-                        ),
+                    format!(
+                        "message {} is on channel {}, which no channel record defines",
+                        header.sequence, header.channel_id
                     )
                 })?;
                 self.messages.push(RawMessage {
@@ -567,6 +576,248 @@ impl Log {
             .iter()
             .find(|(n, _)| n == name)
             .map(|(_, m)| m)
+    }
+}
+
+/// The record of opcode `op` whose body is `body`, when it is one [`Log`] keeps (header,
+/// schema, channel, message, chunk, metadata, footer, data end; `None` for the indexes,
+/// statistics, attachments and summary offsets, which it skips).
+///
+/// Every length a kept record declares inside its body (strings, maps, schema data, the
+/// chunk's records) is checked against the body first: `mcap::parse_record` reserves a
+/// string's declared length before reading it.
+fn parse_record(
+    op: u8,
+    body: &[u8],
+) -> std::result::Result<Option<mcap::records::Record<'_>>, String> {
+    use mcap::records::op as o;
+    let mut f = Fields { body, pos: 0 };
+    let laid_out = match op {
+        o::HEADER => f.string().and_then(|_| f.string()),
+        o::FOOTER => f.skip(20),
+        o::SCHEMA => f
+            .skip(2)
+            .and_then(|_| f.string())
+            .and_then(|_| f.string())
+            .and_then(|_| f.bytes32()),
+        o::CHANNEL => f
+            .skip(4)
+            .and_then(|_| f.string())
+            .and_then(|_| f.string())
+            .and_then(|_| f.string_map()),
+        o::MESSAGE => f.skip(22),
+        o::CHUNK => f
+            .skip(28)
+            .and_then(|_| f.string())
+            .and_then(|_| f.bytes64()),
+        o::METADATA => f.string().and_then(|_| f.string_map()),
+        o::DATA_END => f.skip(4),
+        _ => return Ok(None),
+    };
+    laid_out.map_err(|what| format!("{} record: {what}", op_name(op)))?;
+    mcap::parse_record(op, body)
+        .map(Some)
+        .map_err(|e| format!("unreadable {} record: {e}", op_name(op)))
+}
+
+/// Walks the fields of a record body, checking each declared length against the bytes left.
+struct Fields<'a> {
+    body: &'a [u8],
+    pos: usize,
+}
+
+impl Fields<'_> {
+    fn left(&self) -> usize {
+        self.body.len() - self.pos
+    }
+
+    fn skip(&mut self, n: usize) -> std::result::Result<(), String> {
+        if n > self.left() {
+            return Err(format!(
+                "{n} bytes needed at byte {} of its {}-byte body",
+                self.pos,
+                self.body.len()
+            ));
+        }
+        self.pos += n;
+        Ok(())
+    }
+
+    fn len32(&mut self) -> std::result::Result<usize, String> {
+        let at = self.pos;
+        self.skip(4)?;
+        Ok(u32::from_le_bytes(self.body[at..at + 4].try_into().unwrap()) as usize)
+    }
+
+    /// A string, a `u32` length and the bytes.
+    fn string(&mut self) -> std::result::Result<(), String> {
+        let n = self.len32()?;
+        self.skip(n).map_err(|_| {
+            format!(
+                "a {n}-byte string at byte {} of its {}-byte body",
+                self.pos,
+                self.body.len()
+            )
+        })
+    }
+
+    /// Bytes with a `u32` length.
+    fn bytes32(&mut self) -> std::result::Result<(), String> {
+        let n = self.len32()?;
+        self.skip(n)
+    }
+
+    /// Bytes with a `u64` length.
+    fn bytes64(&mut self) -> std::result::Result<(), String> {
+        let at = self.pos;
+        self.skip(8)?;
+        let n = u64::from_le_bytes(self.body[at..at + 8].try_into().unwrap());
+        self.skip(usize::try_from(n).unwrap_or(usize::MAX))
+    }
+
+    /// A `map<string, string>`: a `u32` byte length, then key and value strings filling it.
+    fn string_map(&mut self) -> std::result::Result<(), String> {
+        let n = self.len32()?;
+        let end = self
+            .pos
+            .checked_add(n)
+            .filter(|&e| e <= self.body.len())
+            .ok_or_else(|| {
+                format!(
+                    "a {n}-byte map at byte {} of its {}-byte body",
+                    self.pos,
+                    self.body.len()
+                )
+            })?;
+        let mut inner = Fields {
+            body: &self.body[..end],
+            pos: self.pos,
+        };
+        while inner.pos < end {
+            inner.string()?;
+            inner.string()?;
+        }
+        self.pos = end;
+        Ok(())
+    }
+}
+
+/// The message count of the file's statistics record, read by walking the summary section
+/// the footer points at (a damaged file's summary may be damaged too: then `None`).
+fn summary_message_count(buf: &[u8]) -> Option<u64> {
+    let magic = mcap::MAGIC.len();
+    // Footer: opcode, length 20, summary start, summary offset start, CRC; then the magic.
+    let footer = buf.len().checked_sub(magic + 9 + 20)?;
+    if buf[footer] != mcap::records::op::FOOTER {
+        return None;
+    }
+    let start = u64::from_le_bytes(buf[footer + 9..footer + 17].try_into().ok()?);
+    let mut pos = usize::try_from(start)
+        .ok()
+        .filter(|&s| s > 0 && s < footer)?;
+    while footer - pos >= 9 {
+        let op = buf[pos];
+        let len =
+            usize::try_from(u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().ok()?)).ok()?;
+        let body = buf.get(pos + 9..(pos + 9).checked_add(len)?)?;
+        if op == mcap::records::op::STATISTICS {
+            return Some(u64::from_le_bytes(body.get(..8)?.try_into().ok()?));
+        }
+        pos += 9 + len;
+    }
+    None
+}
+
+/// The largest chunk we decompress (bytes): far above what writers make (ours:
+/// [`CHUNK_SIZE`]; rosbag2: 768 KiB), low enough that a damaged size cannot exhaust memory.
+pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// The most a zstd frame can expand per compressed byte: a 4-byte RLE block makes at most
+/// 128 KiB. A chunk declaring more than this times its compressed size is damaged.
+const ZSTD_MAX_RATIO: u64 = 32 * 1024;
+
+/// The records of a chunk, `(opcode, body)`, decompressed and CRC-checked. Every size the
+/// chunk declares is checked against what its bytes can hold before anything is allocated,
+/// so a damaged size is a damage, not an allocation failure.
+fn chunk_records<'a>(
+    header: &mcap::records::ChunkHeader,
+    data: &'a [u8],
+) -> std::result::Result<ChunkBytes<'a>, String> {
+    let declared = header.uncompressed_size;
+    let bytes: std::borrow::Cow<'a, [u8]> = match header.compression.as_str() {
+        "" => {
+            if declared != data.len() as u64 {
+                return Err(format!(
+                    "uncompressed chunk of {} bytes declares {declared}",
+                    data.len()
+                ));
+            }
+            data.into()
+        }
+        "zstd" => {
+            let most = (data.len() as u64).saturating_mul(ZSTD_MAX_RATIO);
+            if declared > most || declared > MAX_CHUNK_BYTES {
+                return Err(format!(
+                    "chunk declares {declared} bytes uncompressed, more than its {} zstd bytes \
+                     can hold (or above the {MAX_CHUNK_BYTES}-byte limit)",
+                    data.len()
+                ));
+            }
+            let out = zstd::bulk::decompress(data, declared as usize)
+                .map_err(|e| format!("chunk does not decompress: {e}"))?;
+            if out.len() as u64 != declared {
+                return Err(format!(
+                    "chunk decompresses to {} bytes, not the {declared} it declares",
+                    out.len()
+                ));
+            }
+            out.into()
+        }
+        other => return Err(format!("chunk compression '{other}' is not supported")),
+    };
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&bytes);
+        if crc != header.uncompressed_crc {
+            return Err(format!(
+                "chunk CRC is {crc:#010x}, the chunk says {:#010x}",
+                header.uncompressed_crc
+            ));
+        }
+    }
+    Ok(ChunkBytes { bytes })
+}
+
+/// A chunk's records, decompressed.
+struct ChunkBytes<'a> {
+    bytes: std::borrow::Cow<'a, [u8]>,
+}
+
+impl ChunkBytes<'_> {
+    /// The records `(opcode, body)`, each length checked against the bytes left.
+    fn records(&self) -> std::result::Result<Vec<(u8, &[u8])>, String> {
+        let b: &[u8] = &self.bytes;
+        let mut out = Vec::new();
+        let mut pos = 0;
+        while pos < b.len() {
+            if b.len() - pos < 9 {
+                return Err(format!(
+                    "a chunk ends inside a record's opcode and length (byte {pos} of {})",
+                    b.len()
+                ));
+            }
+            let op = b[pos];
+            let len = u64::from_le_bytes(b[pos + 1..pos + 9].try_into().unwrap());
+            let avail = (b.len() - pos - 9) as u64;
+            if len > avail {
+                return Err(format!(
+                    "a {len}-byte {} record in a chunk has only {avail} bytes left",
+                    op_name(op)
+                ));
+            }
+            out.push((op, &b[pos + 9..pos + 9 + len as usize]));
+            pos += 9 + len as usize;
+        }
+        Ok(out)
     }
 }
 
