@@ -227,13 +227,15 @@ BottomY: 432.0,452.0,452.0,432.0
 Surfaces: 1
 IsDeepTissue: true
 SurfaceX: 700.0,750.0,750.0,700.0
-SurfaceY: -10.0,-10.0,1090.0,1090.0
+SurfaceY: -20000.0,-20000.0,20000.0,20000.0
 """
 
 
 def test_unreachable_gate_is_an_honest_failure(skills_file, tmp_path):
     lv = tmp_path / "environment_walled.txt"
-    lv.write_text(WALLED)  # a deep-tissue wall from top to bottom before the gate
+    # A deep-tissue wall before the gate, far taller than the screen: the game lets the needle
+    # leave through the top or bottom, and a wall the screen's height is flown around above it.
+    lv.write_text(WALLED)
     out = run("needle", "plan", lv, "--skills", skills_file, "--json")
     assert out.returncode == 0, out.stderr
     rec = json.loads(out.stdout)

@@ -128,3 +128,46 @@ def test_mutated_files_are_read_or_refused_cleanly(fmt, seeds, tmp_path):
         except BaseException as e:  # a PanicException is a BaseException
             raise AssertionError(f"{fmt} mutation {i}: {type(e).__name__}: {e}") from e
     assert accepted + refused == MUTATIONS
+
+
+def _records(b: bytes):
+    """Top-level records of an MCAP file: (offset, opcode, length)."""
+    out, pos = [], 8
+    while pos + 9 <= len(b):
+        (n,) = struct.unpack_from("<Q", b, pos + 1)
+        out.append((pos, b[pos], n))
+        pos += 9 + n
+    return out
+
+
+def test_a_log_declaring_a_huge_chunk_is_read_up_to_it_and_learning_goes_on(needle_data, tmp_path):
+    """The issue's case: a demonstration log in a learner's folder whose chunk declares more
+    bytes than exist. ``needle learn DIR`` (a subprocess, so an abort would show as its exit
+    status) learns from the rest and warns naming the file."""
+    import subprocess
+    import sys
+
+    folder = tmp_path / "demos"
+    folder.mkdir()
+    for lv in (1, 2, 3):
+        level = needle.load_level(needle_data / f"environment_{lv}.txt")
+        for k, t in enumerate(sorted(needle_data.glob(f"trial_{lv}_*.csv"))):
+            record.write_needle_trial(folder / f"trial_{lv}_{k}.mcap", level, needle.load_trial(t))
+    bad = folder / "trial_2_0.mcap"
+    b = bytearray(bad.read_bytes())
+    chunks = [r for r in _records(bytes(b)) if r[1] == 0x06]
+    at = chunks[1][0]
+    b[at + 9 + 16 : at + 9 + 24] = struct.pack("<Q", 1 << 60)  # the uncompressed size
+    bad.write_bytes(bytes(b))
+    with pytest.warns(UserWarning, match=rf"trial_2_0\.mcap: damaged at byte {at} .*declares"):
+        (d,) = record.read_demonstrations(bad)
+    assert 0 < len(d["trial"])
+    out = tmp_path / "skills.json"
+    p = subprocess.run(
+        [sys.executable, "-m", "skillplan", "needle", "learn", str(folder), "-o", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 0, p.stderr
+    assert "trial_2_0.mcap: damaged at byte" in p.stderr
+    assert {"APPROACH", "PASS", "EXIT"} <= set(skillplan.SkillLibrary.load(out))
