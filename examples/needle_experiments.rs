@@ -413,6 +413,15 @@ fn tissue(n: u64, first: u64, cfg: &PlanConfig) {
         let secs = t0.elapsed().as_secs_f64();
         let g = world.level.gates.len();
         let o = &r.outcome;
+        if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {
+            eprintln!(
+                "seed {seed}: {g} gates, {} cleared, {:.3} s, {} actions planned, {} attempts",
+                o.gates_cleared,
+                secs,
+                r.actions.len(),
+                r.attempts
+            );
+        }
         gates += g;
         cleared += o.gates_cleared;
         broken += o.gates_broken;
