@@ -10,7 +10,8 @@ scikit-learn's ``check_array`` does for its estimators:
 - any array-like of real numbers is taken: a numpy array of an int, uint or float dtype in
   any memory layout (a strided view such as ``a[:, ::2]``, a Fortran-ordered array), a list,
   a tuple, nested sequences, an object with ``__array__``; it becomes a C-contiguous
-  float64 array, copied only when it is not one already;
+  float64 array, copied only when it is not one already (an integer beyond 2**53, which
+  float64 cannot hold exactly, is refused);
 - bools, complex numbers, strings, objects and dates are refused, as are ragged sequences
   (a bool argument, the gripper commands, takes bools only);
 - NaN and infinite values are refused;
@@ -33,6 +34,8 @@ import numpy as np
 __all__ = ["NotFittedError"]
 
 _U64_MAX = 2**64 - 1
+# The largest integer magnitude float64 holds exactly (every integer up to it).
+_EXACT_INT = 2**53
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -131,6 +134,15 @@ def as_float_array(
             f"{_describe(arr.dtype.kind)} values, not real numbers"
         )
     _check_ndim(arr, what, dims)
+    # Integers float64 cannot hold exactly would be changed silently by the conversion.
+    if arr.dtype.kind in "iu" and arr.dtype.itemsize > 4 and arr.size:
+        lo, hi = int(arr.min()), int(arr.max())
+        if max(hi, -lo) > _EXACT_INT:
+            big = hi if hi > -lo else lo
+            raise ValueError(
+                f"{what} holds the integer {big}, beyond 2**53 in magnitude, which "
+                "float64 cannot hold exactly; convert it to float yourself if rounding is meant"
+            )
     arr = np.ascontiguousarray(arr, dtype=np.float64)
     if finite:
         check_finite(arr, what)

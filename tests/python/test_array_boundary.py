@@ -714,3 +714,21 @@ def test_bad_arrays_raise_value_errors_naming_the_argument(cases, qual):
                 except Exception as e:  # noqa: BLE001
                     problems.append(f"{name} as {label} (converted): {type(e).__name__}: {e}")
     assert not problems, f"{qual}:\n" + "\n".join(problems)
+
+
+def test_integers_float64_cannot_hold_exactly_are_refused():
+    """The public layer converts int arrays to float64, which is exact up to 2**53; beyond,
+    the conversion would change what the user gave, so it is a ValueError naming the
+    argument (2**53 itself is taken)."""
+    import skillplan
+
+    x = np.arange(30, dtype=np.int64).reshape(10, 3)
+    x[0, 0] = 2**53
+    skillplan.GaussianMixture(n_components=1).fit(x)
+    for v in (2**53 + 1, -(2**53) - 1, np.iinfo(np.int64).min):
+        x[0, 0] = v
+        with pytest.raises(ValueError, match=rf"X holds the integer {v},"):
+            skillplan.GaussianMixture(n_components=1).fit(x)
+    u = np.full((4, 2), 2**63, dtype=np.uint64)
+    with pytest.raises(ValueError, match="beyond 2\\*\\*53"):
+        skillplan.GaussianMixture(n_components=1).fit(u)
