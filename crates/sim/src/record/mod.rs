@@ -381,11 +381,11 @@ impl Log {
                 Record::Header(h) => log.profile = h.profile,
                 Record::Chunk { header, data } => {
                     let chunk = chunk_records(&header, &data);
-                    let records = match chunk
-                        .as_ref()
-                        .map_err(Clone::clone)
-                        .and_then(ChunkBytes::records)
-                    {
+                    let records = match &chunk {
+                        Ok(c) => c.records(),
+                        Err(cause) => Err(cause.clone()),
+                    };
+                    let records = match records {
                         Ok(r) => r,
                         Err(cause) => {
                             damage = Some((pos, format!("corrupted chunk: {cause}")));
