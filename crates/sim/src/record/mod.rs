@@ -715,15 +715,17 @@ fn summary_message_count(buf: &[u8]) -> Option<u64> {
     let mut pos = usize::try_from(start)
         .ok()
         .filter(|&s| s > 0 && s < footer)?;
-    while footer - pos >= 9 {
+    // `pos` may jump past the footer on a damaged length, so compare by addition.
+    while pos + 9 <= footer {
         let op = buf[pos];
         let len =
             usize::try_from(u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().ok()?)).ok()?;
-        let body = buf.get(pos + 9..(pos + 9).checked_add(len)?)?;
+        let end = (pos + 9).checked_add(len).filter(|&e| e <= footer)?;
+        let body = &buf[pos + 9..end];
         if op == mcap::records::op::STATISTICS {
             return Some(u64::from_le_bytes(body.get(..8)?.try_into().ok()?));
         }
-        pos += 9 + len;
+        pos = end;
     }
     None
 }
