@@ -59,6 +59,23 @@ fn filter(n: u64) {
     );
 }
 
+/// Plans `world` from the random start with `cfg` under plan seed `seed`: the result and
+/// the seconds it took.
+fn plan_seeded(
+    world: &World,
+    lib: &SkillLibrary,
+    cfg: &PlanConfig,
+    seed: u64,
+) -> (skillplan::sim::needle::plan::PlanResult, f64) {
+    let t0 = Instant::now();
+    let cfg = PlanConfig {
+        seed,
+        ..cfg.clone()
+    };
+    let r = plan(world, random_start(1920.0, 1080.0), lib, &cfg).expect("plan");
+    (r, t0.elapsed().as_secs_f64())
+}
+
 /// With `$SKILLPLAN_SAVE` set to a folder, writes a failed plan's level and trial there
 /// (`NAME.txt`, `NAME.csv`) for a look with `skillplan needle show`.
 fn save_failure(level: &Level, trial: &Trial, name: &str) {
@@ -135,17 +152,11 @@ fn totals(
             ..RandomLevelConfig::default()
         };
         let world = World::new(random_level(&cfg, seed).expect("level"));
-        let r = plan(
-            &world,
-            random_start(1920.0, 1080.0),
-            lib,
-            &PlanConfig {
-                method,
-                seed,
-                ..PlanConfig::default()
-            },
-        )
-        .expect("plan");
+        let cfg = PlanConfig {
+            method,
+            ..PlanConfig::default()
+        };
+        let (r, _) = plan_seeded(&world, lib, &cfg, seed);
         t.cleared += r.outcome.gates_cleared;
         t.broken += r.outcome.gates_broken;
         t.finished += usize::from(r.outcome.finished);
@@ -346,18 +357,8 @@ fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
                     continue 'blobs;
                 };
                 let world = World::new(level);
-                let t0 = Instant::now();
-                let r = plan(
-                    &world,
-                    random_start(1920.0, 1080.0),
-                    &lib,
-                    &PlanConfig {
-                        seed,
-                        ..cfg.clone()
-                    },
-                )
-                .expect("plan");
-                secs += t0.elapsed().as_secs_f64();
+                let (r, s) = plan_seeded(&world, &lib, cfg, seed);
+                secs += s;
                 cleared += r.outcome.gates_cleared;
                 finished += usize::from(r.outcome.finished);
                 deep += usize::from(r.outcome.deep_tissue);
@@ -399,18 +400,7 @@ fn tissue(n: u64, first: u64, cfg: &PlanConfig) {
     for seed in first..first + n {
         let level = tissue_level(&TissueLevelConfig::default(), seed).expect("level");
         let world = World::new(level);
-        let t0 = Instant::now();
-        let r = plan(
-            &world,
-            random_start(1920.0, 1080.0),
-            &lib,
-            &PlanConfig {
-                seed,
-                ..cfg.clone()
-            },
-        )
-        .expect("plan");
-        let secs = t0.elapsed().as_secs_f64();
+        let (r, secs) = plan_seeded(&world, &lib, cfg, seed);
         let g = world.level.gates.len();
         let o = &r.outcome;
         if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {

@@ -147,12 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
             "ours) or kept and scored as a broken gate (the paper's protocol)"
         ),
     )  # fmt: skip
-    pl.add_argument(
-        "--retries", type=_nonneg_int, default=None, metavar="N",
-        help="plan the level again up to N times when an action cannot be planned or the "
-        "play misses a gate (default 2, the best play kept; 0 plans once, as the paper)",
-    )  # fmt: skip
-    _gate_retries_option(pl)
+    _retries_options(pl)
     pl.set_defaults(func=_needle_plan)
 
     tb = sub.add_parser(
@@ -194,12 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--solvable-by-demo", action="store_true",
         help="keep only random levels the scripted demonstrator solves (the old filter)",
     )  # fmt: skip
-    tb.add_argument(
-        "--retries", type=_nonneg_int, default=None, metavar="N",
-        help="plan the level again up to N times when an action cannot be planned or the "
-        "play misses a gate (default 2, the best play kept; 0 plans once, as the paper)",
-    )  # fmt: skip
-    _gate_retries_option(tb)
+    _retries_options(tb)
     tb.set_defaults(func=_needle_table)
 
     arm = commands.add_parser(
@@ -417,7 +407,13 @@ def _load_skills(path: str, n_gates: Optional[int] = None):
     return lib
 
 
-def _gate_retries_option(p: argparse.ArgumentParser) -> None:
+def _retries_options(p: argparse.ArgumentParser) -> None:
+    """The two re-plan switches of `needle plan` and `needle table`."""
+    p.add_argument(
+        "--retries", type=_nonneg_int, default=None, metavar="N",
+        help="plan the level again up to N times when an action cannot be planned or the "
+        "play misses a gate (default 2, the best play kept; 0 plans once, as the paper)",
+    )  # fmt: skip
     p.add_argument(
         "--gate-retries", type=_nonneg_int, default=None, metavar="N",
         help="within a plan, re-plan a PASS that missed its gate (or an EXIT short of the "

@@ -695,7 +695,8 @@ impl PyScene {
     }
 }
 
-fn object_names(model: &TaskModel) -> String {
+/// The task's object names, comma-separated, for error messages.
+pub(crate) fn object_names(model: &TaskModel) -> String {
     model
         .objects()
         .iter()

@@ -20,7 +20,7 @@ use skillplan_sim::arm::world::{
 };
 use skillplan_sim::record::ros::{self, RosWriteOptions};
 
-use crate::arm::{homogeneous, pose_from_view};
+use crate::arm::{homogeneous, object_names, pose_from_view};
 use crate::arm_spec::PyTaskSpec;
 use crate::arrays;
 use crate::errors::{detached_sim, sim_to_py};
@@ -67,12 +67,7 @@ impl PyRecording {
             return Err(PyValueError::new_err(format!(
                 "objects must have shape (n, {}, 4, 4) (objects {}), got {:?}",
                 model.objects().len(),
-                model
-                    .objects()
-                    .iter()
-                    .map(|o| o.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                object_names(&model),
                 objects.shape()
             )));
         }
@@ -415,12 +410,7 @@ fn scene_of(
             if a.shape() != [n_obj, 4, 4] {
                 return Err(PyValueError::new_err(format!(
                     "scene must be ({n_obj}, 4, 4) object poses (the task's objects: {}), got shape {:?}",
-                    model
-                        .objects()
-                        .iter()
-                        .map(|o| o.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", "),
+                    object_names(model),
                     a.shape()
                 )));
             }
