@@ -528,7 +528,7 @@ impl<P: Problem> ProblemEvaluator<'_, P> {
             )));
         }
         lls.clear();
-        lls.extend(steps.chunks_exact(nf).map(|x| skill.log_pdf_unchecked(x)));
+        skill.log_pdf_rows_unchecked(steps, lls);
         let goal = match (self.objective.goal, self.use_goal) {
             (Some(g), true) => {
                 steps.clear();

@@ -1095,24 +1095,58 @@ impl GaussianMixture {
     /// planner's hot path). A wrong length panics; a NaN gives NaN.
     #[inline]
     pub fn log_pdf_unchecked(&self, x: &[f64]) -> f64 {
-        let k = self.comps.len();
         with_scratch(self.n_features(), |z| {
-            if k == 1 {
-                return self.log_weights[0] + self.comps[0].log_pdf(x, z);
-            }
-            let mut lp = [0.0; 64];
-            if k <= 64 {
-                for c in 0..k {
-                    lp[c] = self.log_weights[c] + self.comps[c].log_pdf(x, z);
-                }
-                logsumexp(&lp[..k])
-            } else {
-                let v: Vec<f64> = (0..k)
-                    .map(|c| self.log_weights[c] + self.comps[c].log_pdf(x, z))
-                    .collect();
-                logsumexp(&v)
-            }
+            self.view(None).log_pdf_scalar(x, &mut [], z)
         })
+    }
+
+    /// Log-densities of the rows of `x` (row-major, `n_features` columns; a partial last
+    /// row is ignored) appended to `out`: the planner's per-step path, vectorised across
+    /// rows and bit-identical to [`GaussianMixture::log_pdf_unchecked`] on each row (see
+    /// [`crate::simd`]).
+    ///
+    /// ```
+    /// use skillplan_core::gmm::{GaussianMixture, GmmConfig, Rows};
+    /// let x = Rows::from_vec((0..40).map(|i| (i as f64 * 0.37).sin()).collect(), 2)?;
+    /// let gmm = GmmConfig::new(2).seed(1).fit(&x, None)?;
+    /// let mut out = Vec::new();
+    /// gmm.log_pdf_rows_unchecked(x.as_slice(), &mut out);
+    /// for (i, v) in out.iter().enumerate() {
+    ///     assert_eq!(v.to_bits(), gmm.log_pdf_unchecked(x.row(i)).to_bits());
+    /// }
+    /// # Ok::<(), skillplan_core::Error>(())
+    /// ```
+    pub fn log_pdf_rows_unchecked(&self, x: &[f64], out: &mut Vec<f64>) {
+        self.log_pdf_rows_with(None, x, out);
+    }
+
+    /// [`GaussianMixture::log_pdf_rows_unchecked`] of `(x - mean) / scale`.
+    pub(crate) fn log_pdf_rows_with(
+        &self,
+        standardize: Option<(&[f64], &[f64])>,
+        x: &[f64],
+        out: &mut Vec<f64>,
+    ) {
+        let n = x.len() / self.n_features();
+        let at = out.len();
+        out.resize(at + n, 0.0);
+        crate::linalg::mixture_log_pdf_rows(
+            crate::simd::Isa::active(),
+            self.view(standardize),
+            &x[..n * self.n_features()],
+            &mut out[at..],
+        );
+    }
+
+    pub(crate) fn view<'a>(
+        &'a self,
+        standardize: Option<(&'a [f64], &'a [f64])>,
+    ) -> crate::linalg::MixtureView<'a> {
+        crate::linalg::MixtureView {
+            comps: &self.comps,
+            log_weights: &self.log_weights,
+            standardize,
+        }
     }
 
     /// Log-density of every sample (scikit-learn's `score_samples`); parallel for large
@@ -1272,6 +1306,77 @@ mod tests {
             v.extend([c + a, 0.5 * b]);
         }
         Rows::from_vec(v, 2).unwrap()
+    }
+
+    /// A mixture of `k` random full-covariance components in `d` dimensions.
+    fn random_mixture(k: usize, d: usize, seed: u64) -> GaussianMixture {
+        let mut rng = rng::stream(seed, 1, 0, 0);
+        let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+        let weights: Vec<f64> = (0..k).map(|c| 1.0 + c as f64).collect();
+        let total: f64 = weights.iter().sum();
+        let means = (0..k)
+            .map(|_| DVector::from_fn(d, |_, _| 2.0 * normal()))
+            .collect();
+        let covs = (0..k)
+            .map(|_| {
+                let a = DMatrix::from_fn(d, d, |_, _| normal());
+                &a * a.transpose() + DMatrix::identity(d, d) * 0.1
+            })
+            .collect();
+        GaussianMixture::new(weights.iter().map(|w| w / total).collect(), means, covs).unwrap()
+    }
+
+    #[test]
+    fn row_kernels_give_the_scalar_bits_on_every_instruction_set() {
+        // Dimensions below and above the lane kernel's stack limit, row counts that do and
+        // do not fill the last block of lanes, points far out (a density of 0: -inf) too.
+        for (k, d) in [(1, 1), (3, 5), (3, 12), (2, 31), (40, 3), (2, 33)] {
+            let g = random_mixture(k, d, (k * 100 + d) as u64);
+            let mut rng = rng::stream(7, d as u64, k as u64, 0);
+            for n in [0, 1, 7, 8, 9, 23] {
+                let mut x: Vec<f64> = (0..n * d)
+                    .map(|_| 3.0 * Distribution::<f64>::sample(&StandardNormal, &mut rng))
+                    .collect();
+                if n > 2 {
+                    x[d] = 1e200;
+                }
+                let mean: Vec<f64> = (0..d).map(|i| 0.1 * i as f64).collect();
+                let scale: Vec<f64> = (0..d).map(|i| 0.5 + 0.25 * i as f64).collect();
+                for standardize in [None, Some((&mean[..], &scale[..]))] {
+                    let view = g.view(standardize);
+                    let (mut z0, mut z) = (vec![0.0; d], vec![0.0; d]);
+                    let want: Vec<u64> = x
+                        .chunks_exact(d)
+                        .map(|r| view.log_pdf_scalar(r, &mut z0, &mut z).to_bits())
+                        .collect();
+                    for isa in crate::simd::Isa::available() {
+                        let mut out = vec![f64::NAN; n];
+                        crate::linalg::mixture_log_pdf_rows(isa, view, &x, &mut out);
+                        let got: Vec<u64> = out.iter().map(|v| v.to_bits()).collect();
+                        assert_eq!(got, want, "k {k}, d {d}, n {n}, {}", isa.name());
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn scalar_mixture_density_is_the_sum_over_components() {
+        // The reference the lane kernel is held to, against nalgebra's own algebra.
+        let g = random_mixture(3, 4, 5);
+        let x = [0.3, -1.0, 2.0, 0.5];
+        let xv = DVector::from_row_slice(&x);
+        let p: f64 = (0..3)
+            .map(|c| {
+                let cov = &g.covariances()[c];
+                let diff = &xv - &g.means()[c];
+                let q = (diff.transpose() * cov.clone().try_inverse().unwrap() * &diff)[0];
+                g.weights()[c] * (-0.5 * q).exp()
+                    / ((2.0 * std::f64::consts::PI).powi(4) * cov.determinant()).sqrt()
+            })
+            .sum();
+        let lp = g.log_pdf(&x).unwrap();
+        assert!((lp - p.ln()).abs() < 1e-10, "{lp} vs {}", p.ln());
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! - [`segment`]: per-step predicate values to labelled segments.
 //! - [`cem`]: the cross-entropy planner with draw-reject-redraw sampling and a goal term.
 //! - [`task`]: chains actions, each planned from where the last one ended.
+//! - [`simd`]: the instruction set the kernels run with (they give the same bits on every one).
 //! - [`rng`]: counter-based random streams, so that parallel runs are bit-identical to serial ones.
 //!
 //! Notation follows the method: features `x`, standardised features `z`, trajectory
@@ -18,6 +19,7 @@ pub mod gmm;
 mod linalg;
 pub mod rng;
 pub mod segment;
+pub mod simd;
 pub mod skill;
 pub mod task;
 

@@ -11,7 +11,12 @@ pub(crate) fn logsumexp(v: &[f64]) -> f64 {
     if m == f64::NEG_INFINITY || !m.is_finite() {
         return m;
     }
-    m + v.iter().map(|&x| (x - m).exp()).sum::<f64>().ln()
+    // The maximum's own term is exp(0) = 1 exactly: skipping that call changes no bit.
+    m + v
+        .iter()
+        .map(|&x| if x == m { 1.0 } else { (x - m).exp() })
+        .sum::<f64>()
+        .ln()
 }
 
 /// A Gaussian prepared for fast evaluation: the mean and the lower-triangular precision
@@ -172,5 +177,135 @@ pub(crate) fn gemm(
             rsc as isize,
             csc as isize,
         );
+    }
+}
+
+/// A mixture prepared for evaluation, borrowed: components, log-weights, and the
+/// standardiser `(mean, scale)` its inputs go through first, if any.
+#[derive(Clone, Copy)]
+pub(crate) struct MixtureView<'a> {
+    pub(crate) comps: &'a [Prepared],
+    pub(crate) log_weights: &'a [f64],
+    pub(crate) standardize: Option<(&'a [f64], &'a [f64])>,
+}
+
+/// Largest dimension and component count the lane kernel keeps on the stack.
+const LANE_MAX: usize = 32;
+
+crate::simd::multiversion! {
+    /// Log-densities of the mixture at the rows of `x` (row-major, `out.len()` rows),
+    /// bit-identical to [`MixtureView::log_pdf_scalar`] row by row.
+    pub(crate) fn mixture_log_pdf_rows(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) = mixture_log_pdf_rows_kernel;
+}
+
+impl MixtureView<'_> {
+    /// The log-density at one point: the standardiser, then per component
+    /// `log w + log N`, then [`logsumexp`] over them (one component: no log-sum-exp).
+    #[inline]
+    pub(crate) fn log_pdf_scalar(&self, x: &[f64], z0: &mut [f64], z: &mut [f64]) -> f64 {
+        let x = match self.standardize {
+            Some((mean, scale)) => {
+                for (((zi, xi), m), s) in z0.iter_mut().zip(x).zip(mean).zip(scale) {
+                    *zi = (xi - m) / s;
+                }
+                &*z0
+            }
+            None => x,
+        };
+        let k = self.comps.len();
+        if k == 1 {
+            return self.log_weights[0] + self.comps[0].log_pdf(x, z);
+        }
+        let mut lp = [0.0; 64];
+        if k <= 64 {
+            for c in 0..k {
+                lp[c] = self.log_weights[c] + self.comps[c].log_pdf(x, z);
+            }
+            logsumexp(&lp[..k])
+        } else {
+            let v: Vec<f64> = (0..k)
+                .map(|c| self.log_weights[c] + self.comps[c].log_pdf(x, z))
+                .collect();
+            logsumexp(&v)
+        }
+    }
+}
+
+/// [`mixture_log_pdf_rows`]: [`LANES`](crate::simd::LANES) rows at a time, one row per lane, each
+/// lane doing the scalar code's operations in its order (so no lane sums across rows and
+/// no multiply-add is fused); the last block repeats its last row in the spare lanes.
+#[inline(always)]
+fn mixture_log_pdf_rows_kernel(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) {
+    const L: usize = crate::simd::LANES;
+    let n = out.len();
+    let k = m.comps.len();
+    let d = m.comps.first().map_or(0, |c| c.mean.len());
+    if n == 0 {
+        return;
+    }
+    if d > LANE_MAX || k > LANE_MAX {
+        let (mut z0, mut z) = (vec![0.0; d], vec![0.0; d]);
+        for (o, row) in out.iter_mut().zip(x.chunks_exact(d)) {
+            *o = m.log_pdf_scalar(row, &mut z0, &mut z);
+        }
+        return;
+    }
+    let mut z0 = [[0.0f64; L]; LANE_MAX];
+    let mut db = [[0.0f64; L]; LANE_MAX];
+    let mut lp = [[0.0f64; L]; LANE_MAX];
+    for start in (0..n).step_by(L) {
+        for l in 0..L {
+            let r = (start + l).min(n - 1);
+            let row = &x[r * d..r * d + d];
+            match m.standardize {
+                Some((mean, scale)) => {
+                    for i in 0..d {
+                        z0[i][l] = (row[i] - mean[i]) / scale[i];
+                    }
+                }
+                None => {
+                    for i in 0..d {
+                        z0[i][l] = row[i];
+                    }
+                }
+            }
+        }
+        for (c, comp) in m.comps.iter().enumerate() {
+            for b in 0..d {
+                let mb = comp.mean[b];
+                for l in 0..L {
+                    db[b][l] = z0[b][l] - mb;
+                }
+            }
+            // Row a of z = P (x - mu), summed over b in the scalar code's order, in a
+            // register rather than through memory.
+            let mut ssq = [0.0; L];
+            for a in 0..d {
+                let mut za = [0.0; L];
+                for (b, dbb) in db[..=a].iter().enumerate() {
+                    let p = comp.prec[b * d + a];
+                    for l in 0..L {
+                        za[l] += p * dbb[l];
+                    }
+                }
+                for l in 0..L {
+                    ssq[l] += za[l] * za[l];
+                }
+            }
+            for l in 0..L {
+                lp[c][l] = m.log_weights[c] + (comp.log_norm - 0.5 * ssq[l]);
+            }
+        }
+        for l in 0..(n - start).min(L) {
+            out[start + l] = if k == 1 {
+                lp[0][l]
+            } else {
+                let mut v = [0.0; LANE_MAX];
+                for c in 0..k {
+                    v[c] = lp[c][l];
+                }
+                logsumexp(&v[..k])
+            };
+        }
     }
 }

@@ -359,10 +359,22 @@ impl SkillModel {
     /// Log-density of one feature vector whose length the caller guarantees (hot path).
     #[inline]
     pub fn log_pdf_unchecked(&self, x: &[f64]) -> f64 {
-        with_scratch(x.len(), |z| {
-            self.standardizer.transform_into(x, z);
-            self.gmm.log_pdf_unchecked(z)
+        with_scratch(x.len(), |z0| {
+            with_scratch(x.len(), |z| {
+                self.gmm.view(self.standardize()).log_pdf_scalar(x, z0, z)
+            })
         })
+    }
+
+    /// Log-densities of the rows of `x` (row-major, `n_features` columns) appended to
+    /// `out`, bit-identical to [`SkillModel::log_pdf_unchecked`] row by row and vectorised
+    /// across rows (the planner scores every step of a rollout this way).
+    pub fn log_pdf_rows_unchecked(&self, x: &[f64], out: &mut Vec<f64>) {
+        self.gmm.log_pdf_rows_with(self.standardize(), x, out);
+    }
+
+    fn standardize(&self) -> Option<(&[f64], &[f64])> {
+        Some((&self.standardizer.mean, &self.standardizer.scale))
     }
 
     /// Log-density of every row.

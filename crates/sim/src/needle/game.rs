@@ -104,12 +104,45 @@ pub fn point_in_polygon(p: P2, poly: &[P2]) -> bool {
     inside
 }
 
-/// A level prepared for fast ticks: polygons in screen space.
+/// An axis-aligned box around a polygon, one pixel wider on every side: a point outside
+/// it is outside the polygon whatever the rounding of the crossing test, so the test can
+/// be skipped (most ticks are far from most gates and surfaces).
+#[derive(Clone, Copy, Debug)]
+struct Bounds {
+    min: P2,
+    max: P2,
+}
+
+impl Bounds {
+    fn of<'a>(points: impl IntoIterator<Item = &'a P2>) -> Self {
+        let mut b = Bounds {
+            min: [f64::INFINITY; 2],
+            max: [f64::NEG_INFINITY; 2],
+        };
+        for p in points {
+            for k in 0..2 {
+                b.min[k] = b.min[k].min(p[k] - 1.0);
+                b.max[k] = b.max[k].max(p[k] + 1.0);
+            }
+        }
+        b
+    }
+
+    fn contains(&self, p: P2) -> bool {
+        p[0] >= self.min[0] && p[0] <= self.max[0] && p[1] >= self.min[1] && p[1] <= self.max[1]
+    }
+}
+
+/// A level prepared for fast ticks: polygons in screen space with their bounds. The
+/// simulator reads surfaces and gates from here, so `level` is not to be changed after
+/// [`World::new`].
 #[derive(Clone, Debug)]
 pub struct World {
     /// The level.
     pub level: Level,
-    surfaces: Vec<(bool, Vec<P2>)>,
+    surfaces: Vec<(bool, Vec<P2>, Bounds)>,
+    /// Per gate: the bounds of its rectangle and both bars.
+    gate_bounds: Vec<Bounds>,
 }
 
 impl World {
@@ -118,17 +151,30 @@ impl World {
         let surfaces = level
             .surfaces
             .iter()
-            .map(|s| (s.deep, s.screen_polygon(level.height)))
+            .map(|s| {
+                let poly = s.screen_polygon(level.height);
+                let b = Bounds::of(&poly);
+                (s.deep, poly, b)
+            })
             .collect();
-        Self { level, surfaces }
+        let gate_bounds = level
+            .gates
+            .iter()
+            .map(|g| Bounds::of(g.corners.iter().chain(&g.top).chain(&g.bottom)))
+            .collect();
+        Self {
+            level,
+            surfaces,
+            gate_bounds,
+        }
     }
 
     /// The medium at the tip, tested as the game does: the centre of the tip's pixel
     /// ([`pixel_centre`]), the last containing surface winning.
     pub fn medium(&self, x: f64, y: f64) -> Medium {
         let p = pixel_centre(x, y);
-        for (i, (deep, poly)) in self.surfaces.iter().enumerate().rev() {
-            if point_in_polygon(p, poly) {
+        for (i, (deep, poly, b)) in self.surfaces.iter().enumerate().rev() {
+            if b.contains(p) && point_in_polygon(p, poly) {
                 return if *deep {
                     Medium::Deep(i)
                 } else {
@@ -144,7 +190,7 @@ impl World {
         self.surfaces
             .iter()
             .rev()
-            .find(|(_, poly)| point_in_polygon(p, poly))
+            .find(|(_, poly, b)| b.contains(p) && point_in_polygon(p, poly))
             .is_some_and(|s| s.0)
     }
 }
@@ -200,7 +246,21 @@ pub fn step(world: &World, n: &mut Needle, movement: f64, rotation: f64) -> Tick
 /// surfaces, gates and bars (`floor`, not truncation: a tip left of or above the screen is
 /// in a negative pixel).
 pub fn pixel_centre(x: f64, y: f64) -> P2 {
-    [x.floor() + 0.5, y.floor() + 0.5]
+    [floor(x) + 0.5, floor(y) + 0.5]
+}
+
+/// `x.floor()`, exactly (but for the sign of a zero, which `+ 0.5` erases), without the
+/// library call that baseline x86-64 makes for it (SSE2 has no rounding instruction): a
+/// truncating conversion, one down for negative non-integers.
+#[inline]
+fn floor(x: f64) -> f64 {
+    // Beyond 2^52 every f64 is an integer; NaN and infinities fail the test too.
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64;
+        if t > x { t - 1.0 } else { t }
+    } else {
+        x.floor()
+    }
 }
 
 /// Whether a tip at `p` is inside the rectangle given by 4 corners in order, as the game
@@ -292,13 +352,18 @@ impl<'w> Game<'w> {
 
     /// Updates every gate with the tip where it is now.
     pub fn update_gates(&mut self) {
-        let p = [self.needle.x, self.needle.y];
+        let p = pixel_centre(self.needle.x, self.needle.y);
         let next = self.next_gate();
-        for (i, g) in self.world.level.gates.iter().enumerate() {
+        let gates = &self.world.level.gates;
+        for (i, (g, b)) in gates.iter().zip(&self.world.gate_bounds).enumerate() {
             let s = &mut self.gates[i];
-            if *s != GateStatus::Passed && (in_quad(p, &g.top) || in_quad(p, &g.bottom)) {
+            let near = b.contains(p);
+            if near
+                && *s != GateStatus::Passed
+                && (point_in_polygon(p, &g.top) || point_in_polygon(p, &g.bottom))
+            {
                 *s = GateStatus::Failed;
-            } else if in_quad(p, &g.corners) {
+            } else if near && point_in_polygon(p, &g.corners) {
                 if next == Some(i) && *s == GateStatus::Untouched {
                     *s = GateStatus::Entered;
                     self.entered[i] = true;
@@ -340,5 +405,44 @@ impl<'w> Game<'w> {
             damage,
             score,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floor_is_the_library_floor() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            f64::EPSILON,
+            -f64::EPSILON,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            -4_503_599_627_370_497.0,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        // Integers of the screen and their neighbours one ulp either side.
+        for i in -3000..3000 {
+            let v = i as f64;
+            xs.extend([v, v.next_up(), v.next_down(), v + 0.5]);
+        }
+        for x in xs {
+            // `+ 0.5` as the pixel centre adds: the sign of a zero is the one difference.
+            assert_eq!(floor(x) + 0.5, x.floor() + 0.5, "floor({x:e})");
+        }
+        assert!(floor(f64::NAN).is_nan());
     }
 }
