@@ -1,6 +1,8 @@
 //! Needle Master benchmarks: simulator ticks per second, replay of the shared trials, the
 //! demonstrator, the random level generator, and planning with `full`: one 2-gate level with
-//! 2 blobs, and one 6-gate tissue level (`generate::tissue_level`).
+//! 2 blobs (built-in skills), and one 6-gate tissue level (`generate::tissue_level`) with
+//! skills from the shared human trials of levels 0-11 (when the shared data is there) and
+//! with the built-in ones.
 //!
 //! `cargo bench --bench needle`; the tick rate is printed by criterion as a throughput
 //! (elements = ticks). The replay benchmark prints a skip line when the shared data is
@@ -18,7 +20,8 @@ use skillplan::sim::needle::generate::{
 use skillplan::sim::needle::plan::{PlanConfig, plan};
 use skillplan::sim::needle::replay::replay;
 use skillplan::sim::needle::skills::{
-    BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig, builtin_demonstrations, learn, pairs,
+    BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig, builtin_demonstrations, learn,
+    load_csv_demonstrations, pairs,
 };
 use skillplan::sim::needle::{Game, Gate, Level, Needle, Surface, Trial, World};
 
@@ -136,12 +139,13 @@ fn demo_and_generate(c: &mut Criterion) {
     g.bench_function("demonstrate_random_level", |b| {
         b.iter(|| demonstrate(black_box(&level), RANDOM_START, &DemoConfig::default(), 3))
     });
+    let cfg = RandomLevelConfig {
+        n_obstacles: 2,
+        ..Default::default()
+    };
+    // Outside the closure: criterion calls it once per sample.
+    let mut seed = 0;
     g.bench_function("random_level_2_gates_2_blobs", |b| {
-        let cfg = RandomLevelConfig {
-            n_obstacles: 2,
-            ..Default::default()
-        };
-        let mut seed = 0;
         b.iter(|| {
             seed += 1;
             random_level(&cfg, seed).unwrap()
@@ -153,8 +157,12 @@ fn demo_and_generate(c: &mut Criterion) {
 criterion_group!(benches, ticks, replay_shared, demo_and_generate, plan_level);
 criterion_main!(benches);
 
-/// Planning one random 2-gate level with 2 blobs by the full method, skills learned from the
-/// built-in demonstrations; also prints the samples rolled out per second.
+/// Planning by the full method: the 10 random 2-gate levels with 2 blobs of seeds 0-9, skills
+/// learned from the built-in demonstrations, and the first five 6-gate tissue levels from
+/// seed 0, with the human and the built-in skills. One iteration plans every level of its set
+/// (criterion's throughput is levels per second; the time per level is the iteration's over
+/// the count); each level's time and outcome is printed first, and the samples rolled out per
+/// second.
 fn plan_level(c: &mut Criterion) {
     let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
         .expect("demonstrations");
@@ -192,23 +200,17 @@ fn plan_level(c: &mut Criterion) {
         rollouts as f64 / secs
     );
     let mut g = c.benchmark_group("needle_plan");
-    g.sample_size(20);
-    g.bench_function("full_2_gates_2_blobs", |b| {
-        let mut k = 0;
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(worlds.len() as u64));
+    g.bench_function("full_2_gates_2_blobs_10_levels", |b| {
         b.iter(|| {
-            k = (k + 1) % worlds.len();
-            black_box(
-                plan(
-                    &worlds[k],
-                    RANDOM_START,
-                    &lib,
-                    &PlanConfig {
-                        seed: k as u64,
-                        ..pc.clone()
-                    },
-                )
-                .expect("plan"),
-            )
+            for (k, w) in worlds.iter().enumerate() {
+                let cfg = PlanConfig {
+                    seed: k as u64,
+                    ..pc.clone()
+                };
+                black_box(plan(w, RANDOM_START, &lib, &cfg).expect("plan"));
+            }
         })
     });
     // Six-gate tissue levels: the first seeds from 0 whose level has 6 gates.
@@ -221,24 +223,49 @@ fn plan_level(c: &mut Criterion) {
             (s, World::new(level))
         })
         .collect();
-    g.bench_function("full_6_gate_tissue_level", |b| {
-        let mut k = 0;
-        b.iter(|| {
-            k = (k + 1) % six.len();
-            let (seed, w) = &six[k];
-            black_box(
-                plan(
-                    w,
-                    RANDOM_START,
-                    &lib,
-                    &PlanConfig {
+    // The human skills are what the tissue experiment plans with (the built-in
+    // demonstrations never meet pink tissue).
+    let human = shared_data().map(|dir| {
+        let data = load_csv_demonstrations(&dir, |l| l <= 11).expect("shared trials");
+        learn(&pairs(&data), &LearnConfig::default()).expect("skills")
+    });
+    if human.is_none() {
+        println!(
+            "SKIPPED: full_6_gate_tissue_5_levels_human_skills: shared Needle Master data not found \
+             (set SKILLPLAN_DATA)"
+        );
+    }
+    for (name, lib) in [
+        ("full_6_gate_tissue_5_levels_human_skills", human.as_ref()),
+        ("full_6_gate_tissue_5_levels_builtin_skills", Some(&lib)),
+    ] {
+        let Some(lib) = lib else { continue };
+        for (seed, w) in &six {
+            let t0 = std::time::Instant::now();
+            let cfg = PlanConfig {
+                seed: *seed,
+                ..pc.clone()
+            };
+            let r = plan(w, RANDOM_START, lib, &cfg).expect("plan");
+            println!(
+                "{name}: seed {seed}: {} of 6 gates cleared in {:.3} s ({} plans of the level)",
+                r.outcome.gates_cleared,
+                t0.elapsed().as_secs_f64(),
+                r.attempts
+            );
+        }
+        g.throughput(Throughput::Elements(six.len() as u64));
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                for (seed, w) in &six {
+                    let cfg = PlanConfig {
                         seed: *seed,
                         ..pc.clone()
-                    },
-                )
-                .expect("plan"),
-            )
-        })
-    });
+                    };
+                    black_box(plan(w, RANDOM_START, lib, &cfg).expect("plan"));
+                }
+            })
+        });
+    }
     g.finish();
 }

@@ -358,6 +358,15 @@ fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
                 };
                 let world = World::new(level);
                 let (r, s) = plan_seeded(&world, &lib, cfg, seed);
+                if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {
+                    eprintln!(
+                        "{g} gates, {blobs} blobs, seed {seed}: {} cleared, {s:.3} s, {} actions \
+                         played, {} attempts",
+                        r.outcome.gates_cleared,
+                        r.actions.len(),
+                        r.attempts
+                    );
+                }
                 secs += s;
                 cleared += r.outcome.gates_cleared;
                 finished += usize::from(r.outcome.finished);
@@ -390,9 +399,16 @@ fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
 /// sizes, pink tissue around gates, deep tissue beside them), `full` with skills from the
 /// human trials (levels 0-11), as `cfg` sets it up: gates cleared and broken, levels
 /// finished, deep tissue, time per level (and per gate count).
-fn tissue(n: u64, first: u64, cfg: &PlanConfig) {
+fn tissue(n: u64, first: u64, cfg: &PlanConfig, builtin: bool) {
     use skillplan::sim::needle::generate::{TissueLevelConfig, tissue_level};
-    let lib = learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data"));
+    let lib = if builtin {
+        learn_from(
+            &builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
+                .expect("demonstrations"),
+        )
+    } else {
+        learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data"))
+    };
     let (mut gates, mut cleared, mut broken, mut finished, mut deep) = (0, 0, 0, 0, 0);
     let mut by_count: std::collections::BTreeMap<usize, (usize, usize, usize, f64)> =
         Default::default();
@@ -405,7 +421,7 @@ fn tissue(n: u64, first: u64, cfg: &PlanConfig) {
         let o = &r.outcome;
         if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {
             eprintln!(
-                "seed {seed}: {g} gates, {} cleared, {:.3} s, {} actions planned, {} attempts",
+                "seed {seed}: {g} gates, {} cleared, {:.3} s, {} actions played, {} attempts",
                 o.gates_cleared,
                 secs,
                 r.actions.len(),
@@ -430,9 +446,13 @@ fn tissue(n: u64, first: u64, cfg: &PlanConfig) {
         }
     }
     println!(
-        "full on {n} tissue levels (seeds {first}-{}), skills from the human trials (levels \
-         0-11)",
-        first + n - 1
+        "full on {n} tissue levels (seeds {first}-{}), skills from {}",
+        first + n - 1,
+        if builtin {
+            "the scripted demonstrator"
+        } else {
+            "the human trials (levels 0-11)"
+        }
     );
     println!(
         "gates cleared {} ({cleared}/{gates}), broken {broken}, levels finished {}, deep \
@@ -521,6 +541,11 @@ fn main() {
         Some(v)
     };
     let num = |v: String| -> f64 { v.parse().expect("a number") };
+    let builtin = match take("--skills").as_deref() {
+        None | Some("human") => false,
+        Some("builtin") => true,
+        Some(s) => panic!("--skills is human or builtin, not {s}"),
+    };
     if let Some(v) = take("--gate-retries") {
         cfg.gate_retries = num(v) as usize;
     }
@@ -557,6 +582,7 @@ fn main() {
             args.get(3)
                 .map_or(5000, |s| s.parse().expect("a first seed")),
             &cfg,
+            builtin,
         ),
         Some("chains") => {
             let gates: Vec<usize> = args.get(2).map_or(vec![2, 4, 6, 8, 10], |s| {
@@ -588,7 +614,7 @@ fn main() {
         ),
         _ => eprintln!(
             "usage: needle_experiments [--retries K] [--gate-retries K] [--beta B] [--arcs A] [--pass-arcs P] \
-                   [--samples N] [--iterations N] [--max-rejections N] random [N] | lolo | demo-seeds [N] | filter [N] | \
+                   [--samples N] [--iterations N] [--max-rejections N] [--skills human|builtin (tissue)] random [N] | lolo | demo-seeds [N] | filter [N] | \
                    deltas [N] [FIRST] | chains [G,G,..] [N] [FIRST] | tissue [N] [FIRST]"
         ),
     }

@@ -442,12 +442,12 @@ def plan(
         broken"): :data:`BAR_CONTACT`.
     retries : int, optional
         Plans of the level tried again with fresh streams when an action cannot be planned
-        or the played plan misses a gate (default 2; the best play is kept). 0 plans once,
+        or the played plan misses a gate (default 1; the best play is kept). 0 plans once,
         as the paper does.
     gate_retries : int, optional
         Within one plan, how often a PASS that did not enter its gate, or an EXIT short of
         the edge, is planned again (a wider search with more arcs), then the action before
-        it with it, and how many more laps heading for a gate still missed (default 2). 0
+        it with it, and how many more laps heading for a gate still missed (default 3). 0
         is the paper's greedy chain.
 
     Returns
@@ -594,9 +594,9 @@ def table(
     bar_contact : {"reject", "score"}, default "reject"
         The protocol (:func:`plan`): bar contact rejected (ours) or scored (the paper's).
     retries : int, optional
-        Re-plans of a level (:func:`plan`; default 2, 0 plans once as the paper).
+        Re-plans of a level (:func:`plan`; default 1, 0 plans once as the paper).
     gate_retries : int, optional
-        Re-plans of a missed gate within a plan (:func:`plan`; default 2, 0 as the paper).
+        Re-plans of a missed gate within a plan (:func:`plan`; default 3, 0 as the paper).
     solvable_by_demo : bool, default False
         Keep only levels the scripted demonstrator solves (the old filter) instead of the
         placement rule (:func:`random_level`).

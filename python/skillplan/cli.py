@@ -412,13 +412,13 @@ def _retries_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--retries", type=_nonneg_int, default=None, metavar="N",
         help="plan the level again up to N times when an action cannot be planned or the "
-        "play misses a gate (default 2, the best play kept; 0 plans once, as the paper)",
+        "play misses a gate (default 1, the best play kept; 0 plans once, as the paper)",
     )  # fmt: skip
     p.add_argument(
         "--gate-retries", type=_nonneg_int, default=None, metavar="N",
         help="within a plan, re-plan a PASS that missed its gate (or an EXIT short of the "
         "edge) up to N times, then with the action before it, then N more laps for a gate "
-        "still missed (default 2; 0 is the paper's greedy chain)",
+        "still missed (default 3; 0 is the paper's greedy chain)",
     )  # fmt: skip
 
 

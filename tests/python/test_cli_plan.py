@@ -240,7 +240,8 @@ def test_unreachable_gate_is_an_honest_failure(skills_file, tmp_path):
     assert out.returncode == 0, out.stderr
     rec = json.loads(out.stdout)
     assert rec["gates_cleared"] == 0 and not rec["finished"]
-    assert "rejection budget" in rec["failure"] and rec["attempts"] == 3
+    # The failure names the gate; the level was planned twice (the default one re-plan).
+    assert "gate 0 not reached" in rec["failure"] and rec["attempts"] == 2
     naive = json.loads(run("needle", "plan", lv, "--skills", skills_file, "--method", "naive",
                            "--json").stdout)  # fmt: skip
     assert naive["gates_cleared"] == 0 and not naive["finished"]

@@ -129,8 +129,8 @@ impl Default for PlanConfig {
             seed: 0,
             naive_max_ticks: 1500,
             bar_contact: BarContact::Reject,
-            retries: 2,
-            gate_retries: 2,
+            retries: 1,
+            gate_retries: 3,
         }
     }
 }
@@ -207,8 +207,8 @@ impl<'w> ArcProblem<'w> {
 
     /// [`ArcProblem::new`] for retry `retry` of the action ([`PlanConfig::gate_retries`]),
     /// for a different optimum than the plans before: slower first draws (speed
-    /// `9 / (1 + retry / 2)` px a tick), their spread `1 + retry / 2` times as large, and
-    /// more arcs, `(retry + 1) / 2` more (PASS: 1 more from the first retry on).
+    /// `9 / (1 + min(retry, 4) / 2)` px a tick), their spread `1 + retry / 2` times as
+    /// large, and more arcs, `(retry + 1) / 2` more (PASS: 1 more from the first retry on).
     pub fn retried(
         start: Game<'w>,
         step: Step,
@@ -235,10 +235,11 @@ impl<'w> ArcProblem<'w> {
             None => [level.width + 20.0, n.y],
         };
         let dist = (target[0] - n.x).hypot(target[1] - n.y);
-        // Retries start slower too, for tighter turns at the same rotation (9, 6, 4.5 px a
-        // tick ...): crowded gates are missed at human speed, and a wider search around it
-        // finds the same optimum again.
-        let speed = 9.0 / (1.0 + 0.5 * retry as f64);
+        // Retries start slower too, for tighter turns at the same rotation (9, 6, 4.5, 3.6
+        // and then 3 px a tick): crowded gates are missed at human speed, and a wider
+        // search around it finds the same optimum again. Slower still makes the late laps'
+        // rollouts long (the time of a level grows with its misses) for no more gates.
+        let speed = 9.0 / (1.0 + 0.5 * retry.min(4) as f64);
         let total = match step.action {
             Action::Pass => level.gates[step.next.unwrap_or(0)].width() / speed + 3.0,
             _ => dist / speed + 2.0,
