@@ -10,8 +10,10 @@ How the comparison is made (printed with the results):
 - Single calls, like with like, each in a tight Python loop over the same pre-drawn random
   configurations (float64 numpy arrays, converted before the clock starts):
   * FK of all link frames: Pinocchio ``forwardKinematics(model, data, q)`` followed by
-    ``updateFramePlacements(model, data)`` (poses stay in ``data``; no array is returned), ours
-    ``robot.fk(q)`` (returns a new ``(n_links, 4, 4)`` numpy array);
+    ``updateFramePlacements(model, data)`` (poses stay in ``data``; no array is returned), and
+    Pinocchio's one call for the same, ``framesForwardKinematics(model, data, q)``; ours
+    the native ``fk_into(q, out)`` (fills a preallocated ``(n_links, 4, 4)`` array) and
+    ``robot.fk(q)`` (returns a new array);
   * FK + end-effector Jacobian: Pinocchio the two calls above plus
     ``computeFrameJacobian(model, data, q, frame, LOCAL_WORLD_ALIGNED)`` (returns a 6 x nv
     array), ours ``robot.fk(q)`` plus ``robot.jacobian(q, link)``.
@@ -35,6 +37,7 @@ import sys
 import time
 
 import numpy as np
+from _machine import machine_line
 
 from skillplan import arm
 
@@ -119,10 +122,18 @@ def bench_robot(name: str, calls: int, batch: int, repeats: int):
     def our_fk_into(q):
         fk_into(q, buf)
 
+    ffk = pin.framesForwardKinematics
+
+    def pin_frames_fk(q):
+        ffk(model, data, q)
+
     rows = []
     t_p = best_per_call(pin_fk, pqs, repeats)
     t_o = best_per_call(our_fk_into, oqs, repeats)
     rows.append(("FK, all frames, in place (single calls)", t_p, t_o))
+    # What a Pinocchio user calls for every frame's pose: one function.
+    t_pf = best_per_call(pin_frames_fk, pqs, repeats)
+    rows.append(("FK, all frames: framesForwardKinematics", t_pf, t_o))
     t_o = best_per_call(ours_fk, oqs, repeats)
     rows.append(("FK, all frames, new array (single calls)", t_p, t_o))
     t_p = best_per_call(pin_fk_jac, pqs, repeats)
@@ -186,6 +197,7 @@ def main(argv=None) -> int:
           f"{platform.machine()}, {os.cpu_count()} CPUs; calls {args.calls}, batch {args.batch}, "
           f"best of {args.repeats}\n")
     header = f"{'robot':<22} {'measure':<36} {'Pinocchio':>11} {'skillplan':>11} {'ratio':>7}"
+    print(machine_line())
     print(header)
     print("-" * len(header))
     for name in ("ur5", "wam7"):

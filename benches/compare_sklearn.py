@@ -33,6 +33,7 @@ from sklearn.mixture import GaussianMixture as SkGMM
 from sklearn.mixture._gaussian_mixture import _compute_precision_cholesky
 
 import skillplan
+from _machine import machine_line
 from skillplan import GaussianMixture
 
 K, D = 3, 12
@@ -105,6 +106,7 @@ def main() -> int:
         f"RAYON_NUM_THREADS={os.environ.get('RAYON_NUM_THREADS', 'unset')}, "
         f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}"
     )
+    print(machine_line())
     print(f"k={K}, d={D}, tol={TOL}, max_iter={MAX_ITER}, reg_covar={REG}, full covariances\n")
 
     widths = [50, 10, 6, 12, 6, 9]

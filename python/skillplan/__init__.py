@@ -31,18 +31,23 @@ stricter: it takes C-contiguous float64 numpy arrays only, copying nothing.
 
 Randomness: every random choice takes an int seed (``random_state``), ``None`` meaning 0;
 the same seed gives the same bits on any number of threads.
+
+Speed: :data:`SIMD` names the instruction set the vectorised kernels run with
+(``"baseline"``, ``"avx2"`` or ``"avx512"``: the best the CPU has, capped by the environment
+variable ``SKILLPLAN_SIMD``); the planner's per-step kernels give the same bits on each.
 """
 
 from . import arm, cem, needle, record
 from ._checks import NotFittedError
 from ._gmm import GaussianMixture
 from ._skill import SkillLibrary, SkillModel, Standardizer
-from ._native import InfeasibleError, __version__
+from ._native import SIMD, InfeasibleError, __version__
 
 __all__ = [
     "GaussianMixture",
     "InfeasibleError",
     "NotFittedError",
+    "SIMD",
     "SkillLibrary",
     "SkillModel",
     "Standardizer",

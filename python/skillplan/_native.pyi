@@ -19,6 +19,7 @@ _I64 = npt.NDArray[np.int64]
 _Path = Union[str, PathLike[str]]
 
 __version__: str
+SIMD: str
 LIBRARY_FORMAT: str
 LIBRARY_VERSION: int
 

@@ -51,5 +51,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("LIBRARY_FORMAT", skillplan_core::skill::LIBRARY_FORMAT)?;
     m.add("LIBRARY_VERSION", skillplan_core::skill::LIBRARY_VERSION)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // The instruction set of the vectorised kernels (capped by SKILLPLAN_SIMD), as the
+    // benchmarks print it beside their figures.
+    m.add("SIMD", skillplan_core::simd::Isa::active().name())?;
     Ok(())
 }
