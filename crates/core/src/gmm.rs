@@ -138,7 +138,7 @@ impl<'a> Rows<'a> {
         if self.n_rows() == 0 {
             return Err(Error::Empty { what });
         }
-        if let Some(k) = self.data.iter().position(|v| !v.is_finite()) {
+        if let Some(k) = crate::simd::first_non_finite(&self.data) {
             return Err(Error::NonFinite {
                 what,
                 row: k / self.n_cols,
@@ -1150,7 +1150,9 @@ impl GaussianMixture {
     }
 
     /// Log-density of every sample (scikit-learn's `score_samples`); parallel for large
-    /// batches, with the same bits as serial evaluation.
+    /// batches, with the same bits as serial evaluation. Up to 32 features and components
+    /// each row's value is also bit for bit [`GaussianMixture::log_pdf`]'s, on every
+    /// instruction set (the lane kernel of [`crate::simd`]); beyond, GEMM blocks.
     pub fn score_samples(&self, x: &Rows<'_>) -> Result<Vec<f64>> {
         self.check_dim(x.n_cols())?;
         x.check_finite("data")?;
@@ -1158,6 +1160,19 @@ impl GaussianMixture {
         let k = self.n_components();
         let d = self.n_features();
         let mut out = vec![0.0; n];
+        if crate::linalg::lanes_fit(d, k) {
+            let isa = crate::simd::Isa::active();
+            let view = self.view(None);
+            let block = |(ch, o): (usize, &mut [f64])| {
+                crate::linalg::mixture_log_pdf_rows(isa, view, chunk_rows(x, ch), o);
+            };
+            if n < PAR_MIN_ROWS {
+                out.chunks_mut(CHUNK).enumerate().for_each(block);
+            } else {
+                out.par_chunks_mut(CHUNK).enumerate().for_each(block);
+            }
+            return Ok(out);
+        }
         let block = |(ch, o): (usize, &mut [f64])| {
             let lp = component_log_pdfs(chunk_rows(x, ch), d, &self.log_weights, &self.comps);
             let nb = o.len();
@@ -1355,6 +1370,29 @@ mod tests {
                         let got: Vec<u64> = out.iter().map(|v| v.to_bits()).collect();
                         assert_eq!(got, want, "k {k}, d {d}, n {n}, {}", isa.name());
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn score_samples_is_log_pdf_row_by_row() {
+        // Serial and parallel sizes, dimensions on both sides of the lane kernel's limit
+        // (beyond it the GEMM blocks agree to rounding only).
+        for (k, d, n) in [(3, 12, 1000), (3, 12, 20_000), (2, 40, 300)] {
+            let g = random_mixture(k, d, 11);
+            let mut rng = rng::stream(2, 0, 0, 0);
+            let x: Vec<f64> = (0..n * d)
+                .map(|_| 2.0 * Distribution::<f64>::sample(&StandardNormal, &mut rng))
+                .collect();
+            let rows = Rows::new(&x, d).unwrap();
+            let got = g.score_samples(&rows).unwrap();
+            for (i, v) in got.iter().enumerate() {
+                let want = g.log_pdf(rows.row(i)).unwrap();
+                if d <= 32 {
+                    assert_eq!(v.to_bits(), want.to_bits(), "k {k}, d {d}, row {i}");
+                } else {
+                    assert!((v - want).abs() <= 1e-9 * want.abs().max(1.0), "row {i}");
                 }
             }
         }

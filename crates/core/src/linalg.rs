@@ -309,3 +309,8 @@ fn mixture_log_pdf_rows_kernel(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) {
         }
     }
 }
+
+/// Whether the lane kernels take points of dimension `d` and `k` components.
+pub(crate) fn lanes_fit(d: usize, k: usize) -> bool {
+    d <= LANE_MAX && k <= LANE_MAX
+}

@@ -126,3 +126,28 @@ macro_rules! multiversion {
     };
 }
 pub(crate) use multiversion;
+
+/// Index of the first NaN or infinite value of `x`, if any. Blocks of 64 are tested
+/// without a branch per value (which the compiler vectorises), and only a block with a bad
+/// value is searched: the finiteness check of large inputs costs a fraction of a pass.
+///
+/// ```
+/// use skillplan_core::simd::first_non_finite;
+/// let mut x = vec![1.0; 1000];
+/// assert_eq!(first_non_finite(&x), None);
+/// x[700] = f64::NAN;
+/// x[900] = f64::INFINITY;
+/// assert_eq!(first_non_finite(&x), Some(700));
+/// ```
+pub fn first_non_finite(x: &[f64]) -> Option<usize> {
+    const BLOCK: usize = 64;
+    for (b, block) in x.chunks(BLOCK).enumerate() {
+        if block.iter().fold(false, |bad, v| bad | !v.is_finite()) {
+            return block
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|i| b * BLOCK + i);
+        }
+    }
+    None
+}

@@ -94,7 +94,11 @@ pub(crate) fn f64_array_opt<'py, D: Dimension>(
 /// wording: `X has a non-finite value (NaN) at row 4, column 1`).
 pub(crate) fn finite<D: Dimension>(a: &PyReadonlyArray<'_, f64, D>, what: &str) -> PyResult<()> {
     let v = a.as_array();
-    let Some((k, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) else {
+    let first = match v.as_slice() {
+        Some(s) => skillplan_core::simd::first_non_finite(s).map(|k| (k, s[k])),
+        None => v.iter().copied().enumerate().find(|(_, x)| !x.is_finite()),
+    };
+    let Some((k, x)) = first else {
         return Ok(());
     };
     // The logical (row-major) index of the k-th element.
