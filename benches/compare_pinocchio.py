@@ -12,7 +12,8 @@ How the comparison is made (printed with the results):
   * FK of all link frames: Pinocchio ``forwardKinematics(model, data, q)`` followed by
     ``updateFramePlacements(model, data)`` (poses stay in ``data``; no array is returned), and
     Pinocchio's one call for the same, ``framesForwardKinematics(model, data, q)``; ours
-    the native ``fk_into(q, out)`` (fills a preallocated ``(n_links, 4, 4)`` array) and
+    the native ``fk_into(q, out)`` (fills a preallocated ``(n_links, 4, 4)`` array), the
+    public ``robot.fk(q, out=buf)`` (the same through the package's argument checks) and
     ``robot.fk(q)`` (returns a new array);
   * FK + end-effector Jacobian: Pinocchio the two calls above plus
     ``computeFrameJacobian(model, data, q, frame, LOCAL_WORLD_ALIGNED)`` (returns a 6 x nv
@@ -134,6 +135,13 @@ def bench_robot(name: str, calls: int, batch: int, repeats: int):
     # What a Pinocchio user calls for every frame's pose: one function.
     t_pf = best_per_call(pin_frames_fk, pqs, repeats)
     rows.append(("FK, all frames: framesForwardKinematics", t_pf, t_o))
+
+    # The public call that allocates nothing: robot.fk(q, out=buf), checks included.
+    def our_fk_out(q):
+        ours_fk(q, out=buf)
+
+    t_oo = best_per_call(our_fk_out, oqs, repeats)
+    rows.append(("  ... ours: public robot.fk(q, out=)", t_pf, t_oo))
     t_o = best_per_call(ours_fk, oqs, repeats)
     rows.append(("FK, all frames, new array (single calls)", t_p, t_o))
     t_p = best_per_call(pin_fk_jac, pqs, repeats)
