@@ -242,10 +242,13 @@ def _vector(q: Any, what: str) -> np.ndarray:
     return as_float_array(q, what, 1, finite=False)
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _fast_vector(q: Any, what: str) -> np.ndarray:
     """As :func:`_vector`; a float64 C-contiguous array goes to Rust as it is (it checks the
     same things, at a fraction of the cost: FK of one configuration takes a microsecond)."""
-    if type(q) is np.ndarray and q.dtype == np.float64 and q.flags.c_contiguous:
+    if type(q) is np.ndarray and q.dtype is _F64 and q.flags.c_contiguous:
         return q
     return _vector(q, what)
 
@@ -430,8 +433,7 @@ class Robot:
         if out is not None:
             if link is not None:
                 raise ValueError("out= fills the poses of all links; give no link")
-            if not isinstance(out, np.ndarray):
-                raise ValueError("out must be a numpy array")
+            # The native call checks out's type, dtype, shape, layout and writeability.
             self._native.fk_into(q, out)
             return out
         if link is None:

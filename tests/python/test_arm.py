@@ -565,3 +565,17 @@ def test_fk_into_a_preallocated_array_equals_fk():
         robot.fk(q, out=np.empty((3, 4, 4)))
     with pytest.raises(ValueError, match="entries"):
         robot.fk(q[:3], out=out)
+    # The native call takes no numpy borrow: it must still refuse what numpy would.
+    read_only = np.empty_like(out)
+    read_only.flags.writeable = False
+    with pytest.raises(ValueError, match="writeable"):
+        robot.fk(q, out=read_only)
+    with pytest.raises(ValueError, match="C-contiguous"):
+        robot.fk(q, out=np.empty((robot.n_links, 4, 8))[:, :, ::2])
+    with pytest.raises(ValueError, match="q must be finite: entry 0 is NaN"):
+        robot.fk(np.full(robot.dof, np.nan), out=out)
+    # q may even live in out's memory: it is read before out is written.
+    shared = np.zeros(robot.n_links * 16)
+    shared[: robot.dof] = q
+    robot.fk(shared[: robot.dof], out=shared.reshape(robot.n_links, 4, 4))
+    np.testing.assert_array_equal(shared.reshape(robot.n_links, 4, 4), robot.fk(q))

@@ -84,7 +84,12 @@ fn q_of<'py>(
     what: &str,
 ) -> PyResult<PyReadonlyArray1<'py, f64>> {
     let arr = arrays::f64_array::<Ix1>(obj, what)?;
-    let q = arrays::slice1(&arr, what)?;
+    check_q(robot, arrays::slice1(&arr, what)?, what)?;
+    Ok(arr)
+}
+
+/// A configuration of `robot`'s length, finite, or a `ValueError` naming `what`.
+fn check_q(robot: &Robot, q: &[f64], what: &str) -> PyResult<()> {
     if q.len() != robot.dof() {
         return Err(PyValueError::new_err(format!(
             "{what} must have {} entries (robot '{}': {}), got {}",
@@ -94,8 +99,7 @@ fn q_of<'py>(
             q.len()
         )));
     }
-    check_finite(q, what, robot.dof())?;
-    Ok(arr)
+    check_finite(q, what, robot.dof())
 }
 
 /// The first non-finite entry of a flat `(rows, d)` buffer as a `ValueError`.
@@ -423,24 +427,38 @@ impl PyRobot {
     /// allocation, like Pinocchio's `forwardKinematics` filling its `Data`.
     fn fk_into(&self, q: &Bound<'_, PyAny>, out: &Bound<'_, PyAny>) -> PyResult<()> {
         let robot = &*self.inner;
-        let q = q_of(robot, q, "q")?;
-        let q = arrays::slice1(&q, "q")?;
-        let mut out = arrays::f64_array_mut::<Ix3>(out, "out")?;
+        // The hot single call (a microsecond of work): the same checks as every array
+        // argument, but no borrow bookkeeping, which costs as much as the kinematics.
+        let qa = arrays::checked_f64::<Ix1>(q, "q")?;
+        let oa = arrays::checked_f64::<Ix3>(out, "out")?;
         let n = robot.num_links();
-        if out.shape() != [n, 4, 4] {
+        if oa.shape() != [n, 4, 4] {
             return Err(PyValueError::new_err(format!(
                 "out must have shape ({n}, 4, 4), got {:?}",
-                out.shape()
+                oa.shape()
             )));
         }
-        let dst = out
-            .as_slice_mut()
+        if !arrays::is_writeable(oa) {
+            return Err(PyValueError::new_err("out must be a writeable array"));
+        }
+        let poses = {
+            // SAFETY: `qa` is a C-contiguous float64 array (checked); the GIL is held and
+            // no Python code runs while the slice lives, and it is dropped before `out` is
+            // written, so `q` and `out` may even share memory.
+            let qv = unsafe { qa.as_slice() }
+                .map_err(|_| PyValueError::new_err("q must be a C-contiguous array"))?;
+            check_q(robot, qv, "q")?;
+            let mut poses = vec![Isometry3::identity(); n];
+            guarded(|| {
+                fk_unchecked(robot, qv, &mut poses);
+                Ok(())
+            })?;
+            poses
+        };
+        // SAFETY: `oa` is a writeable C-contiguous float64 array of n x 4 x 4 (checked), the
+        // GIL is held, and no other reference into it exists during this call.
+        let dst = unsafe { oa.as_slice_mut() }
             .map_err(|_| PyValueError::new_err("out must be a C-contiguous array"))?;
-        let mut poses = vec![Isometry3::identity(); n];
-        guarded(|| {
-            fk_unchecked(robot, q, &mut poses);
-            Ok(())
-        })?;
         for (chunk, p) in dst.chunks_exact_mut(16).zip(&poses) {
             chunk.copy_from_slice(&homogeneous(p));
         }

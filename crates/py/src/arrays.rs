@@ -14,7 +14,7 @@ use numpy::ndarray::{Array2, Array3, Dimension};
 use numpy::prelude::*;
 use numpy::{
     PyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray, PyReadonlyArray1, PyReadonlyArray2,
-    PyReadonlyArray3, PyReadwriteArray, PyUntypedArray,
+    PyReadonlyArray3, PyUntypedArray,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -23,7 +23,7 @@ use skillplan_core::gmm::Rows;
 use crate::errors::IntoPy;
 
 /// The dtype, dimension and layout checks shared by [`f64_array`] and [`f64_array_mut`].
-fn checked<'a, 'py, D: Dimension>(
+pub(crate) fn checked_f64<'a, 'py, D: Dimension>(
     obj: &'a Bound<'py, PyAny>,
     what: &str,
 ) -> PyResult<&'a Bound<'py, PyArray<f64, D>>> {
@@ -66,19 +66,8 @@ pub(crate) fn f64_array<'py, D: Dimension>(
     obj: &Bound<'py, PyAny>,
     what: &str,
 ) -> PyResult<PyReadonlyArray<'py, f64, D>> {
-    checked::<D>(obj, what)?
+    checked_f64::<D>(obj, what)?
         .try_readonly()
-        .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
-}
-
-/// `obj` as a writeable float64 output buffer of `D`'s dimensions (its values are not read,
-/// so they need not be finite).
-pub(crate) fn f64_array_mut<'py, D: Dimension>(
-    obj: &Bound<'py, PyAny>,
-    what: &str,
-) -> PyResult<PyReadwriteArray<'py, f64, D>> {
-    checked::<D>(obj, what)?
-        .try_readwrite()
         .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
 }
 
@@ -211,4 +200,13 @@ pub(crate) fn labels_to_py(py: Python<'_>, l: Vec<usize>) -> Bound<'_, PyArray1<
         .map(|c| c as i64)
         .collect::<Vec<_>>()
         .into_pyarray(py)
+}
+
+/// Whether numpy lets `a` be written (not a read-only view or buffer).
+pub(crate) fn is_writeable<D: Dimension>(a: &Bound<'_, PyArray<f64, D>>) -> bool {
+    use numpy::PyUntypedArrayMethods;
+    // SAFETY: `as_array_ptr` points at the live array object this bound reference holds.
+    let flags =
+        unsafe { (*numpy::npyffi::objects::_PyArray_GET_ITEM_DATA(a.as_array_ptr())).flags };
+    flags & numpy::npyffi::flags::NPY_ARRAY_WRITEABLE != 0
 }
