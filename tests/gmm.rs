@@ -361,3 +361,116 @@ fn a_marginal_mixture_is_the_closed_form_over_the_kept_features() {
     assert!(g.marginal(&[3]).is_err());
     assert!(g.marginal(&[1, 1]).is_err());
 }
+
+/// One EM step in textbook arithmetic (a Cholesky solve per row, no GEMM blocks, no lanes):
+/// the reference the optimised step is held to. Returns weights, means, covariances.
+fn reference_em_step(
+    g: &GaussianMixture,
+    x: &Rows<'_>,
+    reg: f64,
+) -> (Vec<f64>, Vec<DVector<f64>>, Vec<DMatrix<f64>>) {
+    let (n, d, k) = (x.n_rows(), x.n_cols(), g.n_components());
+    let mut resp = DMatrix::<f64>::zeros(n, k);
+    let chols: Vec<_> = g
+        .covariances()
+        .iter()
+        .map(|c| c.clone().cholesky().unwrap())
+        .collect();
+    for i in 0..n {
+        let xi = DVector::from_row_slice(x.row(i));
+        let lp: Vec<f64> = (0..k)
+            .map(|c| {
+                let l = chols[c].l();
+                let y = l.solve_lower_triangular(&(&xi - &g.means()[c])).unwrap();
+                let log_det: f64 = 2.0 * (0..d).map(|j| l[(j, j)].ln()).sum::<f64>();
+                g.weights()[c].ln()
+                    - 0.5
+                        * (d as f64 * (2.0 * std::f64::consts::PI).ln()
+                            + log_det
+                            + y.norm_squared())
+            })
+            .collect();
+        let m = lp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let total: f64 = lp.iter().map(|v| (v - m).exp()).sum();
+        for c in 0..k {
+            resp[(i, c)] = (lp[c] - m).exp() / total;
+        }
+    }
+    let mut weights = Vec::new();
+    let mut means = Vec::new();
+    let mut covs = Vec::new();
+    for c in 0..k {
+        let nk: f64 = resp.column(c).sum();
+        let mut mu = DVector::zeros(d);
+        for i in 0..n {
+            mu += DVector::from_row_slice(x.row(i)) * resp[(i, c)];
+        }
+        mu /= nk;
+        let mut cov = DMatrix::zeros(d, d);
+        for i in 0..n {
+            let e = DVector::from_row_slice(x.row(i)) - &mu;
+            cov += &e * e.transpose() * resp[(i, c)];
+        }
+        cov /= nk;
+        for j in 0..d {
+            cov[(j, j)] += reg;
+        }
+        weights.push(nk / n as f64);
+        means.push(mu);
+        covs.push(cov);
+    }
+    (weights, means, covs)
+}
+
+/// Largest difference of two mixtures' parameters, relative to each parameter's scale (1
+/// for weights, the data's spread for means, the covariance's largest entry).
+fn parameter_gap(
+    g: &GaussianMixture,
+    (w, m, c): &(Vec<f64>, Vec<DVector<f64>>, Vec<DMatrix<f64>>),
+) -> f64 {
+    let mut gap: f64 = 0.0;
+    for k in 0..w.len() {
+        gap = gap.max((g.weights()[k] - w[k]).abs());
+        gap = gap.max((&g.means()[k] - &m[k]).amax() / 10.0);
+        gap = gap.max((&g.covariances()[k] - &c[k]).amax() / c[k].amax());
+    }
+    gap
+}
+
+/// EM's bits depend on the GEMM kernel matrixmultiply picks for the CPU (FMA and AVX-512
+/// where present): this bounds the difference. Every kernel is held to textbook arithmetic,
+/// so two CPUs differ by at most twice the bound. The README quotes the figures.
+#[test]
+fn em_steps_agree_with_textbook_arithmetic_within_the_stated_bound() {
+    let truth = truth_12d();
+    let (x, _) = truth.sample(5000, 3);
+    let reg = 1e-6;
+    let w = vec![1.0; x.n_rows()];
+    // Start away from the optimum, so that the steps move: the truth with its means shifted.
+    let start = GaussianMixture::new(
+        truth.weights().to_vec(),
+        truth.means().iter().map(|m| m.add_scalar(0.5)).collect(),
+        truth.covariances().to_vec(),
+    )
+    .unwrap();
+    // One step from the same start.
+    let one = start.weighted_em_step(&x, &w, reg).unwrap();
+    let gap1 = parameter_gap(&one, &reference_em_step(&start, &x, reg));
+    // Twenty steps, each side from its own previous result.
+    let (mut ours, mut theirs) = (start.clone(), start.clone());
+    for _ in 0..20 {
+        let next = reference_em_step(&theirs, &x, reg);
+        theirs = GaussianMixture::new(next.0, next.1, next.2).unwrap();
+        ours = ours.weighted_em_step(&x, &w, reg).unwrap();
+    }
+    let (tw, tm, tc) = (
+        theirs.weights().to_vec(),
+        theirs.means().to_vec(),
+        theirs.covariances().to_vec(),
+    );
+    let gap20 = parameter_gap(&ours, &(tw, tm, tc));
+    println!("EM against textbook arithmetic: one step {gap1:.2e}, twenty steps {gap20:.2e}");
+    // Measured here (AVX-512 kernels): 1.2e-15 after one step and after twenty.
+    assert!(gap1 < 1e-13, "one step: {gap1:e}");
+    assert!(gap20 < 1e-13, "twenty steps: {gap20:e}");
+}
