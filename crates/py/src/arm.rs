@@ -88,6 +88,25 @@ fn q_of<'py>(
     Ok(arr)
 }
 
+/// Runs `f` on `obj` read as a configuration of `robot` (checked as [`q_of`] does), without
+/// numpy's borrow bookkeeping: the single-configuration calls (FK, a Jacobian) take about a
+/// microsecond, and the bookkeeping cost as much. `f` must not run Python code.
+fn with_q<R>(
+    robot: &Robot,
+    obj: &Bound<'_, PyAny>,
+    what: &str,
+    f: impl FnOnce(&[f64]) -> PyResult<R>,
+) -> PyResult<R> {
+    let arr = arrays::checked_f64::<Ix1>(obj, what)?;
+    // SAFETY: `arr` is a C-contiguous float64 array (checked); the GIL is held and no
+    // Python code runs while the slice lives (`f` runs none), so nothing can change or free
+    // the data meanwhile.
+    let q = unsafe { arr.as_slice() }
+        .map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))?;
+    check_q(robot, q, what)?;
+    f(q)
+}
+
 /// A configuration of `robot`'s length, finite, or a `ValueError` naming `what`.
 fn check_q(robot: &Robot, q: &[f64], what: &str) -> PyResult<()> {
     if q.len() != robot.dof() {
@@ -157,12 +176,10 @@ fn poses_to_py<'py>(
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
     // Written in place into a fresh numpy array (no intermediate Vec, no capsule owner).
     let arr = PyArray3::<f64>::zeros(py, [poses.len(), 4, 4], false);
-    {
-        let mut rw = arr.readwrite();
-        let out = rw.as_slice_mut().map_err(shape_err)?;
-        for (chunk, p) in out.chunks_exact_mut(16).zip(poses) {
-            chunk.copy_from_slice(&homogeneous(p));
-        }
+    // SAFETY: the array was just made here and nothing else refers to it yet.
+    let out = unsafe { arr.as_slice_mut() }.map_err(shape_err)?;
+    for (chunk, p) in out.chunks_exact_mut(16).zip(poses) {
+        chunk.copy_from_slice(&homogeneous(p));
     }
     Ok(arr)
 }
@@ -224,13 +241,11 @@ pub(crate) fn pose_from_view(
 fn jacobian_to_py<'py>(py: Python<'py>, j: &Matrix6xX<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let n = j.ncols();
     let arr = PyArray2::<f64>::zeros(py, [6, n], false);
-    {
-        let mut rw = arr.readwrite();
-        let out = rw.as_slice_mut().map_err(shape_err)?;
-        for r in 0..6 {
-            for c in 0..n {
-                out[r * n + c] = j[(r, c)];
-            }
+    // SAFETY: the array was just made here and nothing else refers to it yet.
+    let out = unsafe { arr.as_slice_mut() }.map_err(shape_err)?;
+    for r in 0..6 {
+        for c in 0..n {
+            out[r * n + c] = j[(r, c)];
         }
     }
     Ok(arr)
@@ -413,12 +428,13 @@ impl PyRobot {
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let robot = &*self.inner;
-        let q = q_of(robot, q, "q")?;
-        let q = arrays::slice1(&q, "q")?;
-        let mut out = vec![Isometry3::identity(); robot.num_links()];
-        guarded(|| {
-            fk_unchecked(robot, q, &mut out);
-            Ok(())
+        let out = with_q(robot, q, "q", |q| {
+            let mut out = vec![Isometry3::identity(); robot.num_links()];
+            guarded(|| {
+                fk_unchecked(robot, q, &mut out);
+                Ok(())
+            })?;
+            Ok(out)
         })?;
         poses_to_py(py, &out)
     }
@@ -429,7 +445,6 @@ impl PyRobot {
         let robot = &*self.inner;
         // The hot single call (a microsecond of work): the same checks as every array
         // argument, but no borrow bookkeeping, which costs as much as the kinematics.
-        let qa = arrays::checked_f64::<Ix1>(q, "q")?;
         let oa = arrays::checked_f64::<Ix3>(out, "out")?;
         let n = robot.num_links();
         if oa.shape() != [n, 4, 4] {
@@ -441,20 +456,15 @@ impl PyRobot {
         if !arrays::is_writeable(oa) {
             return Err(PyValueError::new_err("out must be a writeable array"));
         }
-        let poses = {
-            // SAFETY: `qa` is a C-contiguous float64 array (checked); the GIL is held and
-            // no Python code runs while the slice lives, and it is dropped before `out` is
-            // written, so `q` and `out` may even share memory.
-            let qv = unsafe { qa.as_slice() }
-                .map_err(|_| PyValueError::new_err("q must be a C-contiguous array"))?;
-            check_q(robot, qv, "q")?;
+        // The poses are computed before `out` is written, so `q` may even lie in `out`.
+        let poses = with_q(robot, q, "q", |q| {
             let mut poses = vec![Isometry3::identity(); n];
             guarded(|| {
-                fk_unchecked(robot, qv, &mut poses);
+                fk_unchecked(robot, q, &mut poses);
                 Ok(())
             })?;
-            poses
-        };
+            Ok(poses)
+        })?;
         // SAFETY: `oa` is a writeable C-contiguous float64 array of n x 4 x 4 (checked), the
         // GIL is held, and no other reference into it exists during this call.
         let dst = unsafe { oa.as_slice_mut() }
@@ -491,8 +501,6 @@ impl PyRobot {
         point: Option<[f64; 3]>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let robot = &*self.inner;
-        let q = q_of(robot, q, "q")?;
-        let q = arrays::slice1(&q, "q")?;
         let link = link_of(robot, link)?;
         let p = point.unwrap_or([0.0; 3]);
         if !p.iter().all(|v| v.is_finite()) {
@@ -500,8 +508,11 @@ impl PyRobot {
                 "point must be finite, got {p:?}"
             )));
         }
-        let mut j = Matrix6xX::zeros(robot.dof());
-        guarded_sim(|| jacobian_at(robot, q, link, &Vector3::from(p), &mut j))?;
+        let j = with_q(robot, q, "q", |q| {
+            let mut j = Matrix6xX::zeros(robot.dof());
+            guarded_sim(|| jacobian_at(robot, q, link, &Vector3::from(p), &mut j))?;
+            Ok(j)
+        })?;
         jacobian_to_py(py, &j)
     }
 
