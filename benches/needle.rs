@@ -166,31 +166,20 @@ criterion_main!(benches);
 fn plan_level(c: &mut Criterion) {
     let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
         .expect("demonstrations");
-    let demos = pairs(&data);
-    let lib = learn(&demos, &LearnConfig::default()).expect("skills");
+    let lib = learn(&pairs(&data), &LearnConfig::default()).expect("skills");
     let cfg = RandomLevelConfig {
         n_obstacles: 2,
         ..RandomLevelConfig::default()
     };
-    let worlds: Vec<World> = (0..10)
-        .map(|s| World::new(random_level(&cfg, s).expect("level")))
+    let two: Vec<(u64, World)> = (0..10)
+        .map(|s| (s, World::new(random_level(&cfg, s).expect("level"))))
         .collect();
-    let pc = PlanConfig::default();
     // Rollouts per plan: accepted samples, rejected ones and the final mean of every action.
+    let pc = PlanConfig::default();
     let t0 = std::time::Instant::now();
     let mut rollouts = 0;
-    for (s, w) in worlds.iter().enumerate() {
-        let r = plan(
-            w,
-            RANDOM_START,
-            &lib,
-            &PlanConfig {
-                seed: s as u64,
-                ..pc.clone()
-            },
-        )
-        .expect("plan");
-        for a in &r.actions {
+    for (seed, w) in &two {
+        for a in &plan_seeded(w, &lib, *seed).actions {
             rollouts += a.costs.len() * pc.cem.n_samples + a.rejected.values().sum::<usize>() + 1;
         }
     }
@@ -201,18 +190,7 @@ fn plan_level(c: &mut Criterion) {
     );
     let mut g = c.benchmark_group("needle_plan");
     g.sample_size(10);
-    g.throughput(Throughput::Elements(worlds.len() as u64));
-    g.bench_function("full_2_gates_2_blobs_10_levels", |b| {
-        b.iter(|| {
-            for (k, w) in worlds.iter().enumerate() {
-                let cfg = PlanConfig {
-                    seed: k as u64,
-                    ..pc.clone()
-                };
-                black_box(plan(w, RANDOM_START, &lib, &cfg).expect("plan"));
-            }
-        })
-    });
+    bench_set(&mut g, "full_2_gates_2_blobs_10_levels", &lib, &two);
     // Six-gate tissue levels: the first seeds from 0 whose level has 6 gates.
     let tissue_cfg = TissueLevelConfig::default();
     let six: Vec<(u64, World)> = (0..)
@@ -225,47 +203,69 @@ fn plan_level(c: &mut Criterion) {
         .collect();
     // The human skills are what the tissue experiment plans with (the built-in
     // demonstrations never meet pink tissue).
-    let human = shared_data().map(|dir| {
-        let data = load_csv_demonstrations(&dir, |l| l <= 11).expect("shared trials");
-        learn(&pairs(&data), &LearnConfig::default()).expect("skills")
-    });
-    if human.is_none() {
-        println!(
-            "SKIPPED: full_6_gate_tissue_5_levels_human_skills: shared Needle Master data not found \
-             (set SKILLPLAN_DATA)"
-        );
-    }
-    for (name, lib) in [
-        ("full_6_gate_tissue_5_levels_human_skills", human.as_ref()),
-        ("full_6_gate_tissue_5_levels_builtin_skills", Some(&lib)),
-    ] {
-        let Some(lib) = lib else { continue };
-        for (seed, w) in &six {
-            let t0 = std::time::Instant::now();
-            let cfg = PlanConfig {
-                seed: *seed,
-                ..pc.clone()
-            };
-            let r = plan(w, RANDOM_START, lib, &cfg).expect("plan");
-            println!(
-                "{name}: seed {seed}: {} of 6 gates cleared in {:.3} s ({} plans of the level)",
-                r.outcome.gates_cleared,
-                t0.elapsed().as_secs_f64(),
-                r.attempts
+    match shared_data() {
+        Some(dir) => {
+            let data = load_csv_demonstrations(&dir, |l| l <= 11).expect("shared trials");
+            let human = learn(&pairs(&data), &LearnConfig::default()).expect("skills");
+            bench_set(
+                &mut g,
+                "full_6_gate_tissue_5_levels_human_skills",
+                &human,
+                &six,
             );
         }
-        g.throughput(Throughput::Elements(six.len() as u64));
-        g.bench_function(name, |b| {
-            b.iter(|| {
-                for (seed, w) in &six {
-                    let cfg = PlanConfig {
-                        seed: *seed,
-                        ..pc.clone()
-                    };
-                    black_box(plan(w, RANDOM_START, lib, &cfg).expect("plan"));
-                }
-            })
-        });
+        None => println!(
+            "SKIPPED: full_6_gate_tissue_5_levels_human_skills: shared Needle Master data not found \
+             (set SKILLPLAN_DATA)"
+        ),
     }
+    bench_set(
+        &mut g,
+        "full_6_gate_tissue_5_levels_builtin_skills",
+        &lib,
+        &six,
+    );
     g.finish();
+}
+
+/// `full` with the default settings on `w` from the random start, plan seed `seed`.
+fn plan_seeded(
+    w: &World,
+    lib: &skillplan::core::skill::SkillLibrary,
+    seed: u64,
+) -> skillplan::sim::needle::plan::PlanResult {
+    let cfg = PlanConfig {
+        seed,
+        ..PlanConfig::default()
+    };
+    plan(w, RANDOM_START, lib, &cfg).expect("plan")
+}
+
+/// Prints each level's outcome and time, then benches planning the whole set (throughput:
+/// levels per second).
+fn bench_set(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    lib: &skillplan::core::skill::SkillLibrary,
+    set: &[(u64, World)],
+) {
+    for (seed, w) in set {
+        let t0 = std::time::Instant::now();
+        let r = plan_seeded(w, lib, *seed);
+        println!(
+            "{name}: seed {seed}: {} of {} gates cleared in {:.3} s ({} plans of the level)",
+            r.outcome.gates_cleared,
+            w.level.gates.len(),
+            t0.elapsed().as_secs_f64(),
+            r.attempts
+        );
+    }
+    g.throughput(Throughput::Elements(set.len() as u64));
+    g.bench_function(name, |b| {
+        b.iter(|| {
+            for (seed, w) in set {
+                black_box(plan_seeded(w, lib, *seed));
+            }
+        })
+    });
 }

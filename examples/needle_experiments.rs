@@ -97,6 +97,19 @@ fn data_dir() -> PathBuf {
     root.join("needle-master/human-2015-10-19")
 }
 
+/// Skills from the human trials of levels 0-11, the source of every experiment here.
+fn human_skills() -> SkillLibrary {
+    learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data"))
+}
+
+/// Skills from the built-in demonstrations of seed 0.
+fn builtin_skills() -> SkillLibrary {
+    learn_from(
+        &builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
+            .expect("demonstrations"),
+    )
+}
+
 fn learn_from(data: &[(Level, Vec<Trial>)]) -> SkillLibrary {
     learn_with(data, false)
 }
@@ -204,17 +217,8 @@ fn demo_seeds(n: u64) {
 
 fn random(n: usize) {
     let sources: Vec<(&str, SkillLibrary)> = vec![
-        (
-            "human trials, levels 0-11",
-            learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data")),
-        ),
-        (
-            "scripted demonstrator",
-            learn_from(
-                &builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
-                    .expect("demonstrations"),
-            ),
-        ),
+        ("human trials, levels 0-11", human_skills()),
+        ("scripted demonstrator", builtin_skills()),
     ];
     println!(
         "{n} random 2-gate levels with 2 deep-tissue blobs (level seeds 0..{n}); 95% Wilson intervals"
@@ -328,7 +332,7 @@ fn deltas(n: u64, first: u64) {
 /// each gate count of `gates`, with 0 and 2 blobs, `full` with skills from the human
 /// trials (levels 0-11): gates cleared, levels finished, seconds per level.
 fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
-    let lib = learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data"));
+    let lib = human_skills();
     println!(
         "full, skills from the human trials (levels 0-11), level seeds {first}-{}",
         first + n - 1
@@ -402,12 +406,9 @@ fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
 fn tissue(n: u64, first: u64, cfg: &PlanConfig, builtin: bool) {
     use skillplan::sim::needle::generate::{TissueLevelConfig, tissue_level};
     let lib = if builtin {
-        learn_from(
-            &builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
-                .expect("demonstrations"),
-        )
+        builtin_skills()
     } else {
-        learn_from(&load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data"))
+        human_skills()
     };
     let (mut gates, mut cleared, mut broken, mut finished, mut deep) = (0, 0, 0, 0, 0);
     let mut by_count: std::collections::BTreeMap<usize, (usize, usize, usize, f64)> =

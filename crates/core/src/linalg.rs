@@ -192,6 +192,19 @@ pub(crate) struct MixtureView<'a> {
 /// Largest dimension and component count the lane kernel keeps on the stack.
 const LANE_MAX: usize = 32;
 
+/// Whether the lane kernels take points of dimension `d` and `k` components.
+pub(crate) fn lanes_fit(d: usize, k: usize) -> bool {
+    d <= LANE_MAX && k <= LANE_MAX
+}
+
+/// `z = (x - mean) / scale`, entry by entry: a skill's standardiser.
+#[inline]
+pub(crate) fn standardize_into(mean: &[f64], scale: &[f64], x: &[f64], z: &mut [f64]) {
+    for (((zi, xi), m), s) in z.iter_mut().zip(x).zip(mean).zip(scale) {
+        *zi = (xi - m) / s;
+    }
+}
+
 crate::simd::multiversion! {
     /// Log-densities of the mixture at the rows of `x` (row-major, `out.len()` rows),
     /// bit-identical to [`MixtureView::log_pdf_scalar`] row by row.
@@ -205,9 +218,7 @@ impl MixtureView<'_> {
     pub(crate) fn log_pdf_scalar(&self, x: &[f64], z0: &mut [f64], z: &mut [f64]) -> f64 {
         let x = match self.standardize {
             Some((mean, scale)) => {
-                for (((zi, xi), m), s) in z0.iter_mut().zip(x).zip(mean).zip(scale) {
-                    *zi = (xi - m) / s;
-                }
+                standardize_into(mean, scale, x, z0);
                 &*z0
             }
             None => x,
@@ -243,7 +254,7 @@ fn mixture_log_pdf_rows_kernel(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) {
     if n == 0 {
         return;
     }
-    if d > LANE_MAX || k > LANE_MAX {
+    if !lanes_fit(d, k) {
         let (mut z0, mut z) = (vec![0.0; d], vec![0.0; d]);
         for (o, row) in out.iter_mut().zip(x.chunks_exact(d)) {
             *o = m.log_pdf_scalar(row, &mut z0, &mut z);
@@ -308,9 +319,4 @@ fn mixture_log_pdf_rows_kernel(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) {
             };
         }
     }
-}
-
-/// Whether the lane kernels take points of dimension `d` and `k` components.
-pub(crate) fn lanes_fit(d: usize, k: usize) -> bool {
-    d <= LANE_MAX && k <= LANE_MAX
 }

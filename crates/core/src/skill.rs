@@ -112,9 +112,7 @@ impl Standardizer {
     /// Writes the standardised `x` into `z`.
     #[inline]
     pub fn transform_into(&self, x: &[f64], z: &mut [f64]) {
-        for (((zi, xi), m), s) in z.iter_mut().zip(x).zip(&self.mean).zip(&self.scale) {
-            *zi = (xi - m) / s;
-        }
+        crate::linalg::standardize_into(&self.mean, &self.scale, x, z);
     }
 
     /// Standardises every row.
