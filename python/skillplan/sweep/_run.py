@@ -1,0 +1,233 @@
+"""Running a sweep's jobs: in this process's pool of worker processes, or on a Ray cluster.
+
+Both backends do the same three things: build each distinct recipe once (the skills; see
+``_kinds``), run every job that has no record yet with its recipe's payload, and hand each
+result to the driver, which alone writes records. A job's own error becomes a failed record;
+a worker that dies costs the jobs it was running a retry, up to the sweep's
+``max_retries``, after which the job is recorded as failed.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+import traceback
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+from ._kinds import resolve_kind
+from ._records import _finite, machine, now
+
+#: Rayon threads per worker process: the machine's cores shared among the workers.
+#: One thread per process is fastest when there are as many workers as cores (the jobs
+#: are independent; no thread waits on another).
+THREADS_ENV = "RAYON_NUM_THREADS"
+
+
+def build(kind_ref: str, recipe: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
+    """A recipe's payload, or its error: never raises for the build's own failure."""
+    if recipe is None:
+        return {"payload": None}
+    try:
+        return {"payload": resolve_kind(kind_ref).build(recipe)}
+    except Exception as e:  # recorded on every job that needs it
+        return {"error": f"building the skills failed: {type(e).__name__}: {e}"}
+
+
+def execute(kind_ref: str, params: Mapping[str, Any], built: Mapping[str, Any], backend: str) -> Dict[str, Any]:
+    """Runs one job here; a job that raises gives a failed result with its error."""
+    started = now()
+    t0 = time.perf_counter()
+    outcome = None
+    timings: Dict[str, Any] = {}
+    error = built.get("error")
+    if error is None:
+        try:
+            out, timings = resolve_kind(kind_ref).run(params, built["payload"])
+            outcome = _finite(dict(out))
+        except Exception as e:
+            error = f"{type(e).__name__}: {e}"
+            tb = traceback.format_exc(limit=-3)
+            error += "\n" + tb
+    return {
+        "status": "ok" if error is None else "failed",
+        "error": error,
+        "outcome": outcome,
+        "timings": _finite(timings),
+        "seconds": time.perf_counter() - t0,
+        "started": started,
+        "finished": now(),
+        "machine": machine(backend),
+    }
+
+
+def _init_worker(threads: int, sys_path: Sequence[str]) -> None:
+    import sys
+
+    # Before the first parallel call, so rayon's pool gets this size.
+    os.environ[THREADS_ENV] = str(threads)
+    for p in sys_path:
+        if p not in sys.path:
+            sys.path.append(p)
+
+
+class Plan:
+    """The work of one run: per recipe the jobs needing it (``(job, params)``)."""
+
+    def __init__(self, kind, todo: Sequence[Tuple[Any, Dict[str, Any]]]):
+        from ._spec import canonical
+
+        self.recipes: List[Optional[Dict[str, Any]]] = []
+        self.jobs: List[List[Tuple[Any, Dict[str, Any]]]] = []
+        index: Dict[str, int] = {}
+        for job, params in todo:
+            r = kind.recipe(params)
+            c = canonical(r) if r is not None else ""
+            if c not in index:
+                index[c] = len(self.recipes)
+                self.recipes.append(r)
+                self.jobs.append([])
+            self.jobs[index[c]].append((job, kind.job_params(params)))
+
+
+OnResult = Callable[[Any, Dict[str, Any]], None]
+
+
+def _died(job, attempts: int) -> Dict[str, Any]:
+    t = now()
+    return {"status": "failed", "error": f"the worker running it died ({attempts} attempts)",
+            "outcome": None, "timings": {}, "seconds": 0.0, "started": t, "finished": t,
+            "machine": machine("driver")}  # fmt: skip
+
+
+def run_local(kind_ref: str, plan: Plan, workers: int, max_retries: int, on_result: OnResult) -> None:
+    """Runs the plan on ``workers`` processes of this machine (spawned, never forked: the
+    parent may hold rayon threads)."""
+    import multiprocessing
+    import sys
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    ctx = multiprocessing.get_context("spawn")
+
+    def new_pool():
+        return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                   initargs=(threads, list(sys.path)))  # fmt: skip
+
+    # Work items: ("build", recipe index) or ("job", recipe index, job, params).
+    attempts: Dict[Any, int] = {}
+    built: Dict[int, Dict[str, Any]] = {}
+    queue: List[Tuple] = [("build", i) for i in range(len(plan.recipes))]
+    pool = new_pool()
+    running: Dict[Any, Tuple] = {}
+    try:
+        while queue or running:
+            while queue:
+                item = queue.pop(0)
+                if item[0] == "build":
+                    fut = pool.submit(build, kind_ref, plan.recipes[item[1]])
+                else:
+                    fut = pool.submit(execute, kind_ref, item[3], built[item[1]], "local")
+                running[fut] = item
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            broken = False
+            for fut in done:
+                item = running.pop(fut)
+                try:
+                    result = fut.result()
+                except BrokenProcessPool:
+                    broken = True
+                    running[fut] = item  # retried below with the others in flight
+                    continue
+                if item[0] == "build":
+                    built[item[1]] = result
+                    queue.extend(("job", item[1], j, p) for j, p in plan.jobs[item[1]])
+                else:
+                    on_result(item[2], result)
+            if broken:
+                # A dead worker breaks the whole pool: every item in flight is run again.
+                retry = list(running.values())
+                running.clear()
+                pool.shutdown(wait=False, cancel_futures=True)
+                pool = new_pool()
+                for item in retry:
+                    key = item[1] if item[0] == "build" else item[2].id
+                    attempts[key] = attempts.get(key, 1) + 1
+                    if attempts[key] > max_retries + 1:
+                        if item[0] == "build":
+                            err = {"error": f"the worker building the skills died ({attempts[key] - 1} attempts)"}
+                            built[item[1]] = err
+                            for j, _ in plan.jobs[item[1]]:
+                                on_result(j, _died(j, attempts[key] - 1))
+                        else:
+                            on_result(item[2], _died(item[2], attempts[key] - 1))
+                    else:
+                        queue.append(item)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def check_address(address: str) -> None:
+    """Refuses an address nothing listens on before Ray is asked (Ray would wait)."""
+    if address in ("auto", "local"):
+        return
+    host, sep, port = address.rpartition(":")
+    if host.startswith("ray://"):
+        host = host[len("ray://"):]
+    if not sep or not port.isdigit() or not host:
+        raise ValueError(f"--ray {address}: expected auto or HOST:PORT of a Ray head (its GCS port, 6379)")
+    try:
+        with socket.create_connection((host, int(port)), timeout=5.0):
+            pass
+    except OSError as e:
+        raise ConnectionError(f"--ray {address}: no Ray head answers there ({e.strerror or e})") from None
+
+
+def run_ray(kind_ref: str, plan: Plan, address: Optional[str], resources: Mapping[str, Any],
+            max_retries: int, on_result: OnResult, max_in_flight: Optional[int] = None) -> None:  # fmt: skip
+    """Runs the plan on a Ray cluster: one task per recipe (its payload stays in the object
+    store, fetched once per node) and one task per job, each declaring ``resources``."""
+    try:
+        import ray
+    except ImportError:
+        raise ImportError("the Ray backend needs ray: pip install 'skillplan[ray]'") from None
+    if address is not None:
+        check_address(address)
+    started_here = not ray.is_initialized()
+    if started_here:
+        try:
+            ray.init(address=address, logging_level="ERROR", log_to_driver=False)
+        except ConnectionError as e:
+            raise ConnectionError(f"--ray {address}: {e}") from None
+    try:
+        num_cpus = float(resources.get("num_cpus", 1))
+        opts: Dict[str, Any] = {"num_cpus": num_cpus, "max_retries": max_retries,
+                                "retry_exceptions": False}  # fmt: skip
+        if "memory" in resources:
+            opts["memory"] = int(resources["memory"])
+        env = {"env_vars": {THREADS_ENV: str(max(1, int(num_cpus)))}}
+        build_task = ray.remote(build).options(runtime_env=env, **opts)
+        job_task = ray.remote(execute).options(runtime_env=env, **opts)
+        refs = [build_task.remote(kind_ref, r) for r in plan.recipes]
+        items = [(i, job, params) for i in range(len(plan.recipes)) for job, params in plan.jobs[i]]
+        limit = max_in_flight or len(items)
+        pending: Dict[Any, Any] = {}
+        nxt = 0
+        while nxt < len(items) or pending:
+            while nxt < len(items) and len(pending) < limit:
+                i, job, params = items[nxt]
+                pending[job_task.remote(kind_ref, params, refs[i], "ray")] = job
+                nxt += 1
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(ready[0])
+            try:
+                result = ray.get(ready[0])
+            except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                    ray.exceptions.RayTaskError, ray.exceptions.ObjectLostError) as e:  # fmt: skip
+                result = _died(job, max_retries + 1)
+                result["error"] += f": {type(e).__name__}"
+            on_result(job, result)
+    finally:
+        if started_here:
+            ray.shutdown()
