@@ -277,6 +277,10 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"seed of the demonstrations (default {demos[1]})",
     )  # fmt: skip
     ad.set_defaults(func=_record_arm_demos)
+
+    from . import _cli_sweep
+
+    _cli_sweep.add_parser(commands, _pos_int)
     return parser
 
 

@@ -251,7 +251,7 @@ _LEVEL_FIELDS = ("gates_entered", "gates_cleared", "gates_broken", "finished", "
 
 
 class NeedleTable(_NeedleKind):
-    """``needle-table``: the paper's Table I for one method: ``levels`` random 2-gate levels
+    """The paper's Table I for one method: ``levels`` random 2-gate levels
     with ``obstacles`` deep-tissue blobs from level seed ``level_seed``
     (:func:`skillplan.needle.table`)."""
 
@@ -298,7 +298,7 @@ class NeedleTable(_NeedleKind):
 
 
 class NeedlePlan(_NeedleKind):
-    """``needle-plan``: one level planned and played (:func:`skillplan.needle.plan`): a
+    """One level planned and played (:func:`skillplan.needle.plan`): a
     level file, or a random level of the paper's distribution (``random``: ``gates`` gates,
     ``obstacles`` blobs) or of the harder one (``tissue``) drawn from ``level_seed``."""
 
@@ -370,7 +370,7 @@ class NeedlePlan(_NeedleKind):
 
 
 class ArmTask(JobKind):
-    """``arm-task``: ``trials`` trials of an arm task from seed ``seed`` in rapier
+    """``trials`` trials of an arm task from seed ``seed`` in rapier
     (:func:`skillplan.arm.trials`), the skills learned from ``demos`` scripted
     demonstrations (seed ``demo_seed``) or from the MCAP recordings in ``demos_dir``."""
 
