@@ -388,3 +388,19 @@ def test_a_ray_cluster_gives_the_local_records_and_retries_a_killed_worker(tmp_p
     assert by[3]["status"] == "failed" and "fails on purpose" in by[3]["error"]
     assert all(json.loads(by[x]["outcome"])["square"] == x * x for x in (0, 1, 2, 4))
     assert o["retried_pids"] == [by[0]["pid"]] and by[0]["pid"] != o["killed"]
+
+
+def test_a_driver_without_a_main_guard_or_file_runs_its_sweep_once(tmp_path):
+    # Workers are fresh interpreters: the driver's __main__ (here code read from stdin,
+    # which multiprocessing's spawn would try to run again) is never re-run.
+    code = (
+        "import sys, json\n"
+        f"sys.path.insert(0, {str(HERE)!r})\n"
+        "from skillplan import sweep\n"
+        "print('driver ran')\n"
+        f"r = sweep.run({_spec(tmp_path)!r}, workers=2)\n"
+        "print(json.dumps([r['ran'], r['failed']]))\n"
+    )
+    r = subprocess.run([sys.executable, "-"], input=code, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("driver ran") == 1 and r.stdout.splitlines()[-1] == "[4, 0]"

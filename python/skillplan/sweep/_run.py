@@ -61,16 +61,6 @@ def execute(kind_ref: str, params: Mapping[str, Any], built: Mapping[str, Any], 
     }
 
 
-def _init_worker(threads: int, sys_path: Sequence[str]) -> None:
-    import sys
-
-    # Before the first parallel call, so rayon's pool gets this size.
-    os.environ[THREADS_ENV] = str(threads)
-    for p in sys_path:
-        if p not in sys.path:
-            sys.path.append(p)
-
-
 class Plan:
     """The work of one run: per recipe the jobs needing it (``(job, params)``)."""
 
@@ -100,72 +90,124 @@ def _died(job, attempts: int) -> Dict[str, Any]:
             "machine": machine("driver")}  # fmt: skip
 
 
+class _Worker:
+    """One worker process (``_worker``) and the two pipes to it."""
+
+    def __init__(self, threads: int):
+        import subprocess
+        import sys
+
+        import skillplan
+
+        from ._worker import write_message
+
+        task_r, self.tasks = os.pipe()
+        self.results, result_w = os.pipe()
+        env = dict(os.environ)
+        env[THREADS_ENV] = str(threads)
+        # The package as this process imports it, installed or not.
+        root = os.path.dirname(os.path.dirname(os.path.abspath(skillplan.__file__)))
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "skillplan.sweep._worker", str(task_r), str(result_w)],
+            pass_fds=(task_r, result_w), env=env, stdin=subprocess.DEVNULL,
+        )  # fmt: skip
+        os.close(task_r)
+        os.close(result_w)
+        self.item: Optional[Tuple] = None
+        write_message(self.tasks, [p for p in sys.path if p])
+
+    def send(self, item: Tuple, call: Tuple) -> bool:
+        """Hands ``call`` to the worker; False if it is dead."""
+        from ._worker import write_message
+
+        self.item = item
+        try:
+            write_message(self.tasks, call)
+            return True
+        except (BrokenPipeError, OSError):
+            return False
+
+    def close(self, kill: bool = False) -> None:
+        for fd in (self.tasks, self.results):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if kill:
+            self.proc.kill()
+        try:
+            self.proc.wait(timeout=10)
+        except Exception:
+            self.proc.kill()
+            self.proc.wait()
+
+
 def run_local(kind_ref: str, plan: Plan, workers: int, max_retries: int, on_result: OnResult) -> None:
-    """Runs the plan on ``workers`` processes of this machine (spawned, never forked: the
-    parent may hold rayon threads)."""
-    import multiprocessing
-    import sys
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
+    """Runs the plan on ``workers`` fresh interpreter processes of this machine, each with
+    its share of the cores as rayon threads. A worker that dies costs the item it was
+    running (a build or a job) a retry on a new worker."""
+    import select
+    from collections import deque
+
+    from ._worker import read_message
 
     threads = max(1, (os.cpu_count() or 1) // workers)
-    ctx = multiprocessing.get_context("spawn")
-
-    def new_pool():
-        return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(threads, list(sys.path)))  # fmt: skip
-
-    # Work items: ("build", recipe index) or ("job", recipe index, job, params).
     attempts: Dict[Any, int] = {}
     built: Dict[int, Dict[str, Any]] = {}
-    queue: List[Tuple] = [("build", i) for i in range(len(plan.recipes))]
-    pool = new_pool()
-    running: Dict[Any, Tuple] = {}
+    # Work items: ("build", recipe index) or ("job", recipe index, job, params).
+    queue = deque(("build", i) for i in range(len(plan.recipes)))
+    pool: List[_Worker] = []
+    busy: Dict[int, _Worker] = {}
+
+    def call(item: Tuple) -> Tuple:
+        if item[0] == "build":
+            return ("build", (kind_ref, plan.recipes[item[1]]))
+        return ("execute", (kind_ref, item[3], built[item[1]], "local"))
+
+    def died(w: _Worker) -> None:
+        item = w.item
+        w.close(kill=True)
+        pool.remove(w)
+        key = ("build", item[1]) if item[0] == "build" else item[2].id
+        attempts[key] = attempts.get(key, 1) + 1
+        if attempts[key] <= max_retries + 1:
+            queue.appendleft(item)
+        elif item[0] == "build":
+            built[item[1]] = {"error": f"the worker building the skills died ({attempts[key] - 1} attempts)"}
+            queue.extend(("job", item[1], j, p) for j, p in plan.jobs[item[1]])
+        else:
+            on_result(item[2], _died(item[2], attempts[key] - 1))
+
     try:
-        while queue or running:
-            while queue:
-                item = queue.pop(0)
-                if item[0] == "build":
-                    fut = pool.submit(build, kind_ref, plan.recipes[item[1]])
+        while queue or busy:
+            while queue and len(busy) < workers:
+                idle = [w for w in pool if w.item is None]
+                w = idle[0] if idle else _Worker(threads)
+                if not idle:
+                    pool.append(w)
+                item = queue.popleft()
+                if w.send(item, call(item)):
+                    busy[w.results] = w
                 else:
-                    fut = pool.submit(execute, kind_ref, item[3], built[item[1]], "local")
-                running[fut] = item
-            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            broken = False
-            for fut in done:
-                item = running.pop(fut)
+                    died(w)
+            ready, _, _ = select.select(list(busy), [], [])
+            for fd in ready:
+                w = busy.pop(fd)
                 try:
-                    result = fut.result()
-                except BrokenProcessPool:
-                    broken = True
-                    running[fut] = item  # retried below with the others in flight
+                    result = read_message(fd)
+                except (EOFError, OSError):
+                    died(w)
                     continue
+                item, w.item = w.item, None
                 if item[0] == "build":
                     built[item[1]] = result
                     queue.extend(("job", item[1], j, p) for j, p in plan.jobs[item[1]])
                 else:
                     on_result(item[2], result)
-            if broken:
-                # A dead worker breaks the whole pool: every item in flight is run again.
-                retry = list(running.values())
-                running.clear()
-                pool.shutdown(wait=False, cancel_futures=True)
-                pool = new_pool()
-                for item in retry:
-                    key = item[1] if item[0] == "build" else item[2].id
-                    attempts[key] = attempts.get(key, 1) + 1
-                    if attempts[key] > max_retries + 1:
-                        if item[0] == "build":
-                            err = {"error": f"the worker building the skills died ({attempts[key] - 1} attempts)"}
-                            built[item[1]] = err
-                            for j, _ in plan.jobs[item[1]]:
-                                on_result(j, _died(j, attempts[key] - 1))
-                        else:
-                            on_result(item[2], _died(item[2], attempts[key] - 1))
-                    else:
-                        queue.append(item)
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        for w in pool:
+            w.close(kill=w.item is not None)
 
 
 def check_address(address: str) -> None:
