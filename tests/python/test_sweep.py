@@ -404,3 +404,23 @@ def test_a_driver_without_a_main_guard_or_file_runs_its_sweep_once(tmp_path):
     r = subprocess.run([sys.executable, "-"], input=code, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("driver ran") == 1 and r.stdout.splitlines()[-1] == "[4, 0]"
+
+
+def test_an_array_of_grids_is_the_union_of_their_products(tmp_path):
+    text = ('name = "abl"\nkind = "arm-task"\noutput = "o"\n[fixed]\ntrials = 2\n'
+            '[[grid]]\ntask = ["assembly", "workshop"]\nbeta = [0.0, 1.0]\n'
+            '[[grid]]\ntask = ["assembly", "workshop"]\nstart = ["broad"]\n')  # fmt: skip
+    jobs = sweep.jobs(_toml(tmp_path, text))
+    assert [j.name for j in jobs] == [
+        "task=assembly,beta=0.0", "task=assembly,beta=1.0", "task=workshop,beta=0.0",
+        "task=workshop,beta=1.0", "task=assembly,start=broad", "task=workshop,start=broad",
+    ]  # fmt: skip
+    assert sweep.load(_toml(tmp_path, text)).report_by == ["task", "beta", "start"]
+    dup = text.replace('start = ["broad"]', 'beta = [1.0]')
+    with pytest.raises(ValueError, match="the job task=assembly,beta=1.0 is in two grids"):
+        sweep.jobs(_toml(tmp_path, dup))
+    # A key a grid leaves out is grouped as its default.
+    spec = _spec(tmp_path, grid=[{"x": [0, 1]}, {"x": [2, 3], "sleep": [0.01]}])
+    sweep.run(spec, workers=2)
+    s = sweep.report(tmp_path / "out", by=["sleep"], plots=False)
+    assert [(r["group"], r["jobs"]) for r in s["rows"]] == [({"sleep": 0.0}, 2), ({"sleep": 0.01}, 2)]

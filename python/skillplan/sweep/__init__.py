@@ -192,13 +192,14 @@ def report(folder: Any, by: Optional[Sequence[str]] = None, *, plots: bool = Tru
                  base=spec.get("base"), check=False)
     by = list(sweep.report_by if by is None else by)
     for k in by:
-        if k not in sweep.grid and k not in sweep.fixed:
-            raise ValueError(f"by: {k!r} is not a parameter of this sweep ({', '.join(sweep.grid)})")
+        if k not in sweep.grid_keys and k not in sweep.fixed:
+            raise ValueError(f"by: {k!r} is not a parameter of this sweep ({', '.join(sweep.grid_keys)})")
     order = {j.id: i for i, j in enumerate(sweep.jobs())}
     ids = set(order)
     records = sorted((r for r in read_records(folder) if r["job_id"] in ids), key=lambda r: order[r["job_id"]])
     kind = sweep.job_kind
-    rows = summarize(records, by, kind.rates)
+    defaults = {k: p.default for k, p in (kind.params or {}).items()}
+    rows = summarize(records, by, kind.rates, defaults)
     out: Dict[str, Any] = {
         "sweep": sweep.name, "kind": sweep.kind, "by": by, "jobs": len(ids),
         "recorded": len(records), "failed": sum(r["status"] != "ok" for r in records),

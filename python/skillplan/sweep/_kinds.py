@@ -175,7 +175,8 @@ _SKILL_PARAMS = {
         "(.json) or a folder of level and trial files to learn from",
     ),
     "data_levels": Param(None, _levels_list, "with a data folder: the level numbers to learn from"),
-    "demo_seed": Param(0, _int(0), "seed of the built-in demonstrations and of EM"),
+    "demo_seed": Param(0, _int(0), "seed of the built-in demonstrations"),
+    "em_seed": Param(0, _int(0), "seed of EM's initialisation"),
     "k": Param(3, _int(1), "mixture components per skill"),
     "deltas": Param(False, _bool, "learn the delta features too"),
 }  # fmt: skip
@@ -225,25 +226,28 @@ class _NeedleKind(JobKind):
     def recipe(self, params: Mapping[str, Any]) -> Dict[str, Any]:
         if "_library" in params:
             return {"library": params["_library"]}
-        r = {k: params[k] for k in ("demo_seed", "k", "deltas")}
+        r = {k: params[k] for k in ("em_seed", "k", "deltas")}
         if "_demos" in params:
             r["demos"] = params["_demos"]
+        else:
+            r["demo_seed"] = params["demo_seed"]
         return r
 
     def build(self, recipe: Mapping[str, Any]) -> Any:
         from .._skill import SkillLibrary
-        from ..needle import Level, learn
+        from ..needle import Level, builtin_demonstrations, learn
 
         if "library" in recipe:
             return SkillLibrary.from_json(recipe["library"])
-        kw = dict(n_components=recipe["k"], seed=recipe["demo_seed"], deltas=recipe["deltas"])
         if "demos" in recipe:
             import numpy as np
 
             demos = [(Level.from_text(lv), [np.array(t, dtype=np.float64) for t in trials])
                      for lv, trials in recipe["demos"]]  # fmt: skip
-            return learn(demonstrations=demos, **kw)
-        return learn(builtin=True, **kw)
+        else:
+            demos = builtin_demonstrations(seed=recipe["demo_seed"])
+        return learn(demonstrations=demos, n_components=recipe["k"], seed=recipe["em_seed"],
+                     deltas=recipe["deltas"])  # fmt: skip
 
 
 _LEVEL_FIELDS = ("gates_entered", "gates_cleared", "gates_broken", "finished", "deep_tissue",
@@ -397,7 +401,7 @@ class ArmTask(JobKind):
             "skill_seed": Param(0, _int(0), "seed of EM"),
             "trials": Param(10, _int(1), "trials"),
             "seed": Param(1000, _int(0), "seed of the first trial"),
-            "beta": Param(None, _opt(_float(0.0)), "goal weight (default 1)"),
+            "beta": Param(1.0, _float(0.0), "goal weight"),
             "effects": Param(True, _bool, "reject samples missing declared effects"),
             "start": Param("learned", _choice(*SEARCH_STARTS), "where each skill's search starts"),
             "retries": Param(0, _int(0), "re-plans of a skill whose plan misses its done literals"),

@@ -32,7 +32,7 @@ def plot_rates(rows: List[Dict[str, Any]], by: Sequence[str], rates: Sequence[st
             hues.append(h)
     paths = []
     for rate in rates:
-        fig = Figure(figsize=(max(4.0, 1.1 * len(xs) * max(1, len(hues)) ** 0.5 + 2.0), 3.6), dpi=110)
+        fig = Figure(figsize=(max(4.0, 1.1 * len(xs) * max(1, len(hues)) ** 0.5 + 3.0), 3.6), dpi=110)
         FigureCanvasAgg(fig)
         ax = fig.add_subplot(1, 1, 1)
         width = 0.8 / max(1, len(hues))
@@ -56,7 +56,7 @@ def plot_rates(rows: List[Dict[str, Any]], by: Sequence[str], rates: Sequence[st
         ax.set_ylabel(f"{rate} (%)")
         ax.set_title(f"{title}: {rate} (95% Wilson intervals)" if title else rate, fontsize=10)
         if hue_key and len(hues) > 1:
-            ax.legend(fontsize=8, loc="lower right")
+            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
         ax.grid(axis="y", alpha=0.3)
         fig.tight_layout()
         p = os.path.join(folder, rate.replace(" ", "_") + ".png")

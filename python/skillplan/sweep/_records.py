@@ -79,8 +79,10 @@ def schema(sweep: Sweep):
 
 
 def param_types(sweep: Sweep) -> Dict[str, str]:
+    """Per parameter of the sweep (fixed or in a grid) its column type."""
     out = {k: _param_type([v]) for k, v in sweep.fixed.items()}
-    out.update({k: _param_type(v) for k, v in sweep.grid.items()})
+    for k in sweep.grid_keys:
+        out[k] = _param_type([v for g in sweep.grids for v in g.get(k, [])])
     return out
 
 
@@ -255,15 +257,18 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> Tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def summarize(records: Sequence[Mapping[str, Any]], by: Sequence[str], rates) -> List[Dict[str, Any]]:
-    """Per group of equal ``by`` parameters (in the order first seen): the jobs, how many
-    failed, and per rate ``(label, successes field, trials field)`` the totals with the
-    Wilson interval; for a kind without rates, the mean of each numeric outcome field."""
+def summarize(records: Sequence[Mapping[str, Any]], by: Sequence[str], rates,
+              defaults: Optional[Mapping[str, Any]] = None) -> List[Dict[str, Any]]:  # fmt: skip
+    """Per group of equal ``by`` parameters (in the order first seen; a parameter a job
+    does not set counts as its ``defaults`` value): the jobs, how many failed, and per rate
+    ``(label, successes field, trials field)`` the totals with the Wilson interval; for a
+    kind without rates, the mean of each numeric outcome field."""
+    defaults = defaults or {}
     groups: Dict[str, List[Mapping[str, Any]]] = {}
     keys: Dict[str, Dict[str, Any]] = {}
     for r in records:
         params = json.loads(r["params"])
-        g = {k: params.get(k) for k in by}
+        g = {k: params.get(k, defaults.get(k)) for k in by}
         c = canonical(g)
         groups.setdefault(c, []).append(r)
         keys[c] = g

@@ -1,8 +1,9 @@
 """A sweep's spec: the file (TOML) or dict, checked whole before anything runs, and its jobs.
 
 A job is the kind's parameters: the sweep's ``fixed`` values with one value of every
-``grid`` key (the grid is the Cartesian product, in the order the keys are written). A job
-is named by its grid values (``method=full,obstacles=2``) and identified by a hash of all
+``grid`` key (the grid is the Cartesian product, in the order the keys are written; an array
+of grids, ``[[grid]]`` in TOML, is the union of their products, as an ablation's settings
+are). A job is named by its grid values (``method=full,obstacles=2``) and identified by a hash of all
 its parameters as written, so moving a sweep's folder or re-running it finds the same jobs.
 """
 
@@ -52,8 +53,8 @@ class Sweep:
     output: str
     #: Values every job shares.
     fixed: Dict[str, Any]
-    #: Per grid key its values, in the order written.
-    grid: Dict[str, List[Any]]
+    #: The grids (one, or the union of several): per key its values, in the order written.
+    grids: List[Dict[str, List[Any]]]
     #: Ray resources per job (``num_cpus``, ``memory`` in bytes).
     resources: Dict[str, Any]
     #: How often a job whose worker died is run again.
@@ -69,15 +70,25 @@ class Sweep:
     def job_kind(self) -> JobKind:
         return resolve_kind(self.kind, self.origin)
 
+    @property
+    def grid_keys(self) -> List[str]:
+        """Every key of the grids, in the order first written."""
+        keys: List[str] = []
+        for g in self.grids:
+            keys += [k for k in g if k not in keys]
+        return keys
+
     def jobs(self) -> List[Job]:
-        """Every job, in grid order (the last key varies fastest)."""
-        keys = list(self.grid)
+        """Every job, grid after grid, in each the product's order (the last key varies
+        fastest)."""
         out = []
-        for values in itertools.product(*(self.grid[k] for k in keys)):
-            params = dict(self.fixed)
-            params.update(zip(keys, values))
-            name = ",".join(f"{k}={_short(v)}" for k, v in zip(keys, values))
-            out.append(Job(id=job_id(self.kind, params), name=name, params=params))
+        for grid in self.grids:
+            keys = list(grid)
+            for values in itertools.product(*(grid[k] for k in keys)):
+                params = dict(self.fixed)
+                params.update(zip(keys, values))
+                name = ",".join(f"{k}={_short(v)}" for k, v in zip(keys, values))
+                out.append(Job(id=job_id(self.kind, params), name=name, params=params))
         return out
 
     def to_dict(self) -> Dict[str, Any]:
@@ -87,7 +98,8 @@ class Sweep:
             "kind": self.kind,
             "output": self.output,
             "fixed": dict(self.fixed),
-            "grid": {k: list(v) for k, v in self.grid.items()},
+            "grid": ([{k: list(v) for k, v in g.items()} for g in self.grids]
+                     if len(self.grids) > 1 else {k: list(v) for k, v in self.grids[0].items()}),  # fmt: skip
             "resources": dict(self.resources),
             "max_retries": self.max_retries,
             "report": {"by": list(self.report_by)},
@@ -212,19 +224,26 @@ def load(spec: Any, *, output: Optional[str] = None, base: Optional[str] = None,
         raise _err(origin, "output", "missing: the folder the records go to")
     out = os.fspath(out)
     if output is None and not os.path.isabs(out):
-        out = os.path.join(base, out)
+        out = os.path.normpath(os.path.join(base, out))
 
     fixed_raw = data.get("fixed", {})
     if not isinstance(fixed_raw, Mapping):
         raise _err(origin, "fixed", "expected a table of values")
     fixed = {str(k): _plain(v, origin, f"fixed.{k}") for k, v in fixed_raw.items()}
     grid_raw = data.get("grid")
-    if not isinstance(grid_raw, Mapping) or not grid_raw:
+    blocks = grid_raw if isinstance(grid_raw, list) else [grid_raw]
+    if not blocks:
         raise _err(origin, "grid", "empty: a sweep needs at least one grid key with values")
-    grid = {str(k): _grid_values(v, origin, f"grid.{k}") for k, v in grid_raw.items()}
-    both = set(fixed) & set(grid)
-    if both:
-        raise _err(origin, f"grid.{sorted(both)[0]}", "also in fixed: a key is fixed or swept, not both")
+    grids = []
+    for i, g in enumerate(blocks):
+        where = "grid" if len(blocks) == 1 and not isinstance(grid_raw, list) else f"grid[{i}]"
+        if not isinstance(g, Mapping) or not g:
+            raise _err(origin, where, "empty: a sweep needs at least one grid key with values")
+        grid = {str(k): _grid_values(v, origin, f"{where}.{k}") for k, v in g.items()}
+        both = set(fixed) & set(grid)
+        if both:
+            raise _err(origin, f"{where}.{sorted(both)[0]}", "also in fixed: a key is fixed or swept, not both")
+        grids.append(grid)
 
     resources = data.get("resources", {"num_cpus": 1})
     if not isinstance(resources, Mapping):
@@ -241,20 +260,27 @@ def load(spec: Any, *, output: Optional[str] = None, base: Optional[str] = None,
     report = data.get("report", {})
     if not isinstance(report, Mapping) or set(report) - {"by"}:
         raise _err(origin, "report", "expected a table with the key 'by' (grid keys to group by)")
+    keys = [k for g in grids for k in g]
+    keys = [k for i, k in enumerate(keys) if k not in keys[:i]]
     by = report.get("by")
     if by is None:
-        by = [k for k in grid if "seed" not in k]
+        by = [k for k in keys if "seed" not in k]
     if not isinstance(by, list) or not all(isinstance(k, str) for k in by):
         raise _err(origin, "report.by", f"expected a list of grid keys, got {by!r}")
     for k in by:
-        if k not in grid:
-            raise _err(origin, "report.by", f"{k!r} is not a grid key ({', '.join(grid)})")
+        if k not in keys:
+            raise _err(origin, "report.by", f"{k!r} is not a grid key ({', '.join(keys)})")
 
     sweep = Sweep(
-        name=name, kind=kind, output=out, fixed=fixed, grid=grid, resources=dict(resources),
+        name=name, kind=kind, output=out, fixed=fixed, grids=grids, resources=dict(resources),
         max_retries=retries, report_by=list(by), base=base, origin=origin,
     )  # fmt: skip
-    job_kind.check_keys(list(fixed) + list(grid), origin)
+    job_kind.check_keys(list(fixed) + keys, origin)
+    seen: Dict[str, str] = {}
+    for job in sweep.jobs():
+        if job.id in seen:
+            raise _err(origin, "grid", f"the job {job.name} is in two grids (as {seen[job.id]})")
+        seen[job.id] = job.name
     if check:
         for job in sweep.jobs():
             job_kind.check(job.params, origin, base, job.name)
