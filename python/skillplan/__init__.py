@@ -37,7 +37,7 @@ Speed: :data:`SIMD` names the instruction set the vectorised kernels run with
 variable ``SKILLPLAN_SIMD``); the planner's per-step kernels give the same bits on each.
 """
 
-from . import arm, cem, needle, record
+from . import arm, cem, needle, record, sweep
 from ._checks import NotFittedError
 from ._gmm import GaussianMixture
 from ._skill import SkillLibrary, SkillModel, Standardizer
@@ -56,4 +56,5 @@ __all__ = [
     "cem",
     "needle",
     "record",
+    "sweep",
 ]

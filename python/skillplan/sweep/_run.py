@@ -83,9 +83,10 @@ class Plan:
 OnResult = Callable[[Any, Dict[str, Any]], None]
 
 
-def _died(job, attempts: int) -> Dict[str, Any]:
+def _failed(error: str) -> Dict[str, Any]:
+    """The result of a job that could not run to its end."""
     t = now()
-    return {"status": "failed", "error": f"the worker running it died ({attempts} attempts)",
+    return {"status": "failed", "error": error,
             "outcome": None, "timings": {}, "seconds": 0.0, "started": t, "finished": t,
             "machine": machine("driver")}  # fmt: skip
 
@@ -177,7 +178,7 @@ def run_local(kind_ref: str, plan: Plan, workers: int, max_retries: int, on_resu
             built[item[1]] = {"error": f"the worker building the skills died ({attempts[key] - 1} attempts)"}
             queue.extend(("job", item[1], j, p) for j, p in plan.jobs[item[1]])
         else:
-            on_result(item[2], _died(item[2], attempts[key] - 1))
+            on_result(item[2], _failed(f"the worker running it died ({attempts[key] - 1} attempts)"))
 
     try:
         while queue or busy:
@@ -242,6 +243,8 @@ def run_ray(kind_ref: str, plan: Plan, address: Optional[str], resources: Mappin
             ray.init(address=address, logging_level="ERROR", log_to_driver=False)
         except ConnectionError as e:
             raise ConnectionError(f"--ray {address}: {e}") from None
+    pending: Dict[Any, Any] = {}
+    refs: List[Any] = []
     try:
         num_cpus = float(resources.get("num_cpus", 1))
         opts: Dict[str, Any] = {"num_cpus": num_cpus, "max_retries": max_retries,
@@ -254,7 +257,6 @@ def run_ray(kind_ref: str, plan: Plan, address: Optional[str], resources: Mappin
         refs = [build_task.remote(kind_ref, r) for r in plan.recipes]
         items = [(i, job, params) for i in range(len(plan.recipes)) for job, params in plan.jobs[i]]
         limit = max_in_flight or len(items)
-        pending: Dict[Any, Any] = {}
         nxt = 0
         while nxt < len(items) or pending:
             while nxt < len(items) and len(pending) < limit:
@@ -265,11 +267,20 @@ def run_ray(kind_ref: str, plan: Plan, address: Optional[str], resources: Mappin
             job = pending.pop(ready[0])
             try:
                 result = ray.get(ready[0])
+            except ray.exceptions.RayTaskError as e:  # not the job's own error: execute keeps those
+                result = _failed(f"its task failed on Ray: {' '.join(str(e).split())[:2000]}")
             except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
-                    ray.exceptions.RayTaskError, ray.exceptions.ObjectLostError) as e:  # fmt: skip
-                result = _died(job, max_retries + 1)
-                result["error"] += f": {type(e).__name__}"
+                    ray.exceptions.ObjectLostError) as e:  # fmt: skip
+                result = _failed(f"the worker running it died ({max_retries + 1} attempts): {type(e).__name__}")
             on_result(job, result)
+    except BaseException:
+        # Ctrl-C or an error of the driver: the cluster stops the jobs it would still run.
+        for ref in list(pending) + refs:
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:
+                pass
+        raise
     finally:
         if started_here:
             ray.shutdown()
