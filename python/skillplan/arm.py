@@ -429,6 +429,16 @@ class Robot:
         """Forward kinematics: poses of all links ``(n_links, 4, 4)``, or of ``link``
         ``(4, 4)``. With ``out`` (a C-contiguous float64 ``(n_links, 4, 4)`` array) the poses
         of all links are written into it and it is returned: nothing is allocated."""
+        if link is None and type(q) is np.ndarray:
+            # The hot call, straight to Rust, which checks q and out as the path below does;
+            # anything it refuses goes that path, which converts q or names the error.
+            try:
+                if out is None:
+                    return self._native.fk(q)
+                self._native.fk_into(q, out)
+                return out
+            except ValueError:
+                pass
         q = _fast_vector(q, "q")
         if out is not None:
             if link is not None:
@@ -444,6 +454,11 @@ class Robot:
         """Geometric Jacobian ``(6, dof)`` of ``link``'s frame origin (or of ``point``, given
         in the link frame): rows 0-2 the linear velocity, rows 3-5 the angular velocity, both
         in the base frame, per unit of each ``q`` entry."""
+        if point is None and type(q) is np.ndarray and type(link) is str:
+            try:  # the hot call straight to Rust, as in fk
+                return self._native.jacobian(q, link, None)
+            except ValueError:
+                pass
         q = _fast_vector(q, "q")
         p = None if point is None else _point(point)
         return self._native.jacobian(q, link if isinstance(link, str) else _link(link), p)
