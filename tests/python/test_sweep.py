@@ -189,7 +189,8 @@ def test_a_job_that_raises_is_recorded_as_failed_and_the_sweep_goes_on(tmp_path)
     r = sweep.run(_spec(tmp_path, fixed={"fail_on": 2}), workers=2)
     assert r["ran"] == 4 and r["failed"] == 1
     by = {json.loads(x["params"])["x"]: x for x in r["records"]}
-    assert by[2]["status"] == "failed" and "RuntimeError: x = 2 fails on purpose" in by[2]["error"]
+    assert by[2]["status"] == "failed" and by[2]["error"] == "RuntimeError: x = 2 fails on purpose"
+    assert "sweep_jobs.py" in by[2]["traceback"] and by[0]["traceback"] is None
     assert by[2]["outcome"] is None
     assert [json.loads(by[x]["outcome"])["square"] for x in (0, 1, 3)] == [0, 1, 9]
     # Failed jobs are finished: not run again unless asked.

@@ -137,6 +137,9 @@ class LoopbackCluster:
                     pass
         time.sleep(0.2)
         _reap()
+        import shutil
+
+        shutil.rmtree(self.temp_dir, ignore_errors=True)
         return pids
 
     def __enter__(self) -> "LoopbackCluster":

@@ -22,8 +22,9 @@ from ._spec import Sweep, canonical
 
 #: Fields that differ between runs of the same job: when and how long.
 TIMING_FIELDS = ("seconds", "timings", "started", "finished")
-#: Fields that say where a job ran.
-MACHINE_FIELDS = ("host", "cpu", "simd", "python", "version", "backend", "pid")
+#: Fields that say where a job ran (and a failed job's traceback, which names the files of
+#: that machine's installation).
+MACHINE_FIELDS = ("host", "cpu", "simd", "python", "version", "backend", "pid", "traceback")
 
 RECORDS = "records"
 SPEC_FILE = "sweep.json"
@@ -151,7 +152,7 @@ def make_record(sweep: Sweep, job, result: Mapping[str, Any]) -> Dict[str, Any]:
     rec["started"] = result["started"]
     rec["finished"] = result["finished"]
     for k in MACHINE_FIELDS:
-        rec[k] = result["machine"].get(k)
+        rec[k] = result.get("traceback") if k == "traceback" else result["machine"].get(k)
     return rec
 
 

@@ -41,17 +41,19 @@ def execute(kind_ref: str, params: Mapping[str, Any], built: Mapping[str, Any], 
     outcome = None
     timings: Dict[str, Any] = {}
     error = built.get("error")
+    tb = None
     if error is None:
         try:
             out, timings = resolve_kind(kind_ref).run(params, built["payload"])
             outcome = _finite(dict(out))
         except Exception as e:
             error = f"{type(e).__name__}: {e}"
-            tb = traceback.format_exc(limit=-3)
-            error += "\n" + tb
+            # Apart from the error: it names files of this machine's installation.
+            tb = traceback.format_exc(limit=-4)
     return {
         "status": "ok" if error is None else "failed",
         "error": error,
+        "traceback": tb,
         "outcome": outcome,
         "timings": _finite(timings),
         "seconds": time.perf_counter() - t0,
