@@ -425,3 +425,28 @@ def test_an_array_of_grids_is_the_union_of_their_products(tmp_path):
     sweep.run(spec, workers=2)
     s = sweep.report(tmp_path / "out", by=["sleep"], plots=False)
     assert [(r["group"], r["jobs"]) for r in s["rows"]] == [({"sleep": 0.0}, 2), ({"sleep": 0.01}, 2)]
+
+
+def test_skills_from_a_data_folder_or_a_file_and_a_level_file_are_read_by_the_driver(tmp_path, needle_data):
+    # The driver reads the human trials, the library file and the level file and ships
+    # their content: the workers' skills and plans are those of the files themselves.
+    lib = needle.learn(needle_data, levels=range(12))
+    lib.save(tmp_path / "human.json")
+    level = needle_data / "environment_9.txt"
+    spec = {
+        "name": "human", "kind": "needle-plan", "output": str(tmp_path / "out"),
+        "fixed": {"level": str(level), "data_levels": "0-11"},
+        "grid": {"skills": [str(needle_data), str(tmp_path / "human.json")]},
+    }  # fmt: skip
+    with pytest.raises(ValueError, match="data_levels: only with skills learned from a data folder"):
+        sweep.run(spec)
+    spec["fixed"] = {"level": str(level)}
+    spec["grid"] = [{"skills": [str(needle_data)], "data_levels": ["0-11"]},
+                    {"skills": [str(tmp_path / "human.json")]}]  # fmt: skip
+    r = sweep.run(spec, workers=2)
+    assert r["failed"] == 0 and len(r["records"]) == 2, [x["error"] for x in r["records"]]
+    want = needle.plan(needle.load_level(level), lib, seed=0)
+    for rec in r["records"]:
+        got = json.loads(rec["outcome"])
+        assert {k: got[k] for k in needle.OUTCOME_FIELDS} == want["outcome"]
+        assert got["attempts"] == want["attempts"] and got["n_gates"] == 2
