@@ -450,3 +450,30 @@ def test_skills_from_a_data_folder_or_a_file_and_a_level_file_are_read_by_the_dr
         got = json.loads(rec["outcome"])
         assert {k: got[k] for k in needle.OUTCOME_FIELDS} == want["outcome"]
         assert got["attempts"] == want["attempts"] and got["n_gates"] == 2
+
+
+def test_an_arm_sweep_learns_from_recordings_in_a_folder(tmp_path):
+    # MCAP recordings read by the driver, shipped as bytes, read back on the workers: the
+    # trials are those of arm.trials with the recordings read from the same files.
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    for i, rec in enumerate(arm.demonstrations("workshop")):
+        rec.to_mcap(demos / f"workshop_{i}.mcap")
+    spec = {
+        "name": "arm-mcap", "kind": "arm-task", "output": str(tmp_path / "out"),
+        "fixed": {"task": "workshop", "trials": 1, "demos_dir": str(demos)},
+        "grid": {"seed": [1000, 1001]},
+    }  # fmt: skip
+    r = sweep.run(spec, workers=2)
+    assert r["failed"] == 0, [x["error"] for x in r["records"]]
+    recs = [arm.Recording.from_mcap("workshop", f) for f in sorted(demos.glob("*.mcap"))]
+    skills = arm.learn("workshop", recs)
+    for rec in r["records"]:
+        seed = json.loads(rec["params"])["seed"]
+        t = arm.trials("workshop", skills, recs, [seed])[0]
+        got = json.loads(rec["outcome"])["per_trial"][0]
+        assert (got["seed"], got["success"], got["collisions"]) == (seed, bool(t.success), t.collisions)
+    (demos / "workshop_0.mcap").write_bytes(b"not an mcap file")
+    bad = sweep.run({**spec, "output": str(tmp_path / "bad")}, workers=1)
+    assert bad["failed"] == 2 and "building the skills failed" in bad["records"][0]["error"]
+    assert "workshop_0.mcap" in bad["records"][0]["error"]

@@ -16,6 +16,7 @@ share is built once:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import inspect
 import json
@@ -148,6 +149,19 @@ class JobKind:
         """What the job needs built (shared by the jobs with an equal recipe), or None."""
         return None
 
+    def recipe_key(self, params: Mapping[str, Any]) -> str:
+        """What makes two jobs' recipes equal (default: the recipe's canonical JSON)."""
+        r = self.recipe(params)
+        if r is None:
+            return ""
+        try:
+            return canonical(r)
+        except TypeError:  # bytes (recorded files): by their hash
+            import hashlib
+            import pickle
+
+            return hashlib.sha256(pickle.dumps(r)).hexdigest()
+
     def job_params(self, params: Mapping[str, Any]) -> Dict[str, Any]:
         """``params`` without what only the recipe needs (``_``-keys other than
         :attr:`run_keys`): what travels with each job."""
@@ -162,6 +176,30 @@ class JobKind:
 
 def _path(base: str, p: str) -> str:
     return p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))
+
+
+def canonical(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def _stamp(folder: str) -> Tuple[Tuple[str, int, int], ...]:
+    """The folder's files with their modification times and sizes: a changed file is
+    read again."""
+    return tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size)
+                        for e in os.scandir(folder) if e.is_file()))  # fmt: skip
+
+
+@functools.lru_cache(maxsize=8)
+def _read_demos(folder: str, levels: Optional[Tuple[int, ...]], stamp) -> Tuple[list, str]:
+    """A data folder's levels and trials as plain data, with their hash; read once for all
+    the jobs of a sweep that name it."""
+    import hashlib
+
+    from ..needle import load_demonstrations
+
+    demos = load_demonstrations(folder, None if levels is None else list(levels))
+    data = [(lv.to_text(), [t.tolist() for t in trials]) for lv, trials in demos]
+    return data, hashlib.sha256(canonical(data).encode()).hexdigest()
 
 
 # ---------------------------------------------------------------------------------------
@@ -202,12 +240,11 @@ class _NeedleKind(JobKind):
             return
         path = _path(base, s)
         if os.path.isdir(path):
-            from ..needle import load_demonstrations
-
             # Read here, so that the nodes need no data files; learned on a worker.
-            demos = load_demonstrations(path, params["data_levels"])
-            params["_demos"] = [(lv.to_text(), [t.tolist() for t in trials]) for lv, trials in demos]
-            params["_source"] = path
+            levels = params["data_levels"]
+            params["_demos"], params["_digest"] = _read_demos(
+                path, None if levels is None else tuple(levels), _stamp(path)
+            )
         elif os.path.isfile(path):
             if params["data_levels"] is not None:
                 raise ValueError("data_levels: only with skills learned from a data folder")
@@ -222,6 +259,11 @@ class _NeedleKind(JobKind):
             params["_library"] = text
         else:
             raise FileNotFoundError(f"skills: {path}: no such skill library or data folder")
+
+    def recipe_key(self, params: Mapping[str, Any]) -> str:
+        if "_digest" in params:  # the trials by their hash: a data folder is megabytes
+            return canonical({k: params[k] for k in ("_digest", "em_seed", "k", "deltas")})
+        return super().recipe_key(params)
 
     def recipe(self, params: Mapping[str, Any]) -> Dict[str, Any]:
         if "_library" in params:
@@ -426,13 +468,9 @@ class ArmTask(JobKind):
             folder = _path(base, params["demos_dir"])
             if not os.path.isdir(folder):
                 raise FileNotFoundError(f"demos_dir: {folder}: no such folder of .mcap recordings")
-            files = sorted(f for f in os.listdir(folder) if f.endswith(".mcap"))
-            if not files:
+            blobs = _read_mcaps(folder, _stamp(folder))
+            if not blobs:
                 raise FileNotFoundError(f"demos_dir: {folder}: no .mcap recordings")
-            blobs = []
-            for f in files:
-                with open(os.path.join(folder, f), "rb") as fh:
-                    blobs.append((f, fh.read()))
             params["_recordings"] = ("mcap", blobs)
         elif task.name not in TASKS:
             raise ValueError(
@@ -478,6 +516,16 @@ class ArmTask(JobKind):
         timings = {k: s[k] for k in ("median_plan_seconds", "median_skill_plan_seconds",
                                      "p90_skill_plan_seconds")}  # fmt: skip
         return outcome, timings
+
+
+@functools.lru_cache(maxsize=8)
+def _read_mcaps(folder: str, stamp) -> List[Tuple[str, bytes]]:
+    """The bytes of a folder's ``.mcap`` files, by name; read once for all the jobs."""
+    out = []
+    for name in sorted(f for f in os.listdir(folder) if f.endswith(".mcap")):
+        with open(os.path.join(folder, name), "rb") as fh:
+            out.append((name, fh.read()))
+    return out
 
 
 _ARM_INPUTS: Dict[str, Any] = {}

@@ -67,17 +67,14 @@ class Plan:
     """The work of one run: per recipe the jobs needing it (``(job, params)``)."""
 
     def __init__(self, kind, todo: Sequence[Tuple[Any, Dict[str, Any]]]):
-        from ._spec import canonical
-
         self.recipes: List[Optional[Dict[str, Any]]] = []
         self.jobs: List[List[Tuple[Any, Dict[str, Any]]]] = []
         index: Dict[str, int] = {}
         for job, params in todo:
-            r = kind.recipe(params)
-            c = canonical(r) if r is not None else ""
+            c = kind.recipe_key(params)
             if c not in index:
                 index[c] = len(self.recipes)
-                self.recipes.append(r)
+                self.recipes.append(kind.recipe(params))
                 self.jobs.append([])
             self.jobs[index[c]].append((job, kind.job_params(params)))
 
