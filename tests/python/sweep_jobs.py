@@ -33,6 +33,7 @@ def square(job):
             f.write(f"{os.getpid()}\n")
     if job["sleep"]:
         time.sleep(job["sleep"])
+    print(f"square of {x}")  # a job that prints: never into the driver's stdout
     return {"x": x, "square": x * x, "even": int(x % 2 == 0), "one": 1,
             "timings": {"slept": job["sleep"]}}
 

@@ -344,6 +344,10 @@ def test_the_cli_runs_lists_and_reports(tmp_path):
     r = _cli("sweep", "run", str(spec), "--workers", "2")
     assert r.returncode == 0, r.stderr
     assert "sweep sq: 4 jobs; ran 4 (0 failed), 0 recorded before" in r.stdout
+    # What the jobs print goes to stderr; stdout stays the driver's (JSON with --json).
+    assert "square of 3" in r.stderr and "square of" not in r.stdout
+    r = _cli("sweep", "run", str(spec), "--json", "--retry-failed")
+    assert json.loads(r.stdout)["skipped"] == 4
     r = _cli("sweep", "jobs", str(spec), "--json")
     assert [j["status"] for j in json.loads(r.stdout)] == ["ok"] * 4
     r = _cli("sweep", "report", str(tmp_path / "sq"))

@@ -108,9 +108,13 @@ class _Worker:
         # The package as this process imports it, installed or not.
         root = os.path.dirname(os.path.dirname(os.path.abspath(skillplan.__file__)))
         env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        try:  # what a job prints goes to stderr: the driver's stdout is its own (--json)
+            out: Optional[int] = sys.stderr.fileno()
+        except (AttributeError, OSError, ValueError):
+            out = None
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "skillplan.sweep._worker", str(task_r), str(result_w)],
-            pass_fds=(task_r, result_w), env=env, stdin=subprocess.DEVNULL,
+            pass_fds=(task_r, result_w), env=env, stdin=subprocess.DEVNULL, stdout=out,
         )  # fmt: skip
         os.close(task_r)
         os.close(result_w)
