@@ -34,7 +34,7 @@ import os
 import time
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
-from ._kinds import KINDS, JobKind, Param, job_kind, resolve_kind
+from ._kinds import KINDS, JobKind, Param, job_kind
 from ._records import (
     MACHINE_FIELDS,
     TIMING_FIELDS,

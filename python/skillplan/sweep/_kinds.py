@@ -179,7 +179,9 @@ def _path(base: str, p: str) -> str:
 
 
 def canonical(value: Any) -> str:
-    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+    """The canonical JSON text of ``value`` (sorted keys, no spaces): what ids and recipe
+    keys hash."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def _stamp(folder: str) -> Tuple[Tuple[str, int, int], ...]:

@@ -12,13 +12,12 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import itertools
-import json
 import math
 import os
 import sys
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from ._kinds import JobKind, resolve_kind
+from ._kinds import JobKind, canonical, resolve_kind
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -104,11 +103,6 @@ class Sweep:
             "max_retries": self.max_retries,
             "report": {"by": list(self.report_by)},
         }
-
-
-def canonical(value: Any) -> str:
-    """The canonical JSON text of ``value`` (sorted keys, no spaces): what ids hash."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def job_id(kind: str, params: Mapping[str, Any]) -> str:
