@@ -672,7 +672,7 @@ fn e_step(
                 let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                 let mut sum = 0.0;
                 for c in 0..k {
-                    r[c] = (v[c] - m).exp();
+                    r[c] = crate::linalg::exp_or_zero(v[c] - m);
                     sum += r[c];
                 }
                 r.iter_mut().for_each(|x| *x /= sum);
@@ -1339,6 +1339,39 @@ mod tests {
             })
             .collect();
         GaussianMixture::new(weights.iter().map(|w| w / total).collect(), means, covs).unwrap()
+    }
+
+    #[test]
+    fn exp_or_zero_is_exp_bit_for_bit() {
+        // Densely through the underflow range (subnormal results from -708.4, zero below
+        // -745.14) and the threshold, and the special values.
+        let mut t = -800.0;
+        while t < -700.0 {
+            assert_eq!(
+                crate::linalg::exp_or_zero(t).to_bits(),
+                t.exp().to_bits(),
+                "t = {t}"
+            );
+            t += 0.001;
+        }
+        for t in [
+            f64::NEG_INFINITY,
+            -746.0,
+            -745.9999,
+            -745.1332,
+            -745.1333,
+            -1e300,
+            0.0,
+            1.0,
+            709.0,
+        ] {
+            assert_eq!(
+                crate::linalg::exp_or_zero(t).to_bits(),
+                t.exp().to_bits(),
+                "t = {t}"
+            );
+        }
+        assert!(crate::linalg::exp_or_zero(f64::NAN).is_nan());
     }
 
     #[test]

@@ -11,12 +11,24 @@ pub(crate) fn logsumexp(v: &[f64]) -> f64 {
     if m == f64::NEG_INFINITY || !m.is_finite() {
         return m;
     }
-    // The maximum's own term is exp(0) = 1 exactly: skipping that call changes no bit.
+    // The maximum's own term is exp(0) = 1 exactly, and a term far below it is exactly 0
+    // (`exp_or_zero`): skipping those calls changes no bit.
     m + v
         .iter()
-        .map(|&x| if x == m { 1.0 } else { (x - m).exp() })
+        .map(|&x| if x == m { 1.0 } else { exp_or_zero(x - m) })
         .sum::<f64>()
         .ln()
+}
+
+/// Below this, `exp` is exactly +0: the smallest subnormal is e^-744.44, and e^-745.14 is
+/// already nearer 0 than it.
+const EXP_ZERO_BELOW: f64 = -746.0;
+
+/// `t.exp()`, bit for bit, without the library's slow underflow path for very negative `t`
+/// (a mixture component far from the point: a fifth of a needle plan's exp calls).
+#[inline]
+pub(crate) fn exp_or_zero(t: f64) -> f64 {
+    if t < EXP_ZERO_BELOW { 0.0 } else { t.exp() }
 }
 
 /// A Gaussian prepared for fast evaluation: the mean and the lower-triangular precision
