@@ -129,7 +129,13 @@ fn dist(a: P2, b: P2) -> f64 {
 
 /// Wraps an angle to `(-pi, pi]`.
 pub fn wrap_pi(a: f64) -> f64 {
-    let mut a = a % (2.0 * PI);
+    // fmod is exact and returns `a` itself when |a| < 2 pi, as a heading nearly always is:
+    // the call (a slow software fmod, per step of every rollout's features) is skipped then.
+    let mut a = if a.abs() < 2.0 * PI {
+        a
+    } else {
+        a % (2.0 * PI)
+    };
     if a <= -PI {
         a += 2.0 * PI;
     } else if a > PI {
@@ -389,6 +395,33 @@ impl Level {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wrap_pi_is_the_fmod_formula_bit_for_bit() {
+        let fmod_formula = |a: f64| {
+            let mut a = a % (2.0 * PI);
+            if a <= -PI {
+                a += 2.0 * PI;
+            } else if a > PI {
+                a -= 2.0 * PI;
+            }
+            a
+        };
+        let tau = 2.0 * PI;
+        let mut cases = vec![0.0, -0.0, PI, -PI, tau, -tau, 1e300, -1e300, f64::INFINITY];
+        for b in [tau, -tau, 2.0 * tau] {
+            let mut x = b;
+            for _ in 0..64 {
+                cases.extend([x, -x]);
+                x = f64::from_bits(x.to_bits() - 1); // every value just below the boundary
+            }
+        }
+        cases.extend((0..20_000).map(|i| -40.0 + i as f64 * 0.004));
+        for a in cases {
+            assert_eq!(wrap_pi(a).to_bits(), fmod_formula(a).to_bits(), "a = {a:e}");
+        }
+        assert!(wrap_pi(f64::NAN).is_nan());
+    }
 
     #[test]
     fn gate_built_like_the_game_matches_a_recorded_gate() {
