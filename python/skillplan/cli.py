@@ -32,6 +32,7 @@ import sys
 from typing import Any, Dict, List, Optional, Sequence
 
 from . import __version__, _native
+from ._text import markdown_table, parse_levels  # noqa: F401 (parse_levels: public here)
 
 __all__ = ["build_parser", "main"]
 
@@ -357,25 +358,6 @@ def _method_list(s: str) -> List[str]:
     return out
 
 
-def parse_levels(text: str) -> List[int]:
-    """Level numbers from ``0-11`` or ``0,2,5-7``; ``ValueError`` naming the bad part."""
-    out: List[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        lo, sep, hi = part.partition("-")
-        try:
-            a = int(lo)
-            b = int(hi) if sep else a
-        except ValueError:
-            raise ValueError(
-                f"--levels: {part!r} is not a level number or range (like 0-11 or 0,2,5-7)"
-            ) from None
-        if a < 0 or b < a:
-            raise ValueError(f"--levels: {part!r} is not an increasing range of levels >= 0")
-        out.extend(x for x in range(a, b + 1) if x not in out)
-    return out
-
-
 def _level_arg(text: str):
     """``(Level, is_random)`` for a level file or ``random:SEED[:OBSTACLES[:GATES]]``."""
     from . import needle
@@ -550,14 +532,7 @@ def format_table(result: Dict[str, Any]) -> str:
         )
         for m in methods
     ]
-    widths = [max(len(x) for x in col) for col in zip(_TABLE_HEAD, *rows)]
-    lines = []
-    for i, row in enumerate([_TABLE_HEAD, *rows]):
-        cells = [row[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(row[1:], widths[1:])]
-        lines.append("| " + " | ".join(cells) + " |")
-        if i == 0:
-            lines.append("|" + "|".join("-" * (w + 2) for w in widths) + "|")
-    return "\n".join(lines)
+    return markdown_table(_TABLE_HEAD, rows)
 
 
 def _needle_table(args: argparse.Namespace) -> int:

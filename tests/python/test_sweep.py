@@ -80,10 +80,9 @@ def test_an_unreachable_ray_address_is_refused_before_anything_runs(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     spec = _spec(tmp_path)
-    t0 = time.monotonic()
+    # Our probe's message, not Ray's: refused before Ray is asked (Ray would wait).
     with pytest.raises(ConnectionError, match=f"127.0.0.1:{port}: no Ray head answers"):
         sweep.run(spec, backend="ray", address=f"127.0.0.1:{port}")
-    assert time.monotonic() - t0 < 10
     assert not (tmp_path / "out").exists()
     r = _cli("sweep", "run", str(_toml(tmp_path, _square_toml(tmp_path))), "--ray", f"127.0.0.1:{port}")
     assert r.returncode == 2 and "no Ray head answers" in r.stderr and "Traceback" not in r.stderr

@@ -243,12 +243,9 @@ def format_report(summary: Mapping[str, Any]) -> str:
         table = [[_group_label(r["group"]), str(r["jobs"]), str(r["failed"])]
                  + [f"{r['means'][f]:.4g}" if f in r["means"] else "-" for f in fields] for r in rows]  # fmt: skip
         head = ["group", "jobs", "failed"] + [f"mean {f}" for f in fields]
-    widths = [max(len(x) for x in col) for col in zip(head, *table)]
-    for i, row in enumerate([head, *table]):
-        cells = [row[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(row[1:], widths[1:])]
-        lines.append("| " + " | ".join(cells) + " |")
-        if i == 0:
-            lines.append("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    from .._text import markdown_table
+
+    lines.append(markdown_table(head, table))
     return "\n".join(lines)
 
 

@@ -92,7 +92,7 @@ def _levels_list(v: Any) -> Optional[List[int]]:
     if v is None:
         return None
     if isinstance(v, str):
-        from ..cli import parse_levels
+        from .._text import parse_levels
 
         return parse_levels(v)
     if isinstance(v, list) and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v):

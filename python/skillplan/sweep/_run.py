@@ -233,13 +233,12 @@ def check_address(address: str) -> None:
 def run_ray(kind_ref: str, plan: Plan, address: Optional[str], resources: Mapping[str, Any],
             max_retries: int, on_result: OnResult, max_in_flight: Optional[int] = None) -> None:  # fmt: skip
     """Runs the plan on a Ray cluster: one task per recipe (its payload stays in the object
-    store, fetched once per node) and one task per job, each declaring ``resources``."""
+    store, fetched once per node) and one task per job, each declaring ``resources``. The
+    address is probed by :func:`check_address` before (``run`` does it first)."""
     try:
         import ray
     except ImportError:
         raise ImportError("the Ray backend needs ray: pip install 'skillplan[ray]'") from None
-    if address is not None:
-        check_address(address)
     started_here = not ray.is_initialized()
     if started_here:
         try:

@@ -64,6 +64,8 @@ class Sweep:
     base: str
     #: Where the spec came from (a path, or ``<dict>``): every error names it.
     origin: str
+    #: Whether every job's values and files were checked (``load(check=True)``).
+    checked: bool = dataclasses.field(default=True, repr=False, compare=False)
 
     @property
     def job_kind(self) -> JobKind:
@@ -177,6 +179,8 @@ def load(spec: Any, *, output: Optional[str] = None, base: Optional[str] = None,
     ``ValueError`` naming the file (and the line of a TOML syntax error) and the key,
     ``FileNotFoundError`` for a missing file.
     """
+    if isinstance(spec, Sweep) and spec.checked and output is None and base is None:
+        return spec  # checked when it was made
     base_arg = base
     if isinstance(spec, Sweep):
         data, origin, base = spec.to_dict(), spec.origin, spec.base
@@ -267,7 +271,7 @@ def load(spec: Any, *, output: Optional[str] = None, base: Optional[str] = None,
 
     sweep = Sweep(
         name=name, kind=kind, output=out, fixed=fixed, grids=grids, resources=dict(resources),
-        max_retries=retries, report_by=list(by), base=base, origin=origin,
+        max_retries=retries, report_by=list(by), base=base, origin=origin, checked=check,
     )  # fmt: skip
     job_kind.check_keys(list(fixed) + keys, origin)
     seen: Dict[str, str] = {}
