@@ -36,7 +36,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::linalg::{Prepared, center, gemm, logsumexp, with_scratch};
+use crate::linalg::{Prepared, logsumexp, with_scratch};
 use crate::rng;
 
 /// Rows per parallel work item. Fixed, so that sums are formed in the same order on any
@@ -269,6 +269,12 @@ impl GmmConfig {
     /// Errors: empty or non-finite data, fewer samples than components, bad weights,
     /// responsibilities of the wrong shape, or a covariance that stays singular.
     pub fn fit(&self, x: &Rows<'_>, sample_weight: Option<&[f64]>) -> Result<GaussianMixture> {
+        // On a worker of the pool, so that EM's many short parallel loops do not each
+        // hand their work to the pool and wait (a fifth of a small fit's time).
+        rayon::scope(|_| self.fit_here(x, sample_weight))
+    }
+
+    fn fit_here(&self, x: &Rows<'_>, sample_weight: Option<&[f64]>) -> Result<GaussianMixture> {
         self.validate()?;
         x.check_finite("data")?;
         let n = x.n_rows();
@@ -321,7 +327,8 @@ impl GmmConfig {
         mut resp: Vec<f64>,
     ) -> Result<GaussianMixture> {
         let mut reseeded = 0;
-        let mut params = m_step(x, sw, &resp, self.n_components, self.reg_covar);
+        let xp = PaddedRows::new(x);
+        let mut params = m_step(x, &xp, sw, &resp, self.n_components, self.reg_covar);
         let mut prepared = prepare_or_reseed(x, &mut params, self.reg_covar, &mut reseeded)?;
         let mut lower_bound = f64::NEG_INFINITY;
         let mut lower_bounds = Vec::new();
@@ -330,9 +337,10 @@ impl GmmConfig {
         for it in 1..=self.max_iter {
             n_iter = it;
             let prev = lower_bound;
-            lower_bound = e_step(x, sw, &params.log_weights(), &prepared, &mut resp);
+            let mom;
+            (lower_bound, mom) = e_step(x, sw, &params.log_weights(), &prepared, &mut resp);
             lower_bounds.push(lower_bound);
-            params = m_step(x, sw, &resp, self.n_components, self.reg_covar);
+            params = m_step_with(x, &xp, sw, &resp, mom, self.reg_covar);
             prepared = prepare_or_reseed(x, &mut params, self.reg_covar, &mut reseeded)?;
             if (lower_bound - prev).abs() < self.tol {
                 converged = true;
@@ -444,16 +452,17 @@ fn kmeans_pp(x: &Rows<'_>, sw: Option<&[f64]>, k: usize, rng: &mut rng::StreamRn
     let total_w: f64 = (0..n).map(w).sum();
     let first = pick(&w, total_w, rng);
     let mut centres = vec![first];
-    let mut closest: Vec<f64> = (0..n).map(|i| dist2(x.row(i), x.row(first))).collect();
+    let mut closest = nearest_centres(x, x.row(first)).1;
     let trials = 2 + (k as f64).ln() as usize;
     while centres.len() < k {
         let pot: f64 = (0..n).map(|i| w(i) * closest[i]).sum();
         let mut best: Option<(f64, usize, Vec<f64>)> = None;
         for _ in 0..trials {
             let cand = pick(&|i| w(i) * closest[i], pot, rng);
-            let new: Vec<f64> = (0..n)
-                .map(|i| closest[i].min(dist2(x.row(i), x.row(cand))))
-                .collect();
+            let mut new = nearest_centres(x, x.row(cand)).1;
+            new.iter_mut()
+                .zip(&closest)
+                .for_each(|(v, &c)| *v = c.min(*v));
             let p: f64 = (0..n).map(|i| w(i) * new[i]).sum();
             if best.as_ref().is_none_or(|b| p < b.0) {
                 best = Some((p, cand, new));
@@ -470,18 +479,45 @@ fn dist2(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum()
 }
 
+/// The nearest of `centres` (row-major `k x d`) to every sample, ties to the lowest
+/// index, and the squared distance to it.
+fn nearest_centres(x: &Rows<'_>, centres: &[f64]) -> (Vec<usize>, Vec<f64>) {
+    let (n, d) = (x.n_rows(), x.n_cols());
+    let mut which = vec![0; n];
+    let mut dist = vec![0.0; n];
+    if d <= crate::linalg::LANE_MAX {
+        let isa = crate::simd::Isa::active();
+        which
+            .par_chunks_mut(CHUNK)
+            .zip(dist.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(ch, (w, dd))| {
+                crate::linalg::nearest_centre_rows(isa, centres, d, chunk_rows(x, ch), w, dd);
+            });
+        return (which, dist);
+    }
+    which
+        .par_iter_mut()
+        .zip(dist.par_iter_mut())
+        .enumerate()
+        .with_min_len(CHUNK)
+        .for_each(|(i, (w, dd))| {
+            let p = x.row(i);
+            let mut best = (0, dist2(p, &centres[..d]));
+            for (c, centre) in centres.chunks_exact(d).enumerate().skip(1) {
+                let dc = dist2(p, centre);
+                if dc.total_cmp(&best.1).is_lt() {
+                    best = (c, dc);
+                }
+            }
+            (*w, *dd) = best;
+        });
+    (which, dist)
+}
+
 /// The nearest centre of every sample (ties to the lowest index).
 fn assign(x: &Rows<'_>, centres: &[Vec<f64>]) -> Vec<usize> {
-    (0..x.n_rows())
-        .into_par_iter()
-        .with_min_len(CHUNK)
-        .map(|i| {
-            let p = x.row(i);
-            (0..centres.len())
-                .min_by(|&a, &b| dist2(p, &centres[a]).total_cmp(&dist2(p, &centres[b])))
-                .expect("k >= 1")
-        })
-        .collect()
+    nearest_centres(x, &centres.concat()).0
 }
 
 /// Lloyd's iterations from `centres` until no assignment changes or `max_iter`; a centre
@@ -530,36 +566,105 @@ impl Params {
     }
 }
 
-/// M-step from responsibilities (row-major `n x k`).
-fn m_step(x: &Rows<'_>, sw: Option<&[f64]>, resp: &[f64], k: usize, reg: f64) -> Params {
-    let d = x.n_cols();
-    let n = x.n_rows();
-    let w = |i: usize| sw.map_or(1.0, |s| s[i]);
-    // Pass 1: masses and weighted sums, per chunk, then summed in chunk order.
-    let partial: Vec<(Vec<f64>, Vec<f64>)> = (0..n.div_ceil(CHUNK))
+/// What the M-step needs of the responsibilities besides themselves: each component's
+/// mass `n_k` and the weighted sum of the samples (`k x d`), added up per chunk and then
+/// over the chunks in order.
+struct Moments {
+    mass: Vec<f64>,
+    sums: Vec<f64>,
+}
+
+impl Moments {
+    fn zero(k: usize, d: usize) -> Self {
+        Self {
+            mass: vec![0.0; k],
+            sums: vec![0.0; k * d],
+        }
+    }
+
+    fn add(&mut self, o: &Moments) {
+        add_into(&mut self.mass, &o.mass);
+        add_into(&mut self.sums, &o.sums);
+    }
+}
+
+/// [`Moments`] of given responsibilities (row-major `n x k`).
+fn moments(x: &Rows<'_>, sw: Option<&[f64]>, resp: &[f64], k: usize) -> Moments {
+    let (n, d) = (x.n_rows(), x.n_cols());
+    let partial: Vec<Moments> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
         .map(|ch| {
-            let mut nk = vec![0.0; k];
-            let mut sx = vec![0.0; k * d];
-            for i in ch * CHUNK..((ch + 1) * CHUNK).min(n) {
-                let xi = x.row(i);
-                for c in 0..k {
-                    let r = resp[i * k + c] * w(i);
-                    nk[c] += r;
-                    for (s, &v) in sx[c * d..(c + 1) * d].iter_mut().zip(xi) {
+            let mut m = Moments::zero(k, d);
+            let xs = chunk_rows(x, ch);
+            let rch = &resp[ch * CHUNK * k..ch * CHUNK * k + xs.len() / d * k];
+            for (j, (xi, ri)) in xs.chunks_exact(d).zip(rch.chunks_exact(k)).enumerate() {
+                let wi = sw.map_or(1.0, |s| s[ch * CHUNK + j]);
+                for ((c, &rc), sxc) in ri.iter().enumerate().zip(m.sums.chunks_exact_mut(d)) {
+                    let r = rc * wi;
+                    m.mass[c] += r;
+                    for (s, &v) in sxc.iter_mut().zip(xi) {
                         *s += r * v;
                     }
                 }
             }
-            (nk, sx)
+            m
         })
         .collect();
-    let mut nk = vec![0.0; k];
-    let mut sx = vec![0.0; k * d];
-    for (pn, ps) in &partial {
-        add_into(&mut nk, pn);
-        add_into(&mut sx, ps);
+    let mut total = Moments::zero(k, d);
+    partial.iter().for_each(|p| total.add(p));
+    total
+}
+
+/// M-step from responsibilities (row-major `n x k`).
+fn m_step(
+    x: &Rows<'_>,
+    xp: &PaddedRows,
+    sw: Option<&[f64]>,
+    resp: &[f64],
+    k: usize,
+    reg: f64,
+) -> Params {
+    m_step_with(x, xp, sw, resp, moments(x, sw, resp, k), reg)
+}
+
+/// The samples with each row padded with zeros to a whole number of lanes, for the
+/// covariance kernel (made once per fit).
+struct PaddedRows {
+    data: Vec<f64>,
+    dp: usize,
+}
+
+impl PaddedRows {
+    fn new(x: &Rows<'_>) -> Self {
+        let d = x.n_cols();
+        let dp = d.next_multiple_of(crate::simd::LANES);
+        let mut data = vec![0.0; x.n_rows() * dp];
+        for (p, row) in data.chunks_exact_mut(dp).zip(x.as_slice().chunks_exact(d)) {
+            p[..d].copy_from_slice(row);
+        }
+        Self { data, dp }
     }
+
+    /// The rows of chunk `ch`.
+    fn chunk(&self, ch: usize) -> &[f64] {
+        let w = CHUNK * self.dp;
+        &self.data[ch * w..((ch + 1) * w).min(self.data.len())]
+    }
+}
+
+/// M-step from responsibilities and their [`Moments`].
+fn m_step_with(
+    x: &Rows<'_>,
+    xp: &PaddedRows,
+    sw: Option<&[f64]>,
+    resp: &[f64],
+    mom: Moments,
+    reg: f64,
+) -> Params {
+    let d = x.n_cols();
+    let n = x.n_rows();
+    let k = mom.mass.len();
+    let Moments { mass: nk, sums: sx } = mom;
     let total: f64 = match sw {
         Some(s) => s.iter().sum(),
         None => n as f64,
@@ -567,34 +672,37 @@ fn m_step(x: &Rows<'_>, sw: Option<&[f64]>, resp: &[f64], k: usize, reg: f64) ->
     let means: Vec<Vec<f64>> = (0..k)
         .map(|c| sx[c * d..(c + 1) * d].iter().map(|s| s / nk[c]).collect())
         .collect();
-    // Pass 2: covariances centred on the new means, one GEMM per chunk and component:
-    // acc_c += (X - mu_c)^T diag(r_c) (X - mu_c).
+    // Pass 2: covariances centred on the new means, per chunk and component
+    // acc_c += (X - mu_c)^T diag(r_c) (X - mu_c), its upper triangle; rows padded to a
+    // whole lane of columns with zeros.
+    let dp = xp.dp;
+    let isa = crate::simd::Isa::active();
     let partial: Vec<Vec<f64>> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
-        .map(|ch| {
-            let xs = chunk_rows(x, ch);
-            let nb = xs.len() / d;
-            let mut acc = vec![0.0; k * d * d];
-            let mut diff = vec![0.0; nb * d];
-            let mut rdiff = vec![0.0; nb * d];
-            for c in 0..k {
-                center(xs, &means[c], &mut diff);
-                for (j, (rd, df)) in rdiff
-                    .chunks_exact_mut(d)
-                    .zip(diff.chunks_exact(d))
-                    .enumerate()
-                {
-                    let i = ch * CHUNK + j;
-                    let r = resp[i * k + c] * w(i);
-                    for (a, b) in rd.iter_mut().zip(df) {
-                        *a = r * b;
+        // Scratch per job rather than per chunk: the kernel overwrites what it reads.
+        .map_init(
+            || vec![0.0; 2 * CHUNK * dp],
+            |scratch, ch| {
+                let xs = xp.chunk(ch);
+                let nb = xs.len() / dp;
+                let mut acc = vec![0.0; k * d * d];
+                let mut mu = vec![0.0; dp];
+                let mut r = vec![0.0; nb];
+                let rch = &resp[ch * CHUNK * k..(ch * CHUNK + nb) * k];
+                for c in 0..k {
+                    mu[..d].copy_from_slice(&means[c]);
+                    for (j, rj) in r.iter_mut().enumerate() {
+                        *rj = match sw {
+                            Some(s) => rch[j * k + c] * s[ch * CHUNK + j],
+                            None => rch[j * k + c],
+                        };
                     }
+                    let a = &mut acc[c * d * d..(c + 1) * d * d];
+                    crate::linalg::scatter_upper(isa, d, dp, xs, &mu, &r, a, scratch);
                 }
-                let a = &mut acc[c * d * d..(c + 1) * d * d];
-                gemm(d, nb, d, &diff, (1, d), &rdiff, (d, 1), 1.0, a, (d, 1));
-            }
-            acc
-        })
+                acc
+            },
+        )
         .collect();
     let mut acc = vec![0.0; k * d * d];
     for p in &partial {
@@ -602,12 +710,12 @@ fn m_step(x: &Rows<'_>, sw: Option<&[f64]>, resp: &[f64], k: usize, reg: f64) ->
     }
     let covs = (0..k)
         .map(|c| {
-            let mut m = DMatrix::from_row_slice(d, d, &acc[c * d * d..(c + 1) * d * d]) / nk[c];
-            for i in 0..d {
-                m[(i, i)] += reg;
-            }
-            // Exact symmetry, so that a saved model always loads (rounding leaves ulps).
-            (&m + m.transpose()) * 0.5
+            let acc = &acc[c * d * d..(c + 1) * d * d];
+            // The upper triangle mirrored: exactly symmetric, so a saved model always loads.
+            DMatrix::from_fn(d, d, |a, b| {
+                let v = acc[a.min(b) * d + a.max(b)] / nk[c];
+                if a == b { v + reg } else { v }
+            })
         })
         .collect();
     Params {
@@ -629,6 +737,11 @@ fn chunk_rows<'x>(x: &'x Rows<'_>, ch: usize) -> &'x [f64] {
 fn component_log_pdfs(xs: &[f64], d: usize, log_w: &[f64], comps: &[Prepared]) -> Vec<f64> {
     let nb = xs.len() / d;
     let mut lp = vec![0.0; comps.len() * nb];
+    if crate::linalg::lanes_fit(d, comps.len()) {
+        let isa = crate::simd::Isa::active();
+        crate::linalg::component_log_pdf_rows(isa, comps, log_w, xs, &mut lp);
+        return lp;
+    }
     let mut diff = vec![0.0; nb * d];
     let mut z = vec![0.0; nb * d];
     for (c, comp) in comps.iter().enumerate() {
@@ -645,16 +758,51 @@ fn add_into(acc: &mut [f64], v: &[f64]) {
     }
 }
 
-/// E-step: fills `resp` (row-major `n x k`) and returns the (weighted) mean log-likelihood.
+/// E-step: fills `resp` (row-major `n x k`) and returns the (weighted) mean log-likelihood
+/// and the responsibilities' [`Moments`].
 fn e_step(
     x: &Rows<'_>,
     sw: Option<&[f64]>,
     log_w: &[f64],
     comps: &[Prepared],
     resp: &mut [f64],
-) -> f64 {
+) -> (f64, Moments) {
     let k = comps.len();
     let d = x.n_cols();
+    let total: f64 = match sw {
+        Some(s) => s.iter().sum(),
+        None => x.n_rows() as f64,
+    };
+    if crate::linalg::lanes_fit(d, k) {
+        let isa = crate::simd::Isa::active();
+        let partial: Vec<(f64, Moments)> = resp
+            .par_chunks_mut(CHUNK * k)
+            .enumerate()
+            .map(|(ch, rch)| {
+                let xs = chunk_rows(x, ch);
+                let w = sw.map(|s| &s[ch * CHUNK..ch * CHUNK + xs.len() / d]);
+                let mut m = Moments::zero(k, d);
+                let ll = crate::linalg::e_step_rows(
+                    isa,
+                    comps,
+                    log_w,
+                    xs,
+                    w,
+                    rch,
+                    &mut m.mass,
+                    &mut m.sums,
+                );
+                (ll, m)
+            })
+            .collect();
+        let mut mom = Moments::zero(k, d);
+        let mut ll = 0.0;
+        for (pl, pm) in &partial {
+            ll += pl;
+            mom.add(pm);
+        }
+        return (ll / total, mom);
+    }
     let partial: Vec<f64> = resp
         .par_chunks_mut(CHUNK * k)
         .enumerate()
@@ -681,11 +829,8 @@ fn e_step(
             ll
         })
         .collect();
-    let total: f64 = match sw {
-        Some(s) => s.iter().sum(),
-        None => x.n_rows() as f64,
-    };
-    partial.iter().sum::<f64>() / total
+    let mom = moments(x, sw, resp, k);
+    (partial.iter().sum::<f64>() / total, mom)
 }
 
 /// Factorises every covariance; a component with no mass or a singular covariance is
@@ -1299,8 +1444,9 @@ impl GaussianMixture {
         let sw = check_weights(Some(w), x.n_rows())?;
         let k = self.n_components();
         let mut resp = vec![0.0; x.n_rows() * k];
-        e_step(x, sw.as_deref(), &self.log_weights, &self.comps, &mut resp);
-        let mut params = m_step(x, sw.as_deref(), &resp, k, reg_covar);
+        let (_, mom) = e_step(x, sw.as_deref(), &self.log_weights, &self.comps, &mut resp);
+        let xp = PaddedRows::new(x);
+        let mut params = m_step_with(x, &xp, sw.as_deref(), &resp, mom, reg_covar);
         let mut reseeded = 0;
         let prepared = prepare_or_reseed(x, &mut params, reg_covar, &mut reseeded)?;
         Ok(Self::from_parts(params, prepared))
@@ -1403,6 +1549,174 @@ mod tests {
                         let got: Vec<u64> = out.iter().map(|v| v.to_bits()).collect();
                         assert_eq!(got, want, "k {k}, d {d}, n {n}, {}", isa.name());
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lane_exp_is_within_two_ulp_of_exp() {
+        let ulps = |a: f64, b: f64| (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs();
+        let mut worst = 0;
+        let mut t = -746.0;
+        while t <= 0.0 {
+            let mut lanes = [0.0; crate::simd::LANES];
+            for (l, v) in lanes.iter_mut().enumerate() {
+                *v = t - 1e-4 * l as f64;
+            }
+            let want: Vec<f64> = lanes.iter().map(|v| v.exp()).collect();
+            crate::linalg::exp_nonpositive_lanes(&mut lanes);
+            for (got, want) in lanes.iter().zip(&want) {
+                // Subnormal results (below e^-708) keep fewer bits; compare them absolutely.
+                if *want < f64::MIN_POSITIVE {
+                    assert!((got - want).abs() <= 2.0 * 5e-324, "{got} vs {want}");
+                } else {
+                    worst = worst.max(ulps(*got, *want));
+                }
+            }
+            t += 0.00731;
+        }
+        assert!(worst <= 2, "worst {worst} ulp");
+        let mut edges = [
+            0.0,
+            -0.0,
+            -746.5,
+            -1e300,
+            f64::NEG_INFINITY,
+            -1e-300,
+            -745.0,
+            -1.0,
+        ];
+        crate::linalg::exp_nonpositive_lanes(&mut edges);
+        assert_eq!(&edges[..5], &[1.0, 1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(edges[5], 1.0);
+        assert!(edges[6] > 0.0 && edges[6] < 1e-323);
+        assert!(ulps(edges[7], (-1.0f64).exp()) <= 2);
+    }
+
+    /// Rows of a mixture in `d` dimensions, with a far-out point, and a mixture to score them.
+    fn em_case(k: usize, d: usize, n: usize) -> (GaussianMixture, Vec<f64>, Vec<f64>) {
+        let g = random_mixture(k, d, (k * 1000 + d) as u64);
+        let mut rng = rng::stream(11, d as u64, k as u64, n as u64);
+        let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+        let mut x: Vec<f64> = (0..n * d).map(|_| 3.0 * normal()).collect();
+        if n > 2 {
+            x[d] = 40.0;
+        }
+        let w: Vec<f64> = (0..n).map(|i| 0.5 + (i % 3) as f64).collect();
+        (g, x, w)
+    }
+
+    #[test]
+    fn em_kernels_give_the_same_bits_on_every_instruction_set() {
+        // The E-step (responsibilities, masses, sums, log-likelihood), the covariance
+        // scatter and the k-means assignment, on every set this CPU has, against the
+        // baseline; the scatter and the assignment also against their plain loops.
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+        for (k, d) in [(1, 1), (3, 5), (3, 12), (2, 31), (5, 17)] {
+            for n in [1, 7, 8, 9, 23, 300] {
+                let (g, x, w) = em_case(k, d, n);
+                let run_e = |isa| {
+                    let (mut resp, mut mass, mut sums) =
+                        (vec![0.0; n * k], vec![0.0; k], vec![0.0; k * d]);
+                    let ll = crate::linalg::e_step_rows(
+                        isa,
+                        &g.comps,
+                        &g.log_weights,
+                        &x,
+                        Some(&w),
+                        &mut resp,
+                        &mut mass,
+                        &mut sums,
+                    );
+                    (ll.to_bits(), bits(&resp), bits(&mass), bits(&sums))
+                };
+                let dp = d.next_multiple_of(crate::simd::LANES);
+                let mut xp = vec![0.0; n * dp];
+                for (p, row) in xp.chunks_exact_mut(dp).zip(x.chunks_exact(d)) {
+                    p[..d].copy_from_slice(row);
+                }
+                let mut mu = vec![0.0; dp];
+                mu[..d].copy_from_slice(g.comps[0].mean.as_slice());
+                let run_s = |isa| {
+                    let mut acc = vec![0.0; d * d];
+                    let mut scratch = vec![0.0; 2 * n * dp];
+                    crate::linalg::scatter_upper(isa, d, dp, &xp, &mu, &w, &mut acc, &mut scratch);
+                    bits(&acc)
+                };
+                let centres: Vec<f64> = x[..d.min(x.len())]
+                    .iter()
+                    .chain(g.comps.iter().flat_map(|c| c.mean.iter()))
+                    .copied()
+                    .collect();
+                let run_c = |isa| {
+                    let (mut which, mut dist) = (vec![0; n], vec![0.0; n]);
+                    crate::linalg::nearest_centre_rows(isa, &centres, d, &x, &mut which, &mut dist);
+                    (which, bits(&dist))
+                };
+                let base = crate::simd::Isa::Baseline;
+                let (e0, s0, c0) = (run_e(base), run_s(base), run_c(base));
+                for isa in crate::simd::Isa::available() {
+                    let what = format!("k {k}, d {d}, n {n}, {}", isa.name());
+                    assert_eq!(run_e(isa), e0, "E-step, {what}");
+                    assert_eq!(run_s(isa), s0, "scatter, {what}");
+                    assert_eq!(run_c(isa), c0, "nearest centre, {what}");
+                }
+                // The scatter is the plain sum over the rows in order, bit for bit.
+                let mut want = vec![0.0; d * d];
+                for a in 0..d {
+                    for b in a..d {
+                        let mut t = 0.0;
+                        for (row, &r) in x.chunks_exact(d).zip(&w) {
+                            t += (r * (row[a] - mu[a])) * (row[b] - mu[b]);
+                        }
+                        want[a * d + b] = t;
+                    }
+                }
+                assert_eq!(
+                    s0,
+                    bits(&want),
+                    "scatter against its loop, k {k}, d {d}, n {n}"
+                );
+                // The assignment is the first nearest by `dist2`, bit for bit.
+                for (i, row) in x.chunks_exact(d).enumerate() {
+                    let dists: Vec<f64> = centres.chunks_exact(d).map(|c| dist2(row, c)).collect();
+                    let best = (0..dists.len())
+                        .min_by(|&a, &b| dists[a].total_cmp(&dists[b]))
+                        .unwrap();
+                    assert_eq!((c0.0[i], c0.1[i]), (best, dists[best].to_bits()), "row {i}");
+                }
+                // The E-step agrees with the scalar density and libm to rounding.
+                let (ll, resp, mass, _) = e0;
+                let mut want_ll = 0.0;
+                let mut want_mass = vec![0.0; k];
+                let mut z = vec![0.0; d];
+                for (j, row) in x.chunks_exact(d).enumerate() {
+                    let lp: Vec<f64> = (0..k)
+                        .map(|c| g.log_weights[c] + g.comps[c].log_pdf(row, &mut z))
+                        .collect();
+                    let lse = logsumexp(&lp);
+                    want_ll += w[j] * lse;
+                    for c in 0..k {
+                        let r = (lp[c] - lse).exp();
+                        let got = f64::from_bits(resp[j * k + c]);
+                        // The reference's own error grows with |lse| (its rounding).
+                        let tol = 4.0 * f64::EPSILON * (1.0 + lse.abs());
+                        assert!((got - r).abs() <= tol, "resp {got} vs {r}");
+                        want_mass[c] += w[j] * r;
+                    }
+                }
+                let ll = f64::from_bits(ll);
+                assert!(
+                    (ll - want_ll).abs() <= 1e-12 * want_ll.abs().max(1.0),
+                    "{ll} vs {want_ll}"
+                );
+                for (got, want) in mass.iter().zip(&want_mass) {
+                    let got = f64::from_bits(*got);
+                    assert!(
+                        (got - want).abs() <= 1e-12 * want.max(1.0),
+                        "{got} vs {want}"
+                    );
                 }
             }
         }

@@ -202,7 +202,7 @@ pub(crate) struct MixtureView<'a> {
 }
 
 /// Largest dimension and component count the lane kernel keeps on the stack.
-const LANE_MAX: usize = 32;
+pub(crate) const LANE_MAX: usize = 32;
 
 /// Whether the lane kernels take points of dimension `d` and `k` components.
 pub(crate) fn lanes_fit(d: usize, k: usize) -> bool {
@@ -254,6 +254,105 @@ impl MixtureView<'_> {
     }
 }
 
+/// Rows `start..start + L` of `x` (row-major, `n` rows of `d`) into lanes, standardised if
+/// `standardize` is given; past the last row the last row is repeated.
+#[inline(always)]
+fn load_lanes(
+    x: &[f64],
+    d: usize,
+    n: usize,
+    start: usize,
+    standardize: Option<(&[f64], &[f64])>,
+    z0: &mut [[f64; crate::simd::LANES]; LANE_MAX],
+) {
+    for l in 0..crate::simd::LANES {
+        let r = (start + l).min(n - 1);
+        let row = &x[r * d..r * d + d];
+        match standardize {
+            Some((mean, scale)) => {
+                for i in 0..d {
+                    z0[i][l] = (row[i] - mean[i]) / scale[i];
+                }
+            }
+            None => {
+                for i in 0..d {
+                    z0[i][l] = row[i];
+                }
+            }
+        }
+    }
+}
+
+/// `lp[c][l] = log w_c + log N(z0[.][l]; c)` for every component: per lane the scalar
+/// [`Prepared::log_pdf`]'s operations in its order.
+#[inline(always)]
+fn lanes_component_log_pdfs(
+    comps: &[Prepared],
+    log_weights: &[f64],
+    d: usize,
+    z0: &[[f64; crate::simd::LANES]; LANE_MAX],
+    lp: &mut [[f64; crate::simd::LANES]; LANE_MAX],
+) {
+    const L: usize = crate::simd::LANES;
+    let mut db = [[0.0f64; L]; LANE_MAX];
+    for (c, comp) in comps.iter().enumerate() {
+        for b in 0..d {
+            let mb = comp.mean[b];
+            for l in 0..L {
+                db[b][l] = z0[b][l] - mb;
+            }
+        }
+        // Row a of z = P (x - mu), summed over b in the scalar code's order, in registers
+        // rather than through memory; four rows at a time, so that four independent sums
+        // are in flight instead of one chain of dependent adds.
+        let mut ssq = [0.0; L];
+        let mut a0 = 0;
+        while a0 + Z_ROWS <= d {
+            let mut z = [[0.0; L]; Z_ROWS];
+            for (b, dbb) in db[..=a0].iter().enumerate() {
+                let col = &comp.prec[b * d + a0..b * d + a0 + Z_ROWS];
+                for t in 0..Z_ROWS {
+                    for l in 0..L {
+                        z[t][l] += col[t] * dbb[l];
+                    }
+                }
+            }
+            for b in a0 + 1..a0 + Z_ROWS {
+                for t in b - a0..Z_ROWS {
+                    let p = comp.prec[b * d + a0 + t];
+                    for l in 0..L {
+                        z[t][l] += p * db[b][l];
+                    }
+                }
+            }
+            for zt in &z {
+                for l in 0..L {
+                    ssq[l] += zt[l] * zt[l];
+                }
+            }
+            a0 += Z_ROWS;
+        }
+        for a in a0..d {
+            let mut za = [0.0; L];
+            for (b, dbb) in db[..=a].iter().enumerate() {
+                let p = comp.prec[b * d + a];
+                for l in 0..L {
+                    za[l] += p * dbb[l];
+                }
+            }
+            for l in 0..L {
+                ssq[l] += za[l] * za[l];
+            }
+        }
+        for l in 0..L {
+            lp[c][l] = log_weights[c] + (comp.log_norm - 0.5 * ssq[l]);
+        }
+    }
+}
+
+/// Rows of `z = P (x - mu)` the lane kernel sums at once.
+const Z_ROWS: usize = 4;
+
 /// [`mixture_log_pdf_rows`]: [`LANES`](crate::simd::LANES) rows at a time, one row per lane, each
 /// lane doing the scalar code's operations in its order (so no lane sums across rows and
 /// no multiply-add is fused); the last block repeats its last row in the spare lanes.
@@ -274,51 +373,10 @@ fn mixture_log_pdf_rows_kernel(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) {
         return;
     }
     let mut z0 = [[0.0f64; L]; LANE_MAX];
-    let mut db = [[0.0f64; L]; LANE_MAX];
     let mut lp = [[0.0f64; L]; LANE_MAX];
     for start in (0..n).step_by(L) {
-        for l in 0..L {
-            let r = (start + l).min(n - 1);
-            let row = &x[r * d..r * d + d];
-            match m.standardize {
-                Some((mean, scale)) => {
-                    for i in 0..d {
-                        z0[i][l] = (row[i] - mean[i]) / scale[i];
-                    }
-                }
-                None => {
-                    for i in 0..d {
-                        z0[i][l] = row[i];
-                    }
-                }
-            }
-        }
-        for (c, comp) in m.comps.iter().enumerate() {
-            for b in 0..d {
-                let mb = comp.mean[b];
-                for l in 0..L {
-                    db[b][l] = z0[b][l] - mb;
-                }
-            }
-            // Row a of z = P (x - mu), summed over b in the scalar code's order, in a
-            // register rather than through memory.
-            let mut ssq = [0.0; L];
-            for a in 0..d {
-                let mut za = [0.0; L];
-                for (b, dbb) in db[..=a].iter().enumerate() {
-                    let p = comp.prec[b * d + a];
-                    for l in 0..L {
-                        za[l] += p * dbb[l];
-                    }
-                }
-                for l in 0..L {
-                    ssq[l] += za[l] * za[l];
-                }
-            }
-            for l in 0..L {
-                lp[c][l] = m.log_weights[c] + (comp.log_norm - 0.5 * ssq[l]);
-            }
-        }
+        load_lanes(x, d, n, start, m.standardize, &mut z0);
+        lanes_component_log_pdfs(m.comps, m.log_weights, d, &z0, &mut lp);
         for l in 0..(n - start).min(L) {
             out[start + l] = if k == 1 {
                 lp[0][l]
@@ -330,5 +388,359 @@ fn mixture_log_pdf_rows_kernel(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) {
                 logsumexp(&v[..k])
             };
         }
+    }
+}
+
+crate::simd::multiversion! {
+    /// `lp[c * n + j] = log w_c + log N(x_j; c)` for the `n` rows of `x` (row-major),
+    /// component-major; each value bit for bit the scalar `log_w[c] + Prepared::log_pdf`.
+    /// Needs [`lanes_fit`].
+    pub(crate) fn component_log_pdf_rows(comps: &[Prepared], log_w: &[f64], x: &[f64], lp: &mut [f64]) = component_log_pdf_rows_kernel;
+}
+
+#[inline(always)]
+fn component_log_pdf_rows_kernel(comps: &[Prepared], log_w: &[f64], x: &[f64], lp: &mut [f64]) {
+    const L: usize = crate::simd::LANES;
+    let k = comps.len();
+    let d = comps.first().map_or(0, |c| c.mean.len());
+    let n = lp.len() / k.max(1);
+    if n == 0 {
+        return;
+    }
+    debug_assert!(lanes_fit(d, k));
+    let mut z0 = [[0.0f64; L]; LANE_MAX];
+    let mut lanes = [[0.0f64; L]; LANE_MAX];
+    for start in (0..n).step_by(L) {
+        load_lanes(x, d, n, start, None, &mut z0);
+        lanes_component_log_pdfs(comps, log_w, d, &z0, &mut lanes);
+        for c in 0..k {
+            for l in 0..(n - start).min(L) {
+                lp[c * n + start + l] = lanes[c][l];
+            }
+        }
+    }
+}
+
+/// `acc[a * d + b] += sum_j r_j (x_j - mu)_a (x_j - mu)_b` for `a <= b < d`: the upper
+/// triangle of a component's weighted scatter, for rows `x` of stride `dp` (a multiple of
+/// [`LANES`](crate::simd::LANES), at least `d`, the padding zero) and `mu` padded alike.
+/// `scratch` holds at least `2 x.len()` values. Each entry is summed over the rows in
+/// order, with separate multiplies and adds, whatever the tiling: the bits are the same on every instruction set.
+pub(crate) fn scatter_upper(
+    isa: crate::simd::Isa,
+    d: usize,
+    dp: usize,
+    x: &[f64],
+    mu: &[f64],
+    r: &[f64],
+    acc: &mut [f64],
+    scratch: &mut [f64],
+) {
+    // Tiles of 8 output rows keep 8 sums in flight in 8 registers with AVX-512; narrower
+    // sets have half the registers, so 4 rows.
+    match isa {
+        crate::simd::Isa::Avx512 => scatter_upper_8(isa, d, dp, x, mu, r, acc, scratch),
+        _ => scatter_upper_4(isa, d, dp, x, mu, r, acc, scratch),
+    }
+}
+
+crate::simd::multiversion! {
+    fn scatter_upper_8(d: usize, dp: usize, x: &[f64], mu: &[f64], r: &[f64], acc: &mut [f64], scratch: &mut [f64]) = scatter_tiles_8;
+}
+
+crate::simd::multiversion! {
+    fn scatter_upper_4(d: usize, dp: usize, x: &[f64], mu: &[f64], r: &[f64], acc: &mut [f64], scratch: &mut [f64]) = scatter_tiles_4;
+}
+
+#[inline(always)]
+fn scatter_tiles_8(
+    d: usize,
+    dp: usize,
+    x: &[f64],
+    mu: &[f64],
+    r: &[f64],
+    acc: &mut [f64],
+    scratch: &mut [f64],
+) {
+    scatter_tiles::<8>(d, dp, x, mu, r, acc, scratch)
+}
+
+#[inline(always)]
+fn scatter_tiles_4(
+    d: usize,
+    dp: usize,
+    x: &[f64],
+    mu: &[f64],
+    r: &[f64],
+    acc: &mut [f64],
+    scratch: &mut [f64],
+) {
+    scatter_tiles::<4>(d, dp, x, mu, r, acc, scratch)
+}
+
+/// [`scatter_upper`] in tiles of `R` output rows by a lane of columns, each tile's
+/// accumulators in registers over all the rows. The centred rows and their weighted
+/// copies are formed first, a lane at a time, into a scratch buffer of the chunk.
+#[inline(always)]
+fn scatter_tiles<const R: usize>(
+    d: usize,
+    dp: usize,
+    x: &[f64],
+    mu: &[f64],
+    r: &[f64],
+    acc: &mut [f64],
+    scratch: &mut [f64],
+) {
+    const L: usize = crate::simd::LANES;
+    debug_assert!(dp % L == 0 && L % R == 0 && dp >= d && x.len() == r.len() * dp);
+    debug_assert!(acc.len() == d * d && mu.len() == dp);
+    {
+        let (v, s) = scratch[..2 * x.len()].split_at_mut(x.len());
+        for (((vj, sj), xj), &rj) in v
+            .chunks_exact_mut(dp)
+            .zip(s.chunks_exact_mut(dp))
+            .zip(x.chunks_exact(dp))
+            .zip(r)
+        {
+            for b0 in (0..dp).step_by(L) {
+                let xl: &[f64; L] = xj[b0..b0 + L].try_into().expect("a lane");
+                let ml: &[f64; L] = mu[b0..b0 + L].try_into().expect("a lane");
+                // In registers first: stored and read back, the lanes went one by one.
+                let mut vl = [0.0f64; L];
+                let mut sl = [0.0f64; L];
+                for l in 0..L {
+                    vl[l] = xl[l] - ml[l];
+                    sl[l] = rj * vl[l];
+                }
+                vj[b0..b0 + L].copy_from_slice(&vl);
+                sj[b0..b0 + L].copy_from_slice(&sl);
+            }
+        }
+        // The last rows in a narrower tile when they fill at most half of one.
+        let mut a0 = 0;
+        while a0 < d {
+            if R > 4 && d - a0 <= 4 {
+                scatter_row_tile::<4>(a0, d, dp, s, v, acc);
+                a0 += 4;
+            } else {
+                scatter_row_tile::<R>(a0, d, dp, s, v, acc);
+                a0 += R;
+            }
+        }
+    }
+}
+
+/// Output rows `a0..a0 + R` of [`scatter_tiles`], a lane of columns at a time.
+#[inline(always)]
+fn scatter_row_tile<const R: usize>(
+    a0: usize,
+    d: usize,
+    dp: usize,
+    s: &[f64],
+    v: &[f64],
+    acc: &mut [f64],
+) {
+    const L: usize = crate::simd::LANES;
+    // Tiles wholly below the diagonal are skipped.
+    for b0 in (a0 / L * L..dp).step_by(L) {
+        let mut t = [[0.0f64; L]; R];
+        for (sj, vj) in s.chunks_exact(dp).zip(v.chunks_exact(dp)) {
+            let vl: &[f64; L] = vj[b0..b0 + L].try_into().expect("a lane");
+            let sr: &[f64; R] = sj[a0..a0 + R].try_into().expect("dp is a multiple of R");
+            for i in 0..R {
+                for l in 0..L {
+                    t[i][l] += sr[i] * vl[l];
+                }
+            }
+        }
+        for (i, ti) in t.iter().enumerate() {
+            let a = a0 + i;
+            if a >= d {
+                break;
+            }
+            for (l, &tl) in ti.iter().enumerate() {
+                let b = b0 + l;
+                if b >= a && b < d {
+                    acc[a * d + b] += tl;
+                }
+            }
+        }
+    }
+}
+
+crate::simd::multiversion! {
+    /// EM's E-step over the rows of `x` (row-major): the responsibilities into `resp`
+    /// (row-major `n x k`), with each row's weighted responsibilities added to `mass` (`k`)
+    /// and to `sums` (`k x d`, the weighted sums of the rows) for the M-step; returns the
+    /// sum over the rows of `w_j log p(x_j)`. Lanes of rows as in the density kernel;
+    /// the masses and sums are kept per lane and added up lane by lane at the end, so the
+    /// bits are the same on every instruction set. Needs [`lanes_fit`].
+    pub(crate) fn e_step_rows(comps: &[Prepared], log_w: &[f64], x: &[f64], w: Option<&[f64]>, resp: &mut [f64], mass: &mut [f64], sums: &mut [f64]) -> f64 = e_step_rows_kernel;
+}
+
+#[inline(always)]
+fn e_step_rows_kernel(
+    comps: &[Prepared],
+    log_w: &[f64],
+    x: &[f64],
+    w: Option<&[f64]>,
+    resp: &mut [f64],
+    mass: &mut [f64],
+    sums: &mut [f64],
+) -> f64 {
+    const L: usize = crate::simd::LANES;
+    let k = comps.len();
+    let d = comps.first().map_or(0, |c| c.mean.len());
+    let n = resp.len() / k.max(1);
+    debug_assert!(lanes_fit(d, k) && x.len() == n * d && sums.len() == k * d);
+    let mut z0 = [[0.0f64; L]; LANE_MAX];
+    let mut lp = [[0.0f64; L]; LANE_MAX];
+    let mut ll = [0.0f64; L];
+    for start in (0..n).step_by(L) {
+        load_lanes(x, d, n, start, None, &mut z0);
+        lanes_component_log_pdfs(comps, log_w, d, &z0, &mut lp);
+        let mut wl = [0.0f64; L];
+        for l in 0..(n - start).min(L) {
+            wl[l] = w.map_or(1.0, |w| w[start + l]);
+        }
+        let mut m = [f64::NEG_INFINITY; L];
+        for lpc in &lp[..k] {
+            for l in 0..L {
+                m[l] = m[l].max(lpc[l]);
+            }
+        }
+        // r_c = exp(lp_c - max) / sum; the maximum's own term is 1.
+        let mut sum = [0.0f64; L];
+        for lpc in lp[..k].iter_mut() {
+            for l in 0..L {
+                lpc[l] -= m[l];
+            }
+            exp_nonpositive_lanes(lpc);
+            for l in 0..L {
+                sum[l] += lpc[l];
+            }
+        }
+        for l in 0..L {
+            ll[l] += wl[l] * (m[l] + sum[l].ln());
+        }
+        for (c, rc) in lp[..k].iter_mut().enumerate() {
+            for l in 0..L {
+                rc[l] /= sum[l];
+            }
+            for l in 0..(n - start).min(L) {
+                resp[(start + l) * k + c] = rc[l];
+            }
+        }
+        // The M-step's sums row by row (each sum over the rows in order; a loop over the
+        // columns, which vectorises without gathers).
+        for l in 0..(n - start).min(L) {
+            let row = &x[(start + l) * d..(start + l + 1) * d];
+            for (c, sc) in sums.chunks_exact_mut(d).enumerate() {
+                let r = lp[c][l] * wl[l];
+                mass[c] += r;
+                for (s, &v) in sc.iter_mut().zip(row) {
+                    *s += r * v;
+                }
+            }
+        }
+    }
+    ll.iter().sum()
+}
+
+/// `exp(t)` for `t <= 0`, lane by lane, without a library call, so that it vectorises:
+/// within 2 ulp of `f64::exp` (tested), exactly 1 at 0 and exactly 0 below -746. Only
+/// adds, multiplies and integer operations on the bits, none fused, so the bits are the
+/// same on every instruction set. For EM's responsibilities, where libm's scalar `exp`
+/// was a third of an E-step.
+#[inline(always)]
+pub(crate) fn exp_nonpositive_lanes(t: &mut [f64; crate::simd::LANES]) {
+    // ln 2 split (fdlibm's) so that k * LN2_HI is exact for |k| < 2^11.
+    const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
+    const LOG2_E: f64 = std::f64::consts::LOG2_E;
+    // Adding 1.5 * 2^52 rounds to an integer (ties to even) held in the low mantissa bits.
+    const SHIFTER: f64 = 6_755_399_441_055_744.0;
+    for v in t.iter_mut() {
+        let x = v.max(EXP_ZERO_BELOW);
+        let shifted = x * LOG2_E + SHIFTER;
+        let kf = shifted - SHIFTER;
+        let k = shifted.to_bits().wrapping_sub(SHIFTER.to_bits()) as i64;
+        let r = (x - kf * LN2_HI) - kf * LN2_LO;
+        // exp(r) on |r| <= ln2 / 2: Taylor to r^13 (truncation below 1e-17), Horner.
+        let mut p = 1.0 / 6_227_020_800.0;
+        for c in [
+            1.0 / 479_001_600.0,
+            1.0 / 39_916_800.0,
+            1.0 / 3_628_800.0,
+            1.0 / 362_880.0,
+            1.0 / 40_320.0,
+            1.0 / 5_040.0,
+            1.0 / 720.0,
+            1.0 / 120.0,
+            1.0 / 24.0,
+            1.0 / 6.0,
+            0.5,
+            1.0,
+            1.0,
+        ] {
+            p = p * r + c;
+        }
+        // 2^k in two normal halves, since k reaches -1077 (a subnormal result).
+        let k1 = k >> 1;
+        let k2 = k - k1;
+        let s1 = f64::from_bits(((k1 + 1023) as u64) << 52);
+        let s2 = f64::from_bits(((k2 + 1023) as u64) << 52);
+        let e = p * s1 * s2;
+        *v = if *v < EXP_ZERO_BELOW { 0.0 } else { e };
+    }
+}
+
+crate::simd::multiversion! {
+    /// For each row of `x` (row-major, `d` columns) the index of the nearest of the
+    /// `centres` (row-major `k x d`) in squared Euclidean distance, ties to the lowest
+    /// index, into `out`; `dist` gets that distance. Each distance is the scalar sum
+    /// `sum_j (x_j - c_j)^2` in column order, one row per lane. Needs `d <= 32`.
+    pub(crate) fn nearest_centre_rows(centres: &[f64], d: usize, x: &[f64], out: &mut [usize], dist: &mut [f64]) = nearest_centre_rows_kernel;
+}
+
+#[inline(always)]
+fn nearest_centre_rows_kernel(
+    centres: &[f64],
+    d: usize,
+    x: &[f64],
+    out: &mut [usize],
+    dist: &mut [f64],
+) {
+    const L: usize = crate::simd::LANES;
+    let n = out.len();
+    debug_assert!(d <= LANE_MAX && x.len() == n * d && dist.len() == n);
+    if n == 0 || d == 0 {
+        out.fill(0);
+        dist.fill(0.0);
+        return;
+    }
+    let mut z0 = [[0.0f64; L]; LANE_MAX];
+    for start in (0..n).step_by(L) {
+        load_lanes(x, d, n, start, None, &mut z0);
+        let mut best = [f64::INFINITY; L];
+        let mut which = [0usize; L];
+        for (c, centre) in centres.chunks_exact(d).enumerate() {
+            let mut s = [0.0f64; L];
+            for (zb, &cb) in z0[..d].iter().zip(centre) {
+                for l in 0..L {
+                    let t = zb[l] - cb;
+                    s[l] += t * t;
+                }
+            }
+            for l in 0..L {
+                if s[l] < best[l] || c == 0 {
+                    best[l] = s[l];
+                    which[l] = c;
+                }
+            }
+        }
+        let m = (n - start).min(L);
+        out[start..start + m].copy_from_slice(&which[..m]);
+        dist[start..start + m].copy_from_slice(&best[..m]);
     }
 }
