@@ -136,7 +136,8 @@ def main() -> int:
         print(fmt_row([f"fit ({n}, {D}), init 'k-means++'", f"{t_sk:.4f}", f"{it_sk:.1f}", f"{t_us:.4f}", f"{it_us:.1f}", f"{t_sk / t_us:.1f}x"], widths))
         print(fmt_row([f"fit ({n}, {D}), init 'kmeans'", f"{t_sk_km:.4f}", f"{it_sk_km:.1f}", f"{t_us_km:.4f}", f"{it_us_km:.1f}", f"{t_sk_km / t_us_km:.1f}x"], widths))
         print(fmt_row([f"fit ({n}, {D}), sklearn 'kmeans' / ours 'k-means++'", f"{t_sk_km:.4f}", f"{it_sk_km:.1f}", f"{t_us:.4f}", f"{it_us:.1f}", f"{t_sk_km / t_us:.1f}x"], widths))
-        results[f"fit{n}"] = t_sk / t_us
+        results[f"fit{n}"] = t_sk_km / t_us_km
+        results[f"fitpp{n}"] = t_sk / t_us
 
         resp, w0, m0, c0 = initial_state(X)
         t_sk_fixed, _ = best_time(
@@ -177,9 +178,21 @@ def main() -> int:
     print(fmt_row([f"{n_score:.0e} points, k={K}, d={D}", f"{n_score / t_sk_s:,.0f}", f"{n_score / t_us_s:,.0f}", f"{t_sk_s / t_us_s:.1f}x"], widths2))
     results["score"] = t_sk_s / t_us_s
 
-    print("\ntargets: fit >= 5x, score_samples >= 5x")
-    for key, label in (("fit3000", "fit (3000, 12)"), ("fit100000", "fit (100000, 12)"), ("score", "score_samples")):
-        print(f"  {label:<18} {results[key]:5.1f}x  {'met' if results[key] >= 5 else 'MISSED'}")
+    # The targets of the speed issue: a fit with the same init (each library's default
+    # "kmeans", and "k-means++" as well) >= 8x, EM iterations from the same start and the
+    # batch density >= 10x.
+    targets = (
+        ("fit3000", "fit (3000, 12), 'kmeans'", 8),
+        ("fitpp3000", "fit (3000, 12), 'k-means++'", 8),
+        ("fit100000", "fit (100000, 12), 'kmeans'", 8),
+        ("fitpp100000", "fit (100000, 12), 'k-means++'", 8),
+        ("em3000", f"EM (3000, 12), {FIXED_ITERS} it.", 10),
+        ("em100000", f"EM (100000, 12), {FIXED_ITERS} it.", 10),
+        ("score", "score_samples", 10),
+    )
+    print("\ntargets: fit >= 8x, EM iterations and score_samples >= 10x")
+    for key, label, want in targets:
+        print(f"  {label:<32} {results[key]:5.1f}x  (>= {want}x) {'met' if results[key] >= want else 'MISSED'}")
     return 0
 
 
