@@ -627,8 +627,8 @@ fn m_step(
     m_step_with(x, xp, sw, resp, moments(x, sw, resp, k), reg)
 }
 
-/// The samples with each row padded with zeros to a whole number of lanes, for the
-/// covariance kernel (made once per fit).
+/// The samples with each row padded with zeros to a multiple of
+/// [`crate::linalg::SCATTER_PAD`], for the covariance kernel (made once per fit).
 struct PaddedRows {
     data: Vec<f64>,
     dp: usize,
@@ -637,7 +637,7 @@ struct PaddedRows {
 impl PaddedRows {
     fn new(x: &Rows<'_>) -> Self {
         let d = x.n_cols();
-        let dp = d.next_multiple_of(crate::simd::LANES);
+        let dp = d.next_multiple_of(crate::linalg::SCATTER_PAD);
         let mut data = vec![0.0; x.n_rows() * dp];
         for (p, row) in data.chunks_exact_mut(dp).zip(x.as_slice().chunks_exact(d)) {
             p[..d].copy_from_slice(row);
@@ -1631,7 +1631,7 @@ mod tests {
                     );
                     (ll.to_bits(), bits(&resp), bits(&mass), bits(&sums))
                 };
-                let dp = d.next_multiple_of(crate::simd::LANES);
+                let dp = d.next_multiple_of(crate::linalg::SCATTER_PAD);
                 let mut xp = vec![0.0; n * dp];
                 for (p, row) in xp.chunks_exact_mut(dp).zip(x.chunks_exact(d)) {
                     p[..d].copy_from_slice(row);

@@ -423,7 +423,7 @@ fn component_log_pdf_rows_kernel(comps: &[Prepared], log_w: &[f64], x: &[f64], l
 
 /// `acc[a * d + b] += sum_j r_j (x_j - mu)_a (x_j - mu)_b` for `a <= b < d`: the upper
 /// triangle of a component's weighted scatter, for rows `x` of stride `dp` (a multiple of
-/// [`LANES`](crate::simd::LANES), at least `d`, the padding zero) and `mu` padded alike.
+/// [`SCATTER_PAD`], at least `d`, the padding zero) and `mu` padded alike.
 /// `scratch` holds at least `2 x.len()` values. Each entry is summed over the rows in
 /// order, with separate multiplies and adds, whatever the tiling: the bits are the same on every instruction set.
 pub(crate) fn scatter_upper(
@@ -478,9 +478,14 @@ fn scatter_tiles_4(
     scatter_tiles::<4>(d, dp, x, mu, r, acc, scratch)
 }
 
-/// [`scatter_upper`] in tiles of `R` output rows by a lane of columns, each tile's
-/// accumulators in registers over all the rows. The centred rows and their weighted
-/// copies are formed first, a lane at a time, into a scratch buffer of the chunk.
+/// Row padding [`scatter_upper`] takes: half a lane, so that 12 features are padded to 12,
+/// not 16 (a third of the products saved).
+pub(crate) const SCATTER_PAD: usize = crate::simd::LANES / 2;
+
+/// [`scatter_upper`] in tiles of `R` output rows by a lane of columns (half a lane for the
+/// last columns when that is all they fill), each tile's accumulators in registers over
+/// all the rows. The centred rows and their weighted copies are formed first, half a lane
+/// at a time, into a scratch buffer of the chunk.
 #[inline(always)]
 fn scatter_tiles<const R: usize>(
     d: usize,
@@ -491,78 +496,89 @@ fn scatter_tiles<const R: usize>(
     acc: &mut [f64],
     scratch: &mut [f64],
 ) {
-    const L: usize = crate::simd::LANES;
-    debug_assert!(dp % L == 0 && L % R == 0 && dp >= d && x.len() == r.len() * dp);
+    const H: usize = SCATTER_PAD;
+    debug_assert!(dp % H == 0 && dp >= d && x.len() == r.len() * dp && R % H == 0);
     debug_assert!(acc.len() == d * d && mu.len() == dp);
+    let (v, s) = scratch[..2 * x.len()].split_at_mut(x.len());
+    for (((vj, sj), xj), &rj) in v
+        .chunks_exact_mut(dp)
+        .zip(s.chunks_exact_mut(dp))
+        .zip(x.chunks_exact(dp))
+        .zip(r)
     {
-        let (v, s) = scratch[..2 * x.len()].split_at_mut(x.len());
-        for (((vj, sj), xj), &rj) in v
-            .chunks_exact_mut(dp)
-            .zip(s.chunks_exact_mut(dp))
-            .zip(x.chunks_exact(dp))
-            .zip(r)
-        {
-            for b0 in (0..dp).step_by(L) {
-                let xl: &[f64; L] = xj[b0..b0 + L].try_into().expect("a lane");
-                let ml: &[f64; L] = mu[b0..b0 + L].try_into().expect("a lane");
-                // In registers first: stored and read back, the lanes went one by one.
-                let mut vl = [0.0f64; L];
-                let mut sl = [0.0f64; L];
-                for l in 0..L {
-                    vl[l] = xl[l] - ml[l];
-                    sl[l] = rj * vl[l];
+        for b0 in (0..dp).step_by(H) {
+            let xl: &[f64; H] = xj[b0..b0 + H].try_into().expect("half a lane");
+            let ml: &[f64; H] = mu[b0..b0 + H].try_into().expect("half a lane");
+            // In registers first: stored and read back, the lanes went one by one.
+            let mut vl = [0.0f64; H];
+            let mut sl = [0.0f64; H];
+            for l in 0..H {
+                vl[l] = xl[l] - ml[l];
+                sl[l] = rj * vl[l];
+            }
+            vj[b0..b0 + H].copy_from_slice(&vl);
+            sj[b0..b0 + H].copy_from_slice(&sl);
+        }
+    }
+    // The last rows in a narrower tile when they fill at most half of one. A tile of R
+    // rows at a0 fits the padded row: dp - a0 is a multiple of H and more than H.
+    let mut a0 = 0;
+    while a0 < d {
+        let rows = if R > H && d - a0 <= H { H } else { R };
+        // Tiles wholly below the diagonal are skipped.
+        let mut b0 = a0 / H * H;
+        while b0 < dp {
+            if dp - b0 >= crate::simd::LANES {
+                if rows == R {
+                    scatter_tile::<R, { crate::simd::LANES }>(a0, b0, d, dp, s, v, acc);
+                } else {
+                    scatter_tile::<H, { crate::simd::LANES }>(a0, b0, d, dp, s, v, acc);
                 }
-                vj[b0..b0 + L].copy_from_slice(&vl);
-                sj[b0..b0 + L].copy_from_slice(&sl);
-            }
-        }
-        // The last rows in a narrower tile when they fill at most half of one.
-        let mut a0 = 0;
-        while a0 < d {
-            if R > 4 && d - a0 <= 4 {
-                scatter_row_tile::<4>(a0, d, dp, s, v, acc);
-                a0 += 4;
+                b0 += crate::simd::LANES;
             } else {
-                scatter_row_tile::<R>(a0, d, dp, s, v, acc);
-                a0 += R;
+                if rows == R {
+                    scatter_tile::<R, H>(a0, b0, d, dp, s, v, acc);
+                } else {
+                    scatter_tile::<H, H>(a0, b0, d, dp, s, v, acc);
+                }
+                b0 += H;
             }
         }
+        a0 += rows;
     }
 }
 
-/// Output rows `a0..a0 + R` of [`scatter_tiles`], a lane of columns at a time.
+/// Output rows `a0..a0 + R` by columns `b0..b0 + W` of [`scatter_tiles`]: each entry the
+/// sum over the rows in order.
 #[inline(always)]
-fn scatter_row_tile<const R: usize>(
+fn scatter_tile<const R: usize, const W: usize>(
     a0: usize,
+    b0: usize,
     d: usize,
     dp: usize,
     s: &[f64],
     v: &[f64],
     acc: &mut [f64],
 ) {
-    const L: usize = crate::simd::LANES;
-    // Tiles wholly below the diagonal are skipped.
-    for b0 in (a0 / L * L..dp).step_by(L) {
-        let mut t = [[0.0f64; L]; R];
-        for (sj, vj) in s.chunks_exact(dp).zip(v.chunks_exact(dp)) {
-            let vl: &[f64; L] = vj[b0..b0 + L].try_into().expect("a lane");
-            let sr: &[f64; R] = sj[a0..a0 + R].try_into().expect("dp is a multiple of R");
-            for i in 0..R {
-                for l in 0..L {
-                    t[i][l] += sr[i] * vl[l];
-                }
+    let mut t = [[0.0f64; W]; R];
+    for (sj, vj) in s.chunks_exact(dp).zip(v.chunks_exact(dp)) {
+        let vl: &[f64; W] = vj[b0..b0 + W].try_into().expect("a tile of columns");
+        let sr: &[f64; R] = sj[a0..a0 + R].try_into().expect("a tile of rows");
+        for i in 0..R {
+            for l in 0..W {
+                t[i][l] += sr[i] * vl[l];
             }
         }
-        for (i, ti) in t.iter().enumerate() {
-            let a = a0 + i;
-            if a >= d {
-                break;
-            }
-            for (l, &tl) in ti.iter().enumerate() {
-                let b = b0 + l;
-                if b >= a && b < d {
-                    acc[a * d + b] += tl;
-                }
+    }
+    for (i, ti) in t.iter().enumerate() {
+        let a = a0 + i;
+        if a >= d {
+            break;
+        }
+        for (l, &tl) in ti.iter().enumerate() {
+            let b = b0 + l;
+            if b >= a && b < d {
+                acc[a * d + b] += tl;
             }
         }
     }
