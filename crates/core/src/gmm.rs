@@ -16,6 +16,11 @@
 //! Data is passed as [`Rows`]: samples are rows, stored row-major, so each sample's features
 //! are contiguous in the hot loops.
 //!
+//! The E-step (densities, responsibilities and the M-step's sums in one pass), the
+//! covariance scatter and the k-means distances are lane kernels compiled for each
+//! instruction set ([`crate::simd`]), with every sum in a fixed order: a fit is the same, bit
+//! for bit, on every instruction set and thread count up to 32 features and 32 components.
+//!
 //! ```
 //! use skillplan_core::gmm::{GmmConfig, Rows};
 //! // Two well separated clusters on a line.
