@@ -1597,6 +1597,9 @@ mod tests {
         assert_eq!(edges[5], 1.0);
         assert!(edges[6] > 0.0 && edges[6] < 1e-323);
         assert!(ulps(edges[7], (-1.0f64).exp()) <= 2);
+        let mut nan = [f64::NAN; crate::simd::LANES];
+        crate::linalg::exp_nonpositive_lanes(&mut nan);
+        assert!(nan.iter().all(|v| v.is_nan()));
     }
 
     /// Rows of a mixture in `d` dimensions, with a far-out point, and a mixture to score them.

@@ -588,9 +588,10 @@ crate::simd::multiversion! {
     /// EM's E-step over the rows of `x` (row-major): the responsibilities into `resp`
     /// (row-major `n x k`), with each row's weighted responsibilities added to `mass` (`k`)
     /// and to `sums` (`k x d`, the weighted sums of the rows) for the M-step; returns the
-    /// sum over the rows of `w_j log p(x_j)`. Lanes of rows as in the density kernel;
-    /// the masses and sums are kept per lane and added up lane by lane at the end, so the
-    /// bits are the same on every instruction set. Needs [`lanes_fit`].
+    /// sum over the rows of `w_j log p(x_j)`. Lanes of rows as in the density kernel, the
+    /// masses and sums added row by row in order and the log-likelihood per lane, summed
+    /// over the lanes in order at the end: the bits are the same on every instruction
+    /// set. Needs [`lanes_fit`].
     pub(crate) fn e_step_rows(comps: &[Prepared], log_w: &[f64], x: &[f64], w: Option<&[f64]>, resp: &mut [f64], mass: &mut [f64], sums: &mut [f64]) -> f64 = e_step_rows_kernel;
 }
 
@@ -677,7 +678,12 @@ pub(crate) fn exp_nonpositive_lanes(t: &mut [f64; crate::simd::LANES]) {
     // Adding 1.5 * 2^52 rounds to an integer (ties to even) held in the low mantissa bits.
     const SHIFTER: f64 = 6_755_399_441_055_744.0;
     for v in t.iter_mut() {
-        let x = v.max(EXP_ZERO_BELOW);
+        // A select rather than `max`, so that a NaN stays a NaN.
+        let x = if *v < EXP_ZERO_BELOW {
+            EXP_ZERO_BELOW
+        } else {
+            *v
+        };
         let shifted = x * LOG2_E + SHIFTER;
         let kf = shifted - SHIFTER;
         let k = shifted.to_bits().wrapping_sub(SHIFTER.to_bits()) as i64;
