@@ -425,7 +425,8 @@ fn component_log_pdf_rows_kernel(comps: &[Prepared], log_w: &[f64], x: &[f64], l
 /// triangle of a component's weighted scatter, for rows `x` of stride `dp` (a multiple of
 /// [`SCATTER_PAD`], at least `d`, the padding zero) and `mu` padded alike.
 /// `scratch` holds at least `2 x.len()` values. Each entry is summed over the rows in
-/// order, with separate multiplies and adds, whatever the tiling: the bits are the same on every instruction set.
+/// order, with separate multiplies and adds, whatever the tiling: the bits are the same
+/// on every instruction set.
 pub(crate) fn scatter_upper(
     isa: crate::simd::Isa,
     d: usize,
@@ -445,37 +446,11 @@ pub(crate) fn scatter_upper(
 }
 
 crate::simd::multiversion! {
-    fn scatter_upper_8(d: usize, dp: usize, x: &[f64], mu: &[f64], r: &[f64], acc: &mut [f64], scratch: &mut [f64]) = scatter_tiles_8;
+    fn scatter_upper_8(d: usize, dp: usize, x: &[f64], mu: &[f64], r: &[f64], acc: &mut [f64], scratch: &mut [f64]) = scatter_tiles::<8>;
 }
 
 crate::simd::multiversion! {
-    fn scatter_upper_4(d: usize, dp: usize, x: &[f64], mu: &[f64], r: &[f64], acc: &mut [f64], scratch: &mut [f64]) = scatter_tiles_4;
-}
-
-#[inline(always)]
-fn scatter_tiles_8(
-    d: usize,
-    dp: usize,
-    x: &[f64],
-    mu: &[f64],
-    r: &[f64],
-    acc: &mut [f64],
-    scratch: &mut [f64],
-) {
-    scatter_tiles::<8>(d, dp, x, mu, r, acc, scratch)
-}
-
-#[inline(always)]
-fn scatter_tiles_4(
-    d: usize,
-    dp: usize,
-    x: &[f64],
-    mu: &[f64],
-    r: &[f64],
-    acc: &mut [f64],
-    scratch: &mut [f64],
-) {
-    scatter_tiles::<4>(d, dp, x, mu, r, acc, scratch)
+    fn scatter_upper_4(d: usize, dp: usize, x: &[f64], mu: &[f64], r: &[f64], acc: &mut [f64], scratch: &mut [f64]) = scatter_tiles::<4>;
 }
 
 /// Row padding [`scatter_upper`] takes: half a lane, so that 12 features are padded to 12,
@@ -524,27 +499,38 @@ fn scatter_tiles<const R: usize>(
     // rows at a0 fits the padded row: dp - a0 is a multiple of H and more than H.
     let mut a0 = 0;
     while a0 < d {
-        let rows = if R > H && d - a0 <= H { H } else { R };
-        // Tiles wholly below the diagonal are skipped.
-        let mut b0 = a0 / H * H;
-        while b0 < dp {
-            if dp - b0 >= crate::simd::LANES {
-                if rows == R {
-                    scatter_tile::<R, { crate::simd::LANES }>(a0, b0, d, dp, s, v, acc);
-                } else {
-                    scatter_tile::<H, { crate::simd::LANES }>(a0, b0, d, dp, s, v, acc);
-                }
-                b0 += crate::simd::LANES;
-            } else {
-                if rows == R {
-                    scatter_tile::<R, H>(a0, b0, d, dp, s, v, acc);
-                } else {
-                    scatter_tile::<H, H>(a0, b0, d, dp, s, v, acc);
-                }
-                b0 += H;
-            }
+        if R > H && d - a0 <= H {
+            scatter_rows::<H>(a0, d, dp, s, v, acc);
+            a0 += H;
+        } else {
+            scatter_rows::<R>(a0, d, dp, s, v, acc);
+            a0 += R;
         }
-        a0 += rows;
+    }
+}
+
+/// Output rows `a0..a0 + R` of [`scatter_tiles`], from the diagonal on (tiles wholly below
+/// it are skipped): a lane of columns at a time, half a lane for the last columns when
+/// that is all they fill.
+#[inline(always)]
+fn scatter_rows<const R: usize>(
+    a0: usize,
+    d: usize,
+    dp: usize,
+    s: &[f64],
+    v: &[f64],
+    acc: &mut [f64],
+) {
+    const L: usize = crate::simd::LANES;
+    let mut b0 = a0;
+    while b0 < dp {
+        if dp - b0 >= L {
+            scatter_tile::<R, L>(a0, b0, d, dp, s, v, acc);
+            b0 += L;
+        } else {
+            scatter_tile::<R, SCATTER_PAD>(a0, b0, d, dp, s, v, acc);
+            b0 += SCATTER_PAD;
+        }
     }
 }
 
