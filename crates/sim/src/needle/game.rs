@@ -133,6 +133,97 @@ impl Bounds {
     }
 }
 
+/// A polygon's even-odd test at pixel centres, answered per pixel row: for each row whose
+/// centre line crosses the polygon's bounds, the sorted x of the edges
+/// [`point_in_polygon`] counts on that line, each computed by its formula. A centre
+/// `(x, row + 0.5)` is inside when an odd number of them lie right of `x`, which is the
+/// test's answer bit for bit, in a binary search instead of a walk over every edge.
+#[derive(Clone, Debug)]
+struct RowCrossings {
+    /// The first row's index (`floor` of its centre's y).
+    first: f64,
+    /// Per row, where its crossings start in `xs`; one more entry ends the last row.
+    starts: Vec<usize>,
+    xs: Vec<f64>,
+}
+
+impl RowCrossings {
+    /// Rows beyond this many are left to the polygon test (a surface reaching far off
+    /// the screen would cost memory for rows no tip reaches).
+    const MAX_ROWS: f64 = 65_536.0;
+
+    fn of(poly: &[P2], b: &Bounds) -> Option<Self> {
+        let (first, last) = (b.min[1].floor(), b.max[1].floor());
+        // Infinite or NaN bounds fail the range test too.
+        if poly.len() < 3
+            || (last - first).partial_cmp(&Self::MAX_ROWS) != Some(std::cmp::Ordering::Less)
+        {
+            return None;
+        }
+        let n = poly.len();
+        let mut starts = vec![0];
+        let mut xs = Vec::new();
+        let mut row = first;
+        while row <= last {
+            let py = row + 0.5;
+            let begin = xs.len();
+            let mut j = n - 1;
+            for i in 0..n {
+                let (a, b) = (poly[i], poly[j]);
+                if (a[1] > py) != (b[1] > py) {
+                    xs.push((b[0] - a[0]) * (py - a[1]) / (b[1] - a[1]) + a[0]);
+                }
+                j = i;
+            }
+            if xs[begin..].iter().any(|x| x.is_nan()) {
+                return None;
+            }
+            xs[begin..].sort_by(f64::total_cmp);
+            starts.push(xs.len());
+            row += 1.0;
+        }
+        Some(Self { first, starts, xs })
+    }
+
+    /// The test at pixel centre `p`, or `None` off the rows (then no pixel centre).
+    fn contains(&self, p: P2) -> Option<bool> {
+        let r = p[1] - 0.5 - self.first;
+        if !(0.0..(self.starts.len() - 1) as f64).contains(&r) || r.fract() != 0.0 {
+            return None;
+        }
+        let r = r as usize;
+        let xs = &self.xs[self.starts[r]..self.starts[r + 1]];
+        let right = xs.len() - xs.partition_point(|&x| x <= p[0]);
+        Some(right % 2 == 1)
+    }
+}
+
+/// A surface prepared for the tick: screen polygon, bounds and row crossings.
+#[derive(Clone, Debug)]
+struct PreparedSurface {
+    deep: bool,
+    poly: Vec<P2>,
+    bounds: Bounds,
+    rows: Option<RowCrossings>,
+}
+
+impl PreparedSurface {
+    /// The even-odd test at pixel centre `p`.
+    fn contains_centre(&self, p: P2) -> bool {
+        self.bounds.contains(p)
+            && self
+                .rows
+                .as_ref()
+                .and_then(|r| r.contains(p))
+                .unwrap_or_else(|| point_in_polygon(p, &self.poly))
+    }
+
+    /// The even-odd test at any point.
+    fn contains(&self, p: P2) -> bool {
+        self.bounds.contains(p) && point_in_polygon(p, &self.poly)
+    }
+}
+
 /// A level prepared for fast ticks: polygons in screen space with their bounds. The
 /// simulator reads surfaces and gates from here, so `level` is not to be changed after
 /// [`World::new`].
@@ -140,7 +231,7 @@ impl Bounds {
 pub struct World {
     /// The level.
     pub level: Level,
-    surfaces: Vec<(bool, Vec<P2>, Bounds)>,
+    surfaces: Vec<PreparedSurface>,
     /// Per gate: the bounds of its rectangle and both bars.
     gate_bounds: Vec<Bounds>,
 }
@@ -153,8 +244,14 @@ impl World {
             .iter()
             .map(|s| {
                 let poly = s.screen_polygon(level.height);
-                let b = Bounds::of(&poly);
-                (s.deep, poly, b)
+                let bounds = Bounds::of(&poly);
+                let rows = RowCrossings::of(&poly, &bounds);
+                PreparedSurface {
+                    deep: s.deep,
+                    poly,
+                    bounds,
+                    rows,
+                }
             })
             .collect();
         let gate_bounds = level
@@ -173,9 +270,9 @@ impl World {
     /// ([`pixel_centre`]), the last containing surface winning.
     pub fn medium(&self, x: f64, y: f64) -> Medium {
         let p = pixel_centre(x, y);
-        for (i, (deep, poly, b)) in self.surfaces.iter().enumerate().rev() {
-            if b.contains(p) && point_in_polygon(p, poly) {
-                return if *deep {
+        for (i, s) in self.surfaces.iter().enumerate().rev() {
+            if s.contains_centre(p) {
+                return if s.deep {
                     Medium::Deep(i)
                 } else {
                     Medium::Tissue(i)
@@ -190,8 +287,8 @@ impl World {
         self.surfaces
             .iter()
             .rev()
-            .find(|(_, poly, b)| b.contains(p) && point_in_polygon(p, poly))
-            .is_some_and(|s| s.0)
+            .find(|s| s.contains(p))
+            .is_some_and(|s| s.deep)
     }
 }
 
@@ -335,19 +432,31 @@ impl<'w> Game<'w> {
 
     /// Plays one tick of raw commands.
     pub fn tick(&mut self, movement: f64, rotation: f64) -> Tick {
-        let before = [self.needle.x, self.needle.y];
+        let before = self.needle;
+        let t = self.tick_without_path(movement, rotation);
+        self.add_path(&before, &self.needle.clone());
+        t
+    }
+
+    /// [`Game::tick`] but for the path length, for rollouts that add it later to the
+    /// plays they keep ([`Game::add_path`], tick by tick: the same sum): its `hypot` is a
+    /// tenth of a planner's rollout.
+    pub fn tick_without_path(&mut self, movement: f64, rotation: f64) -> Tick {
         let t = step(self.world, &mut self.needle, movement, rotation);
         match t.medium {
             Medium::Tissue(i) => self.damage[i] += t.damage,
             Medium::Deep(_) => self.deep_tissue = true,
             Medium::Air => {}
         }
-        let (w, h) = (self.world.level.width, self.world.level.height);
-        self.path_length +=
-            ((self.needle.x - before[0]) / w).hypot((self.needle.y - before[1]) / h);
         self.ticks += 1;
         self.update_gates();
         t
+    }
+
+    /// Adds the move of one tick from `before` to `after` to the path length.
+    pub fn add_path(&mut self, before: &Needle, after: &Needle) {
+        let (w, h) = (self.world.level.width, self.world.level.height);
+        self.path_length += ((after.x - before.x) / w).hypot((after.y - before.y) / h);
     }
 
     /// Updates every gate with the tip where it is now.
@@ -411,6 +520,83 @@ impl<'w> Game<'w> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The medium by the module docs' rule, each surface's polygon tested in full.
+    fn medium_by_polygons(world: &World, x: f64, y: f64) -> Medium {
+        let p = pixel_centre(x, y);
+        for (i, s) in world.level.surfaces.iter().enumerate().rev() {
+            if point_in_polygon(p, &s.screen_polygon(world.level.height)) {
+                return if s.deep {
+                    Medium::Deep(i)
+                } else {
+                    Medium::Tissue(i)
+                };
+            }
+        }
+        Medium::Air
+    }
+
+    #[test]
+    fn row_crossings_give_the_polygon_test() {
+        use crate::needle::generate::{TissueLevelConfig, tissue_level};
+        use rand::Rng;
+        let mut rng = skillplan_core::rng::stream(7, 0, 0, 0);
+        let mut tested = 0;
+        for seed in 0..12 {
+            let level = tissue_level(&TissueLevelConfig::default(), seed).unwrap();
+            let world = World::new(level);
+            assert!(world.surfaces.iter().all(|s| s.rows.is_some()));
+            let (w, h) = (world.level.width, world.level.height);
+            // Points on every edge (a crossing at the pixel centre itself, or a vertex on
+            // the row's centre line) and around them, then anywhere on and off the screen.
+            let mut points = Vec::new();
+            for s in &world.level.surfaces {
+                let poly = s.screen_polygon(h);
+                for (k, a) in poly.iter().enumerate() {
+                    let b = poly[(k + 1) % poly.len()];
+                    for t in 0..=40 {
+                        let t = f64::from(t) / 40.0;
+                        let (x, y) = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]));
+                        for (dx, dy) in
+                            [(0.0, 0.0), (0.5, 0.0), (-0.5, 0.0), (0.0, 0.5), (1.0, -1.0)]
+                        {
+                            points.push((x + dx, y + dy));
+                            points.push(((x + dx).floor() + 0.5, (y + dy).floor() + 0.5));
+                        }
+                    }
+                }
+            }
+            for _ in 0..20_000 {
+                points.push((
+                    rng.random_range(-50.0..w + 50.0),
+                    rng.random_range(-50.0..h + 50.0),
+                ));
+            }
+            for (x, y) in points {
+                assert_eq!(
+                    world.medium(x, y),
+                    medium_by_polygons(&world, x, y),
+                    "seed {seed} at ({x}, {y})"
+                );
+                tested += 1;
+            }
+        }
+        assert!(tested > 240_000);
+    }
+
+    #[test]
+    fn a_surface_past_the_row_limit_keeps_the_polygon_test() {
+        let mut level = Level::empty(1920.0, 1080.0);
+        level.surfaces.push(super::super::level::Surface {
+            deep: false,
+            vertices_up: vec![[100.0, -1e6], [200.0, -1e6], [200.0, 500.0], [100.0, 500.0]],
+        });
+        let world = World::new(level);
+        assert!(world.surfaces[0].rows.is_none());
+        assert_eq!(world.medium(150.0, 1080.0 - 400.0), Medium::Tissue(0));
+        assert_eq!(world.medium(250.0, 1080.0 - 400.0), Medium::Air);
+        assert_eq!(world.medium(150.0, 1080.0 - 600.0), Medium::Air);
+    }
 
     #[test]
     fn floor_is_the_library_floor() {

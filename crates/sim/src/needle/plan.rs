@@ -174,7 +174,8 @@ pub struct PlanResult {
 /// Everything the arcs of one action played.
 #[derive(Clone, Debug)]
 pub struct ArcRollout<'w> {
-    /// The game after the action.
+    /// The game after the action, but for the path length of its steps, which
+    /// [`ActionProblem::end_state`] adds (most rollouts are thrown away).
     pub game: Game<'w>,
     /// Per tick: the poses before and after it, whether each is in tissue, the commands.
     pub steps: Vec<StepState>,
@@ -278,19 +279,25 @@ impl<'w> Problem for ArcProblem<'w> {
 
     fn rollout(&self, xi: &[f64]) -> std::result::Result<ArcRollout<'w>, Rejection> {
         let mut game = self.start.clone();
-        let mut steps = Vec::new();
+        let ticks = |a: usize, arc: &[f64]| {
+            let n = arc[2].clamp(0.0, self.max_arc_ticks).round() as usize;
+            if a == 0 { n.max(1) } else { n }
+        };
+        let mut steps = Vec::with_capacity(
+            xi.chunks_exact(3)
+                .enumerate()
+                .map(|(a, arc)| ticks(a, arc))
+                .sum(),
+        );
         for (a, arc) in xi.chunks_exact(3).enumerate() {
             let (rotation, speed) = (arc[0], arc[1].max(0.0));
-            let mut n = arc[2].clamp(0.0, self.max_arc_ticks).round() as usize;
-            if a == 0 {
-                n = n.max(1);
-            }
+            let n = ticks(a, arc);
             for _ in 0..n {
                 if game.is_over() {
                     break;
                 }
                 let pre = game.needle;
-                let t = game.tick(-speed, rotation);
+                let t = game.tick_without_path(-speed, rotation);
                 if let Some(last) = steps.last_mut() {
                     // The tick's medium is that of its pre-move tip: the last one's after.
                     let last: &mut StepState = last;
@@ -361,7 +368,11 @@ impl<'w> ActionProblem for ArcProblem<'w> {
     }
 
     fn end_state(&self, r: &ArcRollout<'w>) -> Game<'w> {
-        r.game.clone()
+        let mut game = r.game.clone();
+        for s in &r.steps {
+            game.add_path(&s.before, &s.after);
+        }
+        game
     }
 
     /// Rotation, speed and duration of each arc.

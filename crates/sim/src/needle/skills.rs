@@ -333,15 +333,22 @@ impl FeatureMap {
     pub fn push(&self, step: &StepState, time_ms: f64, out: &mut Vec<f64>) {
         let (mut before, mut angle) = ([0.0; STATE_MAX], [false; STATE_MAX]);
         let n = self.state(&step.before, step.before_in_tissue, &mut before, &mut angle);
-        out.extend([time_ms, before[0], step.movement.abs(), step.rotation.abs()]);
-        out.extend_from_slice(&before[1..n]);
+        // Whole arrays, then the length cut: copies of a size known here are a few moves,
+        // where a slice of `n` is a call to `memcpy` (a tenth of a plan's time once).
+        let len = out.len() + 3 + n;
+        out.extend_from_slice(&[time_ms, before[0], step.movement.abs(), step.rotation.abs()]);
+        let tail: &[f64; STATE_MAX - 1] = before[1..].try_into().expect("STATE_MAX - 1");
+        out.extend_from_slice(tail);
+        out.truncate(len);
         if self.deltas {
             let mut after = [0.0; STATE_MAX];
             self.state(&step.after, step.after_in_tissue, &mut after, &mut angle);
-            out.extend((0..n).map(|j| {
+            let d: [f64; STATE_MAX] = std::array::from_fn(|j| {
                 let d = after[j] - before[j];
                 if angle[j] { wrap_pi(d) } else { d }
-            }));
+            });
+            out.extend_from_slice(&d);
+            out.truncate(len + n);
         }
     }
 
