@@ -10,7 +10,7 @@ use rand::Rng;
 use skillplan::core::rng;
 use skillplan::sim::Error;
 use skillplan::sim::arm::{
-    IkConfig, JointKind, Robot, Shape, fk, fk_batch, fk_link, ik, jacobian, jacobian_at,
+    IkConfig, IkSolver, JointKind, Robot, Shape, fk, fk_batch, fk_link, ik, jacobian, jacobian_at,
     ur5_urdf_path, wam7_urdf_path,
 };
 
@@ -281,6 +281,82 @@ fn ik_reaches_100_random_reachable_poses() {
             restarts as f64 / 100.0
         );
         assert_eq!(ok, 100, "{}", robot.name());
+    }
+}
+
+/// The reused solver (its kept Jacobian, its buffers) answers every call as `ik` does, bit
+/// for bit: along paths it follows, after jumps, failures and restarts, and with the jaw's
+/// entries of the start changed between calls (off the chain: the kept Jacobian holds).
+#[test]
+fn ik_solver_answers_as_ik_along_paths_and_after_failures() {
+    for (robot, link_name, seed) in [(ur5(), "tool0", 31), (wam(), "grasp_link", 32)] {
+        let link = robot.link(link_name).unwrap();
+        let chain = robot.chain_mask(link);
+        for config in [
+            IkConfig {
+                restarts: 0,
+                max_iterations: 50,
+                position_tolerance: 1e-4,
+                angle_tolerance: 1e-3,
+                ..IkConfig::default()
+            },
+            IkConfig {
+                restarts: 3,
+                max_iterations: 20,
+                seed: 9,
+                ..IkConfig::default()
+            },
+        ] {
+            let mut solver = IkSolver::new(&robot, link, config.clone()).unwrap();
+            let mut q = robot.q_mid();
+            let (mut same, mut reused, mut failed) = (0, 0, 0);
+            for i in 0..60u64 {
+                let a = random_q(&robot, seed, i / 10);
+                let b = random_q(&robot, seed + 100, i / 10);
+                // Ten small steps from a toward b, then a jump to the next pair; every
+                // seventh target is out of reach.
+                let t = (i % 10) as f64 / 200.0;
+                let along: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x + t * (y - x)).collect();
+                let mut target = fk_link(&robot, &along, link).unwrap();
+                if i % 7 == 6 {
+                    target.translation.vector.x += 5.0;
+                }
+                let from_last = i % 10 != 0;
+                if !from_last {
+                    q = a.clone();
+                }
+                if i % 3 == 1 {
+                    // Move an entry off the chain (the jaw), if the robot has one.
+                    if let Some(k) = chain.iter().position(|m| !m) {
+                        let l = robot.q_limits().nth(k).unwrap();
+                        q[k] = l.lower + 0.3 * (l.upper - l.lower);
+                    }
+                }
+                let expected = ik(&robot, link, &target, &q, &config);
+                let got = solver.solve(&target, &q);
+                match (&expected, &got) {
+                    (Ok(e), Ok(g)) => {
+                        assert_eq!(e, g, "{} call {i}", robot.name());
+                        for (x, y) in e.q.iter().zip(&g.q) {
+                            assert_eq!(x.to_bits(), y.to_bits(), "{} call {i}", robot.name());
+                        }
+                        reused += usize::from(from_last);
+                        q = g.q.clone();
+                    }
+                    (Err(e), Err(g)) => {
+                        assert_eq!(e.to_string(), g.to_string(), "{} call {i}", robot.name());
+                        failed += 1;
+                    }
+                    _ => panic!("{} call {i}: ik {expected:?}, solver {got:?}", robot.name()),
+                }
+                same += 1;
+            }
+            assert_eq!(same, 60);
+            assert!(
+                failed >= 8 && reused >= 30,
+                "{failed} failed, {reused} along a path"
+            );
+        }
     }
 }
 

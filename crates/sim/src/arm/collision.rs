@@ -33,8 +33,8 @@
 //! planning question.
 
 use nalgebra::{Isometry3, Point3};
-use parry3d::bounding_volume::{Aabb, BoundingVolume};
-use parry3d::math::Pose;
+use parry3d::bounding_volume::{Aabb, BoundingSphere, BoundingVolume};
+use parry3d::math::{Pose, Vector};
 use parry3d::query::{self, ClosestPoints};
 use parry3d::shape::SharedShape;
 use rand::Rng;
@@ -162,7 +162,14 @@ struct Element {
     link: usize,
     local: Pose,
     shape: SharedShape,
+    /// A sphere around the shape in the link frame, its radius padded well past f32
+    /// rounding: a pair whose spheres are apart cannot touch, so neither its boxes nor its
+    /// exact test are computed (the answer is the same; most pairs are far apart).
+    bound: BoundingSphere,
 }
+
+/// Padding of the bounding spheres (m), far beyond parry's f32 tolerances.
+const SPHERE_PAD: f32 = 1e-4;
 
 /// A robot's collision geometry as parry shapes, with the self-collision pairs to test (see
 /// the module doc). Immutable, `Send + Sync`.
@@ -188,10 +195,33 @@ impl std::fmt::Debug for RobotCollider {
     }
 }
 
-/// The robot's shapes placed at one configuration: pose and bounding box per element.
-struct Placed {
+/// The robot's shapes placed at one configuration: per element its pose and bounding
+/// sphere's centre, and its bounding box when first asked for.
+struct Placed<'c> {
+    collider: &'c RobotCollider,
     poses: Vec<Pose>,
-    aabbs: Vec<Aabb>,
+    centres: Vec<Vector>,
+    aabbs: Vec<std::cell::OnceCell<Aabb>>,
+}
+
+impl Placed<'_> {
+    fn aabb(&self, e: usize) -> &Aabb {
+        self.aabbs[e].get_or_init(|| self.collider.elements[e].shape.compute_aabb(&self.poses[e]))
+    }
+
+    /// Whether elements `a` and `b` may touch, by their spheres.
+    fn spheres_meet(&self, a: usize, b: usize) -> bool {
+        let r = self.collider.elements[a].bound.radius + self.collider.elements[b].bound.radius;
+        self.centres[a].distance_squared(self.centres[b]) <= r * r
+    }
+
+    /// Whether element `e` may touch a body inside `aabb`, by its sphere.
+    fn sphere_meets(&self, e: usize, aabb: &Aabb) -> bool {
+        let c = self.centres[e];
+        let gap = (aabb.mins - c).max(c - aabb.maxs).max(Vector::ZERO);
+        let r = self.collider.elements[e].bound.radius;
+        gap.length_squared() <= r * r
+    }
 }
 
 impl RobotCollider {
@@ -211,10 +241,17 @@ impl RobotCollider {
                 owner: robot.link_name(c.link).to_string(),
                 shape: format!("{:?}", c.shape),
             })?;
+            let local = convert::pose(&(c.origin * fix));
+            let b = shape.compute_local_bounding_sphere();
+            let bound = BoundingSphere::new(
+                local.transform_point(b.center),
+                b.radius * (1.0 + 1e-5) + SPHERE_PAD,
+            );
             elements.push(Element {
                 link: c.link,
-                local: convert::pose(&(c.origin * fix)),
+                local,
                 shape,
+                bound,
             });
         }
         let has_geometry: Vec<bool> = (0..n)
@@ -372,24 +409,30 @@ impl RobotCollider {
         v
     }
 
-    fn place(&self, poses: &[Isometry3<f64>]) -> Placed {
+    fn place(&self, poses: &[Isometry3<f64>]) -> Placed<'_> {
         assert_eq!(
             poses.len(),
             self.num_links,
             "one pose per link (fk output) expected"
         );
-        let mut p = Vec::with_capacity(self.elements.len());
-        let mut b = Vec::with_capacity(self.elements.len());
+        let n = self.elements.len();
+        let (mut p, mut c) = (Vec::with_capacity(n), Vec::with_capacity(n));
         for e in &self.elements {
-            let pose = convert::pose(&poses[e.link]) * e.local;
-            b.push(e.shape.compute_aabb(&pose));
-            p.push(pose);
+            let link = convert::pose(&poses[e.link]);
+            p.push(link * e.local);
+            c.push(link.transform_point(e.bound.center));
         }
-        Placed { poses: p, aabbs: b }
+        Placed {
+            collider: self,
+            poses: p,
+            centres: c,
+            aabbs: vec![std::cell::OnceCell::new(); n],
+        }
     }
 
     fn pair_intersects(&self, placed: &Placed, a: usize, b: usize) -> bool {
-        placed.aabbs[a].intersects(&placed.aabbs[b])
+        placed.spheres_meet(a, b)
+            && placed.aabb(a).intersects(placed.aabb(b))
             && query::intersection_test(
                 &placed.poses[a],
                 &*self.elements[a].shape,
@@ -401,7 +444,8 @@ impl RobotCollider {
     }
 
     fn scene_intersects(&self, placed: &Placed, e: usize, part: &Part) -> bool {
-        placed.aabbs[e].intersects(&part.aabb)
+        placed.sphere_meets(e, &part.aabb)
+            && placed.aabb(e).intersects(&part.aabb)
             && query::intersection_test(
                 &placed.poses[e],
                 &*self.elements[e].shape,
@@ -590,7 +634,7 @@ impl RobotCollider {
                 consider(
                     &placed.poses[e],
                     &el.shape,
-                    &placed.aabbs[e],
+                    placed.aabb(e),
                     &p.pose,
                     &p.shape,
                     &p.aabb,
@@ -606,10 +650,10 @@ impl RobotCollider {
             consider(
                 &placed.poses[a],
                 &self.elements[a].shape,
-                &placed.aabbs[a],
+                placed.aabb(a),
                 &placed.poses[b],
                 &self.elements[b].shape,
-                &placed.aabbs[b],
+                placed.aabb(b),
                 self.elements[a].link,
                 Body::Link(self.elements[b].link),
                 &mut best,
@@ -637,5 +681,81 @@ mod tests {
     fn collider_is_send_sync() {
         assert_send_sync::<RobotCollider>();
         assert_send_sync::<StaticScene>();
+    }
+
+    /// The bounding spheres only skip pairs that parry's exact test finds apart: every pair
+    /// of every configuration gets the answer of the exact test alone (no sphere, no box),
+    /// touching pairs included, and the spheres do skip most pairs.
+    #[test]
+    fn sphere_filter_keeps_every_exact_answer() {
+        use crate::arm::{fk, ur5_urdf_path, wam7_urdf_path};
+        use nalgebra::{Translation3, UnitQuaternion, Vector3};
+        let exact = |pa: &Pose, sa: &SharedShape, pb: &Pose, sb: &SharedShape| {
+            query::intersection_test(pa, &**sa, pb, &**sb).is_ok_and(|r| r.intersecting)
+        };
+        for (path, seed) in [(ur5_urdf_path(), 1), (wam7_urdf_path(), 2)] {
+            let robot = Robot::from_urdf_file(path, None).unwrap();
+            let collider = RobotCollider::new(&robot).unwrap();
+            let block = |name: &str, x: f64, y: f64, z: f64, h: f64| {
+                Obstacle::new(
+                    name,
+                    Shape::Box {
+                        half_extents: Vector3::new(h, h, h),
+                    },
+                    Isometry3::from_parts(
+                        Translation3::new(x, y, z),
+                        UnitQuaternion::from_euler_angles(0.3, 0.2, 0.1),
+                    ),
+                )
+            };
+            let scene = StaticScene::new(vec![
+                block("near", 0.4, 0.1, 0.3, 0.12),
+                block("above", 0.0, 0.3, 0.7, 0.2),
+                block("beside", -0.35, -0.3, 0.2, 0.1),
+            ])
+            .unwrap();
+            let mut rng = skillplan_core::rng::stream(seed, 0, 0, 0);
+            let mut poses = vec![Isometry3::identity(); robot.num_links()];
+            let (mut pairs, mut touching, mut skipped) = (0, 0, 0);
+            for _ in 0..400 {
+                let q: Vec<f64> = robot
+                    .q_limits()
+                    .map(|l| {
+                        l.lower.max(-3.2)
+                            + (l.upper.min(3.2) - l.lower.max(-3.2)) * rng.random::<f64>()
+                    })
+                    .collect();
+                fk(&robot, &q, &mut poses).unwrap();
+                let placed = collider.place(&poses);
+                for &(a, b) in &collider.self_pairs {
+                    let (a, b) = (a as usize, b as usize);
+                    let (ea, eb) = (&collider.elements[a], &collider.elements[b]);
+                    let want = exact(&placed.poses[a], &ea.shape, &placed.poses[b], &eb.shape);
+                    assert_eq!(collider.pair_intersects(&placed, a, b), want);
+                    skipped += usize::from(!placed.spheres_meet(a, b));
+                    touching += usize::from(want);
+                    pairs += 1;
+                }
+                for e in 0..collider.elements.len() {
+                    if !collider.scene_tested[e] {
+                        continue;
+                    }
+                    for part in &scene.parts {
+                        let el = &collider.elements[e];
+                        let want = exact(&placed.poses[e], &el.shape, &part.pose, &part.shape);
+                        assert_eq!(collider.scene_intersects(&placed, e, part), want);
+                        skipped += usize::from(!placed.sphere_meets(e, &part.aabb));
+                        touching += usize::from(want);
+                        pairs += 1;
+                    }
+                }
+            }
+            eprintln!(
+                "{}: {pairs} pairs, {touching} touching, {skipped} skipped by their spheres",
+                robot.name()
+            );
+            assert!(touching > 50, "{touching} of {pairs} pairs touch");
+            assert!(skipped * 2 > pairs, "{skipped} of {pairs} pairs skipped");
+        }
     }
 }

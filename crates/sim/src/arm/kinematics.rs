@@ -305,7 +305,7 @@ fn norms(e: &Vector6<f64>) -> (f64, f64) {
 /// `max_step` per joint), plus for a redundant chain the projection `(I - J^+ J) z` of a pull
 /// `z` toward mid-range, clamps to the limits and keeps the step only if the error
 /// `|e_p|^2 + |e_R|^2` falls (Levenberg-Marquardt damping). Only joints on the link's chain
-/// move.
+/// move. For many targets in a row (a path), [`IkSolver`] gives the same answers faster.
 ///
 /// Errors: [`Error::Dimension`] / [`Error::UnknownName`] for bad arguments,
 /// [`Error::IkNotConverged`] (with the best errors reached) when no attempt converges.
@@ -316,74 +316,168 @@ pub fn ik(
     q0: &[f64],
     config: &IkConfig,
 ) -> Result<IkSolution> {
-    check_q(robot, q0)?;
-    check_link(robot, link)?;
-    let n = robot.dof();
-    let mask = robot.chain_mask(link);
-    let chain_dof = mask.iter().filter(|&&m| m).count();
-    let limits: Vec<_> = robot.q_limits().collect();
-    let mid = robot.q_mid();
-    let clamp = |q: &mut [f64]| {
-        for (v, l) in q.iter_mut().zip(&limits) {
-            *v = v.clamp(l.lower, l.upper);
-        }
-    };
-    let mut ws = Workspace {
-        j: Matrix6xX::zeros(n),
-        j_trial: Matrix6xX::zeros(n),
-        dq: vec![0.0; n],
-        q_trial: vec![0.0; n],
-        z: vec![0.0; n],
-        free: vec![false; n],
-    };
-    let mut total = 0;
-    let mut best = (f64::INFINITY, f64::INFINITY);
-    let mut q = q0.to_vec();
-    clamp(&mut q);
-    for attempt in 0..=config.restarts {
-        if attempt > 0 {
-            let mut rng = skillplan_core::rng::stream(config.seed, IK_STREAM, attempt as u64, 0);
-            for k in 0..n {
-                q[k] = q0[k];
-                if mask[k] {
-                    let l = limits[k];
-                    let (lo, hi) = if l.is_bounded() {
-                        (l.lower, l.upper)
-                    } else {
-                        (-std::f64::consts::PI, std::f64::consts::PI)
-                    };
-                    q[k] = lo + (hi - lo) * rng.random::<f64>();
-                }
-            }
-            clamp(&mut q);
-        }
-        let (ok, iters, err) = attempt_ik(
-            robot, link, target, &mut q, config, &mask, chain_dof, &limits, &mid, &mut ws,
-        );
-        total += iters;
-        let (pe, ae) = norms(&err);
-        if pe * pe + ae * ae < best.0 * best.0 + best.1 * best.1 {
-            best = (pe, ae);
-        }
-        if ok {
-            return Ok(IkSolution {
-                q,
-                position_error: pe,
-                angle_error: ae,
-                iterations: total,
-                restarts: attempt,
-            });
-        }
-    }
-    Err(Error::IkNotConverged {
-        link: robot.link_name(link).to_string(),
-        iterations: total,
-        restarts: config.restarts,
-        position_error: best.0,
-        angle_error: best.1,
-    })
+    IkSolver::new(robot, link, config.clone())?.solve(target, q0)
 }
 
+/// [`ik`] for one link and configuration, reused across calls: its buffers are kept, and a
+/// call that starts where the last one ended (the usual case along a path) starts from the
+/// Jacobian it ended with rather than computing it again. Every answer is bit for bit the
+/// one [`ik`] gives.
+///
+/// ```
+/// use skillplan_sim::arm::{IkConfig, IkSolver, Robot, fk_link, ik, ur5_urdf_path};
+///
+/// let robot = Robot::from_urdf_file(ur5_urdf_path(), None).unwrap();
+/// let tool = robot.link("tool0").unwrap();
+/// let config = IkConfig { restarts: 0, ..IkConfig::default() };
+/// let mut solver = IkSolver::new(&robot, tool, config.clone()).unwrap();
+/// let mut q = robot.q_mid();
+/// for k in 0..5 {
+///     // A path: the first joint turned a little further each time.
+///     let mut along = robot.q_mid();
+///     along[0] += 0.02 * k as f64;
+///     let target = fk_link(&robot, &along, tool).unwrap();
+///     let sol = solver.solve(&target, &q).unwrap();
+///     assert_eq!(sol, ik(&robot, tool, &target, &q, &config).unwrap());
+///     q = sol.q;
+/// }
+/// ```
+#[derive(Debug, Clone)]
+pub struct IkSolver<'r> {
+    robot: &'r Robot,
+    link: usize,
+    config: IkConfig,
+    mask: Vec<bool>,
+    chain_dof: usize,
+    limits: Vec<super::model::JointLimits>,
+    mid: Vec<f64>,
+    ws: Workspace,
+    /// Where the last call ended: `ws.j` is the Jacobian there, with this pose.
+    last: Option<(Vec<f64>, Isometry3<f64>)>,
+}
+
+impl<'r> IkSolver<'r> {
+    /// A solver of `link`'s IK on `robot` with `config`.
+    ///
+    /// Errors: [`Error::UnknownName`] for a link index out of range.
+    pub fn new(robot: &'r Robot, link: usize, config: IkConfig) -> Result<Self> {
+        check_link(robot, link)?;
+        let n = robot.dof();
+        let mask = robot.chain_mask(link);
+        let chain_dof = mask.iter().filter(|&&m| m).count();
+        Ok(Self {
+            robot,
+            link,
+            config,
+            mask,
+            chain_dof,
+            limits: robot.q_limits().collect(),
+            mid: robot.q_mid(),
+            ws: Workspace {
+                j: Matrix6xX::zeros(n),
+                j_trial: Matrix6xX::zeros(n),
+                dq: vec![0.0; n],
+                q_trial: vec![0.0; n],
+                z: vec![0.0; n],
+                free: vec![false; n],
+            },
+            last: None,
+        })
+    }
+
+    /// [`ik`] of `target` from `q0`.
+    ///
+    /// Errors: [`Error::Dimension`] for a bad `q0`, [`Error::IkNotConverged`] as [`ik`].
+    pub fn solve(&mut self, target: &Isometry3<f64>, q0: &[f64]) -> Result<IkSolution> {
+        let robot = self.robot;
+        check_q(robot, q0)?;
+        let n = robot.dof();
+        let config = &self.config;
+        let limits = &self.limits;
+        let clamp = |q: &mut [f64]| {
+            for (v, l) in q.iter_mut().zip(limits) {
+                *v = v.clamp(l.lower, l.upper);
+            }
+        };
+        let mut total = 0;
+        let mut best = (f64::INFINITY, f64::INFINITY);
+        let mut q = q0.to_vec();
+        clamp(&mut q);
+        for attempt in 0..=config.restarts {
+            if attempt > 0 {
+                let mut rng =
+                    skillplan_core::rng::stream(config.seed, IK_STREAM, attempt as u64, 0);
+                for k in 0..n {
+                    q[k] = q0[k];
+                    if self.mask[k] {
+                        let l = limits[k];
+                        let (lo, hi) = if l.is_bounded() {
+                            (l.lower, l.upper)
+                        } else {
+                            (-std::f64::consts::PI, std::f64::consts::PI)
+                        };
+                        q[k] = lo + (hi - lo) * rng.random::<f64>();
+                    }
+                }
+                clamp(&mut q);
+            }
+            // The Jacobian reads only the chain's entries of q: where they are the last
+            // call's end, bit for bit, so is its Jacobian (kept in `ws.j`).
+            let known = self.last.as_ref().and_then(|(lq, pose)| {
+                (0..n)
+                    .all(|k| !self.mask[k] || lq[k].to_bits() == q[k].to_bits())
+                    .then_some(*pose)
+            });
+            let pose = match known {
+                Some(p) => p,
+                None => jacobian_unchecked(robot, &q, self.link, &config.point, &mut self.ws.j),
+            };
+            let (ok, iters, err, pose) = attempt_ik(
+                robot,
+                self.link,
+                target,
+                &mut q,
+                pose,
+                config,
+                &self.mask,
+                self.chain_dof,
+                limits,
+                &self.mid,
+                &mut self.ws,
+            );
+            match &mut self.last {
+                Some((lq, lp)) => {
+                    lq.copy_from_slice(&q);
+                    *lp = pose;
+                }
+                None => self.last = Some((q.clone(), pose)),
+            }
+            total += iters;
+            let (pe, ae) = norms(&err);
+            if pe * pe + ae * ae < best.0 * best.0 + best.1 * best.1 {
+                best = (pe, ae);
+            }
+            if ok {
+                return Ok(IkSolution {
+                    q,
+                    position_error: pe,
+                    angle_error: ae,
+                    iterations: total,
+                    restarts: attempt,
+                });
+            }
+        }
+        Err(Error::IkNotConverged {
+            link: robot.link_name(self.link).to_string(),
+            iterations: total,
+            restarts: config.restarts,
+            position_error: best.0,
+            angle_error: best.1,
+        })
+    }
+}
+
+#[derive(Debug, Clone)]
 struct Workspace {
     j: Matrix6xX<f64>,
     j_trial: Matrix6xX<f64>,
@@ -393,23 +487,24 @@ struct Workspace {
     free: Vec<bool>,
 }
 
-/// One damped-least-squares descent from `q` (updated in place). Returns (converged,
-/// iterations, final error).
+/// One damped-least-squares descent from `q` (updated in place), whose pose is `pose` and
+/// Jacobian `ws.j`. Returns (converged, iterations, final error, final pose); `ws.j` is then
+/// the Jacobian at the final `q`.
 fn attempt_ik(
     robot: &Robot,
     link: usize,
     target: &Isometry3<f64>,
     q: &mut [f64],
+    mut pose: Isometry3<f64>,
     config: &IkConfig,
     mask: &[bool],
     chain_dof: usize,
     limits: &[super::model::JointLimits],
     mid: &[f64],
     ws: &mut Workspace,
-) -> (bool, usize, Vector6<f64>) {
+) -> (bool, usize, Vector6<f64>, Isometry3<f64>) {
     let n = q.len();
     let point = &config.point;
-    let pose = jacobian_unchecked(robot, q, link, point, &mut ws.j);
     let mut e = pose_error(target, &pose, point);
     let mut cost = e.norm_squared();
     let mut lambda = config.damping;
@@ -420,17 +515,28 @@ fn attempt_ik(
     };
     for it in 0..config.max_iterations {
         if converged(&e) {
-            return (true, it, e);
+            return (true, it, e, pose);
         }
         // Joints at a limit that the step would push further out are dropped (active set),
         // and the step recomputed without them.
         ws.free.copy_from_slice(mask);
         for _pass in 0..4 {
+            // J J^T over the free columns, the upper triangle and then its mirror: each
+            // entry is the sum of the same products as `c c^T` adds, in the same order.
             let mut jjt = Matrix6::<f64>::zeros();
             for k in 0..n {
                 if ws.free[k] {
-                    let c = ws.j.column(k);
-                    jjt += c * c.transpose();
+                    let c = ws.j.fixed_view::<6, 1>(0, k);
+                    for s in 0..6 {
+                        for r in 0..=s {
+                            jjt[(r, s)] += c[r] * c[s];
+                        }
+                    }
+                }
+            }
+            for s in 0..6 {
+                for r in 0..s {
+                    jjt[(s, r)] = jjt[(r, s)];
                 }
             }
             for d in 0..6 {
@@ -498,6 +604,7 @@ fn attempt_ik(
             q.copy_from_slice(&ws.q_trial);
             std::mem::swap(&mut ws.j, &mut ws.j_trial);
             e = e_t;
+            pose = pose_t;
             cost = cost_t;
             lambda = (lambda * 0.5).max(1e-9);
             use_null = true;
@@ -506,11 +613,11 @@ fn attempt_ik(
             lambda *= 10.0;
             use_null = false;
             if lambda > 1e6 {
-                return (false, it + 1, e);
+                return (false, it + 1, e, pose);
             }
         }
     }
-    (converged(&e), config.max_iterations, e)
+    (converged(&e), config.max_iterations, e, pose)
 }
 
 /// Pose of `link` for each row of `qs` (row-major, `n x dof`), computed in parallel with

@@ -33,7 +33,7 @@ pub mod model;
 mod urdf_text;
 
 pub use kinematics::{
-    IkConfig, IkSolution, fk, fk_batch, fk_link, fk_unchecked, ik, jacobian, jacobian_at,
+    IkConfig, IkSolution, IkSolver, fk, fk_batch, fk_link, fk_unchecked, ik, jacobian, jacobian_at,
 };
 pub use model::{Collision, Inertial, JointKind, JointLimits, Mesh, Robot, Shape};
 

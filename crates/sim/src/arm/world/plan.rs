@@ -31,7 +31,7 @@ use super::{
 use crate::arm::collision::{RobotCollider, StaticScene};
 use crate::arm::convert;
 use crate::arm::execute::Gripper;
-use crate::arm::kinematics::{IkConfig, fk_unchecked, ik};
+use crate::arm::kinematics::{IkConfig, IkSolver, fk_unchecked, ik};
 use crate::error::{Error, Result};
 
 /// The state handed from skill to skill.
@@ -324,6 +324,8 @@ impl Problem for SpecProblem<'_> {
             null_space_gain: self.cfg.null_space_gain,
             ..IkConfig::default()
         };
+        let mut solver = IkSolver::new(robot, model.end_frame(), ik_cfg)
+            .map_err(|_| Rejection::new("ik_failure"))?;
         let limits: Vec<_> = robot.q_limits().collect();
         let mut poses = vec![Isometry3::identity(); robot.num_links()];
         let mut world = self.start.world.clone();
@@ -336,7 +338,8 @@ impl Problem for SpecProblem<'_> {
         let mut q = self.start.q.clone();
         let mut check = q.clone();
         for (target, cmd) in self.targets(xi) {
-            let sol = ik(robot, model.end_frame(), &target, &q, &ik_cfg)
+            let sol = solver
+                .solve(&target, &q)
                 .map_err(|_| Rejection::new("ik_failure"))?;
             for k in 0..dof {
                 if !gripper_q.contains(&k)
