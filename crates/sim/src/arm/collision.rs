@@ -33,8 +33,8 @@
 //! planning question.
 
 use nalgebra::{Isometry3, Point3};
-use parry3d::bounding_volume::{Aabb, BoundingSphere, BoundingVolume};
-use parry3d::math::{Pose, Vector};
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
+use parry3d::math::Pose;
 use parry3d::query::{self, ClosestPoints};
 use parry3d::shape::SharedShape;
 use rand::Rng;
@@ -162,14 +162,15 @@ struct Element {
     link: usize,
     local: Pose,
     shape: SharedShape,
-    /// A sphere around the shape in the link frame, its radius padded well past f32
-    /// rounding: a pair whose spheres are apart cannot touch, so neither its boxes nor its
-    /// exact test are computed (the answer is the same; most pairs are far apart).
-    bound: BoundingSphere,
+    /// A sphere around the shape in the link frame (centre, radius), the radius padded well
+    /// past f32 rounding: a pair whose spheres are apart cannot touch, so neither its f32
+    /// poses, its boxes nor its exact test are computed (the answer is the same; most pairs
+    /// are far apart).
+    bound: (Point3<f64>, f64),
 }
 
 /// Padding of the bounding spheres (m), far beyond parry's f32 tolerances.
-const SPHERE_PAD: f32 = 1e-4;
+const SPHERE_PAD: f64 = 1e-4;
 
 /// A robot's collision geometry as parry shapes, with the self-collision pairs to test (see
 /// the module doc). Immutable, `Send + Sync`.
@@ -195,32 +196,46 @@ impl std::fmt::Debug for RobotCollider {
     }
 }
 
-/// The robot's shapes placed at one configuration: per element its pose and bounding
-/// sphere's centre, and its bounding box when first asked for.
+/// The robot's shapes placed at one configuration: per element its bounding sphere's
+/// centre, and its f32 pose and bounding box when first asked for.
 struct Placed<'c> {
     collider: &'c RobotCollider,
-    poses: Vec<Pose>,
-    centres: Vec<Vector>,
+    links: &'c [Isometry3<f64>],
+    centres: Vec<Point3<f64>>,
+    poses: Vec<std::cell::OnceCell<Pose>>,
     aabbs: Vec<std::cell::OnceCell<Aabb>>,
 }
 
 impl Placed<'_> {
+    fn pose(&self, e: usize) -> &Pose {
+        self.poses[e].get_or_init(|| {
+            let el = &self.collider.elements[e];
+            convert::pose(&self.links[el.link]) * el.local
+        })
+    }
+
     fn aabb(&self, e: usize) -> &Aabb {
-        self.aabbs[e].get_or_init(|| self.collider.elements[e].shape.compute_aabb(&self.poses[e]))
+        self.aabbs[e].get_or_init(|| self.collider.elements[e].shape.compute_aabb(self.pose(e)))
     }
 
     /// Whether elements `a` and `b` may touch, by their spheres.
     fn spheres_meet(&self, a: usize, b: usize) -> bool {
-        let r = self.collider.elements[a].bound.radius + self.collider.elements[b].bound.radius;
-        self.centres[a].distance_squared(self.centres[b]) <= r * r
+        let els = &self.collider.elements;
+        let r = els[a].bound.1 + els[b].bound.1;
+        (self.centres[a] - self.centres[b]).norm_squared() <= r * r
     }
 
     /// Whether element `e` may touch a body inside `aabb`, by its sphere.
     fn sphere_meets(&self, e: usize, aabb: &Aabb) -> bool {
         let c = self.centres[e];
-        let gap = (aabb.mins - c).max(c - aabb.maxs).max(Vector::ZERO);
-        let r = self.collider.elements[e].bound.radius;
-        gap.length_squared() <= r * r
+        let (lo, hi) = (convert::point3(aabb.mins), convert::point3(aabb.maxs));
+        let mut gap2 = 0.0;
+        for k in 0..3 {
+            let g = (lo[k] - c[k]).max(c[k] - hi[k]).max(0.0);
+            gap2 += g * g;
+        }
+        let r = self.collider.elements[e].bound.1;
+        gap2 <= r * r
     }
 }
 
@@ -243,9 +258,9 @@ impl RobotCollider {
             })?;
             let local = convert::pose(&(c.origin * fix));
             let b = shape.compute_local_bounding_sphere();
-            let bound = BoundingSphere::new(
-                local.transform_point(b.center),
-                b.radius * (1.0 + 1e-5) + SPHERE_PAD,
+            let bound = (
+                convert::point3(local.transform_point(b.center)),
+                f64::from(b.radius) * (1.0 + 1e-5) + SPHERE_PAD,
             );
             elements.push(Element {
                 link: c.link,
@@ -409,23 +424,22 @@ impl RobotCollider {
         v
     }
 
-    fn place(&self, poses: &[Isometry3<f64>]) -> Placed<'_> {
+    fn place<'a>(&'a self, poses: &'a [Isometry3<f64>]) -> Placed<'a> {
         assert_eq!(
             poses.len(),
             self.num_links,
             "one pose per link (fk output) expected"
         );
         let n = self.elements.len();
-        let (mut p, mut c) = (Vec::with_capacity(n), Vec::with_capacity(n));
-        for e in &self.elements {
-            let link = convert::pose(&poses[e.link]);
-            p.push(link * e.local);
-            c.push(link.transform_point(e.bound.center));
-        }
         Placed {
             collider: self,
-            poses: p,
-            centres: c,
+            links: poses,
+            centres: self
+                .elements
+                .iter()
+                .map(|e| poses[e.link] * e.bound.0)
+                .collect(),
+            poses: vec![std::cell::OnceCell::new(); n],
             aabbs: vec![std::cell::OnceCell::new(); n],
         }
     }
@@ -434,9 +448,9 @@ impl RobotCollider {
         placed.spheres_meet(a, b)
             && placed.aabb(a).intersects(placed.aabb(b))
             && query::intersection_test(
-                &placed.poses[a],
+                placed.pose(a),
                 &*self.elements[a].shape,
-                &placed.poses[b],
+                placed.pose(b),
                 &*self.elements[b].shape,
             )
             .map(|r| r.intersecting)
@@ -447,7 +461,7 @@ impl RobotCollider {
         placed.sphere_meets(e, &part.aabb)
             && placed.aabb(e).intersects(&part.aabb)
             && query::intersection_test(
-                &placed.poses[e],
+                placed.pose(e),
                 &*self.elements[e].shape,
                 &part.pose,
                 &*part.shape,
@@ -632,7 +646,7 @@ impl RobotCollider {
             }
             for p in parts {
                 consider(
-                    &placed.poses[e],
+                    placed.pose(e),
                     &el.shape,
                     placed.aabb(e),
                     &p.pose,
@@ -648,10 +662,10 @@ impl RobotCollider {
         for &(a, b) in self_pairs {
             let (a, b) = (a as usize, b as usize);
             consider(
-                &placed.poses[a],
+                placed.pose(a),
                 &self.elements[a].shape,
                 placed.aabb(a),
-                &placed.poses[b],
+                placed.pose(b),
                 &self.elements[b].shape,
                 placed.aabb(b),
                 self.elements[a].link,
@@ -730,7 +744,7 @@ mod tests {
                 for &(a, b) in &collider.self_pairs {
                     let (a, b) = (a as usize, b as usize);
                     let (ea, eb) = (&collider.elements[a], &collider.elements[b]);
-                    let want = exact(&placed.poses[a], &ea.shape, &placed.poses[b], &eb.shape);
+                    let want = exact(placed.pose(a), &ea.shape, placed.pose(b), &eb.shape);
                     assert_eq!(collider.pair_intersects(&placed, a, b), want);
                     skipped += usize::from(!placed.spheres_meet(a, b));
                     touching += usize::from(want);
@@ -742,7 +756,7 @@ mod tests {
                     }
                     for part in &scene.parts {
                         let el = &collider.elements[e];
-                        let want = exact(&placed.poses[e], &el.shape, &part.pose, &part.shape);
+                        let want = exact(placed.pose(e), &el.shape, &part.pose, &part.shape);
                         assert_eq!(collider.scene_intersects(&placed, e, part), want);
                         skipped += usize::from(!placed.sphere_meets(e, &part.aabb));
                         touching += usize::from(want);
