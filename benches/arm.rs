@@ -1,5 +1,7 @@
-//! Arm kinematics benchmarks: FK of all links, FK + end-effector Jacobian, one link's FK, and
-//! IK of a random reachable pose, for the UR5 and the 7-DOF WAM of `assets/robots/`.
+//! Arm kinematics benchmarks: FK of all links, FK + end-effector Jacobian, one link's FK, IK
+//! of a random reachable pose, and IK along a path (each target a small step from the last,
+//! as a skill's rollout asks for them) by `ik` and by a reused `IkSolver`, for the UR5 and the
+//! 7-DOF WAM of `assets/robots/`.
 //!
 //! `cargo bench --bench arm` prints criterion's per-call figures, and before them a one-line
 //! per-call estimate of each (a plain timing loop, for a quick look).
@@ -21,7 +23,7 @@ use nalgebra::{Isometry3, Matrix6xX};
 use rand::Rng;
 use skillplan::core::rng;
 use skillplan::sim::arm::{
-    IkConfig, Robot, fk, fk_link, ik, jacobian, ur5_urdf_path, wam7_urdf_path,
+    IkConfig, IkSolver, Robot, fk, fk_link, ik, jacobian, ur5_urdf_path, wam7_urdf_path,
 };
 
 fn robots() -> Vec<(Robot, &'static str)> {
@@ -44,6 +46,9 @@ fn random_q(robot: &Robot, seed: u64, i: u64) -> Vec<f64> {
         .map(|l| l.lower + (l.upper - l.lower) * r.random::<f64>())
         .collect()
 }
+
+/// One IK call along a path: the target and the start, giving the joint values.
+type Solve<'a> = dyn FnMut(&Isometry3<f64>, &[f64]) -> Vec<f64> + 'a;
 
 /// Mean time of `f` over `n` calls (ns).
 fn quick(n: u32, mut f: impl FnMut()) -> f64 {
@@ -107,6 +112,44 @@ fn kinematics(c: &mut Criterion) {
                 k = (k + 1) % targets.len();
                 ik(&robot, link, &targets[k], &q0, &cfg).unwrap()
             })
+        });
+        // A path: 100 steps of 1/100 of the way between two random configurations, with
+        // the rollouts' settings (no restarts, 0.1 mm).
+        let (a, b) = (random_q(&robot, 3, 0), random_q(&robot, 3, 1));
+        let path: Vec<_> = (0..100)
+            .map(|i| {
+                let t = f64::from(i) / 100.0;
+                let q: Vec<f64> = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| x + 0.1 * t * (y - x))
+                    .collect();
+                fk_link(&robot, &q, link).unwrap()
+            })
+            .collect();
+        let along = IkConfig {
+            restarts: 0,
+            max_iterations: 50,
+            position_tolerance: 1e-4,
+            angle_tolerance: 1e-3,
+            ..IkConfig::default()
+        };
+        let follow = |solve: &mut Solve| {
+            let mut q = a.clone();
+            for t in &path {
+                q = solve(t, &q);
+            }
+            q
+        };
+        let mut solver = IkSolver::new(&robot, link, along.clone()).unwrap();
+        let by_ik = follow(&mut |t, q| ik(&robot, link, t, q, &along).unwrap().q);
+        let by_solver = follow(&mut |t, q| solver.solve(t, q).unwrap().q);
+        assert_eq!(by_ik, by_solver, "the solver answers as ik does");
+        g.bench_function("ik_path_100_steps", |b| {
+            b.iter(|| follow(&mut |t, q| ik(&robot, link, t, q, &along).unwrap().q))
+        });
+        g.bench_function("ik_solver_path_100_steps", |b| {
+            b.iter(|| follow(&mut |t, q| solver.solve(t, q).unwrap().q))
         });
         g.finish();
     }
