@@ -151,6 +151,8 @@ impl RowCrossings {
     /// Rows beyond this many are left to the polygon test (a surface reaching far off
     /// the screen would cost memory for rows no tip reaches).
     const MAX_ROWS: f64 = 65_536.0;
+    /// Nor a table of more crossings than this (a polygon of many long edges).
+    const MAX_CROSSINGS: usize = 1 << 20;
 
     fn of(poly: &[P2], b: &Bounds) -> Option<Self> {
         let (first, last) = (b.min[1].floor(), b.max[1].floor());
@@ -160,27 +162,51 @@ impl RowCrossings {
         {
             return None;
         }
+        let rows = (last - first) as usize + 1;
         let n = poly.len();
-        let mut starts = vec![0];
-        let mut xs = Vec::new();
-        let mut row = first;
-        while row <= last {
-            let py = row + 0.5;
-            let begin = xs.len();
-            let mut j = n - 1;
-            for i in 0..n {
-                let (a, b) = (poly[i], poly[j]);
-                if (a[1] > py) != (b[1] > py) {
-                    xs.push((b[0] - a[0]) * (py - a[1]) / (b[1] - a[1]) + a[0]);
+        // The rows an edge may cross: its y-range and one more row each side (the test's
+        // own condition then decides each row), edge by edge rather than every edge on
+        // every row.
+        let span = |a: P2, b: P2| {
+            let (lo, hi) = (a[1].min(b[1]), a[1].max(b[1]));
+            let s = ((lo - 0.5 - first).floor() - 1.0).max(0.0) as usize;
+            let e = ((hi - 0.5 - first).ceil() + 1.0).min((rows - 1) as f64) as usize;
+            s..e + 1
+        };
+        let edges = || (0..n).map(|i| (poly[i], poly[(i + n - 1) % n]));
+        if edges().map(|(a, b)| span(a, b).len()).sum::<usize>() > Self::MAX_CROSSINGS {
+            return None;
+        }
+        let crosses = |a: P2, b: P2, r: usize| {
+            let py = first + r as f64 + 0.5;
+            ((a[1] > py) != (b[1] > py)).then(|| (b[0] - a[0]) * (py - a[1]) / (b[1] - a[1]) + a[0])
+        };
+        let mut starts = vec![0; rows + 1];
+        for (a, b) in edges() {
+            for r in span(a, b) {
+                if crosses(a, b, r).is_some() {
+                    starts[r + 1] += 1;
                 }
-                j = i;
             }
-            if xs[begin..].iter().any(|x| x.is_nan()) {
-                return None;
+        }
+        for r in 0..rows {
+            starts[r + 1] += starts[r];
+        }
+        let mut xs = vec![0.0; starts[rows]];
+        let mut next = starts.clone();
+        for (a, b) in edges() {
+            for r in span(a, b) {
+                if let Some(x) = crosses(a, b, r) {
+                    xs[next[r]] = x;
+                    next[r] += 1;
+                }
             }
-            xs[begin..].sort_by(f64::total_cmp);
-            starts.push(xs.len());
-            row += 1.0;
+        }
+        if xs.iter().any(|x| x.is_nan()) {
+            return None;
+        }
+        for r in 0..rows {
+            xs[starts[r]..starts[r + 1]].sort_by(f64::total_cmp);
         }
         Some(Self { first, starts, xs })
     }
@@ -596,6 +622,38 @@ mod tests {
         assert_eq!(world.medium(150.0, 1080.0 - 400.0), Medium::Tissue(0));
         assert_eq!(world.medium(250.0, 1080.0 - 400.0), Medium::Air);
         assert_eq!(world.medium(150.0, 1080.0 - 600.0), Medium::Air);
+    }
+
+    /// A polygon of many long edges (a fuzzed level had one: building its rows took more
+    /// than a second) gets no table, and the same answers by the polygon test.
+    #[test]
+    fn a_polygon_past_the_crossing_limit_keeps_the_polygon_test() {
+        let mut level = Level::empty(1920.0, 1080.0);
+        // A zigzag of 1200 teeth between y = 0 and y = 1000 (up), closed along the bottom:
+        // every tooth's edges cross about 1000 rows, 2.4 million crossings in all.
+        let mut v: Vec<P2> = (0..=2400)
+            .map(|i| [f64::from(i) * 0.5, if i % 2 == 0 { 0.0 } else { 1000.0 }])
+            .collect();
+        v.push([1200.0, -10.0]);
+        v.push([0.0, -10.0]);
+        level.surfaces.push(super::super::level::Surface {
+            deep: false,
+            vertices_up: v,
+        });
+        let world = World::new(level);
+        assert!(world.surfaces[0].rows.is_none());
+        for (x, y) in [
+            (100.25, 1075.0),
+            (100.75, 1075.0),
+            (600.1, 500.0),
+            (1500.0, 500.0),
+        ] {
+            assert_eq!(
+                world.medium(x, y),
+                medium_by_polygons(&world, x, y),
+                "({x}, {y})"
+            );
+        }
     }
 
     #[test]
