@@ -370,6 +370,25 @@ class NativeRobot:
     ) -> Dict[str, Any]:
         """``{q, position_error, angle_error, iterations, restarts}``; ValueError if not
         converged."""
+    def ik_path(
+        self,
+        link: _LinkRef,
+        targets: _F64,
+        q0: Optional[_F64] = None,
+        *,
+        max_iterations: Optional[int] = None,
+        restarts: Optional[int] = None,
+        position_tolerance: Optional[float] = None,
+        angle_tolerance: Optional[float] = None,
+        damping: Optional[float] = None,
+        max_step: Optional[float] = None,
+        null_space_gain: Optional[float] = None,
+        point: Optional[Tuple[float, float, float]] = None,
+        seed: Optional[int] = None,
+    ) -> Dict[str, Any]:
+        """``(n, 4, 4)`` targets, each from the last solution: ``{q (n, dof),
+        position_error, angle_error, iterations, restarts (n,)}``; ValueError naming the
+        first target not converged (GIL released)."""
     def fk_batch(self, qs: _F64, link: _LinkRef) -> _F64:
         """``(m, dof)`` -> ``(m, 4, 4)`` (GIL released)."""
     def self_collision_pairs(self) -> List[Tuple[int, int]]: ...

@@ -96,6 +96,28 @@ _IK_KEYS = (
 )
 
 
+def _ik_settings(config: Dict[str, Any]) -> Dict[str, Any]:
+    """The keyword arguments of the native IK from :meth:`Robot.ik`'s ``config``, checked."""
+    unknown = sorted(set(config) - set(_IK_KEYS))
+    if unknown:
+        raise ValueError(
+            f"unknown IK setting(s) {', '.join(unknown)}; known: {', '.join(_IK_KEYS)}"
+        )
+    kw: Dict[str, Any] = {}
+    for key in ("max_iterations", "restarts"):
+        if key in config:
+            kw[key] = check_int(config[key], key, 1 if key == "max_iterations" else 0)
+    for key in ("position_tolerance", "angle_tolerance", "damping", "max_step",
+                "null_space_gain"):
+        if key in config:
+            kw[key] = float(config[key])
+    if "point" in config:
+        kw["point"] = _point(config["point"])
+    if "seed" in config:
+        kw["seed"] = check_seed(config["seed"])
+    return kw
+
+
 def _nonfinite_key(value: Any, key: str = "") -> Optional[str]:
     """The key path of the first NaN or infinite number in plain data, if any."""
     if isinstance(value, float) and not math.isfinite(value):
@@ -477,26 +499,28 @@ class Robot:
         Returns ``{"q", "position_error", "angle_error", "iterations", "restarts"}``;
         raises ``ValueError`` when no attempt converges (the message gives the best errors).
         """
-        unknown = sorted(set(config) - set(_IK_KEYS))
-        if unknown:
-            raise ValueError(
-                f"unknown IK setting(s) {', '.join(unknown)}; known: {', '.join(_IK_KEYS)}"
-            )
-        kw: Dict[str, Any] = {}
-        for key in ("max_iterations", "restarts"):
-            if key in config:
-                kw[key] = check_int(config[key], key, 1 if key == "max_iterations" else 0)
-        for key in ("position_tolerance", "angle_tolerance", "damping", "max_step",
-                    "null_space_gain"):
-            if key in config:
-                kw[key] = float(config[key])
-        if "point" in config:
-            kw["point"] = _point(config["point"])
-        if "seed" in config:
-            kw["seed"] = check_seed(config["seed"])
         t = _matrix(target, "target")
         q = None if q0 is None else _vector(q0, "q0")
-        return self._native.ik(_link(link), t, q, **kw)
+        return self._native.ik(_link(link), t, q, **_ik_settings(config))
+
+    def ik_path(self, link: Link, targets: Any, q0: Any = None, **config: Any) -> Dict[str, Any]:
+        """Inverse kinematics along a path: each of ``targets`` ``(n, 4, 4)`` solved from the
+        previous one's solution (the first from ``q0``, default mid-range), as a planner
+        asks for the waypoints of a motion. Every step's answer is bit for bit what
+        :meth:`ik` gives from the same start; a step that starts where the last one ended
+        reuses that one's Jacobian, so a path of small steps costs about half as much as
+        calling :meth:`ik` for each.
+
+        ``config``: as :meth:`ik` (a path of small steps wants ``restarts=0`` and the
+        tolerance it needs).
+
+        Returns ``{"q": (n, dof), "position_error": (n,), "angle_error": (n,),
+        "iterations": (n,), "restarts": (n,)}``; raises ``ValueError`` naming the first
+        target no attempt converges for.
+        """
+        t = _float_array(targets, "targets", 3, "(n, 4, 4)")
+        q = None if q0 is None else _vector(q0, "q0")
+        return self._native.ik_path(_link(link), t, q, **_ik_settings(config))
 
     def fk_batch(self, qs: Any, link: Link) -> np.ndarray:
         """Poses of ``link`` for each row of ``qs`` ``(m, dof)``: ``(m, 4, 4)``, computed in

@@ -262,6 +262,53 @@ def test_ik_unreachable_raises():
         r.ik("grasp_link", far, restarts=2)
 
 
+def test_ik_path_is_ik_step_by_step():
+    """Each step of ik_path is bit for bit ik from the last step's solution, on a path of
+    small steps (where the kept Jacobian is reused) and across a jump."""
+    for r, link in [(arm.Robot.ur5(), "tool0"), (arm.Robot.wam7(), "grasp_link")]:
+        a, b = random_qs(r, 2, seed=8)
+        steps = [a + t * (b - a) for t in np.linspace(0.0, 0.05, 30)]
+        steps += [a + t * (b - a) for t in np.linspace(0.15, 0.17, 10)]
+        targets = np.stack([r.fk(q, link) for q in steps])
+        settings = dict(restarts=0, max_iterations=50, position_tolerance=1e-4,
+                        angle_tolerance=1e-3)
+        path = r.ik_path(link, targets, q0=a, **settings)
+        assert path["q"].shape == (40, r.dof)
+        q = a
+        for i, t in enumerate(targets):
+            sol = r.ik(link, t, q0=q, **settings)
+            assert np.array_equal(path["q"][i], sol["q"]), (r.name, i)
+            for key in ("position_error", "angle_error", "iterations", "restarts"):
+                assert path[key][i] == sol[key], (r.name, i, key)
+            q = sol["q"]
+        assert np.all(path["position_error"] < 1e-4)
+
+
+def test_ik_path_names_the_failing_target_and_checks_its_arguments():
+    r = arm.Robot.ur5()
+    good = r.fk(np.zeros(r.dof), "tool0")
+    far = good.copy()
+    far[:3, 3] = [3.0, 0.0, 0.5]
+    with pytest.raises(ValueError, match=r"targets\[2\].*did not converge"):
+        r.ik_path("tool0", np.stack([good, good, far, good]), restarts=1)
+    bad = good.copy()
+    bad[:3, :3] *= 2
+    with pytest.raises(ValueError, match=r"targets\[1\].*orthonormal"):
+        r.ik_path("tool0", np.stack([good, bad]))
+    with pytest.raises(ValueError, match=r"\(n, 4, 4\)"):
+        r.ik_path("tool0", good)
+    with pytest.raises(ValueError, match=r"\(n, 4, 4\)"):
+        r.ik_path("tool0", np.zeros((2, 3, 4)))
+    nan = np.stack([good, good])
+    nan[1, 0, 3] = np.nan
+    with pytest.raises(ValueError, match="targets"):
+        r.ik_path("tool0", nan)
+    with pytest.raises(ValueError, match="unknown IK setting"):
+        r.ik_path("tool0", np.stack([good]), tolerance=1)
+    empty = r.ik_path("tool0", np.zeros((0, 4, 4)))
+    assert empty["q"].shape == (0, r.dof)
+
+
 def test_ik_bad_arguments():
     r = arm.Robot.ur5()
     good = r.fk(np.zeros(r.dof), "tool0")

@@ -36,7 +36,8 @@ use skillplan_sim::arm::execute::{ExecuteConfig, Gripper, Touched, execute_stage
 use skillplan_sim::arm::spec::SceneSpec;
 use skillplan_sim::arm::world::TaskModel;
 use skillplan_sim::arm::{
-    IkConfig, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked, ik as sim_ik, jacobian_at,
+    IkConfig, IkSolver, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked, ik as sim_ik,
+    jacobian_at,
 };
 
 use crate::arm_spec::PyTaskSpec;
@@ -51,6 +52,65 @@ fn shape_err(e: impl std::fmt::Display) -> PyErr {
 /// becomes `RuntimeError`.
 fn guarded_sim<T>(f: impl FnOnce() -> skillplan_sim::Result<T>) -> PyResult<T> {
     guarded(|| Ok(f()))?.map_err(sim_to_py)
+}
+
+/// The IK settings from the keyword arguments of `ik` and `ik_path`, checked.
+fn ik_config(
+    max_iterations: Option<usize>,
+    restarts: Option<usize>,
+    position_tolerance: Option<f64>,
+    angle_tolerance: Option<f64>,
+    damping: Option<f64>,
+    max_step: Option<f64>,
+    null_space_gain: Option<f64>,
+    point: Option<[f64; 3]>,
+    seed: Option<u64>,
+) -> PyResult<IkConfig> {
+    let mut c = IkConfig::default();
+    if let Some(v) = max_iterations {
+        c.max_iterations = v;
+    }
+    if let Some(v) = restarts {
+        c.restarts = v;
+    }
+    let positive = |v: Option<f64>, what: &str, strict: bool| -> PyResult<Option<f64>> {
+        match v {
+            Some(x) if !(x.is_finite() && (x > 0.0 || (!strict && x == 0.0))) => {
+                Err(PyValueError::new_err(format!(
+                    "{what} must be a finite number {} 0, got {x}",
+                    if strict { ">" } else { ">=" }
+                )))
+            }
+            _ => Ok(v),
+        }
+    };
+    if let Some(v) = positive(position_tolerance, "position_tolerance", true)? {
+        c.position_tolerance = v;
+    }
+    if let Some(v) = positive(angle_tolerance, "angle_tolerance", true)? {
+        c.angle_tolerance = v;
+    }
+    if let Some(v) = positive(damping, "damping", true)? {
+        c.damping = v;
+    }
+    if let Some(v) = positive(max_step, "max_step", true)? {
+        c.max_step = v;
+    }
+    if let Some(v) = positive(null_space_gain, "null_space_gain", false)? {
+        c.null_space_gain = v;
+    }
+    if let Some(p) = point {
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "point must be finite, got {p:?}"
+            )));
+        }
+        c.point = Vector3::from(p);
+    }
+    if let Some(s) = seed {
+        c.seed = s;
+    }
+    Ok(c)
 }
 
 /// A link by name (`str`) or by index (`int`); a string is tried first, without building
@@ -545,50 +605,17 @@ impl PyRobot {
             Some(q) => q_of(&robot, q, "q0")?.as_array().to_vec(),
             None => robot.q_mid(),
         };
-        let mut c = IkConfig::default();
-        if let Some(v) = max_iterations {
-            c.max_iterations = v;
-        }
-        if let Some(v) = restarts {
-            c.restarts = v;
-        }
-        let positive = |v: Option<f64>, what: &str, strict: bool| -> PyResult<Option<f64>> {
-            match v {
-                Some(x) if !(x.is_finite() && (x > 0.0 || (!strict && x == 0.0))) => {
-                    Err(PyValueError::new_err(format!(
-                        "{what} must be a finite number {} 0, got {x}",
-                        if strict { ">" } else { ">=" }
-                    )))
-                }
-                _ => Ok(v),
-            }
-        };
-        if let Some(v) = positive(position_tolerance, "position_tolerance", true)? {
-            c.position_tolerance = v;
-        }
-        if let Some(v) = positive(angle_tolerance, "angle_tolerance", true)? {
-            c.angle_tolerance = v;
-        }
-        if let Some(v) = positive(damping, "damping", true)? {
-            c.damping = v;
-        }
-        if let Some(v) = positive(max_step, "max_step", true)? {
-            c.max_step = v;
-        }
-        if let Some(v) = positive(null_space_gain, "null_space_gain", false)? {
-            c.null_space_gain = v;
-        }
-        if let Some(p) = point {
-            if !p.iter().all(|v| v.is_finite()) {
-                return Err(PyValueError::new_err(format!(
-                    "point must be finite, got {p:?}"
-                )));
-            }
-            c.point = Vector3::from(p);
-        }
-        if let Some(s) = seed {
-            c.seed = s;
-        }
+        let c = ik_config(
+            max_iterations,
+            restarts,
+            position_tolerance,
+            angle_tolerance,
+            damping,
+            max_step,
+            null_space_gain,
+            point,
+            seed,
+        )?;
         let sol = detached_sim(py, move || sim_ik(&robot, link, &target, &q0, &c))?;
         let d = PyDict::new(py);
         d.set_item("q", Array1::from(sol.q).into_pyarray(py))?;
@@ -596,6 +623,103 @@ impl PyRobot {
         d.set_item("angle_error", sol.angle_error)?;
         d.set_item("iterations", sol.iterations)?;
         d.set_item("restarts", sol.restarts)?;
+        Ok(d)
+    }
+
+    /// IK along a path: each of `targets` `(n, 4, 4)` solved from the last one's solution
+    /// (the first from `q0`, default mid-range), with one solver that starts each step from
+    /// the Jacobian the last one ended with; every step's answer is the one `ik` gives from
+    /// the same start, bit for bit. GIL released. A dict `{q (n, dof), position_error (n,),
+    /// angle_error (n,), iterations (n,), restarts (n,)}`; `ValueError` naming the first step
+    /// no attempt converges for.
+    #[pyo3(signature = (link, targets, q0=None, *, max_iterations=None, restarts=None,
+        position_tolerance=None, angle_tolerance=None, damping=None, max_step=None,
+        null_space_gain=None, point=None, seed=None))]
+    fn ik_path<'py>(
+        &self,
+        py: Python<'py>,
+        link: &Bound<'_, PyAny>,
+        targets: &Bound<'_, PyAny>,
+        q0: Option<&Bound<'_, PyAny>>,
+        max_iterations: Option<usize>,
+        restarts: Option<usize>,
+        position_tolerance: Option<f64>,
+        angle_tolerance: Option<f64>,
+        damping: Option<f64>,
+        max_step: Option<f64>,
+        null_space_gain: Option<f64>,
+        point: Option<[f64; 3]>,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let robot = self.inner.clone();
+        let link = link_of(&robot, link)?;
+        let t = arrays::f64_array::<Ix3>(targets, "targets")?;
+        let t = t.as_array();
+        if t.shape()[1..] != [4, 4] {
+            return Err(PyValueError::new_err(format!(
+                "targets must have shape (n, 4, 4), got shape {:?}",
+                t.shape()
+            )));
+        }
+        let poses = t
+            .outer_iter()
+            .enumerate()
+            .map(|(i, m)| pose_from_view(m, &format!("targets[{i}]")))
+            .collect::<PyResult<Vec<_>>>()?;
+        let q0: Vec<f64> = match q0 {
+            Some(q) => q_of(&robot, q, "q0")?.as_array().to_vec(),
+            None => robot.q_mid(),
+        };
+        let c = ik_config(
+            max_iterations,
+            restarts,
+            position_tolerance,
+            angle_tolerance,
+            damping,
+            max_step,
+            null_space_gain,
+            point,
+            seed,
+        )?;
+        let dof = robot.dof();
+        let n = poses.len();
+        // The outer result: a bad argument or a bug; the inner one: the step that failed.
+        let solved = detached_sim(py, move || {
+            let mut solver = IkSolver::new(&robot, link, c)?;
+            let mut q = q0;
+            let mut out = Vec::with_capacity(n);
+            for (i, target) in poses.iter().enumerate() {
+                match solver.solve(target, &q) {
+                    Ok(sol) => {
+                        q.clone_from(&sol.q);
+                        out.push(sol);
+                    }
+                    Err(e) => return Ok(Err((i, e))),
+                }
+            }
+            Ok(Ok(out))
+        })?;
+        let sols = solved
+            .map_err(|(i, e)| crate::errors::about(py, &format!("targets[{i}]"), sim_to_py(e)))?;
+        let mut qs = Array2::<f64>::zeros((n, dof));
+        for (mut row, sol) in qs.outer_iter_mut().zip(&sols) {
+            row.assign(&Array1::from(sol.q.clone()));
+        }
+        let d = PyDict::new(py);
+        d.set_item("q", qs.into_pyarray(py))?;
+        let column = |f: &dyn Fn(&skillplan_sim::arm::IkSolution) -> f64| {
+            Array1::from_iter(sols.iter().map(f)).into_pyarray(py)
+        };
+        d.set_item("position_error", column(&|s| s.position_error))?;
+        d.set_item("angle_error", column(&|s| s.angle_error))?;
+        d.set_item(
+            "iterations",
+            Array1::from_iter(sols.iter().map(|s| s.iterations as i64)).into_pyarray(py),
+        )?;
+        d.set_item(
+            "restarts",
+            Array1::from_iter(sols.iter().map(|s| s.restarts as i64)).into_pyarray(py),
+        )?;
         Ok(d)
     }
 
