@@ -46,7 +46,7 @@ ARRAY_PARAMS = {
     "X", "x", "sample_weight", "resp_init", "weights", "means", "covariances", "mean",
     "scale", "cov", "param_scale", "q", "q0", "qs", "target", "point", "out", "trajectory",
     "trajectories", "time", "gripper", "objects", "poses", "scene", "rows", "trial", "start",
-    "demonstrations", "demos",
+    "demonstrations", "demos", "targets",
 }  # fmt: skip
 
 #: Parameters named as arrays that take something else.
@@ -399,6 +399,12 @@ def _cases(w: SimpleNamespace) -> Dict[str, List[Case]]:
             C(lambda point: robot.ik("grasp_link", w.point_pose, q, point=point),
               {"point": Arg(w.point)}),
         ],
+        "skillplan.arm.Robot.ik_path": [
+            C(lambda targets, q0: robot.ik_path("grasp_link", targets, q0),
+              {"targets": Arg(np.stack([w.pose, w.pose])), "q0": Arg(q)}),
+            C(lambda point: robot.ik_path("grasp_link", w.point_pose[None], q, point=point),
+              {"point": Arg(w.point)}),
+        ],
         "skillplan.arm.Robot.fk_batch": [C(lambda qs: robot.fk_batch(qs, "grasp_link"), {"qs": Arg(qs)})],
         "skillplan.arm.in_collision": [C(lambda q: arm.in_collision(robot, q, w.scene), {"q": Arg(q)})],
         "skillplan.arm.colliding_pairs": [
@@ -493,6 +499,10 @@ def _cases(w: SimpleNamespace) -> Dict[str, List[Case]]:
             N(lambda target, q0: nat_robot.ik("grasp_link", target, q0),
               {"target": Arg(w.pose), "q0": Arg(q)})
         ],
+        "skillplan._native.NativeRobot.ik_path": [
+            N(lambda targets, q0: nat_robot.ik_path("grasp_link", targets, q0),
+              {"targets": Arg(np.stack([w.pose, w.pose])), "q0": Arg(q)})
+        ],
         "skillplan._native.NativeRobot.fk_batch": [
             N(lambda qs: nat_robot.fk_batch(qs, "grasp_link"), {"qs": Arg(qs)})
         ],
@@ -546,7 +556,8 @@ CASE_NAMES = sorted(
     skillplan.needle.segment skillplan.needle.features skillplan.needle.demonstrate
     skillplan.needle.plan skillplan.needle.render skillplan.needle.training_steps
     skillplan.needle.learn skillplan.record.write_needle_trial skillplan.arm.Robot.fk
-    skillplan.arm.Robot.jacobian skillplan.arm.Robot.ik skillplan.arm.Robot.fk_batch
+    skillplan.arm.Robot.jacobian skillplan.arm.Robot.ik skillplan.arm.Robot.ik_path
+    skillplan.arm.Robot.fk_batch
     skillplan.arm.in_collision skillplan.arm.colliding_pairs skillplan.arm.distance
     skillplan.arm.execute skillplan.arm.Scene.from_task skillplan.arm.Recording.from_arrays
     skillplan.arm.plan skillplan.arm.run
@@ -563,7 +574,8 @@ CASE_NAMES = sorted(
     skillplan._native.needle_learn skillplan._native.record_write_needle_trial
     skillplan._native.NativeRobot.fk skillplan._native.NativeRobot.fk_into
     skillplan._native.NativeRobot.fk_link skillplan._native.NativeRobot.jacobian
-    skillplan._native.NativeRobot.ik skillplan._native.NativeRobot.fk_batch
+    skillplan._native.NativeRobot.ik skillplan._native.NativeRobot.ik_path
+    skillplan._native.NativeRobot.fk_batch
     skillplan._native.in_collision skillplan._native.colliding_pairs skillplan._native.distance
     skillplan._native.execute skillplan._native.NativeScene.from_task
     skillplan._native.NativeRecording.from_arrays skillplan._native.plan_task
