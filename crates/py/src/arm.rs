@@ -36,8 +36,8 @@ use skillplan_sim::arm::execute::{ExecuteConfig, Gripper, Touched, execute_stage
 use skillplan_sim::arm::spec::SceneSpec;
 use skillplan_sim::arm::world::TaskModel;
 use skillplan_sim::arm::{
-    IkConfig, IkSolver, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked, ik as sim_ik,
-    jacobian_at,
+    IkConfig, IkSolution, IkSolver, Robot, fk_batch as sim_fk_batch, fk_link, fk_unchecked,
+    ik as sim_ik, jacobian_at,
 };
 
 use crate::arm_spec::PyTaskSpec;
@@ -52,6 +52,14 @@ fn shape_err(e: impl std::fmt::Display) -> PyErr {
 /// becomes `RuntimeError`.
 fn guarded_sim<T>(f: impl FnOnce() -> skillplan_sim::Result<T>) -> PyResult<T> {
     guarded(|| Ok(f()))?.map_err(sim_to_py)
+}
+
+/// The start of `ik` and `ik_path`: `q0`, checked, or mid-range.
+fn ik_start(robot: &Robot, q0: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<f64>> {
+    Ok(match q0 {
+        Some(q) => q_of(robot, q, "q0")?.as_array().to_vec(),
+        None => robot.q_mid(),
+    })
 }
 
 /// The IK settings from the keyword arguments of `ik` and `ik_path`, checked.
@@ -601,10 +609,7 @@ impl PyRobot {
         let robot = self.inner.clone();
         let link = link_of(&robot, link)?;
         let target = pose_from_py(&arrays::f64_array::<Ix2>(target, "target")?, "target")?;
-        let q0: Vec<f64> = match q0 {
-            Some(q) => q_of(&robot, q, "q0")?.as_array().to_vec(),
-            None => robot.q_mid(),
-        };
+        let q0 = ik_start(&robot, q0)?;
         let c = ik_config(
             max_iterations,
             restarts,
@@ -666,10 +671,7 @@ impl PyRobot {
             .enumerate()
             .map(|(i, m)| pose_from_view(m, &format!("targets[{i}]")))
             .collect::<PyResult<Vec<_>>>()?;
-        let q0: Vec<f64> = match q0 {
-            Some(q) => q_of(&robot, q, "q0")?.as_array().to_vec(),
-            None => robot.q_mid(),
-        };
+        let q0 = ik_start(&robot, q0)?;
         let c = ik_config(
             max_iterations,
             restarts,
@@ -701,25 +703,19 @@ impl PyRobot {
         })?;
         let sols = solved
             .map_err(|(i, e)| crate::errors::about(py, &format!("targets[{i}]"), sim_to_py(e)))?;
-        let mut qs = Array2::<f64>::zeros((n, dof));
-        for (mut row, sol) in qs.outer_iter_mut().zip(&sols) {
-            row.assign(&Array1::from(sol.q.clone()));
-        }
+        let qs = Array2::from_shape_vec((n, dof), sols.iter().flat_map(|s| s.q.clone()).collect())
+            .map_err(shape_err)?;
         let d = PyDict::new(py);
         d.set_item("q", qs.into_pyarray(py))?;
-        let column = |f: &dyn Fn(&skillplan_sim::arm::IkSolution) -> f64| {
-            Array1::from_iter(sols.iter().map(f)).into_pyarray(py)
+        let errors =
+            |f: fn(&IkSolution) -> f64| Array1::from_iter(sols.iter().map(f)).into_pyarray(py);
+        let counts = |f: fn(&IkSolution) -> usize| {
+            Array1::from_iter(sols.iter().map(|s| f(s) as i64)).into_pyarray(py)
         };
-        d.set_item("position_error", column(&|s| s.position_error))?;
-        d.set_item("angle_error", column(&|s| s.angle_error))?;
-        d.set_item(
-            "iterations",
-            Array1::from_iter(sols.iter().map(|s| s.iterations as i64)).into_pyarray(py),
-        )?;
-        d.set_item(
-            "restarts",
-            Array1::from_iter(sols.iter().map(|s| s.restarts as i64)).into_pyarray(py),
-        )?;
+        d.set_item("position_error", errors(|s| s.position_error))?;
+        d.set_item("angle_error", errors(|s| s.angle_error))?;
+        d.set_item("iterations", counts(|s| s.iterations))?;
+        d.set_item("restarts", counts(|s| s.restarts))?;
         Ok(d)
     }
 

@@ -352,8 +352,10 @@ pub struct IkSolver<'r> {
     limits: Vec<super::model::JointLimits>,
     mid: Vec<f64>,
     ws: Workspace,
-    /// Where the last call ended: `ws.j` is the Jacobian there, with this pose.
-    last: Option<(Vec<f64>, Isometry3<f64>)>,
+    /// Where the last call ended (its joint values and, once there was one, its pose);
+    /// `ws.j` is the Jacobian there.
+    last_q: Vec<f64>,
+    last_pose: Option<Isometry3<f64>>,
 }
 
 impl<'r> IkSolver<'r> {
@@ -381,7 +383,8 @@ impl<'r> IkSolver<'r> {
                 z: vec![0.0; n],
                 free: vec![false; n],
             },
-            last: None,
+            last_q: vec![0.0; n],
+            last_pose: None,
         })
     }
 
@@ -423,10 +426,8 @@ impl<'r> IkSolver<'r> {
             }
             // The Jacobian reads only the chain's entries of q: where they are the last
             // call's end, bit for bit, so is its Jacobian (kept in `ws.j`).
-            let known = self.last.as_ref().and_then(|(lq, pose)| {
-                (0..n)
-                    .all(|k| !self.mask[k] || lq[k].to_bits() == q[k].to_bits())
-                    .then_some(*pose)
+            let known = self.last_pose.filter(|_| {
+                (0..n).all(|k| !self.mask[k] || self.last_q[k].to_bits() == q[k].to_bits())
             });
             let pose = match known {
                 Some(p) => p,
@@ -445,13 +446,8 @@ impl<'r> IkSolver<'r> {
                 &self.mid,
                 &mut self.ws,
             );
-            match &mut self.last {
-                Some((lq, lp)) => {
-                    lq.copy_from_slice(&q);
-                    *lp = pose;
-                }
-                None => self.last = Some((q.clone(), pose)),
-            }
+            self.last_q.copy_from_slice(&q);
+            self.last_pose = Some(pose);
             total += iters;
             let (pe, ae) = norms(&err);
             if pe * pe + ae * ae < best.0 * best.0 + best.1 * best.1 {
@@ -521,22 +517,11 @@ fn attempt_ik(
         // and the step recomputed without them.
         ws.free.copy_from_slice(mask);
         for _pass in 0..4 {
-            // J J^T over the free columns, the upper triangle and then its mirror: each
-            // entry is the sum of the same products as `c c^T` adds, in the same order.
             let mut jjt = Matrix6::<f64>::zeros();
             for k in 0..n {
                 if ws.free[k] {
-                    let c = ws.j.fixed_view::<6, 1>(0, k);
-                    for s in 0..6 {
-                        for r in 0..=s {
-                            jjt[(r, s)] += c[r] * c[s];
-                        }
-                    }
-                }
-            }
-            for s in 0..6 {
-                for r in 0..s {
-                    jjt[(s, r)] = jjt[(r, s)];
+                    let c = ws.j.column(k);
+                    jjt += c * c.transpose();
                 }
             }
             for d in 0..6 {

@@ -177,37 +177,27 @@ impl RowCrossings {
         if edges().map(|(a, b)| span(a, b).len()).sum::<usize>() > Self::MAX_CROSSINGS {
             return None;
         }
-        let crosses = |a: P2, b: P2, r: usize| {
-            let py = first + r as f64 + 0.5;
-            ((a[1] > py) != (b[1] > py)).then(|| (b[0] - a[0]) * (py - a[1]) / (b[1] - a[1]) + a[0])
-        };
-        let mut starts = vec![0; rows + 1];
+        let mut hits: Vec<(usize, f64)> = Vec::new();
         for (a, b) in edges() {
             for r in span(a, b) {
-                if crosses(a, b, r).is_some() {
-                    starts[r + 1] += 1;
+                let py = first + r as f64 + 0.5;
+                if (a[1] > py) != (b[1] > py) {
+                    hits.push((r, (b[0] - a[0]) * (py - a[1]) / (b[1] - a[1]) + a[0]));
                 }
             }
+        }
+        if hits.iter().any(|h| h.1.is_nan()) {
+            return None;
+        }
+        hits.sort_by(|h, g| h.0.cmp(&g.0).then(h.1.total_cmp(&g.1)));
+        let mut starts = vec![0; rows + 1];
+        for &(r, _) in &hits {
+            starts[r + 1] += 1;
         }
         for r in 0..rows {
             starts[r + 1] += starts[r];
         }
-        let mut xs = vec![0.0; starts[rows]];
-        let mut next = starts.clone();
-        for (a, b) in edges() {
-            for r in span(a, b) {
-                if let Some(x) = crosses(a, b, r) {
-                    xs[next[r]] = x;
-                    next[r] += 1;
-                }
-            }
-        }
-        if xs.iter().any(|x| x.is_nan()) {
-            return None;
-        }
-        for r in 0..rows {
-            xs[starts[r]..starts[r + 1]].sort_by(f64::total_cmp);
-        }
+        let xs = hits.into_iter().map(|h| h.1).collect();
         Some(Self { first, starts, xs })
     }
 
@@ -460,7 +450,7 @@ impl<'w> Game<'w> {
     pub fn tick(&mut self, movement: f64, rotation: f64) -> Tick {
         let before = self.needle;
         let t = self.tick_without_path(movement, rotation);
-        self.add_path(&before, &self.needle.clone());
+        self.add_path(before, self.needle);
         t
     }
 
@@ -480,7 +470,7 @@ impl<'w> Game<'w> {
     }
 
     /// Adds the move of one tick from `before` to `after` to the path length.
-    pub fn add_path(&mut self, before: &Needle, after: &Needle) {
+    pub fn add_path(&mut self, before: Needle, after: Needle) {
         let (w, h) = (self.world.level.width, self.world.level.height);
         self.path_length += ((after.x - before.x) / w).hypot((after.y - before.y) / h);
     }

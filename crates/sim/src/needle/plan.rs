@@ -370,7 +370,7 @@ impl<'w> ActionProblem for ArcProblem<'w> {
     fn end_state(&self, r: &ArcRollout<'w>) -> Game<'w> {
         let mut game = r.game.clone();
         for s in &r.steps {
-            game.add_path(&s.before, &s.after);
+            game.add_path(s.before, s.after);
         }
         game
     }
