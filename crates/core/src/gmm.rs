@@ -343,7 +343,7 @@ impl GmmConfig {
             n_iter = it;
             let prev = lower_bound;
             let mom;
-            (lower_bound, mom) = e_step(x, sw, &params.log_weights(), &prepared, &mut resp);
+            (lower_bound, mom) = e_step(x, &xp, sw, &params.log_weights(), &prepared, &mut resp);
             lower_bounds.push(lower_bound);
             params = m_step_with(x, &xp, sw, &resp, mom, self.reg_covar);
             prepared = prepare_or_reseed(x, &mut params, self.reg_covar, &mut reseeded)?;
@@ -439,38 +439,34 @@ fn responsibilities_from(r: &DMatrix<f64>, n: usize, k: usize) -> Result<Vec<f64
 /// Greedy k-means++ seeding: the indices of `k` samples.
 fn kmeans_pp(x: &Rows<'_>, sw: Option<&[f64]>, k: usize, rng: &mut rng::StreamRng) -> Vec<usize> {
     let n = x.n_rows();
-    let w = |i: usize| sw.map_or(1.0, |s| s[i]);
-    // Sample an index with probability proportional to p (falls back to uniform when p is 0).
-    let pick = |p: &dyn Fn(usize) -> f64, total: f64, rng: &mut rng::StreamRng| -> usize {
-        if total.is_nan() || total <= 0.0 {
-            return rng.random_range(0..n);
-        }
-        let mut u = rng.random::<f64>() * total;
-        for i in 0..n {
-            u -= p(i);
-            if u < 0.0 {
-                return i;
-            }
-        }
-        (0..n).rev().find(|&i| p(i) > 0.0).unwrap_or(n - 1)
+    // The potential of each sample: its weight times its squared distance to the nearest
+    // centre (the weight alone for the first pick).
+    let weighted = |d2: Option<&[f64]>| -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let w = sw.map_or(1.0, |s| s[i]);
+                d2.map_or(w, |d2| w * d2[i])
+            })
+            .collect()
     };
-    let total_w: f64 = (0..n).map(w).sum();
-    let first = pick(&w, total_w, rng);
+    let first_p = weighted(None);
+    let first = pick_proportional(&first_p, first_p.iter().sum(), rng);
     let mut centres = vec![first];
     let mut closest = nearest_centres(x, x.row(first)).1;
     let trials = 2 + (k as f64).ln() as usize;
     while centres.len() < k {
-        let pot: f64 = (0..n).map(|i| w(i) * closest[i]).sum();
+        let p = weighted(Some(&closest));
+        let pot: f64 = p.iter().sum();
         let mut best: Option<(f64, usize, Vec<f64>)> = None;
         for _ in 0..trials {
-            let cand = pick(&|i| w(i) * closest[i], pot, rng);
+            let cand = pick_proportional(&p, pot, rng);
             let mut new = nearest_centres(x, x.row(cand)).1;
             new.iter_mut()
                 .zip(&closest)
                 .for_each(|(v, &c)| *v = c.min(*v));
-            let p: f64 = (0..n).map(|i| w(i) * new[i]).sum();
-            if best.as_ref().is_none_or(|b| p < b.0) {
-                best = Some((p, cand, new));
+            let pot_new: f64 = weighted(Some(&new)).iter().sum();
+            if best.as_ref().is_none_or(|b| pot_new < b.0) {
+                best = Some((pot_new, cand, new));
             }
         }
         let (_, cand, new) = best.expect("at least two trials");
@@ -478,6 +474,23 @@ fn kmeans_pp(x: &Rows<'_>, sw: Option<&[f64]>, k: usize, rng: &mut rng::StreamRn
         closest = new;
     }
     centres
+}
+
+/// An index drawn with probability proportional to `p` (whose sum is `total`); uniform
+/// when `total` is 0 or NaN.
+fn pick_proportional(p: &[f64], total: f64, rng: &mut rng::StreamRng) -> usize {
+    let n = p.len();
+    if total.is_nan() || total <= 0.0 {
+        return rng.random_range(0..n);
+    }
+    let mut u = rng.random::<f64>() * total;
+    for (i, &pi) in p.iter().enumerate() {
+        u -= pi;
+        if u < 0.0 {
+            return i;
+        }
+    }
+    (0..n).rev().find(|&i| p[i] > 0.0).unwrap_or(n - 1)
 }
 
 fn dist2(a: &[f64], b: &[f64]) -> f64 {
@@ -767,6 +780,7 @@ fn add_into(acc: &mut [f64], v: &[f64]) {
 /// and the responsibilities' [`Moments`].
 fn e_step(
     x: &Rows<'_>,
+    xp: &PaddedRows,
     sw: Option<&[f64]>,
     log_w: &[f64],
     comps: &[Prepared],
@@ -784,14 +798,15 @@ fn e_step(
             .par_chunks_mut(CHUNK * k)
             .enumerate()
             .map(|(ch, rch)| {
-                let xs = chunk_rows(x, ch);
-                let w = sw.map(|s| &s[ch * CHUNK..ch * CHUNK + xs.len() / d]);
+                let xs = xp.chunk(ch);
+                let w = sw.map(|s| &s[ch * CHUNK..ch * CHUNK + xs.len() / xp.dp]);
                 let mut m = Moments::zero(k, d);
                 let ll = crate::linalg::e_step_rows(
                     isa,
                     comps,
                     log_w,
                     xs,
+                    xp.dp,
                     w,
                     rch,
                     &mut m.mass,
@@ -1449,8 +1464,15 @@ impl GaussianMixture {
         let sw = check_weights(Some(w), x.n_rows())?;
         let k = self.n_components();
         let mut resp = vec![0.0; x.n_rows() * k];
-        let (_, mom) = e_step(x, sw.as_deref(), &self.log_weights, &self.comps, &mut resp);
         let xp = PaddedRows::new(x);
+        let (_, mom) = e_step(
+            x,
+            &xp,
+            sw.as_deref(),
+            &self.log_weights,
+            &self.comps,
+            &mut resp,
+        );
         let mut params = m_step_with(x, &xp, sw.as_deref(), &resp, mom, reg_covar);
         let mut reseeded = 0;
         let prepared = prepare_or_reseed(x, &mut params, reg_covar, &mut reseeded)?;
@@ -1624,6 +1646,11 @@ mod tests {
         for (k, d) in [(1, 1), (3, 5), (3, 12), (2, 31), (5, 17)] {
             for n in [1, 7, 8, 9, 23, 300] {
                 let (g, x, w) = em_case(k, d, n);
+                let dp = d.next_multiple_of(crate::linalg::SCATTER_PAD);
+                let mut xp = vec![0.0; n * dp];
+                for (p, row) in xp.chunks_exact_mut(dp).zip(x.chunks_exact(d)) {
+                    p[..d].copy_from_slice(row);
+                }
                 let run_e = |isa| {
                     let (mut resp, mut mass, mut sums) =
                         (vec![0.0; n * k], vec![0.0; k], vec![0.0; k * d]);
@@ -1631,7 +1658,8 @@ mod tests {
                         isa,
                         &g.comps,
                         &g.log_weights,
-                        &x,
+                        &xp,
+                        dp,
                         Some(&w),
                         &mut resp,
                         &mut mass,
@@ -1639,11 +1667,6 @@ mod tests {
                     );
                     (ll.to_bits(), bits(&resp), bits(&mass), bits(&sums))
                 };
-                let dp = d.next_multiple_of(crate::linalg::SCATTER_PAD);
-                let mut xp = vec![0.0; n * dp];
-                for (p, row) in xp.chunks_exact_mut(dp).zip(x.chunks_exact(d)) {
-                    p[..d].copy_from_slice(row);
-                }
                 let mut mu = vec![0.0; dp];
                 mu[..d].copy_from_slice(g.comps[0].mean.as_slice());
                 let run_s = |isa| {
@@ -1686,6 +1709,20 @@ mod tests {
                     bits(&want),
                     "scatter against its loop, k {k}, d {d}, n {n}"
                 );
+                // The masses and sums are the plain sums over the rows in order of the
+                // weighted responsibilities, bit for bit.
+                let (mut want_mass, mut want_sums) = (vec![0.0; k], vec![0.0; k * d]);
+                for (j, row) in x.chunks_exact(d).enumerate() {
+                    for c in 0..k {
+                        let r = f64::from_bits(e0.1[j * k + c]) * w[j];
+                        want_mass[c] += r;
+                        for (s, &v) in want_sums[c * d..(c + 1) * d].iter_mut().zip(row) {
+                            *s += r * v;
+                        }
+                    }
+                }
+                assert_eq!(e0.2, bits(&want_mass), "masses, k {k}, d {d}, n {n}");
+                assert_eq!(e0.3, bits(&want_sums), "sums, k {k}, d {d}, n {n}");
                 // The assignment is the first nearest by `dist2`, bit for bit.
                 for (i, row) in x.chunks_exact(d).enumerate() {
                     let dists: Vec<f64> = centres.chunks_exact(d).map(|c| dist2(row, c)).collect();

@@ -254,12 +254,14 @@ impl MixtureView<'_> {
     }
 }
 
-/// Rows `start..start + L` of `x` (row-major, `n` rows of `d`) into lanes, standardised if
-/// `standardize` is given; past the last row the last row is repeated.
+/// Rows `start..start + L` of `x` (row-major, `n` rows of `d` values `stride` apart) into
+/// lanes, standardised if `standardize` is given; past the last row the last row is
+/// repeated.
 #[inline(always)]
 fn load_lanes(
     x: &[f64],
     d: usize,
+    stride: usize,
     n: usize,
     start: usize,
     standardize: Option<(&[f64], &[f64])>,
@@ -267,7 +269,7 @@ fn load_lanes(
 ) {
     for l in 0..crate::simd::LANES {
         let r = (start + l).min(n - 1);
-        let row = &x[r * d..r * d + d];
+        let row = &x[r * stride..r * stride + d];
         match standardize {
             Some((mean, scale)) => {
                 for i in 0..d {
@@ -284,7 +286,8 @@ fn load_lanes(
 }
 
 /// `lp[c][l] = log w_c + log N(z0[.][l]; c)` for every component: per lane the scalar
-/// [`Prepared::log_pdf`]'s operations in its order.
+/// [`Prepared::log_pdf`]'s operations in its order. `db` is scratch (kept by the caller,
+/// so that it is not cleared for every block of lanes).
 #[inline(always)]
 fn lanes_component_log_pdfs(
     comps: &[Prepared],
@@ -292,9 +295,9 @@ fn lanes_component_log_pdfs(
     d: usize,
     z0: &[[f64; crate::simd::LANES]; LANE_MAX],
     lp: &mut [[f64; crate::simd::LANES]; LANE_MAX],
+    db: &mut [[f64; crate::simd::LANES]; LANE_MAX],
 ) {
     const L: usize = crate::simd::LANES;
-    let mut db = [[0.0f64; L]; LANE_MAX];
     for (c, comp) in comps.iter().enumerate() {
         for b in 0..d {
             let mb = comp.mean[b];
@@ -374,9 +377,10 @@ fn mixture_log_pdf_rows_kernel(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) {
     }
     let mut z0 = [[0.0f64; L]; LANE_MAX];
     let mut lp = [[0.0f64; L]; LANE_MAX];
+    let mut db = [[0.0f64; L]; LANE_MAX];
     for start in (0..n).step_by(L) {
-        load_lanes(x, d, n, start, m.standardize, &mut z0);
-        lanes_component_log_pdfs(m.comps, m.log_weights, d, &z0, &mut lp);
+        load_lanes(x, d, d, n, start, m.standardize, &mut z0);
+        lanes_component_log_pdfs(m.comps, m.log_weights, d, &z0, &mut lp, &mut db);
         for l in 0..(n - start).min(L) {
             out[start + l] = if k == 1 {
                 lp[0][l]
@@ -410,9 +414,10 @@ fn component_log_pdf_rows_kernel(comps: &[Prepared], log_w: &[f64], x: &[f64], l
     debug_assert!(lanes_fit(d, k));
     let mut z0 = [[0.0f64; L]; LANE_MAX];
     let mut lanes = [[0.0f64; L]; LANE_MAX];
+    let mut db = [[0.0f64; L]; LANE_MAX];
     for start in (0..n).step_by(L) {
-        load_lanes(x, d, n, start, None, &mut z0);
-        lanes_component_log_pdfs(comps, log_w, d, &z0, &mut lanes);
+        load_lanes(x, d, d, n, start, None, &mut z0);
+        lanes_component_log_pdfs(comps, log_w, d, &z0, &mut lanes, &mut db);
         for c in 0..k {
             for l in 0..(n - start).min(L) {
                 lp[c * n + start + l] = lanes[c][l];
@@ -437,11 +442,148 @@ pub(crate) fn scatter_upper(
     acc: &mut [f64],
     scratch: &mut [f64],
 ) {
-    // Tiles of 8 output rows keep 8 sums in flight in 8 registers with AVX-512; narrower
-    // sets have half the registers, so 4 rows.
+    // With AVX2 or AVX-512, a padded row of up to 8 or 12 columns keeps the whole upper
+    // triangle's sums in 12 or 24 of the set's 16 or 32 registers over all the rows, and
+    // nothing is written to scratch. Otherwise, tiles of 8 output rows keep 8 sums in
+    // flight in 8 registers with AVX-512; narrower sets have half the registers, so 4.
+    #[cfg(target_arch = "x86_64")]
+    {
+        use crate::simd::Isa;
+        if matches!(
+            (isa, dp),
+            (Isa::Avx2 | Isa::Avx512, 4 | 8) | (Isa::Avx512, 12)
+        ) {
+            // SAFETY: an `Isa` other than the baseline comes from `Isa::available`, which
+            // found the features on this CPU.
+            unsafe { resident::scatter(isa, d, dp, x, mu, r, acc) };
+            return;
+        }
+    }
     match isa {
         crate::simd::Isa::Avx512 => scatter_upper_8(isa, d, dp, x, mu, r, acc, scratch),
         _ => scatter_upper_4(isa, d, dp, x, mu, r, acc, scratch),
+    }
+}
+
+/// The covariance scatter with every sum in a register, for rows of up to 12 padded
+/// columns. Written with the instruction set's 4-lane intrinsics: left to itself, the
+/// compiler packs pairs of tiles into 8-lane registers and spends more on shuffling them
+/// than on the products.
+#[cfg(target_arch = "x86_64")]
+mod resident {
+    use std::arch::x86_64::*;
+
+    use super::SCATTER_PAD as H;
+    use crate::simd::Isa;
+
+    /// [`super::scatter_upper`] for `dp` of 4, 8 (AVX2 or AVX-512) or 12 (AVX-512).
+    ///
+    /// # Safety
+    /// The CPU has `isa`'s features.
+    pub(super) unsafe fn scatter(
+        isa: Isa,
+        d: usize,
+        dp: usize,
+        x: &[f64],
+        mu: &[f64],
+        r: &[f64],
+        acc: &mut [f64],
+    ) {
+        // SAFETY (each call): the caller's promise, and the shapes are checked inside.
+        unsafe {
+            match (isa, dp) {
+                (Isa::Avx512, 12) => avx512::<3, 6>(d, x, mu, r, acc),
+                (Isa::Avx512, 8) => avx512::<2, 3>(d, x, mu, r, acc),
+                (Isa::Avx512, 4) => avx512::<1, 1>(d, x, mu, r, acc),
+                (Isa::Avx2, 8) => avx2::<2, 3>(d, x, mu, r, acc),
+                (Isa::Avx2, 4) => avx2::<1, 1>(d, x, mu, r, acc),
+                _ => unreachable!("the caller picks a supported set and width"),
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f,avx512vl")]
+    unsafe fn avx512<const G: usize, const T: usize>(
+        d: usize,
+        x: &[f64],
+        mu: &[f64],
+        r: &[f64],
+        acc: &mut [f64],
+    ) {
+        // SAFETY: AVX-512 VL has every AVX2 instruction, with 32 registers.
+        unsafe { tiles::<G, T>(d, x, mu, r, acc) }
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn avx2<const G: usize, const T: usize>(
+        d: usize,
+        x: &[f64],
+        mu: &[f64],
+        r: &[f64],
+        acc: &mut [f64],
+    ) {
+        // SAFETY: compiled for AVX2, which the caller's CPU has.
+        unsafe { tiles::<G, T>(d, x, mu, r, acc) }
+    }
+
+    /// `G` groups of [`H`] columns; `T = G (G + 1) / 2` tiles of `H` rows by a group, on
+    /// and above the diagonal, in order (row group `gi`, column group `gj >= gi`). Each
+    /// entry is the sum over the rows in order of `(r_j (x_a - mu_a)) (x_b - mu_b)`, a
+    /// multiply then an add, as in [`super::scatter_tiles`].
+    #[inline(always)]
+    unsafe fn tiles<const G: usize, const T: usize>(
+        d: usize,
+        x: &[f64],
+        mu: &[f64],
+        r: &[f64],
+        acc: &mut [f64],
+    ) {
+        let dp = G * H;
+        assert!(H == 4 && T == G * (G + 1) / 2 && d <= dp);
+        assert!(x.len() == r.len() * dp && mu.len() == dp && acc.len() == d * d);
+        // SAFETY: the loads read `dp` values of `mu` and of each row of `x`, and the
+        // stores write the local arrays, in bounds by the asserts above.
+        unsafe {
+            let m: [__m256d; G] = std::array::from_fn(|g| _mm256_loadu_pd(mu.as_ptr().add(g * H)));
+            let mut t = [[_mm256_setzero_pd(); H]; T];
+            for (xj, &rj) in x.chunks_exact(dp).zip(r) {
+                let rv = _mm256_set1_pd(rj);
+                let mut v = [_mm256_setzero_pd(); G];
+                // The weighted row through memory, read back one value per broadcast.
+                let mut s = [[0.0f64; H]; G];
+                for g in 0..G {
+                    v[g] = _mm256_sub_pd(_mm256_loadu_pd(xj.as_ptr().add(g * H)), m[g]);
+                    _mm256_storeu_pd(s[g].as_mut_ptr(), _mm256_mul_pd(rv, v[g]));
+                }
+                let mut tile = 0;
+                for gi in 0..G {
+                    for gj in gi..G {
+                        for i in 0..H {
+                            let sa = _mm256_set1_pd(s[gi][i]);
+                            t[tile][i] = _mm256_add_pd(t[tile][i], _mm256_mul_pd(sa, v[gj]));
+                        }
+                        tile += 1;
+                    }
+                }
+            }
+            let mut tile = 0;
+            for gi in 0..G {
+                for gj in gi..G {
+                    for i in 0..H {
+                        let a = gi * H + i;
+                        let mut row = [0.0f64; H];
+                        _mm256_storeu_pd(row.as_mut_ptr(), t[tile][i]);
+                        for (l, &tl) in row.iter().enumerate() {
+                            let b = gj * H + l;
+                            if a < d && b >= a && b < d {
+                                acc[a * d + b] += tl;
+                            }
+                        }
+                    }
+                    tile += 1;
+                }
+            }
+        }
     }
 }
 
@@ -571,14 +713,15 @@ fn scatter_tile<const R: usize, const W: usize>(
 }
 
 crate::simd::multiversion! {
-    /// EM's E-step over the rows of `x` (row-major): the responsibilities into `resp`
-    /// (row-major `n x k`), with each row's weighted responsibilities added to `mass` (`k`)
-    /// and to `sums` (`k x d`, the weighted sums of the rows) for the M-step; returns the
+    /// EM's E-step over the rows of `x` (row-major, `dp` apart, padded with zeros as for
+    /// [`scatter_upper`]): the responsibilities into `resp` (row-major `n x k`), with each
+    /// row's weighted responsibilities added to `mass` (`k`) and to `sums` (`k x d`, the
+    /// weighted sums of the rows) for the M-step; returns the
     /// sum over the rows of `w_j log p(x_j)`. Lanes of rows as in the density kernel, the
     /// masses and sums added row by row in order and the log-likelihood per lane, summed
     /// over the lanes in order at the end: the bits are the same on every instruction
     /// set. Needs [`lanes_fit`].
-    pub(crate) fn e_step_rows(comps: &[Prepared], log_w: &[f64], x: &[f64], w: Option<&[f64]>, resp: &mut [f64], mass: &mut [f64], sums: &mut [f64]) -> f64 = e_step_rows_kernel;
+    pub(crate) fn e_step_rows(comps: &[Prepared], log_w: &[f64], x: &[f64], dp: usize, w: Option<&[f64]>, resp: &mut [f64], mass: &mut [f64], sums: &mut [f64]) -> f64 = e_step_rows_kernel;
 }
 
 #[inline(always)]
@@ -586,6 +729,7 @@ fn e_step_rows_kernel(
     comps: &[Prepared],
     log_w: &[f64],
     x: &[f64],
+    dp: usize,
     w: Option<&[f64]>,
     resp: &mut [f64],
     mass: &mut [f64],
@@ -595,13 +739,15 @@ fn e_step_rows_kernel(
     let k = comps.len();
     let d = comps.first().map_or(0, |c| c.mean.len());
     let n = resp.len() / k.max(1);
-    debug_assert!(lanes_fit(d, k) && x.len() == n * d && sums.len() == k * d);
+    debug_assert!(lanes_fit(d, k) && x.len() == n * dp && sums.len() == k * d);
+    debug_assert!(dp % SCATTER_PAD == 0 && dp >= d && dp <= LANE_MAX);
     let mut z0 = [[0.0f64; L]; LANE_MAX];
     let mut lp = [[0.0f64; L]; LANE_MAX];
+    let mut db = [[0.0f64; L]; LANE_MAX];
     let mut ll = [0.0f64; L];
     for start in (0..n).step_by(L) {
-        load_lanes(x, d, n, start, None, &mut z0);
-        lanes_component_log_pdfs(comps, log_w, d, &z0, &mut lp);
+        load_lanes(x, d, dp, n, start, None, &mut z0);
+        lanes_component_log_pdfs(comps, log_w, d, &z0, &mut lp, &mut db);
         let mut wl = [0.0f64; L];
         for l in 0..(n - start).min(L) {
             wl[l] = w.map_or(1.0, |w| w[start + l]);
@@ -634,20 +780,58 @@ fn e_step_rows_kernel(
                 resp[(start + l) * k + c] = rc[l];
             }
         }
-        // The M-step's sums row by row (each sum over the rows in order; a loop over the
-        // columns, which vectorises without gathers).
-        for l in 0..(n - start).min(L) {
-            let row = &x[(start + l) * d..(start + l + 1) * d];
-            for (c, sc) in sums.chunks_exact_mut(d).enumerate() {
-                let r = lp[c][l] * wl[l];
-                mass[c] += r;
-                for (s, &v) in sc.iter_mut().zip(row) {
-                    *s += r * v;
-                }
-            }
+        let m = (n - start).min(L);
+        let rows = &x[start * dp..(start + m) * dp];
+        match dp / SCATTER_PAD {
+            1 => block_sums::<1>(d, rows, &lp, &wl, mass, sums),
+            2 => block_sums::<2>(d, rows, &lp, &wl, mass, sums),
+            3 => block_sums::<3>(d, rows, &lp, &wl, mass, sums),
+            4 => block_sums::<4>(d, rows, &lp, &wl, mass, sums),
+            5 => block_sums::<5>(d, rows, &lp, &wl, mass, sums),
+            6 => block_sums::<6>(d, rows, &lp, &wl, mass, sums),
+            7 => block_sums::<7>(d, rows, &lp, &wl, mass, sums),
+            _ => block_sums::<8>(d, rows, &lp, &wl, mass, sums),
         }
     }
     ll.iter().sum()
+}
+
+/// The M-step's masses and sums for a block of at most a lane of `rows` (`G` groups of
+/// [`SCATTER_PAD`] columns each) whose weighted responsibilities are `lp[c][l] * wl[l]`:
+/// per component, each sum over the rows in order, vectorised over the columns and held
+/// in registers over the block rather than added in memory row after row.
+#[inline(always)]
+fn block_sums<const G: usize>(
+    d: usize,
+    rows: &[f64],
+    lp: &[[f64; crate::simd::LANES]; LANE_MAX],
+    wl: &[f64; crate::simd::LANES],
+    mass: &mut [f64],
+    sums: &mut [f64],
+) {
+    const H: usize = SCATTER_PAD;
+    let dp = G * H;
+    debug_assert!(d <= dp && rows.len() % dp == 0 && rows.len() <= crate::simd::LANES * dp);
+    for (c, (mc, sc)) in mass.iter_mut().zip(sums.chunks_exact_mut(d)).enumerate() {
+        let mut a = [[0.0f64; H]; G];
+        for (i, &s) in sc.iter().enumerate() {
+            a[i / H][i % H] = s;
+        }
+        let mut mass_c = *mc;
+        for (l, row) in rows.chunks_exact(dp).enumerate() {
+            let r = lp[c][l] * wl[l];
+            mass_c += r;
+            for g in 0..G {
+                for q in 0..H {
+                    a[g][q] += r * row[g * H + q];
+                }
+            }
+        }
+        *mc = mass_c;
+        for (i, s) in sc.iter_mut().enumerate() {
+            *s = a[i / H][i % H];
+        }
+    }
 }
 
 /// `exp(t)` for `t <= 0`, lane by lane, without a library call, so that it vectorises:
@@ -729,7 +913,7 @@ fn nearest_centre_rows_kernel(
     }
     let mut z0 = [[0.0f64; L]; LANE_MAX];
     for start in (0..n).step_by(L) {
-        load_lanes(x, d, n, start, None, &mut z0);
+        load_lanes(x, d, d, n, start, None, &mut z0);
         let mut best = [f64::INFINITY; L];
         let mut which = [0usize; L];
         for (c, centre) in centres.chunks_exact(d).enumerate() {
