@@ -47,6 +47,10 @@ use crate::rng;
 /// Rows per parallel work item. Fixed, so that sums are formed in the same order on any
 /// number of threads.
 const CHUNK: usize = 256;
+const _: () = assert!(
+    CHUNK % crate::simd::LANES == 0,
+    "a chunk is whole blocks of lanes"
+);
 
 /// Below this many rows, batch evaluation stays on the calling thread.
 const PAR_MIN_ROWS: usize = 4096;
@@ -296,25 +300,26 @@ impl GmmConfig {
             Init::Responsibilities(_) => 1,
             Init::KMeans | Init::KMeansPlusPlus => self.n_init,
         };
+        let xp = PaddedRows::new(x);
         for restart in 0..restarts {
             let resp = match &self.init {
                 Init::Responsibilities(r) => responsibilities_from(r, n, k)?,
                 Init::KMeans | Init::KMeansPlusPlus => {
                     let mut rng = rng::stream(self.seed, rng::domain::GMM_INIT, restart as u64, 0);
-                    let centres = kmeans_pp(x, sw.as_deref(), k, &mut rng);
+                    let centres = kmeans_pp(x, &xp, sw.as_deref(), k, &mut rng);
                     let mut centres: Vec<Vec<f64>> =
                         centres.iter().map(|&i| x.row(i).to_vec()).collect();
                     if matches!(self.init, Init::KMeans) {
-                        lloyd(x, sw.as_deref(), &mut centres, 100);
+                        lloyd(x, &xp, sw.as_deref(), &mut centres, 100);
                     }
                     let mut resp = vec![0.0; n * k];
-                    for (i, c) in assign(x, &centres).into_iter().enumerate() {
+                    for (i, c) in assign(x, &xp, &centres).into_iter().enumerate() {
                         resp[i * k + c] = 1.0;
                     }
                     resp
                 }
             };
-            let fitted = self.run_em(x, sw.as_deref(), resp)?;
+            let fitted = self.run_em(x, &xp, sw.as_deref(), resp)?;
             let better = best
                 .as_ref()
                 .is_none_or(|b| fitted.fit.lower_bound > b.fit.lower_bound);
@@ -328,12 +333,12 @@ impl GmmConfig {
     fn run_em(
         &self,
         x: &Rows<'_>,
+        xp: &PaddedRows,
         sw: Option<&[f64]>,
         mut resp: Vec<f64>,
     ) -> Result<GaussianMixture> {
         let mut reseeded = 0;
-        let xp = PaddedRows::new(x);
-        let mut params = m_step(x, &xp, sw, &resp, self.n_components, self.reg_covar);
+        let mut params = m_step(x, xp, sw, &resp, self.n_components, self.reg_covar);
         let mut prepared = prepare_or_reseed(x, &mut params, self.reg_covar, &mut reseeded)?;
         let mut lower_bound = f64::NEG_INFINITY;
         let mut lower_bounds = Vec::new();
@@ -343,9 +348,9 @@ impl GmmConfig {
             n_iter = it;
             let prev = lower_bound;
             let mom;
-            (lower_bound, mom) = e_step(x, &xp, sw, &params.log_weights(), &prepared, &mut resp);
+            (lower_bound, mom) = e_step(x, xp, sw, &params.log_weights(), &prepared, &mut resp);
             lower_bounds.push(lower_bound);
-            params = m_step_with(x, &xp, sw, &resp, mom, self.reg_covar);
+            params = m_step_with(x, xp, sw, &resp, mom, self.reg_covar);
             prepared = prepare_or_reseed(x, &mut params, self.reg_covar, &mut reseeded)?;
             if (lower_bound - prev).abs() < self.tol {
                 converged = true;
@@ -437,7 +442,13 @@ fn responsibilities_from(r: &DMatrix<f64>, n: usize, k: usize) -> Result<Vec<f64
 }
 
 /// Greedy k-means++ seeding: the indices of `k` samples.
-fn kmeans_pp(x: &Rows<'_>, sw: Option<&[f64]>, k: usize, rng: &mut rng::StreamRng) -> Vec<usize> {
+fn kmeans_pp(
+    x: &Rows<'_>,
+    xp: &PaddedRows,
+    sw: Option<&[f64]>,
+    k: usize,
+    rng: &mut rng::StreamRng,
+) -> Vec<usize> {
     let n = x.n_rows();
     // The potential of each sample: its weight times its squared distance to the nearest
     // centre (the weight alone for the first pick).
@@ -452,7 +463,7 @@ fn kmeans_pp(x: &Rows<'_>, sw: Option<&[f64]>, k: usize, rng: &mut rng::StreamRn
     let first_p = weighted(None);
     let first = pick_proportional(&first_p, first_p.iter().sum(), rng);
     let mut centres = vec![first];
-    let mut closest = nearest_centres(x, x.row(first)).1;
+    let mut closest = nearest_centres(x, xp, x.row(first)).1;
     let trials = 2 + (k as f64).ln() as usize;
     while centres.len() < k {
         let p = weighted(Some(&closest));
@@ -460,7 +471,7 @@ fn kmeans_pp(x: &Rows<'_>, sw: Option<&[f64]>, k: usize, rng: &mut rng::StreamRn
         let mut best: Option<(f64, usize, Vec<f64>)> = None;
         for _ in 0..trials {
             let cand = pick_proportional(&p, pot, rng);
-            let mut new = nearest_centres(x, x.row(cand)).1;
+            let mut new = nearest_centres(x, xp, x.row(cand)).1;
             new.iter_mut()
                 .zip(&closest)
                 .for_each(|(v, &c)| *v = c.min(*v));
@@ -499,18 +510,25 @@ fn dist2(a: &[f64], b: &[f64]) -> f64 {
 
 /// The nearest of `centres` (row-major `k x d`) to every sample, ties to the lowest
 /// index, and the squared distance to it.
-fn nearest_centres(x: &Rows<'_>, centres: &[f64]) -> (Vec<usize>, Vec<f64>) {
+fn nearest_centres(x: &Rows<'_>, xp: &PaddedRows, centres: &[f64]) -> (Vec<usize>, Vec<f64>) {
     let (n, d) = (x.n_rows(), x.n_cols());
     let mut which = vec![0; n];
     let mut dist = vec![0.0; n];
-    if d <= crate::linalg::LANE_MAX {
+    if let Some(lanes) = &xp.lanes {
         let isa = crate::simd::Isa::active();
         which
             .par_chunks_mut(CHUNK)
             .zip(dist.par_chunks_mut(CHUNK))
             .enumerate()
             .for_each(|(ch, (w, dd))| {
-                crate::linalg::nearest_centre_rows(isa, centres, d, chunk_rows(x, ch), w, dd);
+                crate::linalg::nearest_centre_rows(
+                    isa,
+                    centres,
+                    d,
+                    lanes.chunk_of(ch, CHUNK),
+                    w,
+                    dd,
+                );
             });
         return (which, dist);
     }
@@ -534,15 +552,21 @@ fn nearest_centres(x: &Rows<'_>, centres: &[f64]) -> (Vec<usize>, Vec<f64>) {
 }
 
 /// The nearest centre of every sample (ties to the lowest index).
-fn assign(x: &Rows<'_>, centres: &[Vec<f64>]) -> Vec<usize> {
-    nearest_centres(x, &centres.concat()).0
+fn assign(x: &Rows<'_>, xp: &PaddedRows, centres: &[Vec<f64>]) -> Vec<usize> {
+    nearest_centres(x, xp, &centres.concat()).0
 }
 
 /// Lloyd's iterations from `centres` until no assignment changes or `max_iter`; a centre
 /// left without samples stays where it was.
-fn lloyd(x: &Rows<'_>, sw: Option<&[f64]>, centres: &mut [Vec<f64>], max_iter: usize) {
+fn lloyd(
+    x: &Rows<'_>,
+    xp: &PaddedRows,
+    sw: Option<&[f64]>,
+    centres: &mut [Vec<f64>],
+    max_iter: usize,
+) {
     let (k, d) = (centres.len(), x.n_cols());
-    let mut labels = assign(x, centres);
+    let mut labels = assign(x, xp, centres);
     for _ in 0..max_iter {
         let mut sum = vec![0.0; k * d];
         let mut mass = vec![0.0; k];
@@ -560,7 +584,7 @@ fn lloyd(x: &Rows<'_>, sw: Option<&[f64]>, centres: &mut [Vec<f64>], max_iter: u
                 }
             }
         }
-        let new = assign(x, centres);
+        let new = assign(x, xp, centres);
         if new == labels {
             break;
         }
@@ -645,11 +669,14 @@ fn m_step(
     m_step_with(x, xp, sw, resp, moments(x, sw, resp, k), reg)
 }
 
-/// The samples with each row padded with zeros to a multiple of
-/// [`crate::linalg::SCATTER_PAD`], for the covariance kernel (made once per fit).
+/// The samples in the layouts the kernels read, made once per fit: each row padded with
+/// zeros to a multiple of [`crate::linalg::SCATTER_PAD`] (the covariance scatter and the
+/// M-step's sums), and in lanes (the E-step's densities and the k-means distances) when
+/// the dimension fits the lane kernels.
 struct PaddedRows {
     data: Vec<f64>,
     dp: usize,
+    lanes: Option<crate::linalg::Lanes>,
 }
 
 impl PaddedRows {
@@ -660,7 +687,9 @@ impl PaddedRows {
         for (p, row) in data.chunks_exact_mut(dp).zip(x.as_slice().chunks_exact(d)) {
             p[..d].copy_from_slice(row);
         }
-        Self { data, dp }
+        let lanes =
+            (d <= crate::linalg::LANE_MAX).then(|| crate::linalg::Lanes::new(x.as_slice(), d));
+        Self { data, dp, lanes }
     }
 
     /// The rows of chunk `ch`.
@@ -792,7 +821,7 @@ fn e_step(
         Some(s) => s.iter().sum(),
         None => x.n_rows() as f64,
     };
-    if crate::linalg::lanes_fit(d, k) {
+    if let (true, Some(lanes)) = (crate::linalg::lanes_fit(d, k), &xp.lanes) {
         let isa = crate::simd::Isa::active();
         let partial: Vec<(f64, Moments)> = resp
             .par_chunks_mut(CHUNK * k)
@@ -805,6 +834,7 @@ fn e_step(
                     isa,
                     comps,
                     log_w,
+                    lanes.chunk_of(ch, CHUNK),
                     xs,
                     xp.dp,
                     w,
@@ -1651,6 +1681,8 @@ mod tests {
                 for (p, row) in xp.chunks_exact_mut(dp).zip(x.chunks_exact(d)) {
                     p[..d].copy_from_slice(row);
                 }
+                let lanes = crate::linalg::Lanes::new(&x, d);
+                let lanes = lanes.chunk_of(0, n.next_multiple_of(crate::simd::LANES));
                 let run_e = |isa| {
                     let (mut resp, mut mass, mut sums) =
                         (vec![0.0; n * k], vec![0.0; k], vec![0.0; k * d]);
@@ -1658,6 +1690,7 @@ mod tests {
                         isa,
                         &g.comps,
                         &g.log_weights,
+                        lanes,
                         &xp,
                         dp,
                         Some(&w),
@@ -1682,7 +1715,9 @@ mod tests {
                     .collect();
                 let run_c = |isa| {
                     let (mut which, mut dist) = (vec![0; n], vec![0.0; n]);
-                    crate::linalg::nearest_centre_rows(isa, &centres, d, &x, &mut which, &mut dist);
+                    crate::linalg::nearest_centre_rows(
+                        isa, &centres, d, lanes, &mut which, &mut dist,
+                    );
                     (which, bits(&dist))
                 };
                 let base = crate::simd::Isa::Baseline;

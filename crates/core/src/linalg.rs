@@ -254,6 +254,37 @@ impl MixtureView<'_> {
     }
 }
 
+/// Rows in blocks of [`LANES`](crate::simd::LANES), each block column by column, one row per
+/// lane (`[block * d + column][lane]`); past the last row the last row is repeated, as
+/// [`load_lanes`] does. Made once for data that the lane kernels read many times (EM's
+/// iterations), so that each pass skips the transposition.
+pub(crate) struct Lanes {
+    data: Vec<[f64; crate::simd::LANES]>,
+    d: usize,
+}
+
+impl Lanes {
+    /// The rows of `x` (row-major, `d` columns, `d <=` [`LANE_MAX`]) in lanes.
+    pub(crate) fn new(x: &[f64], d: usize) -> Self {
+        const L: usize = crate::simd::LANES;
+        assert!((1..=LANE_MAX).contains(&d) && x.len() % d == 0);
+        let n = x.len() / d;
+        let mut data = vec![[0.0; L]; n.div_ceil(L) * d];
+        let mut z0 = [[0.0f64; L]; LANE_MAX];
+        for (b, block) in data.chunks_exact_mut(d).enumerate() {
+            load_lanes(x, d, d, n, b * L, None, &mut z0);
+            block.copy_from_slice(&z0[..d]);
+        }
+        Self { data, d }
+    }
+
+    /// The blocks of the rows `chunk * rows..`, `rows` a multiple of the lanes.
+    pub(crate) fn chunk_of(&self, chunk: usize, rows: usize) -> &[[f64; crate::simd::LANES]] {
+        let w = rows / crate::simd::LANES * self.d;
+        &self.data[(chunk * w).min(self.data.len())..((chunk + 1) * w).min(self.data.len())]
+    }
+}
+
 /// Rows `start..start + L` of `x` (row-major, `n` rows of `d` values `stride` apart) into
 /// lanes, standardised if `standardize` is given; past the last row the last row is
 /// repeated.
@@ -293,10 +324,11 @@ fn lanes_component_log_pdfs(
     comps: &[Prepared],
     log_weights: &[f64],
     d: usize,
-    z0: &[[f64; crate::simd::LANES]; LANE_MAX],
+    z0: &[[f64; crate::simd::LANES]],
     lp: &mut [[f64; crate::simd::LANES]; LANE_MAX],
     db: &mut [[f64; crate::simd::LANES]; LANE_MAX],
 ) {
+    let z0 = &z0[..d];
     const L: usize = crate::simd::LANES;
     for (c, comp) in comps.iter().enumerate() {
         for b in 0..d {
@@ -714,20 +746,22 @@ fn scatter_tile<const R: usize, const W: usize>(
 
 crate::simd::multiversion! {
     /// EM's E-step over the rows of `x` (row-major, `dp` apart, padded with zeros as for
-    /// [`scatter_upper`]): the responsibilities into `resp` (row-major `n x k`), with each
+    /// [`scatter_upper`]; the same rows in [`Lanes`] in `lanes`): the responsibilities
+    /// into `resp` (row-major `n x k`), with each
     /// row's weighted responsibilities added to `mass` (`k`) and to `sums` (`k x d`, the
     /// weighted sums of the rows) for the M-step; returns the
     /// sum over the rows of `w_j log p(x_j)`. Lanes of rows as in the density kernel, the
     /// masses and sums added row by row in order and the log-likelihood per lane, summed
     /// over the lanes in order at the end: the bits are the same on every instruction
     /// set. Needs [`lanes_fit`].
-    pub(crate) fn e_step_rows(comps: &[Prepared], log_w: &[f64], x: &[f64], dp: usize, w: Option<&[f64]>, resp: &mut [f64], mass: &mut [f64], sums: &mut [f64]) -> f64 = e_step_rows_kernel;
+    pub(crate) fn e_step_rows(comps: &[Prepared], log_w: &[f64], lanes: &[[f64; crate::simd::LANES]], x: &[f64], dp: usize, w: Option<&[f64]>, resp: &mut [f64], mass: &mut [f64], sums: &mut [f64]) -> f64 = e_step_rows_kernel;
 }
 
 #[inline(always)]
 fn e_step_rows_kernel(
     comps: &[Prepared],
     log_w: &[f64],
+    lanes: &[[f64; crate::simd::LANES]],
     x: &[f64],
     dp: usize,
     w: Option<&[f64]>,
@@ -741,13 +775,12 @@ fn e_step_rows_kernel(
     let n = resp.len() / k.max(1);
     debug_assert!(lanes_fit(d, k) && x.len() == n * dp && sums.len() == k * d);
     debug_assert!(dp % SCATTER_PAD == 0 && dp >= d && dp <= LANE_MAX);
-    let mut z0 = [[0.0f64; L]; LANE_MAX];
+    assert_eq!(lanes.len(), n.div_ceil(L) * d, "the rows in lanes");
     let mut lp = [[0.0f64; L]; LANE_MAX];
     let mut db = [[0.0f64; L]; LANE_MAX];
     let mut ll = [0.0f64; L];
-    for start in (0..n).step_by(L) {
-        load_lanes(x, d, dp, n, start, None, &mut z0);
-        lanes_component_log_pdfs(comps, log_w, d, &z0, &mut lp, &mut db);
+    for (start, z0) in (0..n).step_by(L).zip(lanes.chunks_exact(d.max(1))) {
+        lanes_component_log_pdfs(comps, log_w, d, z0, &mut lp, &mut db);
         let mut wl = [0.0f64; L];
         for l in 0..(n - start).min(L) {
             wl[l] = w.map_or(1.0, |w| w[start + l]);
@@ -888,32 +921,31 @@ pub(crate) fn exp_nonpositive_lanes(t: &mut [f64; crate::simd::LANES]) {
 }
 
 crate::simd::multiversion! {
-    /// For each row of `x` (row-major, `d` columns) the index of the nearest of the
-    /// `centres` (row-major `k x d`) in squared Euclidean distance, ties to the lowest
-    /// index, into `out`; `dist` gets that distance. Each distance is the scalar sum
-    /// `sum_j (x_j - c_j)^2` in column order, one row per lane. Needs `d <= 32`.
-    pub(crate) fn nearest_centre_rows(centres: &[f64], d: usize, x: &[f64], out: &mut [usize], dist: &mut [f64]) = nearest_centre_rows_kernel;
+    /// For each of the `out.len()` rows in `lanes` ([`Lanes`], `d` columns) the index of
+    /// the nearest of the `centres` (row-major `k x d`) in squared Euclidean distance,
+    /// ties to the lowest index, into `out`; `dist` gets that distance. Each distance is
+    /// the scalar sum `sum_j (x_j - c_j)^2` in column order, one row per lane.
+    pub(crate) fn nearest_centre_rows(centres: &[f64], d: usize, lanes: &[[f64; crate::simd::LANES]], out: &mut [usize], dist: &mut [f64]) = nearest_centre_rows_kernel;
 }
 
 #[inline(always)]
 fn nearest_centre_rows_kernel(
     centres: &[f64],
     d: usize,
-    x: &[f64],
+    lanes: &[[f64; crate::simd::LANES]],
     out: &mut [usize],
     dist: &mut [f64],
 ) {
     const L: usize = crate::simd::LANES;
     let n = out.len();
-    debug_assert!(d <= LANE_MAX && x.len() == n * d && dist.len() == n);
+    debug_assert!(d <= LANE_MAX && dist.len() == n);
     if n == 0 || d == 0 {
         out.fill(0);
         dist.fill(0.0);
         return;
     }
-    let mut z0 = [[0.0f64; L]; LANE_MAX];
-    for start in (0..n).step_by(L) {
-        load_lanes(x, d, d, n, start, None, &mut z0);
+    assert_eq!(lanes.len(), n.div_ceil(L) * d, "the rows in lanes");
+    for (start, z0) in (0..n).step_by(L).zip(lanes.chunks_exact(d)) {
         let mut best = [f64::INFINITY; L];
         let mut which = [0usize; L];
         for (c, centre) in centres.chunks_exact(d).enumerate() {
