@@ -31,6 +31,13 @@ _PARAM_NAMES = (
 )
 
 
+def _query_rows(X) -> np.ndarray:
+    """``X`` for a query of a fitted model. Its finiteness is left to the native call, which
+    refuses a NaN or infinity in the same words as :func:`as_float_array` in a fraction of
+    numpy's pass (numpy's check was a tenth of scoring a large batch)."""
+    return as_float_array(X, "X", 2, finite=False)
+
+
 class GaussianMixture:
     """Full-covariance Gaussian mixture fitted by expectation-maximisation.
 
@@ -334,7 +341,7 @@ class GaussianMixture:
             ``log p(x_i)``.
         """
         native = self._fitted()
-        return native.score_samples(as_float_array(X, "X", 2))
+        return native.score_samples(_query_rows(X))
 
     def score(self, X, y=None) -> float:
         """Mean log-density of the samples.
@@ -348,7 +355,7 @@ class GaussianMixture:
         float
         """
         native = self._fitted()
-        return native.score(as_float_array(X, "X", 2))
+        return native.score(_query_rows(X))
 
     def predict_proba(self, X) -> np.ndarray:
         """Posterior probability of each component for each sample.
@@ -363,7 +370,7 @@ class GaussianMixture:
             Rows sum to one.
         """
         native = self._fitted()
-        return native.predict_proba(as_float_array(X, "X", 2))
+        return native.predict_proba(_query_rows(X))
 
     def predict(self, X) -> np.ndarray:
         """Most probable component of each sample.
@@ -377,7 +384,7 @@ class GaussianMixture:
         labels : ndarray of int64, shape (n_samples,)
         """
         native = self._fitted()
-        return native.predict(as_float_array(X, "X", 2))
+        return native.predict(_query_rows(X))
 
     def sample(self, n_samples: int = 1) -> Tuple[np.ndarray, np.ndarray]:
         """Draws samples from the fitted mixture.
@@ -416,7 +423,7 @@ class GaussianMixture:
             ``-2 sum_i log p(x_i) + n_parameters * ln(n_samples)``.
         """
         native = self._fitted()
-        return native.bic(as_float_array(X, "X", 2))
+        return native.bic(_query_rows(X))
 
     def aic(self, X) -> float:
         """Akaike information criterion on ``X`` (lower is better).
