@@ -34,7 +34,7 @@
 
 use nalgebra::{Isometry3, Point3};
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
-use parry3d::math::Pose;
+use parry3d::math::{Pose, Vector};
 use parry3d::query::{self, ClosestPoints};
 use parry3d::shape::SharedShape;
 use rand::Rng;
@@ -172,6 +172,40 @@ struct Element {
 /// Padding of the bounding spheres (m), far beyond parry's f32 tolerances.
 const SPHERE_PAD: f64 = 1e-4;
 
+/// A sphere around `shape` placed at `at` (centre, radius), padded well past f32 rounding:
+/// a body that does not reach into it cannot touch the shape in any parry query.
+pub(crate) fn padded_sphere(shape: &SharedShape, at: &Isometry3<f64>) -> (Point3<f64>, f64) {
+    let b = shape.compute_local_bounding_sphere();
+    (
+        at * convert::point3(b.center),
+        f64::from(b.radius) * (1.0 + 1e-5) + SPHERE_PAD,
+    )
+}
+
+/// The box of `shape` at `pose`: parry's, except a cylinder's in closed form (its extent
+/// along each world axis is `h |a_i| + r sqrt(1 - a_i^2)` for the direction `a` of its
+/// axis, widened by 1e-5 of itself and 10 um, far past parry's f32 rounding) rather than
+/// from six support-point searches. The box only filters pairs before the exact test, so a
+/// box a hair larger changes no answer.
+fn world_aabb(shape: &SharedShape, pose: &Pose) -> Aabb {
+    if let Some(c) = shape.as_cylinder() {
+        let a = pose.rotation * Vector::Y;
+        let extent = |ai: f32| {
+            (c.half_height * ai.abs() + c.radius * (1.0 - ai * ai).max(0.0).sqrt()) * (1.0 + 1e-5)
+                + 1e-5
+        };
+        let half = Vector::new(extent(a.x), extent(a.y), extent(a.z));
+        return Aabb::new(pose.translation - half, pose.translation + half);
+    }
+    shape.compute_aabb(pose)
+}
+
+/// Whether two [`padded_sphere`]s meet.
+pub(crate) fn spheres_meet(a: &(Point3<f64>, f64), b: &(Point3<f64>, f64)) -> bool {
+    let r = a.1 + b.1;
+    (a.0 - b.0).norm_squared() <= r * r
+}
+
 /// A robot's collision geometry as parry shapes, with the self-collision pairs to test (see
 /// the module doc). Immutable, `Send + Sync`.
 #[derive(Clone)]
@@ -215,7 +249,7 @@ impl Placed<'_> {
     }
 
     fn aabb(&self, e: usize) -> &Aabb {
-        self.aabbs[e].get_or_init(|| self.collider.elements[e].shape.compute_aabb(self.pose(e)))
+        self.aabbs[e].get_or_init(|| world_aabb(&self.collider.elements[e].shape, self.pose(e)))
     }
 
     /// Whether elements `a` and `b` may touch, by their spheres.
@@ -771,5 +805,80 @@ mod tests {
             assert!(touching > 50, "{touching} of {pairs} pairs touch");
             assert!(skipped * 2 > pairs, "{skipped} of {pairs} pairs skipped");
         }
+    }
+
+    /// A cylinder's box in closed form holds parry's support-point box, and is no more
+    /// than a hair larger; other shapes get parry's box.
+    #[test]
+    fn cylinder_boxes_hold_parrys() {
+        use nalgebra::{Translation3, UnitQuaternion};
+        let mut rng = skillplan_core::rng::stream(5, 0, 0, 0);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
+        for i in 0..5000 {
+            let shape = SharedShape::cylinder(u(0.001, 0.5) as f32, u(0.001, 0.3) as f32);
+            // Axis-aligned turns as well as random ones.
+            let rot = if i % 10 == 0 {
+                UnitQuaternion::from_euler_angles(
+                    std::f64::consts::FRAC_PI_2 * f64::from(i % 4),
+                    0.0,
+                    0.0,
+                )
+            } else {
+                UnitQuaternion::from_euler_angles(u(-3.2, 3.2), u(-3.2, 3.2), u(-3.2, 3.2))
+            };
+            let pose = convert::pose(&Isometry3::from_parts(
+                Translation3::new(u(-2.0, 2.0), u(-2.0, 2.0), u(-2.0, 2.0)),
+                rot,
+            ));
+            let (ours, parrys) = (world_aabb(&shape, &pose), shape.compute_aabb(&pose));
+            assert!(ours.contains(&parrys), "case {i}: {ours:?} vs {parrys:?}");
+            let grown = parrys.loosened(1e-4);
+            assert!(grown.contains(&ours), "case {i}: {ours:?} vs {parrys:?}");
+        }
+        let cube = SharedShape::cuboid(0.1, 0.2, 0.3);
+        let pose = convert::pose(&Isometry3::translation(0.1, 0.2, 0.3));
+        assert_eq!(world_aabb(&cube, &pose), cube.compute_aabb(&pose));
+    }
+
+    /// Shapes whose padded spheres are apart are never in contact for parry, touching or
+    /// not (the held object's filter).
+    #[test]
+    fn shapes_apart_by_their_spheres_have_no_contact() {
+        use nalgebra::{Translation3, UnitQuaternion};
+        let mut rng = skillplan_core::rng::stream(6, 0, 0, 0);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
+        let (mut apart, mut near) = (0, 0);
+        for i in 0..20_000 {
+            let shape = |k: usize, u: &mut dyn FnMut(f64, f64) -> f64| match k % 3 {
+                0 => SharedShape::cuboid(
+                    u(0.01, 0.1) as f32,
+                    u(0.01, 0.1) as f32,
+                    u(0.01, 0.1) as f32,
+                ),
+                1 => SharedShape::cylinder(u(0.01, 0.1) as f32, u(0.01, 0.1) as f32),
+                _ => SharedShape::ball(u(0.01, 0.1) as f32),
+            };
+            let (a, b) = (shape(i, &mut u), shape(i / 3, &mut u));
+            let at = |u: &mut dyn FnMut(f64, f64) -> f64| {
+                Isometry3::from_parts(
+                    Translation3::new(u(-0.2, 0.2), u(-0.2, 0.2), u(-0.2, 0.2)),
+                    UnitQuaternion::from_euler_angles(u(-3.2, 3.2), u(-3.2, 3.2), u(-3.2, 3.2)),
+                )
+            };
+            let (pa, pb) = (at(&mut u), at(&mut u));
+            let contact = query::contact(&convert::pose(&pa), &*a, &convert::pose(&pb), &*b, 0.0)
+                .unwrap()
+                .is_some();
+            if spheres_meet(&padded_sphere(&a, &pa), &padded_sphere(&b, &pb)) {
+                near += usize::from(contact);
+            } else {
+                assert!(!contact, "case {i}");
+                apart += 1;
+            }
+        }
+        assert!(
+            apart > 1000 && near > 1000,
+            "{apart} apart, {near} in contact"
+        );
     }
 }

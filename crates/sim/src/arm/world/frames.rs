@@ -24,7 +24,14 @@ fn rot_from_columns(x: Vector3<f64>, y: Vector3<f64>, z: Vector3<f64>) -> UnitQu
 }
 
 fn closeness(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
-    (a.inverse() * b).to_rotation_matrix().matrix().trace()
+    // The trace of `(a^-1 b)`'s rotation matrix: its diagonal as nalgebra's
+    // `to_rotation_matrix` forms it, summed as `trace` sums it (the same bits), without the
+    // six entries off the diagonal.
+    let q = (a.inverse() * b).into_inner();
+    let (i, j, k, w) = (q.i, q.j, q.k, q.w);
+    let (ww, ii, jj, kk) = (w * w, i * i, j * j, k * k);
+    let diagonal = [ww + ii - jj - kk, ww - ii + jj - kk, ww - ii - jj + kk];
+    diagonal.iter().fold(0.0, |t, d| t + d)
 }
 
 impl ObjectFrames {
@@ -114,15 +121,22 @@ impl ObjectFrames {
         ee: &Isometry3<f64>,
         gripper: &[UnitQuaternion<f64>],
     ) -> (f64, Isometry3<f64>, Isometry3<f64>) {
-        let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
+        // Scored by the rotation alone (the rotation of `ee * g`, bit for bit); the winner's
+        // whole pose formed once.
+        let f_inv = f.rotation.inverse();
+        let mut best: Option<(f64, &UnitQuaternion<f64>)> = None;
         for g in gripper {
-            let e = ee * Isometry3::from_parts(Default::default(), *g);
-            let score = closeness(&self.grasp.rotation, &(f.rotation.inverse() * e.rotation));
-            if best.as_ref().is_none_or(|(b, _, _)| score > *b + 1e-12) {
-                best = Some((score, *f, e));
+            let score = closeness(&self.grasp.rotation, &(f_inv * (ee.rotation * g)));
+            if best.is_none_or(|(b, _)| score > b + 1e-12) {
+                best = Some((score, g));
             }
         }
-        best.expect("the gripper group has the identity")
+        let (score, g) = best.expect("the gripper group has the identity");
+        (
+            score,
+            *f,
+            ee * Isometry3::from_parts(Default::default(), *g),
+        )
     }
 
     /// `dx, dy, dz, dist, qx, qy, qz, qw` of `ee` in the object's canonical frame, the
@@ -202,4 +216,32 @@ fn faces_toward(object: &Isometry3<f64>, ee: &Isometry3<f64>) -> Vec<Isometry3<f
     xs.iter()
         .map(|x| Isometry3::from_parts(object.translation, rot_from_columns(*x, up.cross(x), up)))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn closeness_is_the_rotation_matrix_trace_bit_for_bit() {
+        let mut rng = skillplan_core::rng::stream(7, 0, 0, 0);
+        let mut quat = || {
+            let v: [f64; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]))
+        };
+        let mut cases: Vec<(UnitQuaternion<f64>, UnitQuaternion<f64>)> =
+            (0..20_000).map(|_| (quat(), quat())).collect();
+        // Exact symmetries too: a quarter turn, a half turn, the identity.
+        let z = nalgebra::Vector3::z_axis();
+        for a in [0.0, std::f64::consts::FRAC_PI_2, std::f64::consts::PI] {
+            let r = UnitQuaternion::from_axis_angle(&z, a);
+            cases.push((r, UnitQuaternion::identity()));
+            cases.push((r, r));
+        }
+        for (a, b) in cases {
+            let want = (a.inverse() * b).to_rotation_matrix().matrix().trace();
+            assert_eq!(closeness(&a, &b).to_bits(), want.to_bits(), "{a:?} {b:?}");
+        }
+    }
 }

@@ -17,7 +17,7 @@
 //! object, beyond how deep it starts), `effects` (the skill's declared effects do not hold at its end; with
 //! [`PlanConfig::effects`]).
 
-use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d::query;
 use parry3d::shape::SharedShape;
 use skillplan_core::cem::{Problem, Rejection, Surrogate};
@@ -28,7 +28,7 @@ use super::config::{HELD_PENETRATION, PlanConfig, SearchStart};
 use super::{
     LearnedStarts, Replica, ReplicaState, SkillModelSpec, StartDistribution, TaskModel, View,
 };
-use crate::arm::collision::{RobotCollider, StaticScene};
+use crate::arm::collision::{RobotCollider, StaticScene, padded_sphere, spheres_meet};
 use crate::arm::convert;
 use crate::arm::execute::Gripper;
 use crate::arm::kinematics::{IkConfig, IkSolver, fk_unchecked, ik};
@@ -145,6 +145,11 @@ pub struct SpecProblem<'a> {
     scene: StaticScene,
     held_obstacles: Vec<(SharedShape, Isometry3<f64>)>,
     held_shapes: Vec<(SharedShape, Isometry3<f64>)>,
+    /// A [`padded_sphere`] of each of `held_obstacles` (world frame) and of `held_shapes`
+    /// (the object's frame): a pair whose spheres are apart is not in contact, and is not
+    /// asked of parry (most of the held object's pairs, most of the time).
+    held_obstacle_spheres: Vec<(Point3<f64>, f64)>,
+    held_shape_spheres: Vec<(Point3<f64>, f64)>,
     /// Deepest penetration of the held object allowed: [`HELD_PENETRATION`] beyond where it
     /// starts (the physics may hand over an object pressed a little into the table).
     held_allowance: f64,
@@ -217,6 +222,9 @@ impl<'a> SpecProblem<'a> {
                 broad_surrogate(skill.spec.waypoints, position, angle, skill.spec.timing)?
             }
         };
+        let spheres = |parts: &[(SharedShape, Isometry3<f64>)]| -> Vec<(Point3<f64>, f64)> {
+            parts.iter().map(|(s, at)| padded_sphere(s, at)).collect()
+        };
         let mut problem = SpecProblem {
             model,
             collider,
@@ -226,6 +234,8 @@ impl<'a> SpecProblem<'a> {
             start,
             start_pose,
             scene,
+            held_obstacle_spheres: spheres(&held_obstacles),
+            held_shape_spheres: spheres(&held_shapes),
             held_obstacles,
             held_shapes,
             held_allowance: HELD_PENETRATION,
@@ -260,10 +270,17 @@ impl<'a> SpecProblem<'a> {
     }
 
     fn held_collides(&self, object: &Isometry3<f64>) -> bool {
-        self.held_shapes.iter().any(|(s, local)| {
-            let p = convert::pose(&(object * local));
-            self.held_obstacles.iter().any(|(o, op)| {
-                query::contact(&p, &**s, &convert::pose(op), &**o, 0.0).is_ok_and(|c| {
+        let shapes = self.held_shapes.iter().zip(&self.held_shape_spheres);
+        shapes.into_iter().any(|((s, local), (c, r))| {
+            let sphere = (object * c, *r);
+            let mut p = None;
+            let obstacles = self.held_obstacles.iter().zip(&self.held_obstacle_spheres);
+            obstacles.into_iter().any(|((o, op), bound)| {
+                if !spheres_meet(&sphere, bound) {
+                    return false;
+                }
+                let p = p.get_or_insert_with(|| convert::pose(&(object * local)));
+                query::contact(p, &**s, &convert::pose(op), &**o, 0.0).is_ok_and(|c| {
                     c.is_some_and(|c| -convert::real64(c.dist) > self.held_allowance)
                 })
             })

@@ -173,6 +173,13 @@ pub fn mate_within(
     distance: f64,
     angle: f64,
 ) -> bool {
+    // The frames' distance is the relative translation's length; with a margin far past
+    // the rounding of either way of computing it, a pair clearly apart is answered without
+    // the relative pose (most pairs, most steps).
+    let gap = (m.translation.vector - f.translation.vector).norm();
+    if gap > distance * (1.0 + 1e-9) + 1e-12 {
+        return false;
+    }
     let rel = f.inverse() * m;
     if rel.translation.vector.norm() > distance {
         return false;
@@ -291,4 +298,82 @@ pub(super) fn eval(model: &TaskModel, i: usize, v: &View<'_>, cache: &mut [Optio
     };
     cache[i] = Some(value);
     value
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+    use rand::Rng;
+
+    /// [`mate_within`] without its early answer for frames far apart.
+    fn mate_within_plain(
+        m: &Isometry3<f64>,
+        f: &Isometry3<f64>,
+        twist: u32,
+        distance: f64,
+        angle: f64,
+    ) -> bool {
+        let rel = f.inverse() * m;
+        if rel.translation.vector.norm() > distance {
+            return false;
+        }
+        let zm = rel.rotation * Vector3::z();
+        if zm.angle(&-Vector3::z()) > angle {
+            return false;
+        }
+        let xm = rel.rotation * Vector3::x();
+        let t = xm.y.atan2(xm.x);
+        let step = 2.0 * std::f64::consts::PI / twist as f64;
+        let k = (t / step).round();
+        (t - k * step).abs() <= angle
+    }
+
+    #[test]
+    fn mate_within_answers_as_the_relative_pose_does_at_every_distance() {
+        // Female frames anywhere, male frames at distances around the limit (many within a
+        // few ulp of it), turned so that some lock and some do not.
+        let mut rng = skillplan_core::rng::stream(3, 0, 0, 0);
+        let limit = 0.01;
+        let mut locked = [0usize; 2];
+        for i in 0..100_000 {
+            let f = Isometry3::from_parts(
+                Translation3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(0.0..1.0),
+                ),
+                UnitQuaternion::from_euler_angles(
+                    rng.random_range(-3.0..3.0),
+                    rng.random_range(-3.0..3.0),
+                    rng.random_range(-3.0..3.0),
+                ),
+            );
+            let dir = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+            .normalize();
+            let r = match i % 3 {
+                0 => limit * (1.0 + rng.random_range(-1e-12..1e-12)),
+                1 => rng.random_range(0.0..2.0 * limit),
+                _ => rng.random_range(0.0..1.0),
+            };
+            let quarter = f64::from(rng.random_range(0..4u8)) * std::f64::consts::FRAC_PI_2;
+            let flip = UnitQuaternion::from_euler_angles(
+                std::f64::consts::PI + rng.random_range(-0.04..0.04),
+                rng.random_range(-0.04..0.04),
+                quarter + rng.random_range(-0.08..0.08),
+            );
+            let m = Isometry3::from_parts(
+                Translation3::from(f.translation.vector + dir * r),
+                f.rotation * flip,
+            );
+            let want = mate_within_plain(&m, &f, 4, limit, 0.05);
+            assert_eq!(mate_within(&m, &f, 4, limit, 0.05), want, "case {i}");
+            locked[usize::from(want)] += 1;
+        }
+        assert!(locked[0] > 1000 && locked[1] > 1000, "{locked:?}");
+    }
 }
