@@ -349,6 +349,38 @@ fn ik_solver_answers_as_ik_along_paths_and_after_failures() {
                     }
                     _ => panic!("{} call {i}: ik {expected:?}, solver {got:?}", robot.name()),
                 }
+                // The FK from the last solve's joint transforms is the FK, bit for bit: at
+                // the solution (or the start, after a failure), with the jaw moved, and
+                // with a chain joint moved.
+                let mut at = got.as_ref().map_or(q.clone(), |g| g.q.clone());
+                for change in 0..3 {
+                    if change == 1 {
+                        if let Some(k) = chain.iter().position(|m| !m) {
+                            at[k] += 0.01;
+                        }
+                    } else if change == 2 {
+                        let k = chain.iter().position(|&m| m).unwrap();
+                        at[k] += 1e-9;
+                    }
+                    let (mut want, mut fast) = (
+                        vec![Isometry3::identity(); robot.num_links()],
+                        vec![Isometry3::identity(); robot.num_links()],
+                    );
+                    fk(&robot, &at, &mut want).unwrap();
+                    solver.fk_from_last(&at, &mut fast);
+                    for (w, f) in want.iter().zip(&fast) {
+                        let bits = |p: &Isometry3<f64>| {
+                            let (t, r) = (p.translation.vector, p.rotation.coords);
+                            [t.x, t.y, t.z, r.x, r.y, r.z, r.w].map(f64::to_bits)
+                        };
+                        assert_eq!(
+                            bits(w),
+                            bits(f),
+                            "{} call {i}, change {change}",
+                            robot.name()
+                        );
+                    }
+                }
                 same += 1;
             }
             assert_eq!(same, 60);

@@ -162,18 +162,20 @@ pub fn jacobian_at(
             got: out.ncols(),
         });
     }
-    Ok(jacobian_unchecked(robot, q, link, point, out))
+    Ok(jacobian_unchecked(robot, q, link, point, out, None))
 }
 
 /// Walks from the link up to the root with `a` = pose of the link in frame `j`; each movable
 /// joint's column is formed in frame `j`, turned into the link frame, and at the end all
-/// columns are turned into the base frame.
+/// columns are turned into the base frame. `locals` (one per link), if given, gets each
+/// chain link's joint transform (`local`), for an FK at the same `q` to reuse.
 fn jacobian_unchecked(
     robot: &Robot,
     q: &[f64],
     link: usize,
     point: &Vector3<f64>,
     out: &mut Matrix6xX<f64>,
+    mut locals: Option<&mut [Isometry3<f64>]>,
 ) -> Isometry3<f64> {
     out.fill(0.0);
     let parents = robot.parents();
@@ -204,7 +206,11 @@ fn jacobian_unchecked(
             col[4] += w.y;
             col[5] += w.z;
         }
-        a = local(robot, j, q) * a;
+        let l = local(robot, j, q);
+        if let Some(rec) = locals.as_deref_mut() {
+            rec[j] = l;
+        }
+        a = l * a;
         match parents[j] {
             Some(p) => j = p,
             None => break,
@@ -349,6 +355,8 @@ pub struct IkSolver<'r> {
     config: IkConfig,
     mask: Vec<bool>,
     chain_dof: usize,
+    /// Whether each link is on the chain from the root to `link`.
+    chain_links: Vec<bool>,
     limits: Vec<super::model::JointLimits>,
     mid: Vec<f64>,
     ws: Workspace,
@@ -375,9 +383,20 @@ impl<'r> IkSolver<'r> {
             chain_dof,
             limits: robot.q_limits().collect(),
             mid: robot.q_mid(),
+            chain_links: {
+                let mut on = vec![false; robot.num_links()];
+                let mut l = Some(link);
+                while let Some(i) = l {
+                    on[i] = true;
+                    l = robot.parents()[i];
+                }
+                on
+            },
             ws: Workspace {
                 j: Matrix6xX::zeros(n),
                 j_trial: Matrix6xX::zeros(n),
+                locals: vec![Isometry3::identity(); robot.num_links()],
+                locals_trial: vec![Isometry3::identity(); robot.num_links()],
                 dq: vec![0.0; n],
                 q_trial: vec![0.0; n],
                 z: vec![0.0; n],
@@ -431,7 +450,14 @@ impl<'r> IkSolver<'r> {
             });
             let pose = match known {
                 Some(p) => p,
-                None => jacobian_unchecked(robot, &q, self.link, &config.point, &mut self.ws.j),
+                None => jacobian_unchecked(
+                    robot,
+                    &q,
+                    self.link,
+                    &config.point,
+                    &mut self.ws.j,
+                    Some(&mut self.ws.locals),
+                ),
             };
             let (ok, iters, err, pose) = attempt_ik(
                 robot,
@@ -471,12 +497,42 @@ impl<'r> IkSolver<'r> {
             angle_error: best.1,
         })
     }
+
+    /// [`fk_unchecked`] at `q` (every link's pose into `out`), bit for bit, reusing the
+    /// joint transforms of the chain where the last [`IkSolver::solve`] ended wherever `q`
+    /// has the same joint values (a rollout's FK of the configuration it just solved for
+    /// then forms only the links off the chain, such as a gripper's fingers).
+    ///
+    /// Panics if `q` or `out` do not fit the robot.
+    pub fn fk_from_last(&self, q: &[f64], out: &mut [Isometry3<f64>]) {
+        let robot = self.robot;
+        let (parents, qi) = (robot.parents(), robot.q_indices());
+        assert!(q.len() == robot.dof() && out.len() == parents.len());
+        let known = self.last_pose.is_some();
+        for i in 0..parents.len() {
+            let same = known
+                && self.chain_links[i]
+                && qi[i].is_none_or(|k| q[k].to_bits() == self.last_q[k].to_bits());
+            let l = if same {
+                self.ws.locals[i]
+            } else {
+                local(robot, i, q)
+            };
+            out[i] = match parents[i] {
+                Some(p) => out[p] * l,
+                None => l,
+            };
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
 struct Workspace {
     j: Matrix6xX<f64>,
     j_trial: Matrix6xX<f64>,
+    /// The chain links' joint transforms where `j` and `j_trial` were formed.
+    locals: Vec<Isometry3<f64>>,
+    locals_trial: Vec<Isometry3<f64>>,
     dq: Vec<f64>,
     q_trial: Vec<f64>,
     z: Vec<f64>,
@@ -582,12 +638,20 @@ fn attempt_ik(
             let l = limits[k];
             ws.q_trial[k] = (q[k] + s * ws.dq[k]).clamp(l.lower, l.upper);
         }
-        let pose_t = jacobian_unchecked(robot, &ws.q_trial, link, point, &mut ws.j_trial);
+        let pose_t = jacobian_unchecked(
+            robot,
+            &ws.q_trial,
+            link,
+            point,
+            &mut ws.j_trial,
+            Some(&mut ws.locals_trial),
+        );
         let e_t = pose_error(target, &pose_t, point);
         let cost_t = e_t.norm_squared();
         if cost_t < cost {
             q.copy_from_slice(&ws.q_trial);
             std::mem::swap(&mut ws.j, &mut ws.j_trial);
+            std::mem::swap(&mut ws.locals, &mut ws.locals_trial);
             e = e_t;
             pose = pose_t;
             cost = cost_t;

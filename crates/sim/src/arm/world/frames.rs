@@ -34,6 +34,12 @@ fn closeness(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
     diagonal.iter().fold(0.0, |t, d| t + d)
 }
 
+/// The rotation of each gripper variant of `ee`: that of `ee * g`, bit for bit (formed once
+/// for all the candidate frames it is scored against).
+fn turned(ee: &Isometry3<f64>, gripper: &[UnitQuaternion<f64>]) -> Vec<UnitQuaternion<f64>> {
+    gripper.iter().map(|g| ee.rotation * g).collect()
+}
+
 impl ObjectFrames {
     /// The object's canonical frame for a measured frame `ee` (both in the base frame) and
     /// the gripper-symmetric variant of `ee` to measure: `(object frame, measured frame)`.
@@ -52,9 +58,10 @@ impl ObjectFrames {
             FrameChoice::NearestRotation => &frames[..],
             FrameChoice::FaceToward => &frames[..1],
         };
+        let turned = turned(ee, gripper);
         let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
         for f in frames {
-            let b = self.best_variant(f, ee, gripper);
+            let b = self.best_variant(f, ee, gripper, &turned);
             if best.as_ref().is_none_or(|(s, _, _)| b.0 > *s + 1e-12) {
                 best = Some(b);
             }
@@ -77,10 +84,11 @@ impl ObjectFrames {
         if rank == 0 {
             return Some(self.canonical(object, ee, gripper));
         }
+        let turned = turned(ee, gripper);
         let mut scored: Vec<(f64, Isometry3<f64>, Isometry3<f64>)> = self
             .candidates(object, ee)
             .iter()
-            .map(|f| self.best_variant(f, ee, gripper))
+            .map(|f| self.best_variant(f, ee, gripper, &turned))
             .collect();
         if self.choose == FrameChoice::NearestRotation {
             // Best first, by the first-best rule of `canonical` (scores within 1e-12 keep
@@ -114,19 +122,19 @@ impl ObjectFrames {
     }
 
     /// The gripper variant of `ee` whose rotation from the frame `f` is closest to the
-    /// reference grasp: `(closeness, f, variant)`.
+    /// reference grasp: `(closeness, f, variant)`. `turned` is [`turned`]`(ee, gripper)`.
     fn best_variant(
         &self,
         f: &Isometry3<f64>,
         ee: &Isometry3<f64>,
         gripper: &[UnitQuaternion<f64>],
+        turned: &[UnitQuaternion<f64>],
     ) -> (f64, Isometry3<f64>, Isometry3<f64>) {
-        // Scored by the rotation alone (the rotation of `ee * g`, bit for bit); the winner's
-        // whole pose formed once.
+        // Scored by the rotation alone; the winner's whole pose formed once.
         let f_inv = f.rotation.inverse();
         let mut best: Option<(f64, &UnitQuaternion<f64>)> = None;
-        for g in gripper {
-            let score = closeness(&self.grasp.rotation, &(f_inv * (ee.rotation * g)));
+        for (g, r) in gripper.iter().zip(turned) {
+            let score = closeness(&self.grasp.rotation, &(f_inv * r));
             if best.is_none_or(|(b, _)| score > b + 1e-12) {
                 best = Some((score, g));
             }

@@ -371,7 +371,8 @@ impl Problem for SpecProblem<'_> {
             for (&k, &v) in gripper_q.iter().zip(open) {
                 check[k] = v;
             }
-            fk_unchecked(robot, &check, &mut poses);
+            // The arm's joint transforms are the ones the IK just formed.
+            solver.fk_from_last(&check, &mut poses);
             if self.collider.in_collision(&poses, &self.scene) {
                 return Err(Rejection::new("collision"));
             }
