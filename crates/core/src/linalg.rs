@@ -1,6 +1,7 @@
 //! Small dense helpers shared by the mixture and the planner.
 
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 
 /// `ln(2 pi)`.
 pub(crate) const LN_2PI: f64 = 1.837_877_066_409_345_5;
@@ -259,9 +260,18 @@ impl MixtureView<'_> {
 /// [`load_lanes`] does. Made once for data that the lane kernels read many times (EM's
 /// iterations), so that each pass skips the transposition.
 pub(crate) struct Lanes {
-    data: Vec<[f64; crate::simd::LANES]>,
+    data: Vec<LaneBlock>,
     d: usize,
 }
+
+/// One column of a block of lanes, on its own cache line: a vector load of it never
+/// straddles two (a `Vec<[f64; 8]>` is only 16-byte aligned, and that cost more than
+/// the transposition saved).
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct LaneBlock([f64; crate::simd::LANES]);
+
+const _: () = assert!(std::mem::size_of::<LaneBlock>() == 8 * crate::simd::LANES);
 
 impl Lanes {
     /// The rows of `x` (row-major, `d` columns, `d <=` [`LANE_MAX`]) in lanes.
@@ -269,19 +279,32 @@ impl Lanes {
         const L: usize = crate::simd::LANES;
         assert!((1..=LANE_MAX).contains(&d) && x.len() % d == 0);
         let n = x.len() / d;
-        let mut data = vec![[0.0; L]; n.div_ceil(L) * d];
-        let mut z0 = [[0.0f64; L]; LANE_MAX];
-        for (b, block) in data.chunks_exact_mut(d).enumerate() {
-            load_lanes(x, d, d, n, b * L, None, &mut z0);
-            block.copy_from_slice(&z0[..d]);
-        }
+        let mut data = vec![LaneBlock([0.0; L]); n.div_ceil(L) * d];
+        // In parallel: a copy, the same whatever the threads, and otherwise the one serial
+        // pass of a fit on two cores.
+        data.par_chunks_mut(d)
+            .enumerate()
+            .with_min_len(64)
+            .for_each_init(
+                || [[0.0f64; L]; LANE_MAX],
+                |z0, (b, block)| {
+                    load_lanes(x, d, d, n, b * L, None, z0);
+                    for (to, from) in block.iter_mut().zip(&z0[..d]) {
+                        to.0 = *from;
+                    }
+                },
+            );
         Self { data, d }
     }
 
     /// The blocks of the rows `chunk * rows..`, `rows` a multiple of the lanes.
     pub(crate) fn chunk_of(&self, chunk: usize, rows: usize) -> &[[f64; crate::simd::LANES]] {
         let w = rows / crate::simd::LANES * self.d;
-        &self.data[(chunk * w).min(self.data.len())..((chunk + 1) * w).min(self.data.len())]
+        let blocks =
+            &self.data[(chunk * w).min(self.data.len())..((chunk + 1) * w).min(self.data.len())];
+        // SAFETY: `LaneBlock` is `repr(C)` around one `[f64; LANES]` of 64 bytes, so its
+        // size is that array's and a slice of them is a slice of the arrays.
+        unsafe { std::slice::from_raw_parts(blocks.as_ptr().cast(), blocks.len()) }
     }
 }
 
