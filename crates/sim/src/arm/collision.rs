@@ -200,10 +200,15 @@ fn world_aabb(shape: &SharedShape, pose: &Pose) -> Aabb {
     shape.compute_aabb(pose)
 }
 
-/// Whether two [`padded_sphere`]s meet.
-pub(crate) fn spheres_meet(a: &(Point3<f64>, f64), b: &(Point3<f64>, f64)) -> bool {
-    let r = a.1 + b.1;
-    (a.0 - b.0).norm_squared() <= r * r
+/// Whether a [`padded_sphere`] reaches into a box.
+pub(crate) fn sphere_meets_box((c, r): &(Point3<f64>, f64), aabb: &Aabb) -> bool {
+    let (lo, hi) = (convert::point3(aabb.mins), convert::point3(aabb.maxs));
+    let mut gap2 = 0.0;
+    for k in 0..3 {
+        let g = (lo[k] - c[k]).max(c[k] - hi[k]).max(0.0);
+        gap2 += g * g;
+    }
+    gap2 <= r * r
 }
 
 /// A robot's collision geometry as parry shapes, with the self-collision pairs to test (see
@@ -261,15 +266,7 @@ impl Placed<'_> {
 
     /// Whether element `e` may touch a body inside `aabb`, by its sphere.
     fn sphere_meets(&self, e: usize, aabb: &Aabb) -> bool {
-        let c = self.centres[e];
-        let (lo, hi) = (convert::point3(aabb.mins), convert::point3(aabb.maxs));
-        let mut gap2 = 0.0;
-        for k in 0..3 {
-            let g = (lo[k] - c[k]).max(c[k] - hi[k]).max(0.0);
-            gap2 += g * g;
-        }
-        let r = self.collider.elements[e].bound.1;
-        gap2 <= r * r
+        sphere_meets_box(&(self.centres[e], self.collider.elements[e].bound.1), aabb)
     }
 }
 
@@ -840,10 +837,10 @@ mod tests {
         assert_eq!(world_aabb(&cube, &pose), cube.compute_aabb(&pose));
     }
 
-    /// Shapes whose padded spheres are apart are never in contact for parry, touching or
-    /// not (the held object's filter).
+    /// A shape whose padded sphere does not reach into another's box is never in contact
+    /// with it for parry (the held object's filter).
     #[test]
-    fn shapes_apart_by_their_spheres_have_no_contact() {
+    fn shapes_apart_by_sphere_and_box_have_no_contact() {
         use nalgebra::{Translation3, UnitQuaternion};
         let mut rng = skillplan_core::rng::stream(6, 0, 0, 0);
         let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
@@ -869,7 +866,8 @@ mod tests {
             let contact = query::contact(&convert::pose(&pa), &*a, &convert::pose(&pb), &*b, 0.0)
                 .unwrap()
                 .is_some();
-            if spheres_meet(&padded_sphere(&a, &pa), &padded_sphere(&b, &pb)) {
+            let b_box = b.compute_aabb(&convert::pose(&pb));
+            if sphere_meets_box(&padded_sphere(&a, &pa), &b_box) {
                 near += usize::from(contact);
             } else {
                 assert!(!contact, "case {i}");

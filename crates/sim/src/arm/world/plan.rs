@@ -18,6 +18,7 @@
 //! [`PlanConfig::effects`]).
 
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use parry3d::bounding_volume::Aabb;
 use parry3d::query;
 use parry3d::shape::SharedShape;
 use skillplan_core::cem::{Problem, Rejection, Surrogate};
@@ -28,7 +29,7 @@ use super::config::{HELD_PENETRATION, PlanConfig, SearchStart};
 use super::{
     LearnedStarts, Replica, ReplicaState, SkillModelSpec, StartDistribution, TaskModel, View,
 };
-use crate::arm::collision::{RobotCollider, StaticScene, padded_sphere, spheres_meet};
+use crate::arm::collision::{RobotCollider, StaticScene, padded_sphere, sphere_meets_box};
 use crate::arm::convert;
 use crate::arm::execute::Gripper;
 use crate::arm::kinematics::{IkConfig, IkSolver, fk_unchecked, ik};
@@ -145,10 +146,11 @@ pub struct SpecProblem<'a> {
     scene: StaticScene,
     held_obstacles: Vec<(SharedShape, Isometry3<f64>)>,
     held_shapes: Vec<(SharedShape, Isometry3<f64>)>,
-    /// A [`padded_sphere`] of each of `held_obstacles` (world frame) and of `held_shapes`
-    /// (the object's frame): a pair whose spheres are apart is not in contact, and is not
-    /// asked of parry (most of the held object's pairs, most of the time).
-    held_obstacle_spheres: Vec<(Point3<f64>, f64)>,
+    /// The box of each of `held_obstacles` (parry's, at its f32 pose) and a
+    /// [`padded_sphere`] of each of `held_shapes` (the object's frame): a held shape whose
+    /// sphere does not reach into an obstacle's box is not in contact with it, and the pair
+    /// is not asked of parry.
+    held_obstacle_boxes: Vec<Aabb>,
     held_shape_spheres: Vec<(Point3<f64>, f64)>,
     /// Deepest penetration of the held object allowed: [`HELD_PENETRATION`] beyond where it
     /// starts (the physics may hand over an object pressed a little into the table).
@@ -222,9 +224,7 @@ impl<'a> SpecProblem<'a> {
                 broad_surrogate(skill.spec.waypoints, position, angle, skill.spec.timing)?
             }
         };
-        let spheres = |parts: &[(SharedShape, Isometry3<f64>)]| -> Vec<(Point3<f64>, f64)> {
-            parts.iter().map(|(s, at)| padded_sphere(s, at)).collect()
-        };
+
         let mut problem = SpecProblem {
             model,
             collider,
@@ -234,8 +234,14 @@ impl<'a> SpecProblem<'a> {
             start,
             start_pose,
             scene,
-            held_obstacle_spheres: spheres(&held_obstacles),
-            held_shape_spheres: spheres(&held_shapes),
+            held_obstacle_boxes: held_obstacles
+                .iter()
+                .map(|(s, at)| s.compute_aabb(&convert::pose(at)))
+                .collect(),
+            held_shape_spheres: held_shapes
+                .iter()
+                .map(|(s, at)| padded_sphere(s, at))
+                .collect(),
             held_obstacles,
             held_shapes,
             held_allowance: HELD_PENETRATION,
@@ -274,9 +280,9 @@ impl<'a> SpecProblem<'a> {
         shapes.into_iter().any(|((s, local), (c, r))| {
             let sphere = (object * c, *r);
             let mut p = None;
-            let obstacles = self.held_obstacles.iter().zip(&self.held_obstacle_spheres);
+            let obstacles = self.held_obstacles.iter().zip(&self.held_obstacle_boxes);
             obstacles.into_iter().any(|((o, op), bound)| {
-                if !spheres_meet(&sphere, bound) {
+                if !sphere_meets_box(&sphere, bound) {
                     return false;
                 }
                 let p = p.get_or_insert_with(|| convert::pose(&(object * local)));
