@@ -15,7 +15,8 @@ For (3000, 12) and (100000, 12) samples of a 3-component mixture it times
 
 and the batch log-density (``score_samples``) of 1e6 points under the same parameters, in
 points per second. Times are the best of a few repeats (wall clock, all cores: the Rust core
-uses rayon, scikit-learn uses numpy's BLAS threads). Speed-up = scikit-learn time / ours.
+uses rayon, scikit-learn uses numpy's BLAS threads), in ``--rounds`` rounds (default 3) that
+alternate the two libraries. Speed-up = scikit-learn time / ours.
 """
 
 from __future__ import annotations
@@ -77,6 +78,20 @@ def best_time(fn, repeats: int):
     return best, out
 
 
+def paired(fa, fb, repeats: int, rounds: int):
+    """(best time of fa, its last result, best time of fb, its last result), each the best of
+    `rounds` alternating rounds of :func:`best_time`. A shared machine's speed drifts (this
+    one's by a third within a minute): alternating makes a slow spell slow both libraries
+    rather than whichever happened to run during it."""
+    ta = tb = float("inf")
+    for _ in range(rounds):
+        t, oa = best_time(fa, repeats)
+        ta = min(ta, t)
+        t, ob = best_time(fb, repeats)
+        tb = min(tb, t)
+    return ta, oa, tb, ob
+
+
 def initial_state(X: np.ndarray, seed: int = 1):
     """Random Dirichlet responsibilities and the M-step from them (both libraries' start)."""
     resp = np.random.default_rng(seed).dirichlet(np.ones(K), size=len(X))
@@ -96,9 +111,13 @@ def fmt_row(cells, widths):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats and 2e5 scored points")
+    ap.add_argument(
+        "--rounds", type=int, default=3, help="alternating rounds per comparison (default 3)"
+    )
     args = ap.parse_args()
     warnings.simplefilter("ignore", ConvergenceWarning)
     rep_small, rep_big = (2, 1) if args.quick else (10, 3)
+    rounds = 1 if args.quick else max(1, args.rounds)
 
     print(f"skillplan {skillplan.__version__}, scikit-learn {sklearn.__version__}, numpy {np.__version__}")
     print(
@@ -107,7 +126,8 @@ def main() -> int:
         f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}"
     )
     print(machine_line())
-    print(f"k={K}, d={D}, tol={TOL}, max_iter={MAX_ITER}, reg_covar={REG}, full covariances\n")
+    print(f"k={K}, d={D}, tol={TOL}, max_iter={MAX_ITER}, reg_covar={REG}, full covariances")
+    print(f"each time the best of {rounds} rounds alternating the two libraries\n")
 
     widths = [50, 10, 6, 12, 6, 9]
     header = ["task", "sklearn s", "iters", "skillplan s", "iters", "speed-up"]
@@ -118,21 +138,30 @@ def main() -> int:
         X = make_data(n)
         rep = rep_small if n <= 10_000 else rep_big
 
-        # Full fits: seeds 0..S-1, each timed as the best of `rep`; total time and mean
-        # iterations over the seeds (one seed alone is luck of the initialisation).
-        def fits(make):
-            total, iters = 0.0, []
+        # Full fits: seeds 0..S-1, each timed as the best of `rep` (in alternating rounds);
+        # mean time and iterations over the seeds (one seed alone is luck of the
+        # initialisation).
+        def fits(make_sk, make_us):
+            tot_sk = tot_us = 0.0
+            it_sk, it_us = [], []
             for seed in range(SEEDS):
-                t, m = best_time(lambda: make(seed).fit(X), rep)
-                total += t
-                iters.append(m.n_iter_)
-            return total / SEEDS, float(np.mean(iters))
+                t_a, m_a, t_b, m_b = paired(
+                    lambda: make_sk(seed).fit(X), lambda: make_us(seed).fit(X), rep, rounds
+                )
+                tot_sk, tot_us = tot_sk + t_a, tot_us + t_b
+                it_sk.append(m_a.n_iter_)
+                it_us.append(m_b.n_iter_)
+            return tot_sk / SEEDS, float(np.mean(it_sk)), tot_us / SEEDS, float(np.mean(it_us))
 
         common = dict(tol=TOL, max_iter=MAX_ITER, reg_covar=REG)
-        t_sk, it_sk = fits(lambda s: SkGMM(K, init_params="k-means++", random_state=s, **common))
-        t_us, it_us = fits(lambda s: GaussianMixture(K, init_params="k-means++", random_state=s, **common))
-        t_sk_km, it_sk_km = fits(lambda s: SkGMM(K, init_params="kmeans", random_state=s, **common))
-        t_us_km, it_us_km = fits(lambda s: GaussianMixture(K, init_params="kmeans", random_state=s, **common))
+        t_sk, it_sk, t_us, it_us = fits(
+            lambda s: SkGMM(K, init_params="k-means++", random_state=s, **common),
+            lambda s: GaussianMixture(K, init_params="k-means++", random_state=s, **common),
+        )
+        t_sk_km, it_sk_km, t_us_km, it_us_km = fits(
+            lambda s: SkGMM(K, init_params="kmeans", random_state=s, **common),
+            lambda s: GaussianMixture(K, init_params="kmeans", random_state=s, **common),
+        )
         print(fmt_row([f"fit ({n}, {D}), init 'k-means++'", f"{t_sk:.4f}", f"{it_sk:.1f}", f"{t_us:.4f}", f"{it_us:.1f}", f"{t_sk / t_us:.1f}x"], widths))
         print(fmt_row([f"fit ({n}, {D}), init 'kmeans'", f"{t_sk_km:.4f}", f"{it_sk_km:.1f}", f"{t_us_km:.4f}", f"{it_us_km:.1f}", f"{t_sk_km / t_us_km:.1f}x"], widths))
         print(fmt_row([f"fit ({n}, {D}), sklearn 'kmeans' / ours 'k-means++'", f"{t_sk_km:.4f}", f"{it_sk_km:.1f}", f"{t_us:.4f}", f"{it_us:.1f}", f"{t_sk_km / t_us:.1f}x"], widths))
@@ -140,7 +169,7 @@ def main() -> int:
         results[f"fitpp{n}"] = t_sk / t_us
 
         resp, w0, m0, c0 = initial_state(X)
-        t_sk_fixed, _ = best_time(
+        t_sk_fixed, _, t_us_fixed, _ = paired(
             lambda: SkGMM(
                 K,
                 tol=0.0,
@@ -152,11 +181,9 @@ def main() -> int:
                 precisions_init=np.linalg.inv(c0),
                 random_state=0,
             ).fit(X),
-            rep,
-        )
-        t_us_fixed, _ = best_time(
             lambda: GaussianMixture(K, tol=0.0, max_iter=FIXED_ITERS, reg_covar=REG).fit(X, resp_init=resp),
             rep,
+            rounds,
         )
         print(fmt_row([f"EM ({n}, {D}), same start, {FIXED_ITERS} iterations", f"{t_sk_fixed:.4f}", FIXED_ITERS, f"{t_us_fixed:.4f}", FIXED_ITERS, f"{t_sk_fixed / t_us_fixed:.1f}x"], widths))
         results[f"em{n}"] = t_sk_fixed / t_us_fixed
@@ -169,8 +196,9 @@ def main() -> int:
     sk.precisions_cholesky_ = _compute_precision_cholesky(sk.covariances_, "full")
     sk.n_features_in_ = D
     Xs = make_data(n_score, seed=5)
-    t_sk_s, a = best_time(lambda: sk.score_samples(Xs), rep_big)
-    t_us_s, b = best_time(lambda: fitted.score_samples(Xs), rep_big)
+    t_sk_s, a, t_us_s, b = paired(
+        lambda: sk.score_samples(Xs), lambda: fitted.score_samples(Xs), rep_big, rounds
+    )
     assert np.allclose(a, b, rtol=1e-10), "the two libraries disagree"
     print(fmt_row(["-" * w for w in widths], widths))
     widths2 = [50, 16, 16, 9]
