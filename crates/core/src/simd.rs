@@ -29,7 +29,8 @@ pub enum Isa {
     Baseline,
     /// AVX2 (x86-64).
     Avx2,
-    /// AVX-512 F (x86-64).
+    /// AVX-512 F with VL (x86-64; VL lets some kernels keep 4-lane values in all 32
+    /// registers, and every AVX-512 CPU but the Xeon Phi has it).
     Avx512,
 }
 
@@ -58,7 +59,9 @@ impl Isa {
             if std::arch::is_x86_feature_detected!("avx2") {
                 v.push(Isa::Avx2);
             }
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+            {
                 v.push(Isa::Avx512);
             }
         }
