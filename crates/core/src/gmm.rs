@@ -300,7 +300,7 @@ impl GmmConfig {
             Init::Responsibilities(_) => 1,
             Init::KMeans | Init::KMeansPlusPlus => self.n_init,
         };
-        let xp = PaddedRows::new(x);
+        let xp = FitRows::new(x);
         for restart in 0..restarts {
             let resp = match &self.init {
                 Init::Responsibilities(r) => responsibilities_from(r, n, k)?,
@@ -333,7 +333,7 @@ impl GmmConfig {
     fn run_em(
         &self,
         x: &Rows<'_>,
-        xp: &PaddedRows,
+        xp: &FitRows,
         sw: Option<&[f64]>,
         mut resp: Vec<f64>,
     ) -> Result<GaussianMixture> {
@@ -444,29 +444,19 @@ fn responsibilities_from(r: &DMatrix<f64>, n: usize, k: usize) -> Result<Vec<f64
 /// Greedy k-means++ seeding: the indices of `k` samples.
 fn kmeans_pp(
     x: &Rows<'_>,
-    xp: &PaddedRows,
+    xp: &FitRows,
     sw: Option<&[f64]>,
     k: usize,
     rng: &mut rng::StreamRng,
 ) -> Vec<usize> {
     let n = x.n_rows();
-    // The potential of each sample: its weight times its squared distance to the nearest
-    // centre (the weight alone for the first pick).
-    let weighted = |d2: Option<&[f64]>| -> Vec<f64> {
-        (0..n)
-            .map(|i| {
-                let w = sw.map_or(1.0, |s| s[i]);
-                d2.map_or(w, |d2| w * d2[i])
-            })
-            .collect()
-    };
-    let first_p = weighted(None);
+    let first_p: Vec<f64> = potentials(n, sw, None).collect();
     let first = pick_proportional(&first_p, first_p.iter().sum(), rng);
     let mut centres = vec![first];
     let mut closest = nearest_centres(x, xp, x.row(first)).1;
     let trials = 2 + (k as f64).ln() as usize;
     while centres.len() < k {
-        let p = weighted(Some(&closest));
+        let p: Vec<f64> = potentials(n, sw, Some(&closest)).collect();
         let pot: f64 = p.iter().sum();
         let mut best: Option<(f64, usize, Vec<f64>)> = None;
         for _ in 0..trials {
@@ -475,7 +465,7 @@ fn kmeans_pp(
             new.iter_mut()
                 .zip(&closest)
                 .for_each(|(v, &c)| *v = c.min(*v));
-            let pot_new: f64 = weighted(Some(&new)).iter().sum();
+            let pot_new: f64 = potentials(n, sw, Some(&new)).sum();
             if best.as_ref().is_none_or(|b| pot_new < b.0) {
                 best = Some((pot_new, cand, new));
             }
@@ -485,6 +475,19 @@ fn kmeans_pp(
         closest = new;
     }
     centres
+}
+
+/// The k-means++ potential of each of `n` samples: its weight (`sw`, 1 without) times its
+/// squared distance to the nearest centre (`d2`; the weight alone without).
+fn potentials<'a>(
+    n: usize,
+    sw: Option<&'a [f64]>,
+    d2: Option<&'a [f64]>,
+) -> impl Iterator<Item = f64> + 'a {
+    (0..n).map(move |i| {
+        let w = sw.map_or(1.0, |s| s[i]);
+        d2.map_or(w, |d2| w * d2[i])
+    })
 }
 
 /// An index drawn with probability proportional to `p` (whose sum is `total`); uniform
@@ -510,7 +513,7 @@ fn dist2(a: &[f64], b: &[f64]) -> f64 {
 
 /// The nearest of `centres` (row-major `k x d`) to every sample, ties to the lowest
 /// index, and the squared distance to it.
-fn nearest_centres(x: &Rows<'_>, xp: &PaddedRows, centres: &[f64]) -> (Vec<usize>, Vec<f64>) {
+fn nearest_centres(x: &Rows<'_>, xp: &FitRows, centres: &[f64]) -> (Vec<usize>, Vec<f64>) {
     let (n, d) = (x.n_rows(), x.n_cols());
     let mut which = vec![0; n];
     let mut dist = vec![0.0; n];
@@ -552,7 +555,7 @@ fn nearest_centres(x: &Rows<'_>, xp: &PaddedRows, centres: &[f64]) -> (Vec<usize
 }
 
 /// The nearest centre of every sample (ties to the lowest index).
-fn assign(x: &Rows<'_>, xp: &PaddedRows, centres: &[Vec<f64>]) -> Vec<usize> {
+fn assign(x: &Rows<'_>, xp: &FitRows, centres: &[Vec<f64>]) -> Vec<usize> {
     nearest_centres(x, xp, &centres.concat()).0
 }
 
@@ -560,7 +563,7 @@ fn assign(x: &Rows<'_>, xp: &PaddedRows, centres: &[Vec<f64>]) -> Vec<usize> {
 /// left without samples stays where it was.
 fn lloyd(
     x: &Rows<'_>,
-    xp: &PaddedRows,
+    xp: &FitRows,
     sw: Option<&[f64]>,
     centres: &mut [Vec<f64>],
     max_iter: usize,
@@ -660,7 +663,7 @@ fn moments(x: &Rows<'_>, sw: Option<&[f64]>, resp: &[f64], k: usize) -> Moments 
 /// M-step from responsibilities (row-major `n x k`).
 fn m_step(
     x: &Rows<'_>,
-    xp: &PaddedRows,
+    xp: &FitRows,
     sw: Option<&[f64]>,
     resp: &[f64],
     k: usize,
@@ -673,13 +676,13 @@ fn m_step(
 /// zeros to a multiple of [`crate::linalg::SCATTER_PAD`] (the covariance scatter and the
 /// M-step's sums), and in lanes (the E-step's densities and the k-means distances) when
 /// the dimension fits the lane kernels.
-struct PaddedRows {
+struct FitRows {
     data: Vec<f64>,
     dp: usize,
     lanes: Option<crate::linalg::Lanes>,
 }
 
-impl PaddedRows {
+impl FitRows {
     fn new(x: &Rows<'_>) -> Self {
         let d = x.n_cols();
         let dp = d.next_multiple_of(crate::linalg::SCATTER_PAD);
@@ -702,7 +705,7 @@ impl PaddedRows {
 /// M-step from responsibilities and their [`Moments`].
 fn m_step_with(
     x: &Rows<'_>,
-    xp: &PaddedRows,
+    xp: &FitRows,
     sw: Option<&[f64]>,
     resp: &[f64],
     mom: Moments,
@@ -809,7 +812,7 @@ fn add_into(acc: &mut [f64], v: &[f64]) {
 /// and the responsibilities' [`Moments`].
 fn e_step(
     x: &Rows<'_>,
-    xp: &PaddedRows,
+    xp: &FitRows,
     sw: Option<&[f64]>,
     log_w: &[f64],
     comps: &[Prepared],
@@ -1494,7 +1497,7 @@ impl GaussianMixture {
         let sw = check_weights(Some(w), x.n_rows())?;
         let k = self.n_components();
         let mut resp = vec![0.0; x.n_rows() * k];
-        let xp = PaddedRows::new(x);
+        let xp = FitRows::new(x);
         let (_, mom) = e_step(
             x,
             &xp,

@@ -288,7 +288,7 @@ impl Lanes {
             .for_each_init(
                 || [[0.0f64; L]; LANE_MAX],
                 |z0, (b, block)| {
-                    load_lanes(x, d, d, n, b * L, None, z0);
+                    load_lanes(x, d, n, b * L, None, z0);
                     for (to, from) in block.iter_mut().zip(&z0[..d]) {
                         to.0 = *from;
                     }
@@ -308,14 +308,12 @@ impl Lanes {
     }
 }
 
-/// Rows `start..start + L` of `x` (row-major, `n` rows of `d` values `stride` apart) into
-/// lanes, standardised if `standardize` is given; past the last row the last row is
-/// repeated.
+/// Rows `start..start + L` of `x` (row-major, `n` rows of `d`) into lanes, standardised if
+/// `standardize` is given; past the last row the last row is repeated.
 #[inline(always)]
 fn load_lanes(
     x: &[f64],
     d: usize,
-    stride: usize,
     n: usize,
     start: usize,
     standardize: Option<(&[f64], &[f64])>,
@@ -323,7 +321,7 @@ fn load_lanes(
 ) {
     for l in 0..crate::simd::LANES {
         let r = (start + l).min(n - 1);
-        let row = &x[r * stride..r * stride + d];
+        let row = &x[r * d..r * d + d];
         match standardize {
             Some((mean, scale)) => {
                 for i in 0..d {
@@ -434,7 +432,7 @@ fn mixture_log_pdf_rows_kernel(m: MixtureView<'_>, x: &[f64], out: &mut [f64]) {
     let mut lp = [[0.0f64; L]; LANE_MAX];
     let mut db = [[0.0f64; L]; LANE_MAX];
     for start in (0..n).step_by(L) {
-        load_lanes(x, d, d, n, start, m.standardize, &mut z0);
+        load_lanes(x, d, n, start, m.standardize, &mut z0);
         lanes_component_log_pdfs(m.comps, m.log_weights, d, &z0, &mut lp, &mut db);
         for l in 0..(n - start).min(L) {
             out[start + l] = if k == 1 {
@@ -471,7 +469,7 @@ fn component_log_pdf_rows_kernel(comps: &[Prepared], log_w: &[f64], x: &[f64], l
     let mut lanes = [[0.0f64; L]; LANE_MAX];
     let mut db = [[0.0f64; L]; LANE_MAX];
     for start in (0..n).step_by(L) {
-        load_lanes(x, d, d, n, start, None, &mut z0);
+        load_lanes(x, d, n, start, None, &mut z0);
         lanes_component_log_pdfs(comps, log_w, d, &z0, &mut lanes, &mut db);
         for c in 0..k {
             for l in 0..(n - start).min(L) {
@@ -501,18 +499,11 @@ pub(crate) fn scatter_upper(
     // triangle's sums in 12 or 24 of the set's 16 or 32 registers over all the rows, and
     // nothing is written to scratch. Otherwise, tiles of 8 output rows keep 8 sums in
     // flight in 8 registers with AVX-512; narrower sets have half the registers, so 4.
+    // SAFETY: an `Isa` other than the baseline comes from `Isa::available`, which found
+    // the features on this CPU.
     #[cfg(target_arch = "x86_64")]
-    {
-        use crate::simd::Isa;
-        if matches!(
-            (isa, dp),
-            (Isa::Avx2 | Isa::Avx512, 4 | 8) | (Isa::Avx512, 12)
-        ) {
-            // SAFETY: an `Isa` other than the baseline comes from `Isa::available`, which
-            // found the features on this CPU.
-            unsafe { resident::scatter(isa, d, dp, x, mu, r, acc) };
-            return;
-        }
+    if unsafe { resident::scatter(isa, d, dp, x, mu, r, acc) } {
+        return;
     }
     match isa {
         crate::simd::Isa::Avx512 => scatter_upper_8(isa, d, dp, x, mu, r, acc, scratch),
@@ -531,7 +522,8 @@ mod resident {
     use super::SCATTER_PAD as H;
     use crate::simd::Isa;
 
-    /// [`super::scatter_upper`] for `dp` of 4, 8 (AVX2 or AVX-512) or 12 (AVX-512).
+    /// [`super::scatter_upper`] for `dp` of 4, 8 (AVX2 or AVX-512) or 12 (AVX-512); false,
+    /// and nothing done, for any other set or width.
     ///
     /// # Safety
     /// The CPU has `isa`'s features.
@@ -543,7 +535,7 @@ mod resident {
         mu: &[f64],
         r: &[f64],
         acc: &mut [f64],
-    ) {
+    ) -> bool {
         // SAFETY (each call): the caller's promise, and the shapes are checked inside.
         unsafe {
             match (isa, dp) {
@@ -552,9 +544,10 @@ mod resident {
                 (Isa::Avx512, 4) => avx512::<1, 1>(d, x, mu, r, acc),
                 (Isa::Avx2, 8) => avx2::<2, 3>(d, x, mu, r, acc),
                 (Isa::Avx2, 4) => avx2::<1, 1>(d, x, mu, r, acc),
-                _ => unreachable!("the caller picks a supported set and width"),
+                _ => return false,
             }
         }
+        true
     }
 
     #[target_feature(enable = "avx512f,avx512vl")]
@@ -769,11 +762,10 @@ fn scatter_tile<const R: usize, const W: usize>(
 
 crate::simd::multiversion! {
     /// EM's E-step over the rows of `x` (row-major, `dp` apart, padded with zeros as for
-    /// [`scatter_upper`]; the same rows in [`Lanes`] in `lanes`): the responsibilities
-    /// into `resp` (row-major `n x k`), with each
-    /// row's weighted responsibilities added to `mass` (`k`) and to `sums` (`k x d`, the
-    /// weighted sums of the rows) for the M-step; returns the
-    /// sum over the rows of `w_j log p(x_j)`. Lanes of rows as in the density kernel, the
+    /// [`scatter_upper`]; the same rows in [`Lanes`] in `lanes`): the responsibilities into
+    /// `resp` (row-major `n x k`), with each row's weighted responsibilities added to `mass`
+    /// (`k`) and to `sums` (`k x d`, the weighted sums of the rows) for the M-step; returns
+    /// the sum over the rows of `w_j log p(x_j)`. Lanes of rows as in the density kernel, the
     /// masses and sums added row by row in order and the log-likelihood per lane, summed
     /// over the lanes in order at the end: the bits are the same on every instruction
     /// set. Needs [`lanes_fit`].

@@ -288,11 +288,7 @@ impl RobotCollider {
                 shape: format!("{:?}", c.shape),
             })?;
             let local = convert::pose(&(c.origin * fix));
-            let b = shape.compute_local_bounding_sphere();
-            let bound = (
-                convert::point3(local.transform_point(b.center)),
-                f64::from(b.radius) * (1.0 + 1e-5) + SPHERE_PAD,
-            );
+            let bound = padded_sphere(&shape, &(c.origin * fix));
             elements.push(Element {
                 link: c.link,
                 local,
@@ -816,7 +812,7 @@ mod tests {
             // Axis-aligned turns as well as random ones.
             let rot = if i % 10 == 0 {
                 UnitQuaternion::from_euler_angles(
-                    std::f64::consts::FRAC_PI_2 * f64::from(i % 4),
+                    std::f64::consts::FRAC_PI_2 * f64::from(i / 10 % 4),
                     0.0,
                     0.0,
                 )

@@ -383,15 +383,7 @@ impl<'r> IkSolver<'r> {
             chain_dof,
             limits: robot.q_limits().collect(),
             mid: robot.q_mid(),
-            chain_links: {
-                let mut on = vec![false; robot.num_links()];
-                let mut l = Some(link);
-                while let Some(i) = l {
-                    on[i] = true;
-                    l = robot.parents()[i];
-                }
-                on
-            },
+            chain_links: robot.chain_links(link),
             ws: Workspace {
                 j: Matrix6xX::zeros(n),
                 j_trial: Matrix6xX::zeros(n),

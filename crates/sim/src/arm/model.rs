@@ -393,14 +393,24 @@ impl Robot {
     /// on the path from the root to `link`).
     pub fn chain_mask(&self, link: usize) -> Vec<bool> {
         let mut mask = vec![false; self.dof()];
-        let mut l = Some(link);
-        while let Some(i) = l {
-            if let Some(k) = self.q_index[i] {
+        for (i, on) in self.chain_links(link).into_iter().enumerate() {
+            if let (true, Some(k)) = (on, self.q_index[i]) {
                 mask[k] = true;
             }
-            l = self.parents[i];
         }
         mask
+    }
+
+    /// Which links are on the chain from the root to `link` (`link` included), one entry
+    /// per link.
+    pub fn chain_links(&self, link: usize) -> Vec<bool> {
+        let mut on = vec![false; self.num_links()];
+        let mut l = Some(link);
+        while let Some(i) = l {
+            on[i] = true;
+            l = self.parents[i];
+        }
+        on
     }
 
     /// The middle of each `q` entry's range (0 for unbounded entries).

@@ -177,9 +177,17 @@ pub fn mate_within(
     // the rounding of either way of computing it, a pair clearly apart is answered without
     // the relative pose (most pairs, most steps).
     let gap = (m.translation.vector - f.translation.vector).norm();
-    if gap > distance * (1.0 + 1e-9) + 1e-12 {
-        return false;
-    }
+    gap <= distance * (1.0 + 1e-9) + 1e-12 && mate_by_relative_pose(m, f, twist, distance, angle)
+}
+
+/// [`mate_within`] from the frames' relative pose alone.
+fn mate_by_relative_pose(
+    m: &Isometry3<f64>,
+    f: &Isometry3<f64>,
+    twist: u32,
+    distance: f64,
+    angle: f64,
+) -> bool {
     let rel = f.inverse() * m;
     if rel.translation.vector.norm() > distance {
         return false;
@@ -306,29 +314,6 @@ mod tests {
     use nalgebra::{Translation3, UnitQuaternion};
     use rand::Rng;
 
-    /// [`mate_within`] without its early answer for frames far apart.
-    fn mate_within_plain(
-        m: &Isometry3<f64>,
-        f: &Isometry3<f64>,
-        twist: u32,
-        distance: f64,
-        angle: f64,
-    ) -> bool {
-        let rel = f.inverse() * m;
-        if rel.translation.vector.norm() > distance {
-            return false;
-        }
-        let zm = rel.rotation * Vector3::z();
-        if zm.angle(&-Vector3::z()) > angle {
-            return false;
-        }
-        let xm = rel.rotation * Vector3::x();
-        let t = xm.y.atan2(xm.x);
-        let step = 2.0 * std::f64::consts::PI / twist as f64;
-        let k = (t / step).round();
-        (t - k * step).abs() <= angle
-    }
-
     #[test]
     fn mate_within_answers_as_the_relative_pose_does_at_every_distance() {
         // Female frames anywhere, male frames at distances around the limit (many within a
@@ -370,7 +355,7 @@ mod tests {
                 Translation3::from(f.translation.vector + dir * r),
                 f.rotation * flip,
             );
-            let want = mate_within_plain(&m, &f, 4, limit, 0.05);
+            let want = mate_by_relative_pose(&m, &f, 4, limit, 0.05);
             assert_eq!(mate_within(&m, &f, 4, limit, 0.05), want, "case {i}");
             locked[usize::from(want)] += 1;
         }
