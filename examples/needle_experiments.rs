@@ -330,7 +330,9 @@ fn deltas(n: u64, first: u64) {
 
 /// Longer chains on the paper's distribution: `n` levels of seeds `first..first + n` for
 /// each gate count of `gates`, with 0 and 2 blobs, `full` with skills from the human
-/// trials (levels 0-11): gates cleared, levels finished, seconds per level.
+/// trials (levels 0-11): gates cleared, levels finished, seconds per level, actions planned
+/// per level (the repairs' included) and the share of first PASS tries that missed their
+/// gate; with `SKILLPLAN_VERBOSE` set, also each PASS retry's share of gates entered.
 fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
     let lib = human_skills();
     println!(
@@ -338,12 +340,21 @@ fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
         first + n - 1
     );
     println!(
-        "{:>5} {:>5} {:>22} {:>22} {:>6} {:>8} {:>8}",
-        "gates", "blobs", "gates cleared", "levels finished", "deep", "s/level", "s/gate"
+        "{:>5} {:>5} {:>22} {:>22} {:>6} {:>8} {:>8} {:>8} {:>11}",
+        "gates",
+        "blobs",
+        "gates cleared",
+        "levels finished",
+        "deep",
+        "s/level",
+        "s/gate",
+        "planned",
+        "1st missed"
     );
     for &g in gates {
         'blobs: for blobs in [0, 2] {
             let (mut cleared, mut finished, mut deep, mut secs) = (0, 0, 0, 0.0);
+            let mut tries = skillplan::sim::needle::plan::Tries::default();
             let mut failures = Vec::new();
             for seed in first..first + n {
                 // Long chains crowd the screen: 8 gates and 2 blobs pass the placement rule
@@ -372,6 +383,7 @@ fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
                     );
                 }
                 secs += s;
+                tries.add(&r.tries);
                 cleared += r.outcome.gates_cleared;
                 finished += usize::from(r.outcome.finished);
                 deep += usize::from(r.outcome.deep_tissue);
@@ -380,23 +392,40 @@ fn chains(gates: &[usize], n: u64, first: u64, cfg: &PlanConfig) {
                     save_failure(&world.level, &r.trial, &format!("chain{g}_{blobs}_{seed}"));
                 }
             }
+            let first = tries.pass_tried.first().copied().unwrap_or(0);
+            let first_missed = first - tries.pass_entered.first().copied().unwrap_or(0);
             println!(
-                "{:>5} {:>5} {:>22} {:>22} {:>6} {:>8.3} {:>8.3}",
+                "{:>5} {:>5} {:>22} {:>22} {:>6} {:>8.3} {:>8.3} {:>8.1} {:>10.1}%",
                 g,
                 blobs,
                 rate(cleared, g * n as usize),
                 rate(finished, n as usize),
                 deep,
                 secs / n as f64,
-                secs / (n as f64 * g as f64)
+                secs / (n as f64 * g as f64),
+                tries.planned as f64 / n as f64,
+                100.0 * first_missed as f64 / first.max(1) as f64
             );
             if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {
+                println!("      {}", pass_retries(&tries));
                 for f in failures {
                     println!("      {f}");
                 }
             }
         }
     }
+}
+
+/// `PASS entered by retry: 0: entered/tried, 1: ...` of `tries`.
+fn pass_retries(tries: &skillplan::sim::needle::plan::Tries) -> String {
+    let by_retry: Vec<String> = tries
+        .pass_tried
+        .iter()
+        .zip(&tries.pass_entered)
+        .enumerate()
+        .map(|(r, (t, e))| format!("{r}: {e}/{t}"))
+        .collect();
+    format!("PASS entered by retry: {}", by_retry.join(", "))
 }
 
 /// The harder tissue levels of seeds `first..first + n` (3-6 tilted gates of different
@@ -414,12 +443,14 @@ fn tissue(n: u64, first: u64, cfg: &PlanConfig, builtin: bool) {
     let mut by_count: std::collections::BTreeMap<usize, (usize, usize, usize, f64)> =
         Default::default();
     let mut failures = Vec::new();
+    let mut tries = skillplan::sim::needle::plan::Tries::default();
     for seed in first..first + n {
         let level = tissue_level(&TissueLevelConfig::default(), seed).expect("level");
         let world = World::new(level);
         let (r, secs) = plan_seeded(&world, &lib, cfg, seed);
         let g = world.level.gates.len();
         let o = &r.outcome;
+        tries.add(&r.tries);
         if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {
             eprintln!(
                 "seed {seed}: {g} gates, {} cleared, {:.3} s, {} actions played, {} attempts",
@@ -473,6 +504,11 @@ fn tissue(n: u64, first: u64, cfg: &PlanConfig, builtin: bool) {
         );
     }
     if std::env::var_os("SKILLPLAN_VERBOSE").is_some() {
+        println!(
+            "actions planned per level {:.1}; {}",
+            tries.planned as f64 / n as f64,
+            pass_retries(&tries)
+        );
         for f in failures {
             println!("  {f}");
         }

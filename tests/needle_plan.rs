@@ -297,6 +297,78 @@ fn a_gate_the_plan_misses_is_reported_and_tried_again() {
 }
 
 #[test]
+fn tries_count_every_action_planned_and_each_pass_by_retry() {
+    // The greedy chain plays every action once: as many planned as played, every PASS a
+    // first try. The repairs plan more than they play, and a level planned again adds its
+    // second plan's work to the first's (the first plan is the same as without retries).
+    let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0).unwrap();
+    let lib = learn(&pairs(&data), &LearnConfig::default()).unwrap();
+    let mut repaired = 0;
+    for seed in 0..10 {
+        let cfg = RandomLevelConfig {
+            n_obstacles: 2,
+            ..RandomLevelConfig::default()
+        };
+        let world = World::new(random_level(&cfg, seed).unwrap());
+        let start = random_start(1920.0, 1080.0);
+        let greedy = PlanConfig {
+            method: Method::NoGoals,
+            seed,
+            retries: 0,
+            gate_retries: 0,
+            ..PlanConfig::default()
+        };
+        let r = plan(&world, start, &lib, &greedy).unwrap();
+        let passes = r.actions.iter().filter(|a| a.action == "PASS").count();
+        assert_eq!(r.tries.planned, r.actions.len(), "seed {seed}");
+        assert_eq!(r.tries.pass_tried, vec![passes], "seed {seed}");
+        assert!(r.tries.pass_entered[0] <= passes, "seed {seed}");
+        let missed = passes - r.tries.pass_entered[0];
+        let clean = r.failure.is_none();
+
+        let repairs = PlanConfig {
+            gate_retries: 3,
+            ..greedy.clone()
+        };
+        let r = plan(&world, start, &lib, &repairs).unwrap();
+        let t = &r.tries;
+        assert_eq!(t.pass_tried.len(), t.pass_entered.len(), "seed {seed}");
+        assert!(
+            t.pass_tried
+                .iter()
+                .zip(&t.pass_entered)
+                .all(|(n, e)| e <= n)
+        );
+        if missed > 0 {
+            repaired += 1;
+            // The greedy chain's first PASS miss is planned again: a PASS at retry 1.
+            assert!(t.planned > r.actions.len(), "seed {seed}: {t:?}");
+            assert!(t.pass_tried.len() > 1, "seed {seed}: {t:?}");
+        } else if clean {
+            // Nothing to repair: the same plan.
+            assert_eq!(t.planned, r.actions.len(), "seed {seed}: {t:?}");
+        }
+
+        let again = plan(
+            &world,
+            start,
+            &lib,
+            &PlanConfig {
+                retries: 2,
+                ..repairs
+            },
+        )
+        .unwrap();
+        if again.attempts == 1 {
+            assert_eq!(&again.tries, t, "seed {seed}");
+        } else {
+            assert!(again.tries.planned > t.planned, "seed {seed}");
+        }
+    }
+    assert!(repaired > 0, "no-goals entered every gate on its first try");
+}
+
+#[test]
 fn delta_features_are_the_change_of_the_state_over_the_tick() {
     // Every human trial, every segment: step i's delta of each state variable is the state
     // at step i + 1 minus the state at step i (steps follow one another inside a

@@ -458,7 +458,10 @@ def plan(
         action of every row), ``actions`` (per action ``name``, ``start_tick``, ``ticks``,
         ``costs`` (CEM cost per iteration, empty for naive), ``rejected`` (samples by
         reason)), ``failure`` (why planning stopped early, or ``None``), ``attempts``,
-        ``method``, ``seed`` and ``seconds``.
+        ``tries`` (the planner's work over every plan tried: ``planned``, the actions
+        planned and played, repairs included; ``pass_tried`` and ``pass_entered``, per
+        retry of a PASS within a lap, how many were played and how many entered their
+        gate), ``method``, ``seed`` and ``seconds``.
 
     Raises
     ------
@@ -499,6 +502,11 @@ def plan(
         ],
         "failure": r["failure"],
         "attempts": r["attempts"],
+        "tries": {
+            "planned": r["tries"]["planned"],
+            "pass_tried": list(r["tries"]["pass_tried"]),
+            "pass_entered": list(r["tries"]["pass_entered"]),
+        },
         "method": method,
         "seed": seed,
         "bar_contact": bar_contact,

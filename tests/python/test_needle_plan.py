@@ -101,6 +101,19 @@ def test_plan_full_clears_random_level(skills):
     assert np.array_equal(again["trial"], r["trial"])
 
 
+def test_plan_counts_its_tries(skills):
+    # The greedy chain plans each played action once; the repairs add what they re-plan.
+    level = needle.random_level(1, n_obstacles=2)
+    greedy = needle.plan(level, skills, seed=1, start="random", retries=0, gate_retries=0)
+    t = greedy["tries"]
+    passes = sum(a["name"] == "PASS" for a in greedy["actions"])
+    assert t["planned"] == len(greedy["actions"])
+    assert t["pass_tried"] == [passes] and 0 <= t["pass_entered"][0] <= passes
+    full = needle.plan(level, skills, seed=1, start="random")
+    assert full["tries"]["planned"] >= len(full["actions"])
+    assert len(full["tries"]["pass_tried"]) == len(full["tries"]["pass_entered"])
+
+
 @pytest.mark.parametrize("method", ["no-goals", "naive"])
 def test_plan_baselines_run(skills, method):
     level = needle.random_level(1, n_obstacles=2)

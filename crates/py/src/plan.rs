@@ -285,7 +285,8 @@ pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> P
 /// Plans `level` from `start` (`(x, y, w)`, screen pixels) with `skills` and plays the plan
 /// (GIL released). Returns a dict: `outcome` (dict), `trial` (`(n, 6)` array), `labels`
 /// (action per row), `actions` (dicts `action, start_tick, ticks, costs, rejected`),
-/// `failure` (str or None), `attempts`.
+/// `failure` (str or None), `attempts`, `tries` (dict: `planned`, `pass_tried`,
+/// `pass_entered`).
 ///
 /// With `mcap`, the plan (trajectory, labels, and the planner's trace with every sample)
 /// is also written to that MCAP file; recording the samples does not change the plan.
@@ -349,6 +350,10 @@ pub(crate) fn needle_plan<'py>(
     )?;
     d.set_item("failure", &r.failure)?;
     d.set_item("attempts", r.attempts)?;
+    d.set_item(
+        "tries",
+        json_to_py(py, &serde_json::to_value(&r.tries).map_err(ser_err)?)?,
+    )?;
     Ok(d)
 }
 

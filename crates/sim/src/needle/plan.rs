@@ -169,6 +169,50 @@ pub struct PlanResult {
     pub failure: Option<String>,
     /// Plans tried (1 + retries used).
     pub attempts: usize,
+    /// What planning the level took, over every plan tried ([`Tries`]).
+    #[serde(default)]
+    pub tries: Tries,
+}
+
+/// The planner's work on a level, the repairs' included: where its time went and which
+/// repair cleared a gate ([`PlanConfig::gate_retries`], [`PlanConfig::retries`]).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Tries {
+    /// Actions planned and played in the simulator (one CEM run each): the chain's own and
+    /// every one planned again, sent back, or played in a later lap or level plan.
+    pub planned: usize,
+    /// PASS plans played, by retry: entry `r` counts the PASSes planned as retry `r`
+    /// ([`ArcProblem::retried`]; 0 a gate's first try, then up to `gate_retries` from the
+    /// same state, then after the CONNECT before it was planned again; a lap's PASS goes
+    /// on from the retries of the lap before).
+    pub pass_tried: Vec<usize>,
+    /// Of `pass_tried`, the ones that entered their gate.
+    pub pass_entered: Vec<usize>,
+}
+
+impl Tries {
+    /// Adds `other`'s counts to these.
+    pub fn add(&mut self, other: &Tries) {
+        self.planned += other.planned;
+        for (mine, theirs) in [
+            (&mut self.pass_tried, &other.pass_tried),
+            (&mut self.pass_entered, &other.pass_entered),
+        ] {
+            if mine.len() < theirs.len() {
+                mine.resize(theirs.len(), 0);
+            }
+            mine.iter_mut().zip(theirs).for_each(|(m, t)| *m += t);
+        }
+    }
+
+    fn count_pass(&mut self, retry: usize, entered: bool) {
+        if self.pass_tried.len() <= retry {
+            self.pass_tried.resize(retry + 1, 0);
+            self.pass_entered.resize(retry + 1, 0);
+        }
+        self.pass_tried[retry] += 1;
+        self.pass_entered[retry] += usize::from(entered);
+    }
 }
 
 /// Everything the arcs of one action played.
@@ -461,6 +505,7 @@ pub fn plan(
         return naive(game, library, cfg, deltas);
     }
     let mut result = plan_chain(game.clone(), library, cfg, cfg.seed, deltas)?;
+    let mut tries = result.tries.clone();
     for attempt in 1..=cfg.retries {
         if result.failure.is_none() {
             break;
@@ -469,6 +514,7 @@ pub fn plan(
         let seed = skillplan_core::rng::stream(cfg.seed, RETRY_STREAM, attempt as u64, 0);
         let seed = rand::Rng::random::<u64>(&mut { seed });
         let next = plan_chain(game.clone(), library, cfg, seed, deltas)?;
+        tries.add(&next.tries);
         // Keep the better play: more gates cleared, then finished, then the first.
         let rank = |r: &PlanResult| (r.outcome.gates_cleared, r.outcome.finished);
         if rank(&next) > rank(&result) || next.failure.is_none() {
@@ -476,6 +522,7 @@ pub fn plan(
         }
         result.attempts = attempt + 1;
     }
+    result.tries = tries;
     Ok(result)
 }
 
@@ -512,6 +559,7 @@ fn plan_chain<'w>(
     let mut steps = chain(n_gates);
     let mut played = Vec::new();
     let mut failure = None;
+    let mut tries = Tries::default();
     for lap in 0..=cfg.gate_retries {
         let names: Vec<&str> = steps.iter().map(|s| s.action.name()).collect();
         let lap_seed = if lap == 0 {
@@ -540,6 +588,7 @@ fn plan_chain<'w>(
             deltas,
             stop_on_miss: !last_lap,
             lap,
+            tries: &mut tries,
             world: std::marker::PhantomData,
         };
         let res = run_chain_with(
@@ -625,6 +674,7 @@ fn plan_chain<'w>(
         actions,
         failure,
         attempts: 1,
+        tries,
     })
 }
 
@@ -641,7 +691,20 @@ struct GateDriver<'a, 'w> {
     /// Which lap this is: a lap's first two actions (back to the missed gate, through it)
     /// start as the retries after the last lap's would.
     lap: usize,
+    tries: &'a mut Tries,
     world: std::marker::PhantomData<&'w World>,
+}
+
+impl GateDriver<'_, '_> {
+    /// The retry `at`'s search is planned as ([`ArcProblem::retried`]): a lap's first two
+    /// actions go on from the retries of the lap before.
+    fn search_retry(&self, at: Attempt<'_>) -> usize {
+        if at.index < 2 {
+            at.retry + 2 * self.cfg.gate_retries * self.lap
+        } else {
+            at.retry
+        }
+    }
 }
 
 impl<'w> ChainDriver for GateDriver<'_, 'w> {
@@ -657,14 +720,16 @@ impl<'w> ChainDriver for GateDriver<'_, 'w> {
         }
         let goal = self.steps.get(at.index + 1).copied().or(Some(self.done));
         let step = self.steps[at.index];
-        let retry = if at.index < 2 {
-            at.retry + 2 * self.cfg.gate_retries * self.lap
-        } else {
-            at.retry
-        };
-        ArcProblem::retried(state.clone(), step, goal, self.cfg, self.deltas, retry)
-            .map(Some)
-            .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
+        ArcProblem::retried(
+            state.clone(),
+            step,
+            goal,
+            self.cfg,
+            self.deltas,
+            self.search_retry(at),
+        )
+        .map(Some)
+        .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
     }
 
     fn executed(
@@ -682,6 +747,10 @@ impl<'w> ChainDriver for GateDriver<'_, 'w> {
             (Action::Exit, _) => !end.finished(),
             _ => false,
         };
+        self.tries.planned += 1;
+        if step.action == Action::Pass {
+            self.tries.count_pass(self.search_retry(at), !missed);
+        }
         let n = self.cfg.gate_retries;
         Ok(if !missed {
             Verdict::Continue(end)
@@ -801,5 +870,6 @@ fn naive(
         actions,
         failure: None,
         attempts: 1,
+        tries: Tries::default(),
     })
 }
