@@ -457,6 +457,7 @@ def _plan_json(args, level_name: str, r: Dict[str, Any]) -> Dict[str, Any]:
         ],
         failure=r["failure"],
         attempts=r["attempts"],
+        tries=r["tries"],
         seconds=r["seconds"],
     )
     return out
@@ -505,7 +506,11 @@ def _needle_plan(args: argparse.Namespace) -> int:
         print(f"  {a['name']:<9} {a['ticks']:>4} ticks  {cost}  rejected {rej}")
     if r["failure"]:
         print(f"  failure: {r['failure']}")
-    print(f"  {r['attempts']} attempt(s), {r['seconds']:.2f} s")
+    # The repairs' work: every action planned, against the ones the play kept.
+    print(
+        f"  {r['attempts']} attempt(s), {r['tries']['planned']} actions planned "
+        f"for {len(r['actions'])} played, {r['seconds']:.2f} s"
+    )
     for what, p in (("trial", args.trial), ("picture", args.png), ("log", args.mcap)):
         if p:
             print(f"wrote {what} {p}")

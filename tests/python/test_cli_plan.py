@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -13,7 +14,8 @@ from skillplan import SkillLibrary, needle
 from skillplan.cli import main, parse_levels
 
 OUTCOME = list(needle.OUTCOME_FIELDS)
-PLAN_KEYS = OUTCOME + ["method", "seed", "level", "actions", "failure", "attempts", "seconds"]
+PLAN_KEYS = OUTCOME + ["method", "seed", "level", "actions", "failure", "attempts", "tries",
+                       "seconds"]  # fmt: skip
 TOTALS = ["gates_entered", "gates_cleared", "gates_broken", "levels_finished", "deep_tissue",
           "mean_score"]  # fmt: skip
 
@@ -91,6 +93,8 @@ def test_plan_json_and_trial_replays_to_the_same_outcome(skills_file, tmp_path):
     assert (rec["method"], rec["seed"], rec["level"], rec["failure"]) == ("full", 0, "random:0", None)
     assert [a["name"] for a in rec["actions"]] == ["APPROACH", "PASS", "CONNECT", "PASS", "EXIT"]
     assert all(list(a) == ["name", "ticks", "costs", "rejected"] for a in rec["actions"])
+    assert list(rec["tries"]) == ["planned", "pass_tried", "pass_entered"]
+    assert rec["tries"]["planned"] >= len(rec["actions"]) and rec["tries"]["pass_tried"][0] >= 2
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     level = tmp_path / "environment_r0.txt"
     needle.random_level(0).save(level)
@@ -120,6 +124,9 @@ def test_plan_text_output(skills_file, capsys):
     assert main(["needle", "plan", "random:1", "--skills", str(skills_file)]) == 0
     out = capsys.readouterr().out
     assert "cleared" in out and "APPROACH" in out
+    tries = re.search(r"attempt\(s\), (\d+) actions planned for (\d+) played", out)
+    planned, played = map(int, tries.groups())
+    assert played == sum(" ticks  " in line for line in out.splitlines()) and planned >= played
 
 
 def test_table_json_totals_are_sums(skills_file):
