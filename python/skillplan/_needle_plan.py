@@ -460,8 +460,9 @@ def plan(
         reason)), ``failure`` (why planning stopped early, or ``None``), ``attempts``,
         ``tries`` (the planner's work over every plan tried: ``planned``, the actions
         planned and played, repairs included; ``pass_tried`` and ``pass_entered``, per
-        retry of a PASS within a lap, how many were played and how many entered their
-        gate), ``method``, ``seed`` and ``seconds``.
+        search retry of a PASS (0 a gate's first try; a lap's PASS goes on counting from
+        the lap before), how many were played and how many entered their gate),
+        ``method``, ``seed`` and ``seconds``.
 
     Raises
     ------
