@@ -292,9 +292,11 @@ def needle_plan(
     mcap: Optional[_Path] = None,
     bar_contact: str = "reject",
     gate_retries: Optional[int] = None,
+    repair: str = "backtrack",
 ) -> Dict[str, Any]:
     """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
-    start_tick, ticks, costs, rejected``), ``failure``, ``attempts``. With ``mcap``, also
+    start_tick, ticks, costs, rejected``), ``failure``, ``attempts``, ``tries``. ``repair``
+    is ``"backtrack"`` or ``"in-place"`` (``PlanConfig::repair``). With ``mcap``, also
     writes the plan and its planner trace (every sample) to that MCAP file."""
 
 # --- arm (crates/py/src/arm.rs) -------------------------------------------------------------

@@ -33,6 +33,7 @@ from ._needle_game import (
 __all__ = [
     "ACTIONS",
     "BAR_CONTACT",
+    "REPAIR",
     "FEATURE_NAMES",
     "DELTA_FEATURE_NAMES",
     "METHODS",
@@ -403,6 +404,18 @@ def check_skills(skills, n_gates: int) -> bool:
 #: paper scores it).
 BAR_CONTACT: Tuple[str, ...] = ("reject", "score")
 
+#: How a plan repairs a missed gate within its ``gate_retries`` (``repair=``): ``backtrack``
+#: (the default: the PASS planned again with the CONNECT before it, then one lap) or
+#: ``in-place`` (the repair before: first the PASS alone from the same state, then with the
+#: CONNECT, then up to ``gate_retries`` laps).
+REPAIR: Tuple[str, ...] = ("backtrack", "in-place")
+
+
+def _check_repair(repair: str) -> str:
+    if repair not in REPAIR:
+        raise ValueError(f"repair must be one of {', '.join(REPAIR)}, got {repair!r}")
+    return repair
+
 
 def plan(
     level: Union[Level, PathLike],
@@ -414,6 +427,7 @@ def plan(
     bar_contact: str = "reject",
     retries: Optional[int] = None,
     gate_retries: Optional[int] = None,
+    repair: str = "backtrack",
 ) -> Dict[str, Any]:
     """Plans a level with learned skills and plays the plan in the simulator.
 
@@ -445,10 +459,14 @@ def plan(
         or the played plan misses a gate (default 1; the best play is kept). 0 plans once,
         as the paper does.
     gate_retries : int, optional
-        Within one plan, how often a PASS that did not enter its gate, or an EXIT short of
-        the edge, is planned again (a wider search with more arcs), then the action before
-        it with it, and how many more laps heading for a gate still missed (default 3). 0
-        is the paper's greedy chain.
+        Within one plan, a PASS that did not enter its gate, or an EXIT short of the edge,
+        is planned again up to twice this many times, each search wider (default 3), as
+        ``repair`` says. 0 is the paper's greedy chain.
+    repair : {"backtrack", "in-place"}, default "backtrack"
+        How: together with the action before it, then one lap heading for a gate still
+        missed from where the play stands (``backtrack``); or first alone from the same
+        state, then with the action before it, then up to ``gate_retries`` laps
+        (``in-place``, the repair before): :data:`REPAIR`.
 
     Returns
     -------
@@ -462,7 +480,7 @@ def plan(
         planned and played, repairs included; ``pass_tried`` and ``pass_entered``, per
         search retry of a PASS (0 a gate's first try; a lap's PASS goes on counting from
         the lap before), how many were played and how many entered their gate),
-        ``method``, ``seed`` and ``seconds``.
+        ``method``, ``seed``, ``bar_contact``, ``repair`` and ``seconds``.
 
     Raises
     ------
@@ -478,12 +496,14 @@ def plan(
     s = _as_start(lv, start)
     if bar_contact not in BAR_CONTACT:
         raise ValueError(f"bar_contact must be one of {', '.join(BAR_CONTACT)}, got {bar_contact!r}")
+    _check_repair(repair)
     t0 = time.perf_counter()
     r = _native.needle_plan(
         lv.native, lib._native, s, method=method, seed=seed,
         mcap=None if mcap is None else os.fspath(mcap), bar_contact=bar_contact,
         retries=None if retries is None else check_int(retries, "retries", 0),
         gate_retries=None if gate_retries is None else check_int(gate_retries, "gate_retries", 0),
+        repair=repair,
     )  # fmt: skip
     seconds = time.perf_counter() - t0
     o = r["outcome"]
@@ -511,6 +531,7 @@ def plan(
         "method": method,
         "seed": seed,
         "bar_contact": bar_contact,
+        "repair": repair,
         "seconds": seconds,
     }
 
@@ -570,6 +591,7 @@ def table(
     solvable_by_demo: bool = False,
     retries: Optional[int] = None,
     gate_retries: Optional[int] = None,
+    repair: str = "backtrack",
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -606,6 +628,8 @@ def table(
         Re-plans of a level (:func:`plan`; default 1, 0 plans once as the paper).
     gate_retries : int, optional
         Re-plans of a missed gate within a plan (:func:`plan`; default 3, 0 as the paper).
+    repair : {"backtrack", "in-place"}, default "backtrack"
+        How a missed gate is planned again (:func:`plan`).
     solvable_by_demo : bool, default False
         Keep only levels the scripted demonstrator solves (the old filter) instead of the
         placement rule (:func:`random_level`).
@@ -626,6 +650,7 @@ def table(
             raise ValueError(f"unknown method {m!r}; the methods are {', '.join(METHODS)}")
     if not methods or len(set(methods)) != len(methods):
         raise ValueError(f"methods must be distinct names among {', '.join(METHODS)}")
+    _check_repair(repair)
     t_start = time.perf_counter()
     if skills is None:
         lib = learn(builtin=True)
@@ -653,7 +678,7 @@ def table(
                 log = None if mcap is None else os.path.join(os.fspath(mcap), f"level_{s}_{m}.mcap")
                 r = plan(
                     lv, lib, method=m, seed=s, start=start, mcap=log, bar_contact=bar_contact,
-                    retries=retries, gate_retries=gate_retries,
+                    retries=retries, gate_retries=gate_retries, repair=repair,
                 )  # fmt: skip
                 secs[m] += r["seconds"]
                 rec = {"seed": s, **r["outcome"]}
@@ -686,6 +711,7 @@ def table(
     out["skills"] = source
     out["n_obstacles"] = n_obstacles
     out["bar_contact"] = bar_contact
+    out["repair"] = repair
     out["solvable_by_demo"] = bool(solvable_by_demo)
     out["seconds"] = time.perf_counter() - t_start
     return out

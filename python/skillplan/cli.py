@@ -403,8 +403,13 @@ def _retries_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--gate-retries", type=_nonneg_int, default=None, metavar="N",
         help="within a plan, re-plan a PASS that missed its gate (or an EXIT short of the "
-        "edge) up to N times, then with the action before it, then N more laps for a gate "
-        "still missed (default 3; 0 is the paper's greedy chain)",
+        "edge) up to 2N times, as --repair says (default 3; 0 is the paper's greedy chain)",
+    )  # fmt: skip
+    p.add_argument(
+        "--repair", choices=("backtrack", "in-place"), default="backtrack",
+        help="how: with the action before it, then one lap heading back to a gate still "
+        "missed (backtrack, the default); or first alone from the same state, then with "
+        "the action before it, then up to N laps (in-place, the repair before)",
     )  # fmt: skip
 
 
@@ -472,6 +477,7 @@ def _needle_plan(args: argparse.Namespace) -> int:
     r = needle.plan(
         level, lib, method=args.method, seed=args.seed, start=start, mcap=args.mcap,
         bar_contact=args.bar_contact, retries=args.retries, gate_retries=args.gate_retries,
+        repair=args.repair,
     )  # fmt: skip
     if args.trial:
         if len(r["trial"]) == 0:
@@ -570,6 +576,7 @@ def _needle_table(args: argparse.Namespace) -> int:
         solvable_by_demo=args.solvable_by_demo,
         retries=args.retries,
         gate_retries=args.gate_retries,
+        repair=args.repair,
     )
     if args.json:
         print(json.dumps(result, indent=2))

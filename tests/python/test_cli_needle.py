@@ -142,14 +142,24 @@ def test_needle_help(capsys):
     assert "replay" in out and "show" in out
 
 
-def test_table_takes_the_bar_protocol(capsys):
-    assert main(["needle", "table", "--levels", "1", "--methods", "full",
-                 "--bar-contact", "score", "--json"]) == 0  # fmt: skip
+@pytest.mark.parametrize(
+    ("flag", "key", "value", "default", "bogus"),
+    [("--bar-contact", "bar_contact", "score", "reject", "ignore"),
+     ("--repair", "repair", "in-place", "backtrack", "rewind")],
+)  # fmt: skip
+def test_table_takes_the_protocol_switches(capsys, flag, key, value, default, bogus):
+    table = ["needle", "table", "--levels", "1", "--methods", "full", "--json"]
+    assert main([*table, flag, value]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["bar_contact"] == "score" and out["full"]["gates_cleared"] == 2
+    assert out[key] == value and out["full"]["gates_cleared"] == 2
+    assert main(table) == 0
+    assert json.loads(capsys.readouterr().out)[key] == default
+    r = run("needle", "table", "--levels", "1", flag, bogus)
+    assert r.returncode == 2 and flag in r.stderr
+
+
+def test_table_retries_zero_plays_each_level_once(capsys):
     assert main(["needle", "table", "--levels", "1", "--methods", "no-goals",
                  "--retries", "0", "--json"]) == 0  # fmt: skip
     once = json.loads(capsys.readouterr().out)
     assert all(lv["attempts"] == 1 for lv in once["no-goals"]["levels"])
-    r = run("needle", "table", "--levels", "1", "--bar-contact", "ignore")
-    assert r.returncode == 2 and "--bar-contact" in r.stderr

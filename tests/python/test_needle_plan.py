@@ -114,6 +114,28 @@ def test_plan_counts_its_tries(skills):
     assert len(full["tries"]["pass_tried"]) == len(full["tries"]["pass_entered"])
 
 
+def test_repair_is_a_switch(skills):
+    # The greedy chain repairs nothing, so both repairs give it the same plan; on a crowded
+    # 10-gate level (first PASS tries missed) the two repairs plan different actions.
+    level = needle.random_level(9705, 10, 0, max_attempts=100_000)
+    greedy = [
+        needle.plan(level, skills, seed=5, start="random", gate_retries=0, repair=r)
+        for r in needle.REPAIR
+    ]
+    assert [g["repair"] for g in greedy] == ["backtrack", "in-place"]
+    assert np.array_equal(greedy[0]["trial"], greedy[1]["trial"])
+    assert greedy[0]["tries"] == greedy[1]["tries"]
+    back = needle.plan(level, skills, seed=9705, start="random")
+    assert back["repair"] == "backtrack"
+    in_place = needle.plan(level, skills, seed=9705, start="random", repair="in-place")
+    assert back["tries"]["pass_tried"][0] > back["tries"]["pass_entered"][0]
+    assert back["tries"] != in_place["tries"]
+    with pytest.raises(ValueError, match="repair"):
+        needle.plan(level, skills, repair="around")
+    with pytest.raises(ValueError, match="repair"):
+        needle.table(skills, n_levels=1, repair="around")
+
+
 @pytest.mark.parametrize("method", ["no-goals", "naive"])
 def test_plan_baselines_run(skills, method):
     level = needle.random_level(1, n_obstacles=2)

@@ -223,13 +223,14 @@ _SKILL_PARAMS = {
 
 
 def _planner_params() -> Dict[str, Param]:
-    from ..needle import BAR_CONTACT, METHODS
+    from ..needle import BAR_CONTACT, METHODS, REPAIR
 
     return {
         "method": Param("full", _choice(*METHODS), "planner"),
         "bar_contact": Param("reject", _choice(*BAR_CONTACT), "bar contact rejected or scored"),
         "retries": Param(None, _opt(_int(0)), "level re-plans (default: the planner's)"),
         "gate_retries": Param(None, _opt(_int(0)), "in-plan gate retries (default: the planner's)"),
+        "repair": Param("backtrack", _choice(*REPAIR), "how a missed gate is planned again"),
     }
 
 
@@ -335,7 +336,7 @@ class NeedleTable(_NeedleKind):
             payload, n_levels=params["levels"], n_obstacles=params["obstacles"],
             seed=params["level_seed"], methods=[m], bar_contact=params["bar_contact"],
             solvable_by_demo=params["solvable_by_demo"], retries=params["retries"],
-            gate_retries=params["gate_retries"],
+            gate_retries=params["gate_retries"], repair=params["repair"],
         )  # fmt: skip
         t = r[m]
         outcome = {k: t[k] for k in self.columns if k in t}
@@ -404,6 +405,7 @@ class NeedlePlan(_NeedleKind):
             level, payload, method=params["method"], seed=seed,
             start="random" if start == "random" else None, bar_contact=params["bar_contact"],
             retries=params["retries"], gate_retries=params["gate_retries"],
+            repair=params["repair"],
         )  # fmt: skip
         outcome = dict(r["outcome"])
         outcome.update(

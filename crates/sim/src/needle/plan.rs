@@ -79,6 +79,59 @@ impl BarContact {
     }
 }
 
+/// How a plan repairs a PASS that did not enter its gate (or an EXIT short of the edge)
+/// within its [`PlanConfig::gate_retries`] (`n`); both are departures from the paper's
+/// greedy chain, which `n = 0` is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Repair {
+    /// Plan the action again together with the action before it, up to `2 n` times, each
+    /// search wider; then one lap: the chain stops at a gate still missed and goes on
+    /// from where the play stands, heading for that gate again.
+    ///
+    /// A PASS planned again from the state that it missed its gate from rarely enters it
+    /// (the CONNECT left it where the gate cannot be turned into), so every retry moves
+    /// that state; later laps seldom clear what the first did not, and a level re-plan
+    /// ([`PlanConfig::retries`]) with fresh streams does better.
+    #[default]
+    Backtrack,
+    /// The repair before: the action alone from the same state `n` times, then `n` times
+    /// with the action before it, then up to `n` laps.
+    InPlace,
+}
+
+impl Repair {
+    /// The CLI's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Repair::Backtrack => "backtrack",
+            Repair::InPlace => "in-place",
+        }
+    }
+
+    /// The repair of that name ([`Repair::name`]).
+    pub fn from_name(name: &str) -> Option<Repair> {
+        [Repair::Backtrack, Repair::InPlace]
+            .into_iter()
+            .find(|r| r.name() == name)
+    }
+
+    /// Retries of the action alone from the same state, of the `2 gate_retries` of a lap.
+    fn same_state(self, gate_retries: usize) -> usize {
+        match self {
+            Repair::Backtrack => 0,
+            Repair::InPlace => gate_retries,
+        }
+    }
+
+    /// Laps after the first.
+    fn laps(self, gate_retries: usize) -> usize {
+        match self {
+            Repair::Backtrack => gate_retries.min(1),
+            Repair::InPlace => gate_retries,
+        }
+    }
+}
+
 /// Settings of a plan.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanConfig {
@@ -102,11 +155,12 @@ pub struct PlanConfig {
     /// misses a gate or the edge, plan the whole level again with fresh random streams, up
     /// to this many more times.
     pub retries: usize,
-    /// Within one plan, how often a PASS that did not enter its gate (or broke it), or an
-    /// EXIT that stopped short of the edge, is planned again before the chain goes on:
-    /// first the action itself this many times, each search wider, then as many times the
-    /// action before it with it. 0 is the paper's greedy chain.
+    /// Within one plan, a PASS that did not enter its gate (or broke it), or an EXIT that
+    /// stopped short of the edge, is planned again up to twice this many times before the
+    /// chain goes on, as [`PlanConfig::repair`] says. 0 is the paper's greedy chain.
     pub gate_retries: usize,
+    /// How a missed gate is planned again within the plan.
+    pub repair: Repair,
 }
 
 impl Default for PlanConfig {
@@ -131,6 +185,7 @@ impl Default for PlanConfig {
             bar_contact: BarContact::Reject,
             retries: 1,
             gate_retries: 3,
+            repair: Repair::Backtrack,
         }
     }
 }
@@ -182,9 +237,9 @@ pub struct Tries {
     /// every one planned again, sent back, or played in a later lap or level plan.
     pub planned: usize,
     /// PASS plans played, by retry: entry `r` counts the PASSes planned as retry `r`
-    /// ([`ArcProblem::retried`]; 0 a gate's first try, then up to `gate_retries` from the
-    /// same state, then after the CONNECT before it was planned again; a lap's PASS goes
-    /// on from the retries of the lap before).
+    /// ([`ArcProblem::retried`]; 0 a gate's first try, then up to `2 gate_retries` more,
+    /// [`PlanConfig::repair`]'s; a lap's PASS goes on from the retries of the lap
+    /// before).
     pub pass_tried: Vec<usize>,
     /// Of `pass_tried`, the ones that entered their gate.
     pub pass_entered: Vec<usize>,
@@ -554,13 +609,14 @@ fn plan_chain<'w>(
     };
     // Laps: when a gate is still missed after its retries (or an action cannot be planned
     // at all), the chain stops there and goes on from where the play stands, heading for
-    // that gate again (CONNECT to it, around if need be), up to `gate_retries` times.
+    // that gate again (CONNECT to it, around if need be), as often as the repair says.
+    let laps = cfg.repair.laps(cfg.gate_retries);
     let mut start = game.clone();
     let mut steps = chain(n_gates);
     let mut played = Vec::new();
     let mut failure = None;
     let mut tries = Tries::default();
-    for lap in 0..=cfg.gate_retries {
+    for lap in 0..=laps {
         let names: Vec<&str> = steps.iter().map(|s| s.action.name()).collect();
         let lap_seed = if lap == 0 {
             seed
@@ -580,7 +636,7 @@ fn plan_chain<'w>(
             },
             ..ChainConfig::default()
         };
-        let last_lap = lap == cfg.gate_retries;
+        let last_lap = lap == laps;
         let mut driver = GateDriver {
             steps: &steps,
             done,
@@ -761,7 +817,7 @@ impl<'w> ChainDriver for GateDriver<'_, 'w> {
                 }
                 _ => Verdict::Continue(end),
             }
-        } else if at.retry < n || at.index == 0 {
+        } else if at.retry < self.cfg.repair.same_state(n) || at.index == 0 {
             Verdict::Retry
         } else {
             Verdict::Backtrack
@@ -872,4 +928,106 @@ fn naive(
         attempts: 1,
         tries: Tries::default(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::needle::generate::{RandomLevelConfig, random_level, random_start};
+
+    /// The verdict on action `index` of the chain of `n_gates` gates (a PASS or an EXIT)
+    /// that did not do its job from the random start, at retry `retry` of a lap that
+    /// stops at a missed gate when `stop_on_miss`.
+    fn verdict_on_miss(
+        repair: Repair,
+        n_gates: usize,
+        index: usize,
+        retry: usize,
+        stop_on_miss: bool,
+    ) -> String {
+        let world = World::new(random_level(&RandomLevelConfig::default(), 3).unwrap());
+        let game = Game::new(&world, random_start(world.level.width, world.level.height));
+        let cfg = PlanConfig {
+            repair,
+            ..PlanConfig::default()
+        };
+        let steps = chain(n_gates);
+        let step = steps[index];
+        let problem = ArcProblem::new(
+            game.clone(),
+            step,
+            steps.get(index + 1).copied(),
+            &cfg,
+            false,
+        )
+        .unwrap();
+        // One slow straight tick: nowhere near the gate, nor the edge.
+        let xi: Vec<f64> = (0..problem.dim() / 3)
+            .flat_map(|_| [0.0, 1.0, 1.0])
+            .collect();
+        let rollout = problem.rollout(&xi).unwrap();
+        let mut tries = Tries::default();
+        let mut driver = GateDriver {
+            steps: &steps,
+            done: Step {
+                action: Action::Done,
+                next: None,
+                prev: n_gates.checked_sub(1),
+            },
+            cfg: &cfg,
+            deltas: false,
+            stop_on_miss,
+            lap: 0,
+            tries: &mut tries,
+            world: std::marker::PhantomData,
+        };
+        let at = Attempt {
+            index,
+            action: step.action.name(),
+            goal: None,
+            retry,
+            fallback: 0,
+        };
+        match driver.executed(at, &problem, &rollout, game).unwrap() {
+            Verdict::Continue(_) => "continue".into(),
+            Verdict::Retry => "retry".into(),
+            Verdict::Backtrack => "backtrack".into(),
+            Verdict::Stop(why) => why,
+        }
+    }
+
+    #[test]
+    fn a_missed_pass_is_planned_again_as_the_repair_says() {
+        // Default 3 retries: 6 plans again a lap, then the lap stops at the gate (the next
+        // lap heads back for it) or, in the last lap, the chain goes on.
+        let n = PlanConfig::default().gate_retries;
+        assert_eq!(n, 3);
+        let seq = |repair, stop| -> Vec<String> {
+            (0..=2 * n)
+                .map(|r| verdict_on_miss(repair, 2, 1, r, stop))
+                .collect()
+        };
+        let b = |k: usize, v: &str| vec![v.to_string(); k];
+        let backtrack = [b(6, "backtrack"), b(1, "gate 0 missed")].concat();
+        assert_eq!(seq(Repair::Backtrack, true), backtrack);
+        let in_place = [b(3, "retry"), b(3, "backtrack"), b(1, "gate 0 missed")].concat();
+        assert_eq!(seq(Repair::InPlace, true), in_place);
+        assert_eq!(seq(Repair::InPlace, false)[6], "continue");
+        // An EXIT short of the edge as the first action has nothing before it: planned
+        // again alone, with either repair.
+        for r in [Repair::Backtrack, Repair::InPlace] {
+            assert_eq!(verdict_on_miss(r, 0, 0, 0, true), "retry");
+            assert_eq!(verdict_on_miss(r, 0, 0, 5, true), "retry");
+            assert_eq!(verdict_on_miss(r, 0, 0, 6, true), "continue");
+        }
+        // Laps after the first: one for backtrack, n in place, none for the greedy chain.
+        assert_eq!(Repair::Backtrack.laps(3), 1);
+        assert_eq!(Repair::Backtrack.laps(0), 0);
+        assert_eq!(Repair::InPlace.laps(3), 3);
+        assert_eq!(Repair::InPlace.laps(0), 0);
+        for r in [Repair::Backtrack, Repair::InPlace] {
+            assert_eq!(Repair::from_name(r.name()), Some(r));
+        }
+        assert_eq!(Repair::from_name("around"), None);
+    }
 }
