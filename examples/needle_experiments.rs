@@ -583,6 +583,10 @@ fn main() {
         Some("builtin") => true,
         Some(s) => panic!("--skills is human or builtin, not {s}"),
     };
+    if let Some(v) = take("--search-start") {
+        cfg.start = skillplan::sim::needle::plan::SearchStart::from_name(&v)
+            .unwrap_or_else(|| panic!("--search-start is straight or aimed, not {v}"));
+    }
     if let Some(v) = take("--repair") {
         cfg.repair = skillplan::sim::needle::plan::Repair::from_name(&v)
             .unwrap_or_else(|| panic!("--repair is backtrack or in-place, not {v}"));
@@ -654,7 +658,7 @@ fn main() {
                 .map_or(16, |s| s.parse().expect("a number of seeds")),
         ),
         _ => eprintln!(
-            "usage: needle_experiments [--retries K] [--gate-retries K] [--repair backtrack|in-place] [--beta B] [--arcs A] [--pass-arcs P] \
+            "usage: needle_experiments [--retries K] [--gate-retries K] [--repair backtrack|in-place] [--search-start straight|aimed] [--beta B] [--arcs A] [--pass-arcs P] \
                    [--samples N] [--iterations N] [--max-rejections N] [--skills human|builtin (tissue)] random [N] | lolo | demo-seeds [N] | filter [N] | \
                    deltas [N] [FIRST] | chains [G,G,..] [N] [FIRST] | tissue [N] [FIRST]"
         ),

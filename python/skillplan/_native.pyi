@@ -293,10 +293,12 @@ def needle_plan(
     bar_contact: str = "reject",
     gate_retries: Optional[int] = None,
     repair: str = "backtrack",
+    search_start: str = "straight",
 ) -> Dict[str, Any]:
     """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
     start_tick, ticks, costs, rejected``), ``failure``, ``attempts``, ``tries``. ``repair``
-    is ``"backtrack"`` or ``"in-place"`` (``PlanConfig::repair``). With ``mcap``, also
+    is ``"backtrack"`` or ``"in-place"`` (``PlanConfig::repair``), ``search_start``
+    ``"straight"`` or ``"aimed"`` (``PlanConfig::start``). With ``mcap``, also
     writes the plan and its planner trace (every sample) to that MCAP file."""
 
 # --- arm (crates/py/src/arm.rs) -------------------------------------------------------------

@@ -34,6 +34,7 @@ __all__ = [
     "ACTIONS",
     "BAR_CONTACT",
     "REPAIR",
+    "SEARCH_START",
     "FEATURE_NAMES",
     "DELTA_FEATURE_NAMES",
     "METHODS",
@@ -417,6 +418,20 @@ def _check_repair(repair: str) -> str:
     return repair
 
 
+#: Where the search of an APPROACH or CONNECT starts (``search_start=``): ``straight`` (the
+#: default: straight ahead at 9 px a tick, hand-made) or ``aimed`` (on the two arcs to where
+#: the next skill, a PASS, expects to begin: its model's mean at its first tick, learned).
+SEARCH_START: Tuple[str, ...] = ("straight", "aimed")
+
+
+def _check_search_start(search_start: str) -> str:
+    if search_start not in SEARCH_START:
+        raise ValueError(
+            f"search_start must be one of {', '.join(SEARCH_START)}, got {search_start!r}"
+        )
+    return search_start
+
+
 def plan(
     level: Union[Level, PathLike],
     skills,
@@ -428,6 +443,7 @@ def plan(
     retries: Optional[int] = None,
     gate_retries: Optional[int] = None,
     repair: str = "backtrack",
+    search_start: str = "straight",
 ) -> Dict[str, Any]:
     """Plans a level with learned skills and plays the plan in the simulator.
 
@@ -467,6 +483,10 @@ def plan(
         missed from where the play stands (``backtrack``); or first alone from the same
         state, then with the action before it, then up to ``gate_retries`` laps
         (``in-place``, the repair before): :data:`REPAIR`.
+    search_start : {"straight", "aimed"}, default "straight"
+        Where the search of an APPROACH or CONNECT starts: straight ahead (hand-made), or
+        on the two arcs to where the PASS model expects to begin (learned):
+        :data:`SEARCH_START`.
 
     Returns
     -------
@@ -480,7 +500,7 @@ def plan(
         planned and played, repairs included; ``pass_tried`` and ``pass_entered``, per
         search retry of a PASS (0 a gate's first try; a lap's PASS goes on counting from
         the lap before), how many were played and how many entered their gate),
-        ``method``, ``seed``, ``bar_contact``, ``repair`` and ``seconds``.
+        ``method``, ``seed``, ``bar_contact``, ``repair``, ``search_start`` and ``seconds``.
 
     Raises
     ------
@@ -497,13 +517,14 @@ def plan(
     if bar_contact not in BAR_CONTACT:
         raise ValueError(f"bar_contact must be one of {', '.join(BAR_CONTACT)}, got {bar_contact!r}")
     _check_repair(repair)
+    _check_search_start(search_start)
     t0 = time.perf_counter()
     r = _native.needle_plan(
         lv.native, lib._native, s, method=method, seed=seed,
         mcap=None if mcap is None else os.fspath(mcap), bar_contact=bar_contact,
         retries=None if retries is None else check_int(retries, "retries", 0),
         gate_retries=None if gate_retries is None else check_int(gate_retries, "gate_retries", 0),
-        repair=repair,
+        repair=repair, search_start=search_start,
     )  # fmt: skip
     seconds = time.perf_counter() - t0
     o = r["outcome"]
@@ -532,6 +553,7 @@ def plan(
         "seed": seed,
         "bar_contact": bar_contact,
         "repair": repair,
+        "search_start": search_start,
         "seconds": seconds,
     }
 
@@ -592,6 +614,7 @@ def table(
     retries: Optional[int] = None,
     gate_retries: Optional[int] = None,
     repair: str = "backtrack",
+    search_start: str = "straight",
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -630,6 +653,8 @@ def table(
         Re-plans of a missed gate within a plan (:func:`plan`; default 3, 0 as the paper).
     repair : {"backtrack", "in-place"}, default "backtrack"
         How a missed gate is planned again (:func:`plan`).
+    search_start : {"straight", "aimed"}, default "straight"
+        Where an APPROACH's or CONNECT's search starts (:func:`plan`).
     solvable_by_demo : bool, default False
         Keep only levels the scripted demonstrator solves (the old filter) instead of the
         placement rule (:func:`random_level`).
@@ -651,6 +676,7 @@ def table(
     if not methods or len(set(methods)) != len(methods):
         raise ValueError(f"methods must be distinct names among {', '.join(METHODS)}")
     _check_repair(repair)
+    _check_search_start(search_start)
     t_start = time.perf_counter()
     if skills is None:
         lib = learn(builtin=True)
@@ -679,6 +705,7 @@ def table(
                 r = plan(
                     lv, lib, method=m, seed=s, start=start, mcap=log, bar_contact=bar_contact,
                     retries=retries, gate_retries=gate_retries, repair=repair,
+                    search_start=search_start,
                 )  # fmt: skip
                 secs[m] += r["seconds"]
                 rec = {"seed": s, **r["outcome"]}
@@ -712,6 +739,7 @@ def table(
     out["n_obstacles"] = n_obstacles
     out["bar_contact"] = bar_contact
     out["repair"] = repair
+    out["search_start"] = search_start
     out["solvable_by_demo"] = bool(solvable_by_demo)
     out["seconds"] = time.perf_counter() - t_start
     return out

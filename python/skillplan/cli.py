@@ -394,7 +394,7 @@ def _load_skills(path: str, n_gates: Optional[int] = None):
 
 
 def _retries_options(p: argparse.ArgumentParser) -> None:
-    """The two re-plan switches of `needle plan` and `needle table`."""
+    """The re-plan and search switches of `needle plan` and `needle table`."""
     p.add_argument(
         "--retries", type=_nonneg_int, default=None, metavar="N",
         help="plan the level again up to N times when an action cannot be planned or the "
@@ -405,12 +405,19 @@ def _retries_options(p: argparse.ArgumentParser) -> None:
         help="within a plan, re-plan a PASS that missed its gate (or an EXIT short of the "
         "edge) up to 2N times, as --repair says (default 3; 0 is the paper's greedy chain)",
     )  # fmt: skip
-    p.add_argument(
-        "--repair", choices=("backtrack", "in-place"), default="backtrack",
-        help="how: with the action before it, then one lap heading back to a gate still "
-        "missed (backtrack, the default); or first alone from the same state, then with "
-        "the action before it, then up to N laps (in-place, the repair before)",
+    # Each rule's first choice is its default.
+    rules = (
+        ("--repair", ("backtrack", "in-place"),
+         "how: with the action before it, then one lap heading back to a gate still missed "
+         "(backtrack, the default); or first alone from the same state, then with the "
+         "action before it, then up to N laps (in-place, the repair before)"),
+        ("--search-start", ("straight", "aimed"),
+         "where an APPROACH's or CONNECT's search starts: straight ahead (the default, "
+         "hand-made) or on the two arcs to where the PASS skill expects to begin (aimed, "
+         "learned)"),
     )  # fmt: skip
+    for flag, choices, text in rules:
+        p.add_argument(flag, choices=choices, default=choices[0], help=text)
 
 
 def _needle_learn(args: argparse.Namespace) -> int:
@@ -477,7 +484,7 @@ def _needle_plan(args: argparse.Namespace) -> int:
     r = needle.plan(
         level, lib, method=args.method, seed=args.seed, start=start, mcap=args.mcap,
         bar_contact=args.bar_contact, retries=args.retries, gate_retries=args.gate_retries,
-        repair=args.repair,
+        repair=args.repair, search_start=args.search_start,
     )  # fmt: skip
     if args.trial:
         if len(r["trial"]) == 0:
@@ -577,6 +584,7 @@ def _needle_table(args: argparse.Namespace) -> int:
         retries=args.retries,
         gate_retries=args.gate_retries,
         repair=args.repair,
+        search_start=args.search_start,
     )
     if args.json:
         print(json.dumps(result, indent=2))

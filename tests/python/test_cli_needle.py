@@ -145,7 +145,8 @@ def test_needle_help(capsys):
 @pytest.mark.parametrize(
     ("flag", "key", "value", "default", "bogus"),
     [("--bar-contact", "bar_contact", "score", "reject", "ignore"),
-     ("--repair", "repair", "in-place", "backtrack", "rewind")],
+     ("--repair", "repair", "in-place", "backtrack", "rewind"),
+     ("--search-start", "search_start", "aimed", "straight", "sideways")],
 )  # fmt: skip
 def test_table_takes_the_protocol_switches(capsys, flag, key, value, default, bogus):
     table = ["needle", "table", "--levels", "1", "--methods", "full", "--json"]

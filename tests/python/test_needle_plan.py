@@ -136,6 +136,26 @@ def test_repair_is_a_switch(skills):
         needle.table(skills, n_levels=1, repair="around")
 
 
+def test_search_start_is_a_switch(skills):
+    # The aimed start moves where the APPROACH's and CONNECT's searches begin, so the plan
+    # differs; the naive baseline plans no search, so it does not.
+    level = needle.random_level(3, n_obstacles=2)
+    straight, aimed = (
+        needle.plan(level, skills, seed=3, start="random", search_start=s)
+        for s in needle.SEARCH_START
+    )
+    assert (straight["search_start"], aimed["search_start"]) == ("straight", "aimed")
+    assert aimed["outcome"]["gates_cleared"] == 2 and aimed["outcome"]["finished"]
+    assert not np.array_equal(straight["trial"], aimed["trial"])
+    naive = [
+        needle.plan(level, skills, method="naive", seed=3, start="random", search_start=s)
+        for s in needle.SEARCH_START
+    ]
+    assert np.array_equal(naive[0]["trial"], naive[1]["trial"])
+    with pytest.raises(ValueError, match="search_start"):
+        needle.plan(level, skills, search_start="sideways")
+
+
 @pytest.mark.parametrize("method", ["no-goals", "naive"])
 def test_plan_baselines_run(skills, method):
     level = needle.random_level(1, n_obstacles=2)

@@ -1241,6 +1241,79 @@ impl GaussianMixture {
         GaussianMixture::new(self.weights().to_vec(), means, covs)
     }
 
+    /// The mixture of the other features given the features `dims` at `values`: each
+    /// component's conditional Gaussian (`mu_a + S_ab S_bb^-1 (x_b - mu_b)`,
+    /// `S_aa - S_ab S_bb^-1 S_ba`), weighted by its weight times its marginal density at
+    /// `values` (Gaussian mixture regression). The other features keep their order.
+    /// Errors: as [`GaussianMixture::marginal`], `values` not as long as `dims` or not
+    /// finite, every feature given.
+    ///
+    /// ```
+    /// use nalgebra::{DMatrix, DVector};
+    /// use skillplan_core::gmm::GaussianMixture;
+    /// let cov = DMatrix::from_row_slice(2, 2, &[4.0, 1.0, 1.0, 2.0]);
+    /// let g = GaussianMixture::new(vec![1.0], vec![DVector::from_vec(vec![1.0, 2.0])], vec![cov])
+    ///     .unwrap();
+    /// // x0 | x1 = 3: mean 1 + (1 / 2) (3 - 2) = 1.5, variance 4 - 1 / 2 = 3.5.
+    /// let c = g.condition(&[1], &[3.0]).unwrap();
+    /// assert!((c.means()[0][0] - 1.5).abs() < 1e-12);
+    /// assert!((c.covariances()[0][(0, 0)] - 3.5).abs() < 1e-12);
+    /// ```
+    pub fn condition(&self, dims: &[usize], values: &[f64]) -> Result<GaussianMixture> {
+        let given = self.marginal(dims)?;
+        if values.len() != dims.len() {
+            return Err(Error::Dimension {
+                what: "conditioning values against dimensions".into(),
+                expected: dims.len(),
+                got: values.len(),
+            });
+        }
+        check_finite_point("conditioning values", values)?;
+        let rest: Vec<usize> = (0..self.n_features())
+            .filter(|k| !dims.contains(k))
+            .collect();
+        if rest.is_empty() {
+            return Err(Error::config(
+                "dims",
+                "every feature is given: nothing is left to condition",
+            ));
+        }
+        let (na, nb) = (rest.len(), dims.len());
+        // log w_c + log N(values; mu_b, S_bb), one row.
+        let log_w = component_log_pdfs(values, nb, &given.log_weights, &given.comps);
+        let mut means = Vec::with_capacity(self.n_components());
+        let mut covs = Vec::with_capacity(self.n_components());
+        for (c, (m, s)) in self.means.iter().zip(&self.covariances).enumerate() {
+            let sab = DMatrix::from_fn(na, nb, |i, j| s[(rest[i], dims[j])]);
+            let saa = DMatrix::from_fn(na, na, |i, j| s[(rest[i], rest[j])]);
+            let diff = DVector::from_iterator(nb, dims.iter().zip(values).map(|(&k, v)| v - m[k]));
+            // S_bb is a principal block of a positive definite matrix: positive definite.
+            let chol = given.covariances[c].clone().cholesky().ok_or_else(|| {
+                Error::config(
+                    "covariances",
+                    format!("component {c}'s block is not positive definite"),
+                )
+            })?;
+            let gain = chol.solve(&sab.transpose()).transpose();
+            means.push(DVector::from_iterator(na, rest.iter().map(|&k| m[k])) + &gain * &diff);
+            let cov = saa - &gain * sab.transpose();
+            covs.push((&cov + cov.transpose()) * 0.5);
+        }
+        let total = logsumexp(&log_w);
+        let weights = log_w.iter().map(|l| (l - total).exp()).collect();
+        GaussianMixture::new(weights, means, covs)
+    }
+
+    /// The mixture's mean, `sum_c w_c mu_c`.
+    pub fn mean(&self) -> DVector<f64> {
+        self.weights
+            .iter()
+            .zip(&self.means)
+            .fold(DVector::zeros(self.n_features()), |acc, (w, m)| {
+                acc + m * *w
+            })
+    }
+
     /// Number of components.
     pub fn n_components(&self) -> usize {
         self.weights.len()
@@ -1516,6 +1589,40 @@ impl GaussianMixture {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_conditional_is_the_joint_over_the_marginal() {
+        // p(x_a | x_b) = p(x_a, x_b) / p(x_b), with the given features 0 and 2 of 3.
+        let cov = |v: [f64; 9]| DMatrix::from_row_slice(3, 3, &v);
+        let g = GaussianMixture::new(
+            vec![0.3, 0.7],
+            vec![
+                DVector::from_vec(vec![0.0, 1.0, -1.0]),
+                DVector::from_vec(vec![2.0, -1.0, 0.5]),
+            ],
+            vec![
+                cov([2.0, 0.5, 0.3, 0.5, 1.0, -0.2, 0.3, -0.2, 1.5]),
+                cov([1.0, -0.4, 0.1, -0.4, 0.8, 0.3, 0.1, 0.3, 0.6]),
+            ],
+        )
+        .unwrap();
+        let (dims, xb) = ([0, 2], [1.2, -0.3]);
+        let c = g.condition(&dims, &xb).unwrap();
+        assert_eq!(c.n_features(), 1);
+        let marginal = g.marginal(&dims).unwrap().log_pdf(&xb).unwrap();
+        for xa in [-2.0, 0.0, 0.7, 3.0] {
+            let joint = g.log_pdf(&[xb[0], xa, xb[1]]).unwrap();
+            let got = c.log_pdf(&[xa]).unwrap();
+            assert!(
+                (got - (joint - marginal)).abs() < 1e-12,
+                "{got} vs {}",
+                joint - marginal
+            );
+        }
+        assert!(g.condition(&[0, 1, 2], &[0.0; 3]).is_err());
+        assert!(g.condition(&[0], &[0.0, 1.0]).is_err());
+        assert!(g.condition(&[0], &[f64::NAN]).is_err());
+    }
 
     fn two_blobs(n: usize) -> Rows<'static> {
         let mut rng = rng::stream(3, 0, 0, 0);

@@ -109,6 +109,14 @@ impl Standardizer {
         self.mean.len()
     }
 
+    /// The standardisation of the features `dims` alone, in that order.
+    fn select(&self, dims: &[usize]) -> Standardizer {
+        Standardizer {
+            mean: dims.iter().map(|&k| self.mean[k]).collect(),
+            scale: dims.iter().map(|&k| self.scale[k]).collect(),
+        }
+    }
+
     /// Writes the standardised `x` into `z`.
     #[inline]
     pub fn transform_into(&self, x: &[f64], z: &mut [f64]) {
@@ -224,7 +232,66 @@ impl SkillModel {
     /// situation where the others do not exist (a level without the gate a feature is
     /// about). Errors: a name the model does not have, a repeated name, no names.
     pub fn marginal(&self, features: &[&str]) -> Result<SkillModel> {
-        let dims = features
+        let dims = self.dims(features)?;
+        SkillModel::new(
+            self.action.clone(),
+            features.iter().map(|f| f.to_string()).collect(),
+            self.standardizer.select(&dims),
+            self.gmm.marginal(&dims)?,
+        )
+    }
+
+    /// The model of the other features when the features named in `given` have those
+    /// values (feature units): the conditional of its mixture
+    /// ([`GaussianMixture::condition`]) with the others' standardisation, the others in
+    /// their order. What a skill expects of the rest of a state it is in at a known time,
+    /// say. Errors: as [`SkillModel::marginal`], a value that is not finite, every feature
+    /// given.
+    ///
+    /// ```
+    /// # use skillplan_core::{gmm::{GmmConfig, Rows}, skill::SkillModel};
+    /// // y = 2 x exactly (up to the covariance floor): given x = 0.5, y is about 1.
+    /// let data: Vec<f64> = (0..50).flat_map(|i| [i as f64 / 49.0, 2.0 * i as f64 / 49.0]).collect();
+    /// let x = Rows::from_vec(data, 2).unwrap();
+    /// let m = SkillModel::fit("line", vec!["x".into(), "y".into()], &x, &GmmConfig::new(1)).unwrap();
+    /// let y = m.condition(&[("x", 0.5)]).unwrap();
+    /// assert_eq!(y.feature_names(), ["y"]);
+    /// assert!((y.mean()[0] - 1.0).abs() < 1e-3);
+    /// ```
+    pub fn condition(&self, given: &[(&str, f64)]) -> Result<SkillModel> {
+        let names: Vec<&str> = given.iter().map(|(n, _)| *n).collect();
+        let dims = self.dims(&names)?;
+        let z: Vec<f64> = dims
+            .iter()
+            .zip(given)
+            .map(|(&k, (_, v))| (v - self.standardizer.mean[k]) / self.standardizer.scale[k])
+            .collect();
+        let rest: Vec<usize> = (0..self.n_features())
+            .filter(|k| !dims.contains(k))
+            .collect();
+        let gmm = self.gmm.condition(&dims, &z)?;
+        SkillModel::new(
+            self.action.clone(),
+            rest.iter()
+                .map(|&k| self.feature_names[k].clone())
+                .collect(),
+            self.standardizer.select(&rest),
+            gmm,
+        )
+    }
+
+    /// The model's mean in feature units (the mixture's mean, unstandardised).
+    pub fn mean(&self) -> Vec<f64> {
+        let z = self.gmm.mean();
+        z.iter()
+            .zip(self.standardizer.mean.iter().zip(&self.standardizer.scale))
+            .map(|(z, (m, s))| m + s * z)
+            .collect()
+    }
+
+    /// The indices of the features named `features`.
+    fn dims(&self, features: &[&str]) -> Result<Vec<usize>> {
+        features
             .iter()
             .map(|f| {
                 self.feature_names
@@ -241,17 +308,7 @@ impl SkillModel {
                         )
                     })
             })
-            .collect::<Result<Vec<_>>>()?;
-        let standardizer = Standardizer {
-            mean: dims.iter().map(|&k| self.standardizer.mean[k]).collect(),
-            scale: dims.iter().map(|&k| self.standardizer.scale[k]).collect(),
-        };
-        SkillModel::new(
-            self.action.clone(),
-            features.iter().map(|f| f.to_string()).collect(),
-            standardizer,
-            self.gmm.marginal(&dims)?,
-        )
+            .collect()
     }
 
     /// Learns a skill from demonstration features (one row per step).

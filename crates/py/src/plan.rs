@@ -16,7 +16,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use skillplan_sim::needle::plan::{
-    BarContact, Method, PlanConfig, Repair, check_library as sim_check_library, plan as sim_plan,
+    BarContact, Method, PlanConfig, Repair, SearchStart, check_library as sim_check_library,
+    plan as sim_plan,
 };
 use skillplan_sim::needle::skills::{
     Action, BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, LearnConfig,
@@ -292,7 +293,8 @@ pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> P
 /// is also written to that MCAP file; recording the samples does not change the plan.
 #[pyfunction]
 #[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None, mcap=None,
-    bar_contact="reject", gate_retries=None, repair="backtrack"))]
+    bar_contact="reject", gate_retries=None, repair="backtrack",
+    search_start="straight"))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn needle_plan<'py>(
     py: Python<'py>,
@@ -306,11 +308,17 @@ pub(crate) fn needle_plan<'py>(
     bar_contact: &str,
     gate_retries: Option<usize>,
     repair: &str,
+    search_start: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (x, y, w) = start;
     let repair = Repair::from_name(repair).ok_or_else(|| {
         PyValueError::new_err(format!(
             "repair must be 'backtrack' or 'in-place', got {repair:?}"
+        ))
+    })?;
+    let start_rule = SearchStart::from_name(search_start).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "search_start must be 'straight' or 'aimed', got {search_start:?}"
         ))
     })?;
     let bar_contact = BarContact::from_name(bar_contact).ok_or_else(|| {
@@ -330,6 +338,7 @@ pub(crate) fn needle_plan<'py>(
         retries: retries.unwrap_or(defaults.retries),
         gate_retries: gate_retries.unwrap_or(defaults.gate_retries),
         repair,
+        start: start_rule,
         bar_contact,
         ..defaults
     };

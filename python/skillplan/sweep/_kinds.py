@@ -223,7 +223,7 @@ _SKILL_PARAMS = {
 
 
 def _planner_params() -> Dict[str, Param]:
-    from ..needle import BAR_CONTACT, METHODS, REPAIR
+    from ..needle import BAR_CONTACT, METHODS, REPAIR, SEARCH_START
 
     return {
         "method": Param("full", _choice(*METHODS), "planner"),
@@ -231,6 +231,9 @@ def _planner_params() -> Dict[str, Param]:
         "retries": Param(None, _opt(_int(0)), "level re-plans (default: the planner's)"),
         "gate_retries": Param(None, _opt(_int(0)), "in-plan gate retries (default: the planner's)"),
         "repair": Param("backtrack", _choice(*REPAIR), "how a missed gate is planned again"),
+        "search_start": Param(
+            "straight", _choice(*SEARCH_START), "where an APPROACH's or CONNECT's search starts"
+        ),
     }
 
 
@@ -337,6 +340,7 @@ class NeedleTable(_NeedleKind):
             seed=params["level_seed"], methods=[m], bar_contact=params["bar_contact"],
             solvable_by_demo=params["solvable_by_demo"], retries=params["retries"],
             gate_retries=params["gate_retries"], repair=params["repair"],
+            search_start=params["search_start"],
         )  # fmt: skip
         t = r[m]
         outcome = {k: t[k] for k in self.columns if k in t}
@@ -405,7 +409,7 @@ class NeedlePlan(_NeedleKind):
             level, payload, method=params["method"], seed=seed,
             start="random" if start == "random" else None, bar_contact=params["bar_contact"],
             retries=params["retries"], gate_retries=params["gate_retries"],
-            repair=params["repair"],
+            repair=params["repair"], search_start=params["search_start"],
         )  # fmt: skip
         outcome = dict(r["outcome"])
         outcome.update(

@@ -11,6 +11,8 @@
 //! Methods: `Full` (goal term, beta = 1), `NoGoals` (beta = 0), and `Naive` (no look-ahead:
 //! each tick the command of a grid that the active skill likes best one step ahead).
 
+use std::f64::consts::PI;
+
 use serde::{Deserialize, Serialize};
 use skillplan_core::cem::{CemConfig, Problem, Rejection, Surrogate};
 use skillplan_core::skill::{SkillLibrary, SkillModel};
@@ -132,6 +134,81 @@ impl Repair {
     }
 }
 
+/// Where the search of an action that heads for a gate (APPROACH, CONNECT) starts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SearchStart {
+    /// Straight ahead at 9 px a tick, for about the distance to the gate (a hand-made
+    /// start, the planner's before).
+    #[default]
+    Straight,
+    /// Aimed at where the goal skill expects to begin ([`Aim`], learned): the mean of
+    /// the arcs are the two arcs (a biarc) from the start to that pose, split in
+    /// halves. What the method asks of a start (`v0`): where the skill goes, relative
+    /// to what it is about, from the demonstrations.
+    Aimed,
+}
+
+impl SearchStart {
+    /// The CLI's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            SearchStart::Straight => "straight",
+            SearchStart::Aimed => "aimed",
+        }
+    }
+
+    /// The start of that name ([`SearchStart::name`]).
+    pub fn from_name(name: &str) -> Option<SearchStart> {
+        [SearchStart::Straight, SearchStart::Aimed]
+            .into_iter()
+            .find(|r| r.name() == name)
+    }
+}
+
+/// Where a skill expects to begin, relative to the gate it is about: the mean of its model
+/// at its first tick (`time_ms = 0`, [`SkillModel::condition`]), in the gate's crossing
+/// frame ([`super::skills::GateFrame`]) per gate length, and its speed, px a tick. A PASS
+/// learned from the shared trials begins at the gate's near side, lined up with it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aim {
+    /// Along the crossing direction (negative before the gate's centre).
+    pub along: f64,
+    /// Across it.
+    pub across: f64,
+    /// Heading against the crossing direction, radians.
+    pub dtheta: f64,
+    /// Speed, px a tick.
+    pub speed: f64,
+}
+
+impl Aim {
+    /// The aim of `model`, or `None` for a skill that is about no gate (EXIT, DONE).
+    pub fn of(model: &SkillModel) -> Result<Option<Aim>> {
+        if !model.feature_names().iter().any(|n| n == "next_dx") {
+            return Ok(None);
+        }
+        let first = model.condition(&[("time_ms", 0.0)])?;
+        let mean = first.mean();
+        let get = |f: &str| {
+            first
+                .feature_names()
+                .iter()
+                .position(|n| n == f)
+                .map(|k| mean[k])
+                .ok_or(Error::Invalid {
+                    field: "skills",
+                    reason: format!("skill {} has no feature {f}", model.action()),
+                })
+        };
+        Ok(Some(Aim {
+            along: get("next_dx")?,
+            across: get("next_dy")?,
+            dtheta: get("next_dtheta")?,
+            speed: get("speed")?,
+        }))
+    }
+}
+
 /// Settings of a plan.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanConfig {
@@ -161,6 +238,8 @@ pub struct PlanConfig {
     pub gate_retries: usize,
     /// How a missed gate is planned again within the plan.
     pub repair: Repair,
+    /// Where the search of APPROACH and CONNECT starts.
+    pub start: SearchStart,
 }
 
 impl Default for PlanConfig {
@@ -186,6 +265,7 @@ impl Default for PlanConfig {
             retries: 1,
             gate_retries: 3,
             repair: Repair::Backtrack,
+            start: SearchStart::Straight,
         }
     }
 }
@@ -302,13 +382,15 @@ impl<'w> ArcProblem<'w> {
         cfg: &PlanConfig,
         deltas: bool,
     ) -> Result<Self> {
-        Self::retried(start, step, goal, cfg, deltas, 0)
+        Self::retried(start, step, goal, cfg, deltas, 0, None)
     }
 
     /// [`ArcProblem::new`] for retry `retry` of the action ([`PlanConfig::gate_retries`]),
     /// for a different optimum than the plans before: slower first draws (speed
     /// `9 / (1 + min(retry, 4) / 2)` px a tick), their spread `1 + retry / 2` times as
     /// large, and more arcs, `(retry + 1) / 2` more (PASS: 1 more from the first retry on).
+    /// With `aim` (the goal skill's, [`SearchStart::Aimed`]) an APPROACH or CONNECT starts
+    /// on the biarc to the pose it names, else straight.
     pub fn retried(
         start: Game<'w>,
         step: Step,
@@ -316,6 +398,7 @@ impl<'w> ArcProblem<'w> {
         cfg: &PlanConfig,
         deltas: bool,
         retry: usize,
+        aim: Option<&Aim>,
     ) -> Result<Self> {
         let widen = 1.0 + 0.5 * retry as f64;
         let level = &start.world().level;
@@ -345,13 +428,23 @@ impl<'w> ArcProblem<'w> {
             _ => dist / speed + 2.0,
         };
         let per = (total / arcs as f64).max(1.0);
-        let mean: Vec<f64> = (0..arcs).flat_map(|_| [0.0, speed, per]).collect();
+        let mut mean: Vec<f64> = (0..arcs).flat_map(|_| [0.0, speed, per]).collect();
+        if let (Some(aim), Some(frame), Action::Approach | Action::Connect) =
+            (aim, map.next_frame(), step.action)
+        {
+            let h = level.height;
+            let [x, y, theta] = frame.pose(aim.along, aim.across, aim.dtheta);
+            if let Some(pieces) = biarc([n.x, h - n.y, PI - n.w], [x, y, theta]) {
+                aim_arcs(&mut mean, pieces, speed);
+            }
+        }
         // Wide enough that turning at the finger's limit (1/15) at half the speed (a tight
         // turn) is within reach of the first draws: a first gate far below the start
         // and close in x is only entered that way, and narrower draws found it for some
         // demonstration sets and not others.
-        let sd: Vec<f64> = (0..arcs)
-            .flat_map(|_| [0.05 * widen, 3.0 * widen, (0.5 * per + 2.0) * widen])
+        let sd: Vec<f64> = mean
+            .chunks_exact(3)
+            .flat_map(|arc| [0.05 * widen, 3.0 * widen, (0.5 * arc[2] + 2.0) * widen])
             .collect();
         let init = Surrogate::gaussian(
             DVector::from_vec(mean),
@@ -477,6 +570,72 @@ impl<'w> ActionProblem for ArcProblem<'w> {
     /// Rotation, speed and duration of each arc.
     fn param_scale(&self) -> Option<Vec<f64>> {
         Some((0..self.arcs).flat_map(|_| [0.01, 1.0, 3.0]).collect())
+    }
+}
+
+/// The two arcs of the biarc from the y-up pose `from` to the pose `to` (headings the
+/// direction of motion), each as its turn (radians, counter-clockwise positive) and its
+/// length: the biarc whose two tangent segments are equally long, the usual choice.
+/// `None` when no such biarc runs forward to `to` (degenerate or non-finite).
+fn biarc(from: [f64; 3], to: [f64; 3]) -> Option<[(f64, f64); 2]> {
+    let (t0, t1) = ([from[2].cos(), from[2].sin()], [to[2].cos(), to[2].sin()]);
+    let v = [to[0] - from[0], to[1] - from[1]];
+    let dot = |a: [f64; 2], b: [f64; 2]| a[0] * b[0] + a[1] * b[1];
+    let vt = dot(v, [t0[0] + t1[0], t0[1] + t1[1]]);
+    let vv = dot(v, v);
+    let c = 1.0 - dot(t0, t1);
+    // The tangent segments' length d solves 2 (1 - t0.t1) d^2 + 2 v.(t0 + t1) d - v.v = 0.
+    let d = if c < 1e-9 {
+        vv / (4.0 * dot(v, t1))
+    } else {
+        (-vt + (vt * vt + 2.0 * c * vv).sqrt()) / (2.0 * c)
+    };
+    if !(d.is_finite() && d > 0.0) {
+        return None;
+    }
+    let joint = [
+        0.5 * (from[0] + d * t0[0] + to[0] - d * t1[0]),
+        0.5 * (from[1] + d * t0[1] + to[1] - d * t1[1]),
+    ];
+    // The arc from `a` heading `t` through `b`: it turns twice the chord's angle to `t`.
+    let arc = |a: [f64; 2], t: [f64; 2], b: [f64; 2]| {
+        let ch = [b[0] - a[0], b[1] - a[1]];
+        let turn = 2.0 * (t[0] * ch[1] - t[1] * ch[0]).atan2(dot(t, ch));
+        let chord = ch[0].hypot(ch[1]);
+        let half = 0.5 * turn;
+        let length = if half.abs() < 1e-9 {
+            chord
+        } else {
+            chord * half / half.sin()
+        };
+        (turn, length)
+    };
+    let first = arc([from[0], from[1]], t0, joint);
+    let tm = from[2] + first.0;
+    let second = arc(joint, [tm.cos(), tm.sin()], [to[0], to[1]]);
+    [first, second]
+        .iter()
+        .all(|(t, l)| t.is_finite() && l.is_finite())
+        .then_some([first, second])
+}
+
+/// Sets the arcs of `mean` (rotation, speed, duration each) to the biarc `pieces` at
+/// `speed`: the first half of the arcs (the odd one included) follow the first arc, the
+/// rest the second. The game turns the needle's angle `w` by the rotation each tick, and
+/// the y-up heading is `pi - w`: a counter-clockwise turn is a negative rotation.
+fn aim_arcs(mean: &mut [f64], pieces: [(f64, f64); 2], speed: f64) {
+    let arcs = mean.len() / 3;
+    let split = arcs.div_ceil(2);
+    for (a, arc) in mean.chunks_exact_mut(3).enumerate() {
+        let ((turn, length), share) = if a < split {
+            (pieces[0], split)
+        } else {
+            (pieces[1], arcs - split)
+        };
+        let ticks = (length / speed).max(1.0);
+        arc[0] = -turn / ticks;
+        arc[1] = speed;
+        arc[2] = ticks / share as f64;
     }
 }
 
@@ -611,6 +770,15 @@ fn plan_chain<'w>(
     // at all), the chain stops there and goes on from where the play stands, heading for
     // that gate again (CONNECT to it, around if need be), as often as the repair says.
     let laps = cfg.repair.laps(cfg.gate_retries);
+    // Where each action's skill expects to begin (by `Action as usize`), for the searches
+    // of the actions before them.
+    let aims: Vec<Option<Aim>> = match cfg.start {
+        SearchStart::Aimed => Action::ALL
+            .iter()
+            .map(|a| Aim::of(library.get(a.name())?))
+            .collect::<Result<_>>()?,
+        SearchStart::Straight => vec![None; Action::ALL.len()],
+    };
     let mut start = game.clone();
     let mut steps = chain(n_gates);
     let mut played = Vec::new();
@@ -639,6 +807,7 @@ fn plan_chain<'w>(
         let last_lap = lap == laps;
         let mut driver = GateDriver {
             steps: &steps,
+            aims: &aims,
             done,
             cfg,
             deltas,
@@ -738,6 +907,8 @@ fn plan_chain<'w>(
 /// EXIT that stopped short of the edge ([`PlanConfig::gate_retries`]).
 struct GateDriver<'a, 'w> {
     steps: &'a [Step],
+    /// Each action's [`Aim`] (by `Action as usize`) under [`SearchStart::Aimed`].
+    aims: &'a [Option<Aim>],
     done: Step,
     cfg: &'a PlanConfig,
     deltas: bool,
@@ -783,6 +954,7 @@ impl<'w> ChainDriver for GateDriver<'_, 'w> {
             self.cfg,
             self.deltas,
             self.search_retry(at),
+            goal.and_then(|g| self.aims[g.action as usize].as_ref()),
         )
         .map(Some)
         .map_err(|e| skillplan_core::Error::Problem(e.to_string()))
@@ -934,6 +1106,83 @@ fn naive(
 mod tests {
     use super::*;
     use crate::needle::generate::{RandomLevelConfig, random_level, random_start};
+    use crate::needle::level::{Level, wrap_pi};
+
+    #[test]
+    fn the_aimed_arcs_end_at_the_aimed_pose() {
+        // Played tick by tick in the game (all air), the biarc's arcs end where they aim:
+        // the signs of the turns, the y flip and the split into arcs all hold.
+        let world = World::new(Level::empty(1920.0, 1080.0));
+        let h = world.level.height;
+        for (from, to, arcs) in [
+            ([300.0, 500.0, 0.3], [900.0, 300.0, -0.5], 4),
+            ([800.0, 400.0, 0.0], [840.0, 700.0, 0.0], 5),
+            ([100.0, 900.0, -1.0], [400.0, 850.0, 1.2], 6),
+        ] {
+            let pieces = biarc(from, to).unwrap();
+            let mut mean = vec![0.0; 3 * arcs];
+            aim_arcs(&mut mean, pieces, 3.0);
+            let mut n = Needle {
+                x: from[0],
+                y: h - from[1],
+                w: PI - from[2],
+            };
+            for arc in mean.chunks_exact(3) {
+                assert!(arc[2] < 150.0, "{arc:?}");
+                // Whole ticks, with the turn of the ticks the rounding dropped or added.
+                let ticks = arc[2].round();
+                let rotation = arc[0] * arc[2] / ticks;
+                for _ in 0..ticks as usize {
+                    step(&world, &mut n, -arc[1], rotation);
+                }
+            }
+            let (x, y, theta) = (n.x, h - n.y, wrap_pi(PI - n.w));
+            assert!(
+                (x - to[0]).hypot(y - to[1]) < 4.0,
+                "{from:?} -> {to:?}: at {x}, {y}"
+            );
+            assert!(
+                wrap_pi(theta - to[2]).abs() < 0.02,
+                "{from:?} -> {to:?}: heading {theta}"
+            );
+        }
+        // With the headings parallel, nothing runs forward to a pose behind the start
+        // (the next gate above the last one and behind it in x needs a loop).
+        assert!(biarc([800.0, 400.0, 0.0], [760.0, 700.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn a_skill_aims_at_its_mean_at_its_first_tick() {
+        // One Gaussian with time correlated to the along offset: given time 0, along is
+        // its mean shifted by cov / var (0 - mean time) = 0.5 / 4 (0 - 2) = -0.25.
+        let names = Action::Pass.feature_names();
+        let d = names.len();
+        let mut mean = DVector::from_element(d, 0.0);
+        let mut cov = DMatrix::identity(d, d);
+        let k = |f: &str| names.iter().position(|n| n == f).unwrap();
+        let (t, along) = (k("time_ms"), k("next_dx"));
+        mean[t] = 2.0;
+        mean[along] = -0.1;
+        mean[k("next_dy")] = 0.2;
+        mean[k("next_dtheta")] = -0.05;
+        mean[k("speed")] = 8.0;
+        cov[(t, t)] = 4.0;
+        cov[(t, along)] = 0.5;
+        cov[(along, t)] = 0.5;
+        let gmm =
+            skillplan_core::gmm::GaussianMixture::new(vec![1.0], vec![mean], vec![cov]).unwrap();
+        let standardizer = skillplan_core::skill::Standardizer {
+            mean: vec![0.0; d],
+            scale: vec![1.0; d],
+        };
+        let model = SkillModel::new("PASS", names.clone(), standardizer, gmm).unwrap();
+        let aim = Aim::of(&model).unwrap().unwrap();
+        assert!((aim.along - (-0.1 - 0.25)).abs() < 1e-12, "{aim:?}");
+        assert!((aim.across - 0.2).abs() < 1e-12 && (aim.dtheta + 0.05).abs() < 1e-12);
+        assert!((aim.speed - 8.0).abs() < 1e-12);
+        let exit = model.marginal(&["time_ms", "speed"]).unwrap();
+        assert_eq!(Aim::of(&exit).unwrap(), None);
+    }
 
     /// The verdict on action `index` of the chain of `n_gates` gates (a PASS or an EXIT)
     /// that did not do its job from the random start, at retry `retry` of a lap that
@@ -969,6 +1218,7 @@ mod tests {
         let mut tries = Tries::default();
         let mut driver = GateDriver {
             steps: &steps,
+            aims: &[None; 5],
             done: Step {
                 action: Action::Done,
                 next: None,

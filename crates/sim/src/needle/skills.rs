@@ -242,6 +242,17 @@ impl GateFrame {
         }
     }
 
+    /// The y-up pose `(x, y, theta)` whose [`GateFrame::features`] are `along`, `across`
+    /// (per gate length) and `dtheta`.
+    pub fn pose(&self, along: f64, across: f64, dtheta: f64) -> [f64; 3] {
+        let (n, h) = (self.normal, self.length);
+        [
+            self.centre[0] + h * (along * n[0] - across * n[1]),
+            self.centre[1] + h * (along * n[1] + across * n[0]),
+            wrap_pi(self.normal_angle + dtheta),
+        ]
+    }
+
     /// `(dx, dy, dist, dtheta)` of a y-up pose relative to the gate.
     pub fn features(&self, x: f64, y: f64, theta: f64) -> [f64; 4] {
         let (px, py) = (x - self.centre[0], y - self.centre[1]);
@@ -304,6 +315,11 @@ impl FeatureMap {
             next,
             deltas: false,
         })
+    }
+
+    /// The frame of the gate the action heads for, if its features are about one.
+    pub fn next_frame(&self) -> Option<&GateFrame> {
+        self.next.as_ref()
     }
 
     /// The same map computing the deltas too when `deltas` (see the module docs).
