@@ -137,14 +137,14 @@ impl Repair {
 /// Where the search of an action that heads for a gate (APPROACH, CONNECT) starts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum SearchStart {
-    /// Straight ahead at 9 px a tick, for about the distance to the gate (a hand-made
-    /// start, the planner's before).
+    /// Straight ahead at 9 px a tick, for about the distance to the gate (hand-made; the
+    /// default).
     #[default]
     Straight,
-    /// Aimed at where the goal skill expects to begin ([`Aim`], learned): the mean of
-    /// the arcs are the two arcs (a biarc) from the start to that pose, split in
-    /// halves. What the method asks of a start (`v0`): where the skill goes, relative
-    /// to what it is about, from the demonstrations.
+    /// Aimed at where the goal skill expects to begin ([`Aim`], learned): the arcs' mean
+    /// follows the biarc from the start to that pose, its first arc in the first half of
+    /// the arcs and its second in the rest. This is the start the method asks for (`v0`:
+    /// where the skill goes, relative to what it is about, from the demonstrations).
     Aimed,
 }
 
