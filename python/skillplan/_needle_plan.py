@@ -412,24 +412,19 @@ BAR_CONTACT: Tuple[str, ...] = ("reject", "score")
 REPAIR: Tuple[str, ...] = ("backtrack", "in-place")
 
 
-def _check_repair(repair: str) -> str:
-    if repair not in REPAIR:
-        raise ValueError(f"repair must be one of {', '.join(REPAIR)}, got {repair!r}")
-    return repair
-
-
 #: Where the search of an APPROACH or CONNECT starts (``search_start=``): ``straight`` (the
 #: default: straight ahead at 9 px a tick, hand-made) or ``aimed`` (on the two arcs to where
 #: the next skill, a PASS, expects to begin: its model's mean at its first tick, learned).
 SEARCH_START: Tuple[str, ...] = ("straight", "aimed")
 
 
-def _check_search_start(search_start: str) -> str:
-    if search_start not in SEARCH_START:
-        raise ValueError(
-            f"search_start must be one of {', '.join(SEARCH_START)}, got {search_start!r}"
-        )
-    return search_start
+def _check_rules(**given: str) -> None:
+    """Raises ``ValueError`` naming the first planner rule (``repair="..."`` and the like)
+    whose value is not one of its choices."""
+    choices = {"bar_contact": BAR_CONTACT, "repair": REPAIR, "search_start": SEARCH_START}
+    for name, value in given.items():
+        if value not in choices[name]:
+            raise ValueError(f"{name} must be one of {', '.join(choices[name])}, got {value!r}")
 
 
 def plan(
@@ -514,10 +509,7 @@ def plan(
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     seed = check_int(seed, "seed", 0)
     s = _as_start(lv, start)
-    if bar_contact not in BAR_CONTACT:
-        raise ValueError(f"bar_contact must be one of {', '.join(BAR_CONTACT)}, got {bar_contact!r}")
-    _check_repair(repair)
-    _check_search_start(search_start)
+    _check_rules(bar_contact=bar_contact, repair=repair, search_start=search_start)
     t0 = time.perf_counter()
     r = _native.needle_plan(
         lv.native, lib._native, s, method=method, seed=seed,
@@ -675,8 +667,7 @@ def table(
             raise ValueError(f"unknown method {m!r}; the methods are {', '.join(METHODS)}")
     if not methods or len(set(methods)) != len(methods):
         raise ValueError(f"methods must be distinct names among {', '.join(METHODS)}")
-    _check_repair(repair)
-    _check_search_start(search_start)
+    _check_rules(bar_contact=bar_contact, repair=repair, search_start=search_start)
     t_start = time.perf_counter()
     if skills is None:
         lib = learn(builtin=True)

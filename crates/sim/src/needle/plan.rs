@@ -64,23 +64,6 @@ pub enum BarContact {
     Score,
 }
 
-impl BarContact {
-    /// The CLI's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            BarContact::Reject => "reject",
-            BarContact::Score => "score",
-        }
-    }
-
-    /// The rule of that name ([`BarContact::name`]).
-    pub fn from_name(name: &str) -> Option<BarContact> {
-        [BarContact::Reject, BarContact::Score]
-            .into_iter()
-            .find(|b| b.name() == name)
-    }
-}
-
 /// How a plan repairs a PASS that did not enter its gate (or an EXIT short of the edge)
 /// within its [`PlanConfig::gate_retries`] (`n`); both are departures from the paper's
 /// greedy chain, which `n = 0` is.
@@ -102,21 +85,6 @@ pub enum Repair {
 }
 
 impl Repair {
-    /// The CLI's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Repair::Backtrack => "backtrack",
-            Repair::InPlace => "in-place",
-        }
-    }
-
-    /// The repair of that name ([`Repair::name`]).
-    pub fn from_name(name: &str) -> Option<Repair> {
-        [Repair::Backtrack, Repair::InPlace]
-            .into_iter()
-            .find(|r| r.name() == name)
-    }
-
     /// Retries of the action alone from the same state, of the `2 gate_retries` of a lap.
     fn same_state(self, gate_retries: usize) -> usize {
         match self {
@@ -148,22 +116,29 @@ pub enum SearchStart {
     Aimed,
 }
 
-impl SearchStart {
-    /// The CLI's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            SearchStart::Straight => "straight",
-            SearchStart::Aimed => "aimed",
-        }
-    }
+/// `name` (the CLI's, Python's and the sweeps' word for a rule) and `from_name` for a
+/// rule enum of the plan's settings.
+macro_rules! named_rule {
+    ($ty:ident { $($variant:ident => $name:literal),+ $(,)? }) => {
+        impl $ty {
+            /// The CLI's name.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $name,)+
+                }
+            }
 
-    /// The start of that name ([`SearchStart::name`]).
-    pub fn from_name(name: &str) -> Option<SearchStart> {
-        [SearchStart::Straight, SearchStart::Aimed]
-            .into_iter()
-            .find(|r| r.name() == name)
-    }
+            #[doc = concat!("The rule of that name ([`", stringify!($ty), "::name`]).")]
+            pub fn from_name(name: &str) -> Option<$ty> {
+                [$($ty::$variant),+].into_iter().find(|r| r.name() == name)
+            }
+        }
+    };
 }
+
+named_rule!(BarContact { Reject => "reject", Score => "score" });
+named_rule!(Repair { Backtrack => "backtrack", InPlace => "in-place" });
+named_rule!(SearchStart { Straight => "straight", Aimed => "aimed" });
 
 /// Where a skill expects to begin, relative to the gate it is about: the mean of its model
 /// at its first tick (`time_ms = 0`, [`SkillModel::condition`]), in the gate's crossing
