@@ -319,6 +319,8 @@ pub struct Tick {
     pub rotation: f64,
     /// Damage taken this tick.
     pub damage: f64,
+    /// Whether the tick broke a gate ([`Game::update_gates`]; [`step`] leaves it `false`).
+    pub broke_gate: bool,
 }
 
 /// Moves `n` by one tick of the commands, as the game does (steps 1-3 of the module docs).
@@ -352,6 +354,7 @@ pub fn step(world: &World, n: &mut Needle, movement: f64, rotation: f64) -> Tick
         movement: mv,
         rotation: rot,
         damage,
+        broke_gate: false,
     }
 }
 
@@ -458,14 +461,14 @@ impl<'w> Game<'w> {
     /// plays they keep ([`Game::add_path`], tick by tick: the same sum): its `hypot` is a
     /// tenth of a planner's rollout.
     pub fn tick_without_path(&mut self, movement: f64, rotation: f64) -> Tick {
-        let t = step(self.world, &mut self.needle, movement, rotation);
+        let mut t = step(self.world, &mut self.needle, movement, rotation);
         match t.medium {
             Medium::Tissue(i) => self.damage[i] += t.damage,
             Medium::Deep(_) => self.deep_tissue = true,
             Medium::Air => {}
         }
         self.ticks += 1;
-        self.update_gates();
+        t.broke_gate = self.update_gates();
         t
     }
 
@@ -475,11 +478,12 @@ impl<'w> Game<'w> {
         self.path_length += ((after.x - before.x) / w).hypot((after.y - before.y) / h);
     }
 
-    /// Updates every gate with the tip where it is now.
-    pub fn update_gates(&mut self) {
+    /// Updates every gate with the tip where it is now; returns whether a gate broke.
+    pub fn update_gates(&mut self) -> bool {
         let p = pixel_centre(self.needle.x, self.needle.y);
         let next = self.next_gate();
         let gates = &self.world.level.gates;
+        let mut broke = false;
         for (i, (g, b)) in gates.iter().zip(&self.world.gate_bounds).enumerate() {
             let s = &mut self.gates[i];
             let near = b.contains(p);
@@ -487,6 +491,7 @@ impl<'w> Game<'w> {
                 && *s != GateStatus::Passed
                 && (point_in_polygon(p, &g.top) || point_in_polygon(p, &g.bottom))
             {
+                broke |= *s != GateStatus::Failed;
                 *s = GateStatus::Failed;
             } else if near && point_in_polygon(p, &g.corners) {
                 if next == Some(i) && *s == GateStatus::Untouched {
@@ -497,6 +502,7 @@ impl<'w> Game<'w> {
                 *s = GateStatus::Passed;
             }
         }
+        broke
     }
 
     /// The outcome so far, with the game's score for `elapsed_ms` of play.
@@ -598,6 +604,120 @@ mod tests {
             }
         }
         assert!(tested > 240_000);
+    }
+
+    /// The module docs' gate rule, every gate's polygons tested at every tick.
+    fn update_every_gate(game: &mut Game<'_>) {
+        let p = pixel_centre(game.needle.x, game.needle.y);
+        let next = game.next_gate();
+        for (i, g) in game.world.level.gates.iter().enumerate() {
+            let s = &mut game.gates[i];
+            if *s != GateStatus::Passed
+                && (point_in_polygon(p, &g.top) || point_in_polygon(p, &g.bottom))
+            {
+                *s = GateStatus::Failed;
+            } else if point_in_polygon(p, &g.corners) {
+                if next == Some(i) && *s == GateStatus::Untouched {
+                    *s = GateStatus::Entered;
+                    game.entered[i] = true;
+                }
+            } else if *s == GateStatus::Entered {
+                *s = GateStatus::Passed;
+            }
+        }
+    }
+
+    /// Random walks through crowded levels (10 gates, some touching) and levels with
+    /// turned gates, from gate corners: a tick (which skips the gates whose bounds do not
+    /// hold the tip) gives every status the rule gives, and says when it broke a gate.
+    #[test]
+    fn a_tick_updates_the_gates_by_the_rule_and_tells_when_it_broke_one() {
+        use crate::needle::generate::{
+            RandomLevelConfig, TissueLevelConfig, random_level, tissue_level,
+        };
+        use rand::Rng;
+        let mut rng = skillplan_core::rng::stream(11, 0, 0, 0);
+        let (mut ticks, mut passed, mut broken) = (0, 0, 0);
+        for seed in 0..16 {
+            let level = if seed % 2 == 0 {
+                let cfg = RandomLevelConfig {
+                    n_gates: 10,
+                    max_attempts: 100_000,
+                    ..RandomLevelConfig::default()
+                };
+                random_level(&cfg, seed).unwrap()
+            } else {
+                tissue_level(&TissueLevelConfig::default(), seed).unwrap()
+            };
+            let world = World::new(level);
+            let corners: Vec<P2> = world
+                .level
+                .gates
+                .iter()
+                .flat_map(|g| g.corners.iter().chain(&g.top).chain(&g.bottom).copied())
+                .collect();
+            let n = world.level.gates.len();
+            for walk in 0..40 {
+                // From a corner of a gate (12 points each) that is next: the gates before
+                // it passed, as in a play.
+                let (start, next) = if walk % 2 == 0 {
+                    let k = rng.random_range(0..corners.len());
+                    let c = corners[k];
+                    let w = rng.random_range(0.0..2.0 * PI);
+                    (
+                        Needle {
+                            x: c[0],
+                            y: c[1],
+                            w,
+                        },
+                        k / 12,
+                    )
+                } else {
+                    let needle = Needle {
+                        x: rng.random_range(0.0..world.level.width),
+                        y: rng.random_range(0.0..world.level.height),
+                        w: rng.random_range(0.0..2.0 * PI),
+                    };
+                    (needle, rng.random_range(0..n))
+                };
+                let mut fast = Game::new(&world, start);
+                fast.gates[..next].fill(GateStatus::Passed);
+                let mut full = fast.clone();
+                for _ in 0..300 {
+                    let (mv, rot) = (rng.random_range(0.0..12.0), rng.random_range(-0.2..0.2));
+                    let before = fast
+                        .gates
+                        .iter()
+                        .filter(|s| **s == GateStatus::Failed)
+                        .count();
+                    let t = fast.tick_without_path(mv, rot);
+                    step(&world, &mut full.needle, mv, rot);
+                    update_every_gate(&mut full);
+                    assert_eq!(fast.needle, full.needle);
+                    assert_eq!(fast.gates, full.gates, "seed {seed}, walk {walk}");
+                    assert_eq!(fast.entered, full.entered);
+                    let after = fast
+                        .gates
+                        .iter()
+                        .filter(|s| **s == GateStatus::Failed)
+                        .count();
+                    assert_eq!(t.broke_gate, after > before);
+                    broken += usize::from(t.broke_gate);
+                    ticks += 1;
+                }
+                passed += fast
+                    .gates
+                    .iter()
+                    .filter(|s| **s == GateStatus::Passed)
+                    .count()
+                    - next;
+            }
+        }
+        // The walks did go through gates and break them.
+        assert!(
+            ticks == 16 * 40 * 300 && passed > 20 && broken > 100,
+            "{passed} {broken}"
+        );
     }
 
     #[test]

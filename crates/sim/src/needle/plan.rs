@@ -484,15 +484,7 @@ impl<'w> Problem for ArcProblem<'w> {
                 if game.failed() {
                     return Err(Rejection::new("tissue_damage"));
                 }
-                if self.reject_bar_contact
-                    && game
-                        .gates
-                        .iter()
-                        .zip(&self.start.gates)
-                        .any(|(now, before)| {
-                            *now == GateStatus::Failed && *before != GateStatus::Failed
-                        })
-                {
+                if self.reject_bar_contact && t.broke_gate {
                     return Err(Rejection::new("gate_bar"));
                 }
             }
