@@ -74,10 +74,12 @@ def test_non_finite_data_names_the_entry(bad):
     with pytest.raises(ValueError, match=r"non-finite value \((NaN|inf|-inf)\) at row 4, column 1"):
         GaussianMixture(2).fit(X)
     gm = GaussianMixture(2).fit(np.nan_to_num(X, posinf=0.0, neginf=0.0))
-    with pytest.raises(ValueError, match="non-finite value .* row 4, column 1"):
-        gm.score_samples(X)
-    with pytest.raises(ValueError, match="non-finite"):
-        gm.predict_proba(X)
+    # Every query names the argument and the entry in the same words, whichever side scans.
+    for query in (gm.score_samples, gm.score, gm.predict, gm.predict_proba, gm.bic):
+        with pytest.raises(
+            ValueError, match=r"^X has a non-finite value \((NaN|inf|-inf)\) at row 4, column 1$"
+        ):
+            query(X)
 
 
 def test_dimension_mismatch_at_score_time():

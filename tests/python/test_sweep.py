@@ -275,18 +275,21 @@ def test_a_killed_driver_resumes_without_losing_or_repeating_a_job(tmp_path):
 
 
 def test_ctrl_c_stops_the_sweep_with_its_records_kept(tmp_path):
-    spec = _toml(tmp_path, _square_toml(tmp_path, sleep=0.3, n=12))
+    # 24 jobs of 0.3 s: on a loaded machine (once, with a build beside it) the 10 jobs after
+    # the second record of a 12-job sweep ran to the end before the Ctrl-C was sent.
+    spec = _toml(tmp_path, _square_toml(tmp_path, sleep=0.3, n=24))
     folder = tmp_path / "sq"
     proc = _start_cli("sweep", "run", str(spec), "--workers", "1")
     _wait_records(folder, 2, proc)
+    assert proc.poll() is None, "the sweep ended before the Ctrl-C"
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C sends
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "interrupted;" in err and "run the same command again to resume" in err
     n = len(sweep.read_records(folder))
-    assert 2 <= n < 12
+    assert 2 <= n < 24
     r = sweep.run(spec, workers=2)
-    assert r["ran"] == 12 - n and len(r["records"]) == 12
+    assert r["ran"] == 24 - n and len(r["records"]) == 24
 
 
 def test_a_resumed_sweep_runs_only_the_missing_jobs(tmp_path):

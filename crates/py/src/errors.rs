@@ -104,13 +104,35 @@ pub(crate) fn guarded<T>(f: impl FnOnce() -> skillplan_core::Result<T>) -> PyRes
         .py_err()
 }
 
-/// `e` with `what: ` before its message when it is a plain `ValueError`: a core error about
-/// the one array argument `what` of a call (a feature count, an empty array) then names it.
+/// `e` with `what: ` before its message when it is a plain `ValueError` that does not name
+/// `what` already: a core error about the one array argument `what` of a call (a feature
+/// count, an empty array) then names it.
 pub(crate) fn about(py: Python<'_>, what: &str, e: PyErr) -> PyErr {
     if e.get_type(py).is(py.get_type::<PyValueError>()) {
-        PyValueError::new_err(format!("{what}: {}", e.value(py)))
+        let msg = e.value(py).to_string();
+        if msg.strip_prefix(what).is_some_and(|r| r.starts_with(' ')) {
+            return e;
+        }
+        PyValueError::new_err(format!("{what}: {msg}"))
     } else {
         e
+    }
+}
+
+/// The core's error about the rows of [`crate::arrays::rows_scanned_by_core`], the array
+/// argument `what`, in the words of [`crate::arrays::rows`]' own scan ("X has a non-finite
+/// value (NaN) at row 4, column 1"; the core calls any data "data").
+pub(crate) fn name_rows(e: skillplan_core::Error, what: &'static str) -> skillplan_core::Error {
+    match e {
+        skillplan_core::Error::NonFinite {
+            row, col, value, ..
+        } => skillplan_core::Error::NonFinite {
+            what,
+            row,
+            col,
+            value,
+        },
+        e => e,
     }
 }
 

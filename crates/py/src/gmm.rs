@@ -10,7 +10,7 @@ use skillplan_core::Error;
 use skillplan_core::gmm::{GaussianMixture, GmmConfig, Init};
 
 use crate::arrays;
-use crate::errors::{about, detached, guarded};
+use crate::errors::{about, detached, guarded, name_rows};
 
 /// A fitted full-covariance Gaussian mixture (immutable).
 #[pyclass(module = "skillplan._native", name = "NativeGaussianMixture", frozen)]
@@ -224,18 +224,20 @@ impl PyGaussianMixture {
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
-        let rows = arrays::rows(&x, "X")?;
+        let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        let s = detached(py, || g.score_samples(&rows)).map_err(|e| about(py, "X", e))?;
+        let s = detached(py, || g.score_samples(&rows).map_err(|e| name_rows(e, "X")))
+            .map_err(|e| about(py, "X", e))?;
         Ok(s.into_pyarray(py))
     }
 
     /// Mean log-density of the rows of `x` (GIL released).
     fn score(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<f64> {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
-        let rows = arrays::rows(&x, "X")?;
+        let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        detached(py, || g.score(&rows)).map_err(|e| about(py, "X", e))
+        detached(py, || g.score(&rows).map_err(|e| name_rows(e, "X")))
+            .map_err(|e| about(py, "X", e))
     }
 
     /// Posterior of each component, shape `(n, k)` (GIL released).
@@ -245,9 +247,10 @@ impl PyGaussianMixture {
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
-        let rows = arrays::rows(&x, "X")?;
+        let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        let p = detached(py, || g.predict_proba(&rows)).map_err(|e| about(py, "X", e))?;
+        let p = detached(py, || g.predict_proba(&rows).map_err(|e| name_rows(e, "X")))
+            .map_err(|e| about(py, "X", e))?;
         arrays::rows_to_py(py, p)
     }
 
@@ -258,9 +261,10 @@ impl PyGaussianMixture {
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
-        let rows = arrays::rows(&x, "X")?;
+        let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        let l = detached(py, || g.predict(&rows)).map_err(|e| about(py, "X", e))?;
+        let l = detached(py, || g.predict(&rows).map_err(|e| name_rows(e, "X")))
+            .map_err(|e| about(py, "X", e))?;
         Ok(arrays::labels_to_py(py, l))
     }
 
@@ -274,9 +278,9 @@ impl PyGaussianMixture {
     /// Bayesian information criterion on `x` (GIL released).
     fn bic(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<f64> {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
-        let rows = arrays::rows(&x, "X")?;
+        let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        detached(py, || g.bic(&rows)).map_err(|e| about(py, "X", e))
+        detached(py, || g.bic(&rows).map_err(|e| name_rows(e, "X"))).map_err(|e| about(py, "X", e))
     }
 
     /// The core's JSON document of the mixture.
