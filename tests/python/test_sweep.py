@@ -237,10 +237,17 @@ def _cli(*args, **kw):
                           text=True, env=env, timeout=600, **kw)  # fmt: skip
 
 
+def _restore_ctrl_c() -> None:
+    # A shell starts a background command (`scripts/test &`) with SIGINT ignored, and every
+    # child inherits that: the CLI under test gets Ctrl-C as from a terminal all the same.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_cli(*args):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
     return subprocess.Popen([sys.executable, "-m", "skillplan", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+                            preexec_fn=_restore_ctrl_c)  # fmt: skip
 
 
 def _wait_records(folder: Path, n: int, proc) -> None:
@@ -275,9 +282,7 @@ def test_a_killed_driver_resumes_without_losing_or_repeating_a_job(tmp_path):
 
 
 def test_ctrl_c_stops_the_sweep_with_its_records_kept(tmp_path):
-    # 24 jobs of 0.3 s: on a loaded machine (once, with a build beside it) the 10 jobs after
-    # the second record of a 12-job sweep ran to the end before the Ctrl-C was sent.
-    spec = _toml(tmp_path, _square_toml(tmp_path, sleep=0.3, n=24))
+    spec = _toml(tmp_path, _square_toml(tmp_path, sleep=0.3, n=12))
     folder = tmp_path / "sq"
     proc = _start_cli("sweep", "run", str(spec), "--workers", "1")
     _wait_records(folder, 2, proc)
@@ -287,9 +292,9 @@ def test_ctrl_c_stops_the_sweep_with_its_records_kept(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted;" in err and "run the same command again to resume" in err
     n = len(sweep.read_records(folder))
-    assert 2 <= n < 24
+    assert 2 <= n < 12
     r = sweep.run(spec, workers=2)
-    assert r["ran"] == 24 - n and len(r["records"]) == 24
+    assert r["ran"] == 12 - n and len(r["records"]) == 12
 
 
 def test_a_resumed_sweep_runs_only_the_missing_jobs(tmp_path):
