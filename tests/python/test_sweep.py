@@ -237,17 +237,17 @@ def _cli(*args, **kw):
                           text=True, env=env, timeout=600, **kw)  # fmt: skip
 
 
-def _restore_ctrl_c() -> None:
-    # A shell starts a background command (`scripts/test &`) with SIGINT ignored, and every
-    # child inherits that: the CLI under test gets Ctrl-C as from a terminal all the same.
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _start_cli(*args):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
-    return subprocess.Popen([sys.executable, "-m", "skillplan", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
-                            preexec_fn=_restore_ctrl_c)  # fmt: skip
+    # A shell starts a background command (`scripts/test &`) with SIGINT ignored, and a child
+    # inherits an ignored signal: with a handler here for the fork (reset to the default in
+    # the child), the CLI under test takes Ctrl-C as from a terminal all the same.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen([sys.executable, "-m", "skillplan", *args], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)  # fmt: skip
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _wait_records(folder: Path, n: int, proc) -> None:
