@@ -109,7 +109,7 @@ pub(crate) fn finite<D: Dimension>(a: &PyReadonlyArray<'_, f64, D>, what: &str) 
 
 /// Borrows a checked `(n_samples, n_features)` array as core rows without the finite scan,
 /// for a core call that scans them itself (one pass over them instead of two, and without the
-/// GIL); [`crate::errors::name_rows`] gives its error the words of [`rows`].
+/// GIL); [`crate::errors::detached_on_rows`] gives its error the words of [`rows`].
 pub(crate) fn rows_scanned_by_core<'a>(
     a: &'a PyReadonlyArray2<'_, f64>,
     what: &str,

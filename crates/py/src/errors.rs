@@ -104,36 +104,38 @@ pub(crate) fn guarded<T>(f: impl FnOnce() -> skillplan_core::Result<T>) -> PyRes
         .py_err()
 }
 
-/// `e` with `what: ` before its message when it is a plain `ValueError` that does not name
-/// `what` already: a core error about the one array argument `what` of a call (a feature
-/// count, an empty array) then names it.
+/// `e` with `what: ` before its message when it is a plain `ValueError`: a core error about
+/// the one array argument `what` of a call (a feature count, an empty array) then names it.
 pub(crate) fn about(py: Python<'_>, what: &str, e: PyErr) -> PyErr {
     if e.get_type(py).is(py.get_type::<PyValueError>()) {
-        let msg = e.value(py).to_string();
-        if msg.strip_prefix(what).is_some_and(|r| r.starts_with(' ')) {
-            return e;
-        }
-        PyValueError::new_err(format!("{what}: {msg}"))
+        PyValueError::new_err(format!("{what}: {}", e.value(py)))
     } else {
         e
     }
 }
 
-/// The core's error about the rows of [`crate::arrays::rows_scanned_by_core`], the array
-/// argument `what`, in the words of [`crate::arrays::rows`]' own scan ("X has a non-finite
-/// value (NaN) at row 4, column 1"; the core calls any data "data").
-pub(crate) fn name_rows(e: skillplan_core::Error, what: &'static str) -> skillplan_core::Error {
-    match e {
-        skillplan_core::Error::NonFinite {
-            row, col, value, ..
-        } => skillplan_core::Error::NonFinite {
-            what,
-            row,
-            col,
-            value,
-        },
-        e => e,
-    }
+/// [`detached`] for a core call on the rows of the array argument `what` that scans them
+/// itself ([`crate::arrays::rows_scanned_by_core`]): its error names `what` as [`about`]
+/// does, and a non-finite entry in the words of [`crate::arrays::rows`]' own scan ("X has a
+/// non-finite value (NaN) at row 4, column 1"; the core calls any data "data").
+pub(crate) fn detached_on_rows<T, F>(py: Python<'_>, what: &'static str, f: F) -> PyResult<T>
+where
+    F: FnOnce() -> skillplan_core::Result<T> + Send,
+    T: Send,
+{
+    py.detach(|| catch_unwind(AssertUnwindSafe(f)))
+        .map_err(panic_to_py)?
+        .map_err(|e| match e {
+            Error::NonFinite {
+                row, col, value, ..
+            } => to_py(Error::NonFinite {
+                what,
+                row,
+                col,
+                value,
+            }),
+            e => about(py, what, to_py(e)),
+        })
 }
 
 fn panic_to_py(payload: Box<dyn std::any::Any + Send>) -> PyErr {

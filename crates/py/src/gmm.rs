@@ -10,7 +10,7 @@ use skillplan_core::Error;
 use skillplan_core::gmm::{GaussianMixture, GmmConfig, Init};
 
 use crate::arrays;
-use crate::errors::{about, detached, guarded, name_rows};
+use crate::errors::{detached, detached_on_rows, guarded};
 
 /// A fitted full-covariance Gaussian mixture (immutable).
 #[pyclass(module = "skillplan._native", name = "NativeGaussianMixture", frozen)]
@@ -226,8 +226,7 @@ impl PyGaussianMixture {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        let s = detached(py, || g.score_samples(&rows).map_err(|e| name_rows(e, "X")))
-            .map_err(|e| about(py, "X", e))?;
+        let s = detached_on_rows(py, "X", || g.score_samples(&rows))?;
         Ok(s.into_pyarray(py))
     }
 
@@ -236,8 +235,7 @@ impl PyGaussianMixture {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        detached(py, || g.score(&rows).map_err(|e| name_rows(e, "X")))
-            .map_err(|e| about(py, "X", e))
+        detached_on_rows(py, "X", || g.score(&rows))
     }
 
     /// Posterior of each component, shape `(n, k)` (GIL released).
@@ -249,8 +247,7 @@ impl PyGaussianMixture {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        let p = detached(py, || g.predict_proba(&rows).map_err(|e| name_rows(e, "X")))
-            .map_err(|e| about(py, "X", e))?;
+        let p = detached_on_rows(py, "X", || g.predict_proba(&rows))?;
         arrays::rows_to_py(py, p)
     }
 
@@ -263,8 +260,7 @@ impl PyGaussianMixture {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        let l = detached(py, || g.predict(&rows).map_err(|e| name_rows(e, "X")))
-            .map_err(|e| about(py, "X", e))?;
+        let l = detached_on_rows(py, "X", || g.predict(&rows))?;
         Ok(arrays::labels_to_py(py, l))
     }
 
@@ -280,7 +276,7 @@ impl PyGaussianMixture {
         let x = arrays::f64_array::<Ix2>(x, "X")?;
         let rows = arrays::rows_scanned_by_core(&x, "X")?;
         let g = &self.inner;
-        detached(py, || g.bic(&rows).map_err(|e| name_rows(e, "X"))).map_err(|e| about(py, "X", e))
+        detached_on_rows(py, "X", || g.bic(&rows))
     }
 
     /// The core's JSON document of the mixture.

@@ -683,34 +683,21 @@ mod tests {
                 let mut fast = Game::new(&world, start);
                 fast.gates[..next].fill(GateStatus::Passed);
                 let mut full = fast.clone();
+                let count = |g: &Game<'_>, status| g.gates.iter().filter(|s| **s == status).count();
                 for _ in 0..300 {
                     let (mv, rot) = (rng.random_range(0.0..12.0), rng.random_range(-0.2..0.2));
-                    let before = fast
-                        .gates
-                        .iter()
-                        .filter(|s| **s == GateStatus::Failed)
-                        .count();
+                    let before = count(&fast, GateStatus::Failed);
                     let t = fast.tick_without_path(mv, rot);
                     step(&world, &mut full.needle, mv, rot);
                     update_every_gate(&mut full);
                     assert_eq!(fast.needle, full.needle);
                     assert_eq!(fast.gates, full.gates, "seed {seed}, walk {walk}");
                     assert_eq!(fast.entered, full.entered);
-                    let after = fast
-                        .gates
-                        .iter()
-                        .filter(|s| **s == GateStatus::Failed)
-                        .count();
-                    assert_eq!(t.broke_gate, after > before);
+                    assert_eq!(t.broke_gate, count(&fast, GateStatus::Failed) > before);
                     broken += usize::from(t.broke_gate);
                     ticks += 1;
                 }
-                passed += fast
-                    .gates
-                    .iter()
-                    .filter(|s| **s == GateStatus::Passed)
-                    .count()
-                    - next;
+                passed += count(&fast, GateStatus::Passed) - next;
             }
         }
         // The walks did go through gates and break them.
