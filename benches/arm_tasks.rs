@@ -4,7 +4,8 @@
 //! from 4 scripted demonstrations, seed 11, recorded as a user would, as the CLI learns
 //! them).
 //!
-//! `cargo bench --bench arm_tasks [-- TRIALS]` (default 20 trials per task) prints, per
+//! `cargo bench --bench arm_tasks [-- TRIALS] [--samples N]` (default 20 trials per task,
+//! the planner's 60 accepted samples per CEM iteration) prints, per
 //! skill, the median, 90th percentile and largest planning time (every attempt of the
 //! skill, fallbacks included) and the rollouts per second (accepted and rejected samples,
 //! each an IK-per-step trajectory with collision checks); per task the median planning
@@ -26,17 +27,27 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // `cargo bench` passes `--bench`; the first plain number is the trial count.
-    let trials: u64 = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(20);
+    let (mut trials, mut samples): (Option<u64>, Option<usize>) = (None, None);
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        if a == "--samples" {
+            let n = args.next().and_then(|v| v.parse().ok());
+            samples = Some(n.ok_or("--samples needs a count")?);
+        } else if trials.is_none() {
+            trials = a.parse().ok();
+        }
+    }
+    let trials = trials.unwrap_or(20);
     for task in [Task::Workshop, Task::Assembly] {
         let model = task.model()?;
         let collider = RobotCollider::new(model.robot())?;
         let recs = recordings(task, &model, 4, 11)?;
         let lib = learn(&model, &recs, &Default::default())?;
         let starts = learn_starts(&model, &recs, 3)?;
-        let cfg = RunConfig::default();
+        let mut cfg = RunConfig::default();
+        if let Some(n) = samples {
+            cfg.plan.cem.n_samples = n;
+        }
         let per_iter = cfg.plan.cem.n_samples;
         let skills = &model.spec().task.chain;
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); skills.len()];
@@ -54,7 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         println!(
-            "{}: {trials} trials, {ok} succeeded; whole trial planning median {:.3} s, 90% {:.3} s",
+            "{}: {trials} trials, {per_iter} samples an iteration, {ok} succeeded; whole trial planning median {:.3} s, 90% {:.3} s",
             task.name(),
             quantile(&mut task_times.clone(), 0.5),
             quantile(&mut task_times, 0.9)

@@ -6,7 +6,8 @@
 //! ```text
 //! cargo run --release --example arm_tasks -- [assembly|workshop|both] [TRIALS] [FIRST_SEED] [OPTIONS]
 //! ```
-//! Options: `--beta B` (goal weight; 0 plans without the goal term), `--no-effects`
+//! Options: `--beta B` (goal weight; 0 plans without the goal term), `--samples N`
+//! (accepted samples per CEM iteration; default 60), `--no-effects`
 //! (declared effects do not reject samples), `--broad` (the broad start instead of the
 //! learned one), `--retries N`, `--open-loop`. Defaults: both tasks, 10 trials from seed
 //! 1000, the paper's settings.
@@ -15,8 +16,8 @@
 //! cargo run --release --example arm_tasks -- ablations [TRIALS] [FIRST_SEED]
 //! ```
 //! The README's ablation table: both tasks with the learned start, then without the goal
-//! term (beta = 0), without the declared effects, without both, and with the broad start
-//! (defaults: 20 trials from seed 1000).
+//! term (beta = 0), without the declared effects, without both, with 30 samples a CEM
+//! iteration rather than 60, and with the broad start (defaults: 20 trials from seed 1000).
 
 use skillplan::core::skill::SkillLibrary;
 use skillplan::sim::arm::collision::RobotCollider;
@@ -111,33 +112,52 @@ fn summary(runs: &[TrialRun]) -> String {
 }
 
 fn ablations(n: u64, first: u64) -> Result<(), Error> {
-    let variants: [(&str, f64, bool, SearchStart); 5] = [
-        ("learned start (full)", 1.0, true, SearchStart::Learned),
-        ("learned, beta = 0", 0.0, true, SearchStart::Learned),
+    let default = RunConfig::default().plan.cem.n_samples;
+    // (name, beta, declared effects, start, accepted samples per iteration)
+    let variants: [(&str, f64, bool, SearchStart, usize); 6] = [
+        (
+            "learned start (full)",
+            1.0,
+            true,
+            SearchStart::Learned,
+            default,
+        ),
+        (
+            "learned, beta = 0",
+            0.0,
+            true,
+            SearchStart::Learned,
+            default,
+        ),
         (
             "learned, declared effects off",
             1.0,
             false,
             SearchStart::Learned,
+            default,
         ),
         (
             "learned, beta = 0 and effects off",
             0.0,
             false,
             SearchStart::Learned,
+            default,
         ),
+        ("learned, 30 samples", 1.0, true, SearchStart::Learned, 30),
         (
             "broad start (0.15 m, 0.5 rad)",
             1.0,
             true,
             SearchStart::BROAD,
+            default,
         ),
     ];
     let mut rows: Vec<Vec<String>> = vec![Vec::new(); variants.len()];
     for task in Task::ALL {
         let l = learned(task)?;
-        for (row, (name, beta, effects, start)) in rows.iter_mut().zip(variants) {
+        for (row, (name, beta, effects, start, samples)) in rows.iter_mut().zip(variants) {
             let mut cfg = RunConfig::default();
+            cfg.plan.cem.n_samples = samples;
             cfg.plan.cem.beta = beta;
             cfg.plan.effects = effects;
             cfg.plan.start = start;
@@ -162,7 +182,7 @@ fn main() -> Result<(), Error> {
         let mut pos = Vec::new();
         let mut it = args.iter();
         while let Some(a) = it.next() {
-            if a == "--beta" || a == "--retries" {
+            if a == "--beta" || a == "--retries" || a == "--samples" {
                 flags.push(a);
                 flags.push(it.next().ok_or(format!("{a} needs a value"))?);
             } else if a.starts_with("--") {
@@ -194,6 +214,10 @@ fn main() -> Result<(), Error> {
             "--retries" => {
                 i += 1;
                 cfg.retries = flags[i].parse()?;
+            }
+            "--samples" => {
+                i += 1;
+                cfg.plan.cem.n_samples = flags[i].parse()?;
             }
             "--no-effects" => cfg.plan.effects = false,
             "--broad" => cfg.plan.start = SearchStart::BROAD,

@@ -10,8 +10,9 @@ Commands (see the design notes; their JSON is a contract)::
                           [--mcap OUT.mcap]
     skillplan needle table [--skills SKILLS.json | --data DATA_DIR] [--levels 10]
                            [--obstacles 2] [--seed N] [--methods ...] [--json] [--plots DIR]
-    skillplan arm run TASK [--demos DIR] [--trials N] [--seed N] [--beta B] [--broad] [--no-effects]
-                      [--retries N] [--open-loop] [--json] [--plots DIR] [--mcap DIR]
+    skillplan arm run TASK [--demos DIR] [--trials N] [--seed N] [--beta B] [--samples N]
+                      [--broad] [--no-effects] [--retries N] [--open-loop] [--json]
+                      [--plots DIR] [--mcap DIR]
     skillplan arm assembly [OPTIONS]      the same as: skillplan arm run assembly [OPTIONS]
     skillplan arm workshop [OPTIONS]      the same as: skillplan arm run workshop [OPTIONS]
     skillplan record convert IN OUT [--level LEVEL_FILE]     trial CSV <-> MCAP
@@ -318,14 +319,23 @@ def _record_arm_demos(args: argparse.Namespace) -> int:
 _METHODS = ("full", "no-goals", "naive")
 
 
-def _nonneg_int(s: str) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an int >= 0, got {s!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an int >= 0, got {s!r}")
-    return v
+def _int_at_least(lo: int):
+    """An argparse type: an int >= ``lo``, else the error saying so."""
+
+    def parse(s: str) -> int:
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an int >= {lo}, got {s!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"expected an int >= {lo}, got {s!r}")
+        return v
+
+    return parse
+
+
+_nonneg_int = _int_at_least(0)
+_pos_int = _int_at_least(1)
 
 
 def _nonneg_float(s: str) -> float:
@@ -337,15 +347,6 @@ def _nonneg_float(s: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {s!r}")
     return v
 
-
-def _pos_int(s: str) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {s!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {s!r}")
-    return v
 
 
 def _method_list(s: str) -> List[str]:
@@ -625,6 +626,11 @@ def _arm_run_options(p: argparse.ArgumentParser) -> None:
         help="weight of the goal term (default 1; 0 plans without the next skill's model)",
     )  # fmt: skip
     p.add_argument(
+        "--samples", type=_int_at_least(2), default=None, metavar="N",
+        help="accepted samples per CEM iteration (default 60; 30 plans about twice as fast, "
+        "see the README's ablation)",
+    )  # fmt: skip
+    p.add_argument(
         "--broad", dest="start", action="store_const", const="broad", default="learned",
         help="start each skill's search broad (every waypoint at the skill's start pose, "
         "spread 0.15 m / 0.5 rad: the ablation) instead of where the demonstrations ended "
@@ -736,7 +742,9 @@ def _arm_run(args: argparse.Namespace) -> int:
     task = _arm_run_task(args.task)
     recordings, source = _arm_demos(task, args.demos)
     skills = arm.learn(task, recordings)
-    config = arm.PlannerConfig(beta=args.beta, effects=args.effects, search_start=args.start)
+    config = arm.PlannerConfig(
+        n_samples=args.samples, beta=args.beta, effects=args.effects, search_start=args.start
+    )
     if args.plots:
         from .needle import _import_matplotlib
 
@@ -786,6 +794,7 @@ def _arm_run(args: argparse.Namespace) -> int:
         return 0
     settings = (
         ("" if args.beta == 1.0 else f"; goal weight {args.beta:g}")
+        + ("" if args.samples is None else f"; {args.samples} samples an iteration")
         + ("" if args.start == "learned" else f"; {args.start} search start")
         + ("" if args.effects else "; declared effects off")
         + (f"; up to {args.retries} retries per skill" if args.retries else "")

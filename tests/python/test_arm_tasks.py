@@ -311,8 +311,23 @@ def test_cli_text_has_a_line_per_trial_and_a_table_per_skill(capsys):
     assert "task success: 0/1 (0%)" in text
 
 
+def test_cli_samples_is_the_planner_configs_n_samples(workshop, capsys):
+    task, recs, skills = workshop
+    argv = ["arm", "workshop", "--trials", "1", "--seed", "3001", "--json", "--samples", "30"]
+    assert main(argv) == 0
+    cli = _without_times(json.loads(capsys.readouterr().out))["trials"][0]
+
+    def trial(config):
+        d = json.loads(json.dumps(arm.run(task, skills, recs, 3001, config=config).to_dict()))
+        return _without_times({"trials": [d], "median_skill_plan_seconds": 0})["trials"][0]
+
+    assert cli == trial(arm.PlannerConfig(n_samples=30))
+    # Not the default's plan (60 samples): the option reached the planner.
+    assert cli["success"] and cli != trial(arm.PlannerConfig())
+
+
 @pytest.mark.parametrize("bad", [["--trials", "0"], ["--trials", "x"], ["--start", "hint"],
-                                 ["--beta", "-1"]])  # fmt: skip
+                                 ["--beta", "-1"], ["--samples", "1"]])  # fmt: skip
 def test_cli_bad_options_exit_2(bad):
     for cmd in (["arm", "workshop"], ["arm", "run", "assembly"]):
         p = run(*cmd, *bad)
