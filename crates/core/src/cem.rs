@@ -105,6 +105,15 @@ pub trait Problem: Sync {
     fn goal_features(&self, rollout: &Self::Rollout, out: &mut Vec<f64>) {
         let _ = (rollout, out);
     }
+
+    /// Whether the rollout does what the action is for (a gate entered, say). The plan's
+    /// best sample ([`CemResult::best`]) is the likeliest of those that do, when any does;
+    /// the weights of the update do not see it. The default says yes to every rollout,
+    /// which leaves the best sample the likeliest of all.
+    fn achieves(&self, rollout: &Self::Rollout) -> bool {
+        let _ = rollout;
+        true
+    }
 }
 
 /// The expert models a plan is scored against.
@@ -138,6 +147,9 @@ pub struct Score {
     pub log_sum_lik: f64,
     /// `log p(x_goal | A_{k+1})`, 0 without a goal model.
     pub goal_log_lik: f64,
+    /// Whether the rollout does what the action is for ([`Problem::achieves`]; true when
+    /// the problem does not say).
+    pub achieves: bool,
 }
 
 impl Score {
@@ -148,6 +160,7 @@ impl Score {
             mean_log_lik: step_log_liks.iter().sum::<f64>() / n,
             log_sum_lik: logsumexp(step_log_liks),
             goal_log_lik,
+            achieves: true,
         }
     }
 
@@ -458,7 +471,8 @@ pub struct IterationTrace {
 /// The planner's answer for one action.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CemResult {
-    /// The best accepted sample of all iterations.
+    /// The best accepted sample of all iterations: the one of the highest log-weight of
+    /// those whose rollout achieves the action ([`Problem::achieves`]), when any does.
     pub best: Vec<f64>,
     /// Its log-weight.
     pub best_log_weight: f64,
@@ -516,6 +530,7 @@ impl<P: Problem> ProblemEvaluator<'_, P> {
             Ok(r) => r,
             Err(rej) => return Ok(Err(rej)),
         };
+        let achieves = self.problem.achieves(&r);
         let skill = self.objective.skill;
         let nf = skill.n_features();
         steps.clear();
@@ -545,7 +560,10 @@ impl<P: Problem> ProblemEvaluator<'_, P> {
             }
             _ => 0.0,
         };
-        Ok(Ok(Score::from_steps(lls, goal)))
+        Ok(Ok(Score {
+            achieves,
+            ..Score::from_steps(lls, goal)
+        }))
     }
 }
 
@@ -592,25 +610,37 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
     let mut surrogate = init;
     let mut trace = Vec::with_capacity(config.n_iter);
     let mut draws = Draws::new(config, d);
-    let mut best: Option<(f64, Vec<f64>, Score)> = None;
+    let mut best: Option<(f64, Vec<f64>, Score, bool)> = None;
     let mut best_cost = f64::INFINITY;
     let mut stall = 0;
     for t in 0..config.n_iter {
         let it = draws.accepted_samples(evaluator, &surrogate.sampler()?, t)?;
         let m = it.scores.len();
         let cost = -it.log_weights.iter().sum::<f64>() / m as f64;
+        let top = it
+            .log_weights
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        if top == f64::NEG_INFINITY {
+            return Err(Error::ZeroLikelihood { iteration: t });
+        }
+        // The likeliest sample, of those that achieve the action (with a likelihood) when
+        // any does.
+        let achieves = |i: usize| it.scores[i].achieves && it.log_weights[i] > f64::NEG_INFINITY;
         let (j, best_lw) = it
             .log_weights
             .iter()
             .copied()
             .enumerate()
-            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .max_by(|a, b| achieves(a.0).cmp(&achieves(b.0)).then(a.1.total_cmp(&b.1)))
             .expect("m >= 2");
-        if best_lw == f64::NEG_INFINITY {
-            return Err(Error::ZeroLikelihood { iteration: t });
-        }
-        if best.as_ref().is_none_or(|b| best_lw > b.0) {
-            best = Some((best_lw, it.xs[j * d..(j + 1) * d].to_vec(), it.scores[j]));
+        let (a, score) = (achieves(j), it.scores[j]);
+        if best
+            .as_ref()
+            .is_none_or(|b| (a && !b.3) || (a == b.3 && best_lw > b.0))
+        {
+            best = Some((best_lw, it.xs[j * d..(j + 1) * d].to_vec(), score, a));
         }
         let weights = normalised_weights(&it.log_weights, config.elite_fraction);
         // Repeated products, not powi, whose precision differs between builds.
@@ -621,7 +651,7 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
             cost,
             accepted: m,
             rejected: it.rejected,
-            best_log_weight: best_lw,
+            best_log_weight: top,
             mean: surrogate.mean().iter().copied().collect(),
             lambda,
             samples: it.records,
@@ -644,7 +674,7 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
     let mean_score = evals
         .pop()
         .ok_or_else(|| Error::Problem("evaluator returned no result for the mean".into()))?;
-    let (best_log_weight, best, best_score) = best.expect("at least one iteration");
+    let (best_log_weight, best, best_score, _) = best.expect("at least one iteration");
     Ok(CemResult {
         best,
         best_log_weight,

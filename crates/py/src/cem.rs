@@ -58,6 +58,7 @@ impl PyEvaluator<'_> {
                     mean_log_lik: mean[j],
                     log_sum_lik: lse[j],
                     goal_log_lik: goal[j],
+                    achieves: true,
                 }));
             } else {
                 out.push(Err(Rejection::new(r.extract::<String>()?)));

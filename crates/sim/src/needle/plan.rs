@@ -215,6 +215,10 @@ pub struct PlanConfig {
     pub repair: Repair,
     /// Where the search of APPROACH and CONNECT starts.
     pub start: SearchStart,
+    /// A PASS executes the likeliest of its samples that entered the gate, when any did,
+    /// rather than the likeliest of all ([`Problem::achieves`]; off by default, the
+    /// paper's choice). The samples' weights are the same either way.
+    pub prefer_entered: bool,
 }
 
 impl Default for PlanConfig {
@@ -241,6 +245,7 @@ impl Default for PlanConfig {
             gate_retries: 3,
             repair: Repair::Backtrack,
             start: SearchStart::Straight,
+            prefer_entered: false,
         }
     }
 }
@@ -338,6 +343,8 @@ pub struct ArcRollout<'w> {
 /// The planning problem of one action.
 #[derive(Debug)]
 pub struct ArcProblem<'w> {
+    /// The gate a PASS must enter for [`Problem::achieves`] ([`PlanConfig::prefer_entered`]).
+    enters: Option<usize>,
     start: Game<'w>,
     map: FeatureMap,
     goal: Option<FeatureMap>,
@@ -426,6 +433,9 @@ impl<'w> ArcProblem<'w> {
             DMatrix::from_diagonal(&DVector::from_iterator(3 * arcs, sd.iter().map(|s| s * s))),
         )?;
         Ok(Self {
+            enters: step
+                .next
+                .filter(|_| cfg.prefer_entered && step.action == Action::Pass),
             start,
             map,
             goal,
@@ -442,6 +452,11 @@ impl<'w> Problem for ArcProblem<'w> {
 
     fn dim(&self) -> usize {
         3 * self.arcs
+    }
+
+    fn achieves(&self, r: &ArcRollout<'w>) -> bool {
+        self.enters
+            .is_none_or(|g| matches!(r.game.gates[g], GateStatus::Entered | GateStatus::Passed))
     }
 
     fn rollout(&self, xi: &[f64]) -> std::result::Result<ArcRollout<'w>, Rejection> {
