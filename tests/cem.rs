@@ -666,3 +666,76 @@ fn a_chain_driver_backtracks_to_the_action_before() {
     assert_ne!(d.starts[1], d.starts[2]);
     assert_eq!(d.starts[2], res.actions[0].end_state);
 }
+
+/// A point in the plane that "achieves" its action where `achieves` says so.
+struct Marked {
+    achieves: fn(&[f64; 2]) -> bool,
+}
+
+impl Problem for Marked {
+    type Rollout = [f64; 2];
+    fn dim(&self) -> usize {
+        2
+    }
+    fn rollout(&self, xi: &[f64]) -> Result<[f64; 2], Rejection> {
+        Ok([xi[0], xi[1]])
+    }
+    fn step_features(&self, r: &[f64; 2], out: &mut Vec<f64>) {
+        out.extend(r);
+    }
+    fn achieves(&self, r: &[f64; 2]) -> bool {
+        (self.achieves)(r)
+    }
+}
+
+#[test]
+fn the_best_sample_is_the_likeliest_that_achieves_the_action_and_the_update_does_not_see_it() {
+    // The expert peaks at (3, 1); only the left half plane achieves the action.
+    let skill = gaussian_skill("reach", &[3.0, 1.0], 0.5);
+    let cfg = CemConfig {
+        n_iter: 6,
+        record_samples: true,
+        ..CemConfig::default()
+    };
+    let run = |achieves: fn(&[f64; 2]) -> bool| {
+        optimize(&Marked { achieves }, &Objective::new(&skill), start(), &cfg).unwrap()
+    };
+    let left = run(|p| p[0] < 0.0);
+    let all = run(|_| true);
+    let none = run(|_| false);
+    // The same draws and updates whatever the rollouts achieve.
+    for res in [&left, &none] {
+        for (a, b) in res.trace.iter().zip(&all.trace) {
+            assert_eq!(a.mean, b.mean);
+            assert_eq!(a.best_log_weight, b.best_log_weight);
+        }
+    }
+    // The likeliest of the recorded samples in the left half plane (the first of equals).
+    let samples: Vec<(Vec<f64>, f64)> = left
+        .trace
+        .iter()
+        .flat_map(|t| t.samples.as_ref().unwrap())
+        .map(|s| (s.xi.clone(), s.log_weight.unwrap()))
+        .collect();
+    let likeliest = |keep: &dyn Fn(&[f64]) -> bool| {
+        samples
+            .iter()
+            .filter(|(x, _)| keep(x))
+            .fold(None::<&(Vec<f64>, f64)>, |b, s| match b {
+                Some(b) if b.1 >= s.1 => Some(b),
+                _ => Some(s),
+            })
+            .unwrap()
+    };
+    let (x, lw) = likeliest(&|x| x[0] < 0.0);
+    assert!(x[0] < 0.0 && left.best_score.achieves);
+    assert_eq!((&left.best, left.best_log_weight), (x, *lw));
+    // Without the preference, the likeliest of all, well inside the right half.
+    let (x, lw) = likeliest(&|_| true);
+    assert!(x[0] > 1.0 && *lw > left.best_log_weight);
+    assert_eq!((&all.best, all.best_log_weight), (x, *lw));
+    assert!(all.best_score.achieves);
+    // When no sample achieves it, the likeliest of all, said not to.
+    assert_eq!(none.best, all.best);
+    assert!(!none.best_score.achieves);
+}

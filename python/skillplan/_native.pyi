@@ -294,11 +294,13 @@ def needle_plan(
     gate_retries: Optional[int] = None,
     repair: str = "backtrack",
     search_start: str = "straight",
+    prefer_entered: bool = False,
 ) -> Dict[str, Any]:
     """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
     start_tick, ticks, costs, rejected``), ``failure``, ``attempts``, ``tries``. ``repair``
     is ``"backtrack"`` or ``"in-place"`` (``PlanConfig::repair``), ``search_start``
-    ``"straight"`` or ``"aimed"`` (``PlanConfig::start``). With ``mcap``, also
+    ``"straight"`` or ``"aimed"`` (``PlanConfig::start``), ``prefer_entered``
+    ``PlanConfig::prefer_entered``. With ``mcap``, also
     writes the plan and its planner trace (every sample) to that MCAP file."""
 
 # --- arm (crates/py/src/arm.rs) -------------------------------------------------------------

@@ -439,6 +439,7 @@ def plan(
     gate_retries: Optional[int] = None,
     repair: str = "backtrack",
     search_start: str = "straight",
+    prefer_entered: bool = False,
 ) -> Dict[str, Any]:
     """Plans a level with learned skills and plays the plan in the simulator.
 
@@ -482,6 +483,11 @@ def plan(
         Where the search of an APPROACH or CONNECT starts: straight ahead (hand-made), or
         on the two arcs to where the PASS model expects to begin (learned):
         :data:`SEARCH_START`.
+    prefer_entered : bool, default False
+        A PASS plays the likeliest of its samples that entered the gate, when any did,
+        rather than the likeliest of all (the paper's choice); the search itself is the
+        same. A departure from the paper, off by default (the README's "Longer chains"
+        measures it).
 
     Returns
     -------
@@ -495,7 +501,8 @@ def plan(
         planned and played, repairs included; ``pass_tried`` and ``pass_entered``, per
         search retry of a PASS (0 a gate's first try; a lap's PASS goes on counting from
         the lap before), how many were played and how many entered their gate),
-        ``method``, ``seed``, ``bar_contact``, ``repair``, ``search_start`` and ``seconds``.
+        ``method``, ``seed``, ``bar_contact``, ``repair``, ``search_start``,
+        ``prefer_entered`` and ``seconds``.
 
     Raises
     ------
@@ -510,13 +517,14 @@ def plan(
     seed = check_int(seed, "seed", 0)
     s = _as_start(lv, start)
     _check_rules(bar_contact=bar_contact, repair=repair, search_start=search_start)
+    prefer_entered = check_flag(prefer_entered, "prefer_entered")
     t0 = time.perf_counter()
     r = _native.needle_plan(
         lv.native, lib._native, s, method=method, seed=seed,
         mcap=None if mcap is None else os.fspath(mcap), bar_contact=bar_contact,
         retries=None if retries is None else check_int(retries, "retries", 0),
         gate_retries=None if gate_retries is None else check_int(gate_retries, "gate_retries", 0),
-        repair=repair, search_start=search_start,
+        repair=repair, search_start=search_start, prefer_entered=prefer_entered,
     )  # fmt: skip
     seconds = time.perf_counter() - t0
     o = r["outcome"]
@@ -546,6 +554,7 @@ def plan(
         "bar_contact": bar_contact,
         "repair": repair,
         "search_start": search_start,
+        "prefer_entered": prefer_entered,
         "seconds": seconds,
     }
 
@@ -607,6 +616,7 @@ def table(
     gate_retries: Optional[int] = None,
     repair: str = "backtrack",
     search_start: str = "straight",
+    prefer_entered: bool = False,
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -647,6 +657,8 @@ def table(
         How a missed gate is planned again (:func:`plan`).
     search_start : {"straight", "aimed"}, default "straight"
         Where an APPROACH's or CONNECT's search starts (:func:`plan`).
+    prefer_entered : bool, default False
+        A PASS plays the likeliest sample that entered its gate, when any did (:func:`plan`).
     solvable_by_demo : bool, default False
         Keep only levels the scripted demonstrator solves (the old filter) instead of the
         placement rule (:func:`random_level`).
@@ -668,6 +680,7 @@ def table(
     if not methods or len(set(methods)) != len(methods):
         raise ValueError(f"methods must be distinct names among {', '.join(METHODS)}")
     _check_rules(bar_contact=bar_contact, repair=repair, search_start=search_start)
+    prefer_entered = check_flag(prefer_entered, "prefer_entered")
     t_start = time.perf_counter()
     if skills is None:
         lib = learn(builtin=True)
@@ -696,7 +709,7 @@ def table(
                 r = plan(
                     lv, lib, method=m, seed=s, start=start, mcap=log, bar_contact=bar_contact,
                     retries=retries, gate_retries=gate_retries, repair=repair,
-                    search_start=search_start,
+                    search_start=search_start, prefer_entered=prefer_entered,
                 )  # fmt: skip
                 secs[m] += r["seconds"]
                 rec = {"seed": s, **r["outcome"]}
@@ -731,6 +744,7 @@ def table(
     out["bar_contact"] = bar_contact
     out["repair"] = repair
     out["search_start"] = search_start
+    out["prefer_entered"] = prefer_entered
     out["solvable_by_demo"] = bool(solvable_by_demo)
     out["seconds"] = time.perf_counter() - t_start
     return out

@@ -419,6 +419,11 @@ def _retries_options(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     for flag, choices, text in rules:
         p.add_argument(flag, choices=choices, default=choices[0], help=text)
+    p.add_argument(
+        "--prefer-entered", action="store_true",
+        help="a PASS plays the likeliest of its samples that entered the gate, when any did, "
+        "rather than the likeliest of all (off by default, as the paper)",
+    )  # fmt: skip
 
 
 def _needle_learn(args: argparse.Namespace) -> int:
@@ -485,7 +490,7 @@ def _needle_plan(args: argparse.Namespace) -> int:
     r = needle.plan(
         level, lib, method=args.method, seed=args.seed, start=start, mcap=args.mcap,
         bar_contact=args.bar_contact, retries=args.retries, gate_retries=args.gate_retries,
-        repair=args.repair, search_start=args.search_start,
+        repair=args.repair, search_start=args.search_start, prefer_entered=args.prefer_entered,
     )  # fmt: skip
     if args.trial:
         if len(r["trial"]) == 0:
@@ -586,6 +591,7 @@ def _needle_table(args: argparse.Namespace) -> int:
         gate_retries=args.gate_retries,
         repair=args.repair,
         search_start=args.search_start,
+        prefer_entered=args.prefer_entered,
     )
     if args.json:
         print(json.dumps(result, indent=2))

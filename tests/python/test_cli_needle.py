@@ -159,6 +159,15 @@ def test_table_takes_the_protocol_switches(capsys, flag, key, value, default, bo
     assert r.returncode == 2 and flag in r.stderr
 
 
+def test_table_takes_prefer_entered(capsys):
+    table = ["needle", "table", "--levels", "1", "--methods", "full", "--json"]
+    assert main([*table, "--prefer-entered"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["prefer_entered"] is True and out["full"]["gates_cleared"] == 2
+    assert main(table) == 0
+    assert json.loads(capsys.readouterr().out)["prefer_entered"] is False
+
+
 def test_table_retries_zero_plays_each_level_once(capsys):
     assert main(["needle", "table", "--levels", "1", "--methods", "no-goals",
                  "--retries", "0", "--json"]) == 0  # fmt: skip

@@ -156,6 +156,29 @@ def test_search_start_is_a_switch(skills):
         needle.plan(level, skills, search_start="sideways")
 
 
+def test_prefer_entered_is_a_switch(skills):
+    # A crowded 10-gate level (seed 9711) whose default plan repairs many missed PASSes: a
+    # PASS playing the likeliest sample that entered its gate needs fewer repairs (43
+    # actions planned against 29 with these skills). Where no PASS misses, the switch
+    # changes nothing.
+    level = needle.random_level(9711, 10, 0, max_attempts=100_000)
+    default, prefer = (
+        needle.plan(level, skills, seed=9711, start="random", prefer_entered=p)
+        for p in (False, True)
+    )
+    assert (default["prefer_entered"], prefer["prefer_entered"]) == (False, True)
+    assert default["tries"]["planned"] > prefer["tries"]["planned"] + 10
+    assert prefer["outcome"]["gates_cleared"] == 10 and prefer["outcome"]["finished"]
+    easy = needle.random_level(3, n_obstacles=2)
+    a, b = (needle.plan(easy, skills, seed=3, start="random", prefer_entered=p) for p in (False, True))
+    assert a["tries"]["pass_tried"] == a["tries"]["pass_entered"]
+    assert np.array_equal(a["trial"], b["trial"])
+    with pytest.raises(ValueError, match="prefer_entered"):
+        needle.plan(level, skills, prefer_entered=1)
+    with pytest.raises(ValueError, match="prefer_entered"):
+        needle.table(skills, n_levels=1, prefer_entered="yes")
+
+
 @pytest.mark.parametrize("method", ["no-goals", "naive"])
 def test_plan_baselines_run(skills, method):
     level = needle.random_level(1, n_obstacles=2)

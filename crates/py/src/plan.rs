@@ -294,7 +294,7 @@ pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> P
 #[pyfunction]
 #[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None, mcap=None,
     bar_contact="reject", gate_retries=None, repair="backtrack",
-    search_start="straight"))]
+    search_start="straight", prefer_entered=false))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn needle_plan<'py>(
     py: Python<'py>,
@@ -309,6 +309,7 @@ pub(crate) fn needle_plan<'py>(
     gate_retries: Option<usize>,
     repair: &str,
     search_start: &str,
+    prefer_entered: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (x, y, w) = start;
     let repair = Repair::from_name(repair).ok_or_else(|| {
@@ -340,6 +341,7 @@ pub(crate) fn needle_plan<'py>(
         repair,
         start: start_rule,
         bar_contact,
+        prefer_entered,
         ..defaults
     };
     cfg.cem.record_samples = mcap.is_some();
