@@ -314,22 +314,6 @@ impl ActionProblem for Move {
     }
 }
 
-/// `SHIFT` is displacement features for the first action: a second "PLACE" action is
-/// scored on absolute positions, the first one's goal.
-struct Place;
-impl Problem for Place {
-    type Rollout = [f64; 2];
-    fn dim(&self) -> usize {
-        2
-    }
-    fn rollout(&self, xi: &[f64]) -> Result<[f64; 2], Rejection> {
-        Ok([xi[0], xi[1]])
-    }
-    fn step_features(&self, r: &[f64; 2], out: &mut Vec<f64>) {
-        out.extend(r);
-    }
-}
-
 #[test]
 fn the_goal_term_moves_where_a_two_action_chain_ends() {
     let mut lib = SkillLibrary::new();
@@ -380,7 +364,6 @@ fn the_goal_term_moves_where_a_two_action_chain_ends() {
         (full[0] - 2.0).abs() < 0.03 && (full[1] - 150.0 / 101.0).abs() < 0.03,
         "{full:?}"
     );
-    let _ = Place;
 }
 
 #[test]
