@@ -299,7 +299,7 @@ def needle_plan(
     """``outcome`` (dict), ``trial`` ``(n, 6)``, ``labels``, ``actions`` (dicts ``action,
     start_tick, ticks, costs, rejected``), ``failure``, ``attempts``, ``tries``. ``repair``
     is ``"backtrack"`` or ``"in-place"`` (``PlanConfig::repair``), ``search_start``
-    ``"straight"`` or ``"aimed"`` (``PlanConfig::start``), ``prefer_entered``
+    ``"straight"`` or ``"aimed"`` (``PlanConfig::start``), ``prefer_entered`` is
     ``PlanConfig::prefer_entered``. With ``mcap``, also
     writes the plan and its planner trace (every sample) to that MCAP file."""
 

@@ -348,7 +348,6 @@ def _nonneg_float(s: str) -> float:
     return v
 
 
-
 def _method_list(s: str) -> List[str]:
     out = [m.strip() for m in s.split(",") if m.strip()]
     bad = [m for m in out if m not in _METHODS]

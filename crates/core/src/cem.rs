@@ -635,12 +635,12 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
             .enumerate()
             .max_by(|a, b| achieves(a.0).cmp(&achieves(b.0)).then(a.1.total_cmp(&b.1)))
             .expect("m >= 2");
-        let (a, score) = (achieves(j), it.scores[j]);
+        let a = achieves(j);
         if best
             .as_ref()
             .is_none_or(|b| (a && !b.3) || (a == b.3 && best_lw > b.0))
         {
-            best = Some((best_lw, it.xs[j * d..(j + 1) * d].to_vec(), score, a));
+            best = Some((best_lw, it.xs[j * d..(j + 1) * d].to_vec(), it.scores[j], a));
         }
         let weights = normalised_weights(&it.log_weights, config.elite_fraction);
         // Repeated products, not powi, whose precision differs between builds.
