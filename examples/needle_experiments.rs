@@ -566,7 +566,7 @@ fn lolo(cfg: &PlanConfig) {
 fn main() {
     let mut args: Vec<String> = std::env::args().collect();
     // Planner settings anywhere on the line (tissue, chains, lolo): `--retries K`, `--gate-retries K`,
-    // `--beta B`, `--arcs A`, `--pass-arcs P`, `--samples N`, `--iterations N`, `--prefer-entered`.
+    // `--beta B`, `--arcs A`, `--pass-arcs P`, `--samples N`, `--iterations N`, `--no-prefer-entered` (the paper's PASS).
     let mut cfg = PlanConfig::default();
     let mut take = |flag: &str| -> Option<String> {
         let i = args.iter().position(|a| a == flag)?;
@@ -615,9 +615,9 @@ fn main() {
     if let Some(v) = take("--iterations") {
         cfg.cem.n_iter = num(v) as usize;
     }
-    if let Some(i) = args.iter().position(|a| a == "--prefer-entered") {
+    if let Some(i) = args.iter().position(|a| a == "--no-prefer-entered") {
         args.remove(i);
-        cfg.prefer_entered = true;
+        cfg.prefer_entered = false;
     }
     match args.get(1).map(String::as_str) {
         Some("random") => random(
@@ -663,7 +663,7 @@ fn main() {
         ),
         _ => eprintln!(
             "usage: needle_experiments [--retries K] [--gate-retries K] [--repair backtrack|in-place] [--search-start straight|aimed] [--beta B] [--arcs A] [--pass-arcs P] \
-                   [--samples N] [--iterations N] [--max-rejections N] [--prefer-entered] [--skills human|builtin (tissue)] random [N] | lolo | demo-seeds [N] | filter [N] | \
+                   [--samples N] [--iterations N] [--max-rejections N] [--no-prefer-entered] [--skills human|builtin (tissue)] random [N] | lolo | demo-seeds [N] | filter [N] | \
                    deltas [N] [FIRST] | chains [G,G,..] [N] [FIRST] | tissue [N] [FIRST]"
         ),
     }

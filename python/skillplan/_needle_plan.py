@@ -439,7 +439,7 @@ def plan(
     gate_retries: Optional[int] = None,
     repair: str = "backtrack",
     search_start: str = "straight",
-    prefer_entered: bool = False,
+    prefer_entered: bool = True,
 ) -> Dict[str, Any]:
     """Plans a level with learned skills and plays the plan in the simulator.
 
@@ -483,11 +483,11 @@ def plan(
         Where the search of an APPROACH or CONNECT starts: straight ahead (hand-made), or
         on the two arcs to where the PASS model expects to begin (learned):
         :data:`SEARCH_START`.
-    prefer_entered : bool, default False
+    prefer_entered : bool, default True
         A PASS plays the likeliest of its samples that entered the gate, when any did,
-        rather than the likeliest of all (the paper's choice); the search itself is the
-        same. A departure from the paper, off by default (the README's "Longer chains"
-        measures it).
+        rather than the likeliest of all (``False``, the paper's choice); the search
+        itself is the same. A departure from the paper that gives the planner the PASS
+        predicate (the README's "Longer chains" measures both).
 
     Returns
     -------
@@ -616,7 +616,7 @@ def table(
     gate_retries: Optional[int] = None,
     repair: str = "backtrack",
     search_start: str = "straight",
-    prefer_entered: bool = False,
+    prefer_entered: bool = True,
 ) -> Dict[str, Any]:
     """The paper's Table I: every method on random 2-gate levels.
 
@@ -657,7 +657,7 @@ def table(
         How a missed gate is planned again (:func:`plan`).
     search_start : {"straight", "aimed"}, default "straight"
         Where an APPROACH's or CONNECT's search starts (:func:`plan`).
-    prefer_entered : bool, default False
+    prefer_entered : bool, default True
         A PASS plays the likeliest sample that entered its gate, when any did (:func:`plan`).
     solvable_by_demo : bool, default False
         Keep only levels the scripted demonstrator solves (the old filter) instead of the

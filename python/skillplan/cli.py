@@ -419,9 +419,9 @@ def _retries_options(p: argparse.ArgumentParser) -> None:
     for flag, choices, text in rules:
         p.add_argument(flag, choices=choices, default=choices[0], help=text)
     p.add_argument(
-        "--prefer-entered", action="store_true",
-        help="a PASS plays the likeliest of its samples that entered the gate, when any did, "
-        "rather than the likeliest of all (off by default, as the paper)",
+        "--prefer-entered", action=argparse.BooleanOptionalAction, default=True,
+        help="a PASS plays the likeliest of its samples that entered the gate, when any did "
+        "(the default); --no-prefer-entered plays the likeliest of all, as the paper",
     )  # fmt: skip
 
 

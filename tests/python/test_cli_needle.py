@@ -161,11 +161,12 @@ def test_table_takes_the_protocol_switches(capsys, flag, key, value, default, bo
 
 def test_table_takes_prefer_entered(capsys):
     table = ["needle", "table", "--levels", "1", "--methods", "full", "--json"]
-    assert main([*table, "--prefer-entered"]) == 0
+    assert main([*table, "--no-prefer-entered"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["prefer_entered"] is True and out["full"]["gates_cleared"] == 2
-    assert main(table) == 0
-    assert json.loads(capsys.readouterr().out)["prefer_entered"] is False
+    assert out["prefer_entered"] is False and out["full"]["gates_cleared"] == 2
+    for on in ([], ["--prefer-entered"]):
+        assert main([*table, *on]) == 0
+        assert json.loads(capsys.readouterr().out)["prefer_entered"] is True
 
 
 def test_table_retries_zero_plays_each_level_once(capsys):

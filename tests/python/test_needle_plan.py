@@ -157,17 +157,21 @@ def test_search_start_is_a_switch(skills):
 
 
 def test_prefer_entered_is_a_switch(skills):
-    # A crowded 10-gate level (seed 9711) whose default plan repairs many missed PASSes: a
+    # A crowded 10-gate level (seed 9711) whose paper's plan repairs many missed PASSes: a
     # PASS playing the likeliest sample that entered its gate needs fewer repairs (43
     # actions planned against 29 with these skills). Where no PASS misses, the switch
     # changes nothing.
     level = needle.random_level(9711, 10, 0, max_attempts=100_000)
-    default, prefer = (
+    paper, prefer = (
         needle.plan(level, skills, seed=9711, start="random", prefer_entered=p)
         for p in (False, True)
     )
-    assert (default["prefer_entered"], prefer["prefer_entered"]) == (False, True)
-    assert default["tries"]["planned"] > prefer["tries"]["planned"] + 10
+    assert (paper["prefer_entered"], prefer["prefer_entered"]) == (False, True)
+    assert paper["tries"]["planned"] > prefer["tries"]["planned"] + 10
+    # On by default.
+    default = needle.plan(level, skills, seed=9711, start="random")
+    assert default["prefer_entered"] is True
+    assert np.array_equal(default["trial"], prefer["trial"])
     assert prefer["outcome"]["gates_cleared"] == 10 and prefer["outcome"]["finished"]
     easy = needle.random_level(3, n_obstacles=2)
     a, b = (needle.plan(easy, skills, seed=3, start="random", prefer_entered=p) for p in (False, True))

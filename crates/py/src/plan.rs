@@ -294,7 +294,7 @@ pub(crate) fn needle_check_library(skills: &PySkillLibrary, n_gates: usize) -> P
 #[pyfunction]
 #[pyo3(signature = (level, skills, start, method="full", seed=0, retries=None, mcap=None,
     bar_contact="reject", gate_retries=None, repair="backtrack",
-    search_start="straight", prefer_entered=false))]
+    search_start="straight", prefer_entered=true))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn needle_plan<'py>(
     py: Python<'py>,

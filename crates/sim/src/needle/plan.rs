@@ -216,8 +216,9 @@ pub struct PlanConfig {
     /// Where the search of APPROACH and CONNECT starts.
     pub start: SearchStart,
     /// A PASS executes the likeliest of its samples that entered the gate, when any did,
-    /// rather than the likeliest of all ([`Problem::achieves`]; off by default, the
-    /// paper's choice). The samples' weights are the same either way.
+    /// rather than the likeliest of all ([`Problem::achieves`]; on by default, a departure:
+    /// the paper executes the likeliest of all, `false`). The samples' weights and the
+    /// search are the same either way.
     pub prefer_entered: bool,
 }
 
@@ -245,7 +246,7 @@ impl Default for PlanConfig {
             gate_retries: 3,
             repair: Repair::Backtrack,
             start: SearchStart::Straight,
-            prefer_entered: false,
+            prefer_entered: true,
         }
     }
 }
