@@ -151,10 +151,12 @@ struct Totals {
     score: f64,
 }
 
-/// Plans the random levels of `seeds` (plan seed = level seed) with `n_obstacles` blobs.
+/// Plans the random levels of `seeds` (plan seed = level seed) with `n_obstacles` blobs,
+/// `method` with the rest of `base`.
 fn totals(
     lib: &SkillLibrary,
     method: Method,
+    base: &PlanConfig,
     n_obstacles: usize,
     seeds: std::ops::Range<u64>,
 ) -> Totals {
@@ -167,7 +169,7 @@ fn totals(
         let world = World::new(random_level(&cfg, seed).expect("level"));
         let cfg = PlanConfig {
             method,
-            ..PlanConfig::default()
+            ..base.clone()
         };
         let (r, _) = plan_seeded(&world, lib, &cfg, seed);
         t.cleared += r.outcome.gates_cleared;
@@ -182,7 +184,7 @@ fn totals(
 /// The 10-level sets (level seeds 0-9, with and without blobs) with skills learned from
 /// the built-in demonstrations of each seed in `0..n`: how much the table depends on the
 /// draw of demonstrations.
-fn demo_seeds(n: u64) {
+fn demo_seeds(n: u64, base: &PlanConfig) {
     println!(
         "gates cleared of 20 on level seeds 0-9, skills from the built-in demonstrations \
          ({BUILTIN_LEVELS} levels x {BUILTIN_TRIALS_PER_LEVEL}) of each seed"
@@ -198,8 +200,8 @@ fn demo_seeds(n: u64) {
         let lib = learn_from(&data);
         let mut row = format!("{seed:>4} |");
         for n_obstacles in [0, 2] {
-            let full = totals(&lib, Method::Full, n_obstacles, 0..10);
-            let no_goals = totals(&lib, Method::NoGoals, n_obstacles, 0..10);
+            let full = totals(&lib, Method::Full, base, n_obstacles, 0..10);
+            let no_goals = totals(&lib, Method::NoGoals, base, n_obstacles, 0..10);
             met += usize::from(
                 full.cleared >= 19 && full.broken <= 1 && full.finished == 10 && full.deep == 0,
             );
@@ -215,7 +217,7 @@ fn demo_seeds(n: u64) {
     );
 }
 
-fn random(n: usize) {
+fn random(n: usize, base: &PlanConfig) {
     let sources: Vec<(&str, SkillLibrary)> = vec![
         ("human trials, levels 0-11", human_skills()),
         ("scripted demonstrator", builtin_skills()),
@@ -237,7 +239,7 @@ fn random(n: usize) {
         );
         for method in [Method::Full, Method::NoGoals, Method::Naive] {
             let t0 = Instant::now();
-            let t = totals(lib, method, 2, 0..n as u64);
+            let t = totals(lib, method, base, 2, 0..n as u64);
             let secs = t0.elapsed().as_secs_f64() / n as f64;
             println!(
                 "{:<9} {:>24} {:>24} {:>24} {:>6} {:>9.1} {:>8.3}",
@@ -255,7 +257,7 @@ fn random(n: usize) {
 
 /// `full` with and without the delta features: random 2-gate 2-blob levels of seeds
 /// `first..first + n` with both skill sources, and the real levels leave-one-level-out.
-fn deltas(n: u64, first: u64) {
+fn deltas(n: u64, first: u64, base: &PlanConfig) {
     let human = load_csv_demonstrations(&data_dir(), |l| l <= 11).expect("shared data");
     let builtin = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0)
         .expect("demonstrations");
@@ -275,7 +277,7 @@ fn deltas(n: u64, first: u64) {
         for d in [false, true] {
             let lib = learn_with(data, d);
             let t0 = Instant::now();
-            let t = totals(&lib, Method::Full, 2, first..first + n);
+            let t = totals(&lib, Method::Full, base, 2, first..first + n);
             println!(
                 "{:<24} {:<7} {:>8} {:>7} {:>9} {:>5} {:>8.3}",
                 what,
@@ -313,7 +315,7 @@ fn deltas(n: u64, first: u64) {
                 &World::new(level.clone()),
                 start,
                 &learn_with(&others, d),
-                &PlanConfig::default(),
+                base,
             )
             .expect("plan");
             cleared += r.outcome.gates_cleared;
@@ -565,7 +567,7 @@ fn lolo(cfg: &PlanConfig) {
 
 fn main() {
     let mut args: Vec<String> = std::env::args().collect();
-    // Planner settings anywhere on the line (tissue, chains, lolo): `--retries K`, `--gate-retries K`,
+    // Planner settings anywhere on the line (every command but filter): `--retries K`, `--gate-retries K`,
     // `--beta B`, `--arcs A`, `--pass-arcs P`, `--samples N`, `--iterations N`, `--no-prefer-entered` (the paper's PASS).
     let mut cfg = PlanConfig::default();
     let mut take = |flag: &str| -> Option<String> {
@@ -623,6 +625,7 @@ fn main() {
         Some("random") => random(
             args.get(2)
                 .map_or(100, |s| s.parse().expect("a number of levels")),
+            &cfg,
         ),
         Some("lolo") => lolo(&cfg),
         Some("tissue") => tissue(
@@ -652,6 +655,7 @@ fn main() {
                 .map_or(100, |s| s.parse().expect("a number of levels")),
             args.get(3)
                 .map_or(7000, |s| s.parse().expect("a first seed")),
+            &cfg,
         ),
         Some("filter") => filter(
             args.get(2)
@@ -660,6 +664,7 @@ fn main() {
         Some("demo-seeds") => demo_seeds(
             args.get(2)
                 .map_or(16, |s| s.parse().expect("a number of seeds")),
+            &cfg,
         ),
         _ => eprintln!(
             "usage: needle_experiments [--retries K] [--gate-retries K] [--repair backtrack|in-place] [--search-start straight|aimed] [--beta B] [--arcs A] [--pass-arcs P] \

@@ -255,9 +255,9 @@ fn a_level_without_gates_is_planned_with_exit_alone() {
 
 #[test]
 fn a_gate_the_plan_misses_is_reported_and_tried_again() {
-    // Without the goal term and without retries some action ends beside its gate (seeds
-    // 0-9 with 2 blobs, built-in skills): the result names the gate instead of a silent
-    // skip. With the default retries the level is planned again and the best play kept,
+    // Without the goal term, without retries and with the paper's PASS (the likeliest
+    // sample played) some action ends beside its gate (seeds 0-9 with 2 blobs, built-in
+    // skills): the result names the gate instead of a silent skip. With the default retries the level is planned again and the best play kept,
     // never fewer gates.
     let data = builtin_demonstrations(BUILTIN_LEVELS, BUILTIN_TRIALS_PER_LEVEL, 0).unwrap();
     let lib = learn(&pairs(&data), &LearnConfig::default()).unwrap();
@@ -272,6 +272,7 @@ fn a_gate_the_plan_misses_is_reported_and_tried_again() {
             method: Method::NoGoals,
             seed,
             retries: 0,
+            prefer_entered: false,
             ..PlanConfig::default()
         };
         let r = plan(&world, random_start(1920.0, 1080.0), &lib, &once).unwrap();
