@@ -13,10 +13,14 @@
 //!   [`RobotCollider::min_distance`] (signed: negative is the penetration depth).
 //!
 //! Every query places the robot's shapes once (f64 pose to f32 through [`super::convert`]),
-//! then runs a broad phase on parry's axis-aligned bounding boxes and calls the narrow test
-//! (`parry3d::query::intersection_test`, `closest_points`, `contact`) only for pairs whose boxes
-//! overlap (or, for the distance, whose boxes are closer than the best distance so far).
-//! Touching counts as colliding.
+//! then runs a broad phase and calls the narrow test (`parry3d::query::intersection_test`,
+//! `closest_points`, `contact`) only for the pairs it leaves. The collision tests skip a pair
+//! whose padded bounding spheres are apart, then one whose padded boxes (each shape's own
+//! box, turned with it) have a separating axis; the distances skip a pair whose axis-aligned
+//! boxes are farther apart than the best distance so far. Touching counts as colliding. The
+//! filters skip only pairs that are apart, so they change no right answer of the exact test;
+//! they can overrule a wrong one (parry's GJK called a cylinder and a box 0.6 mm apart
+//! intersecting in a random test of ours; their boxes are apart).
 //!
 //! Self-collision pairs. Two links are never tested against each other when
 //! - one is the other's nearest ancestor that has collision geometry (adjacent links; frames
@@ -32,8 +36,10 @@
 //! against the scene: the robot's base stands on the table, and its contact there is no
 //! planning question.
 
-use nalgebra::{Isometry3, Point3};
-use parry3d::bounding_volume::{Aabb, BoundingVolume};
+use std::cell::{Cell, OnceCell};
+
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use parry3d::bounding_volume::Aabb;
 use parry3d::math::{Pose, Vector};
 use parry3d::query::{self, ClosestPoints};
 use parry3d::shape::SharedShape;
@@ -101,6 +107,7 @@ struct Part {
     pose: Pose,
     shape: SharedShape,
     aabb: Aabb,
+    obb: Obb,
 }
 
 /// Static obstacles with their parry shapes and bounding boxes (built once; immutable).
@@ -132,10 +139,15 @@ impl StaticScene {
                 })?;
                 let pose = convert::pose(&(o.pose * local * fix));
                 let aabb = shape.compute_aabb(&pose);
+                let obb = Obb::placed(
+                    &Isometry3::identity(),
+                    &padded_box(&shape, &(o.pose * local * fix)),
+                );
                 parts.push(Part {
                     obstacle: i,
                     pose,
                     shape,
+                    obb,
                     aabb,
                 });
             }
@@ -167,6 +179,78 @@ struct Element {
     /// poses, its boxes nor its exact test are computed (the answer is the same; most pairs
     /// are far apart).
     bound: (Point3<f64>, f64),
+    /// A box around the shape in the link frame, padded as the sphere is: its frame (centre
+    /// and axes) and half extents. A pair whose boxes are apart by a separating axis cannot
+    /// touch, so neither its world boxes nor its exact test are computed.
+    obb: (Isometry3<f64>, Vector3<f64>),
+}
+
+/// A box around `shape` placed at `at` (the frame of its centre and axes, half extents),
+/// padded as [`padded_sphere`] is: parry's local box of the shape, in the shape's frame.
+fn padded_box(shape: &SharedShape, at: &Isometry3<f64>) -> (Isometry3<f64>, Vector3<f64>) {
+    let b = shape.compute_local_aabb();
+    let (lo, hi) = (convert::point3(b.mins), convert::point3(b.maxs));
+    let centre = nalgebra::center(&lo, &hi);
+    let half = (hi - lo) * 0.5;
+    (
+        at * nalgebra::Translation3::from(centre.coords),
+        half.map(|h| h * (1.0 + 1e-5) + SPHERE_PAD),
+    )
+}
+
+/// A placed box: centre, axes (the columns) and half extents.
+#[derive(Clone, Copy)]
+struct Obb {
+    centre: Point3<f64>,
+    axes: Matrix3<f64>,
+    half: Vector3<f64>,
+}
+
+impl Obb {
+    fn placed(at: &Isometry3<f64>, (local, half): &(Isometry3<f64>, Vector3<f64>)) -> Obb {
+        let frame = at * local;
+        Obb {
+            centre: frame.translation.vector.into(),
+            axes: *frame.rotation.to_rotation_matrix().matrix(),
+            half: *half,
+        }
+    }
+
+    /// Whether an axis separates the two boxes (the 15 axes of the separating axis test:
+    /// each box's 3 axes and their 9 cross products). Conservative: a tolerance of 1e-9
+    /// on the axes' products keeps near-parallel edges from a false separation.
+    fn apart(&self, other: &Obb) -> bool {
+        let (a, b) = (&self.half, &other.half);
+        let r = self.axes.transpose() * other.axes;
+        let t = self.axes.transpose() * (other.centre - self.centre);
+        let abs = r.map(|v| v.abs() + 1e-9);
+        for i in 0..3 {
+            let rb = b.x * abs[(i, 0)] + b.y * abs[(i, 1)] + b.z * abs[(i, 2)];
+            if t[i].abs() > a[i] + rb {
+                return true;
+            }
+        }
+        for j in 0..3 {
+            let ra = a.x * abs[(0, j)] + a.y * abs[(1, j)] + a.z * abs[(2, j)];
+            let tj = t.x * r[(0, j)] + t.y * r[(1, j)] + t.z * r[(2, j)];
+            if tj.abs() > ra + b[j] {
+                return true;
+            }
+        }
+        for i in 0..3 {
+            let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+            for j in 0..3 {
+                let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
+                let ra = a[i1] * abs[(i2, j)] + a[i2] * abs[(i1, j)];
+                let rb = b[j1] * abs[(i, j2)] + b[j2] * abs[(i, j1)];
+                let tl = t[i2] * r[(i1, j)] - t[i1] * r[(i2, j)];
+                if tl.abs() > ra + rb {
+                    return true;
+                }
+            }
+        }
+        false
+    }
 }
 
 /// Padding of the bounding spheres (m), far beyond parry's f32 tolerances.
@@ -241,8 +325,34 @@ struct Placed<'c> {
     collider: &'c RobotCollider,
     links: &'c [Isometry3<f64>],
     centres: Vec<Point3<f64>>,
-    poses: Vec<std::cell::OnceCell<Pose>>,
-    aabbs: Vec<std::cell::OnceCell<Aabb>>,
+    poses: Vec<OnceCell<Pose>>,
+    aabbs: Vec<OnceCell<Aabb>>,
+    obbs: Vec<OnceCell<Obb>>,
+}
+
+/// A placement's buffers, kept per thread between placements.
+#[derive(Default)]
+struct PlacedBuffers {
+    centres: Vec<Point3<f64>>,
+    poses: Vec<OnceCell<Pose>>,
+    aabbs: Vec<OnceCell<Aabb>>,
+    obbs: Vec<OnceCell<Obb>>,
+}
+
+thread_local! {
+    static SPARE: Cell<Option<PlacedBuffers>> = const { Cell::new(None) };
+}
+
+impl Drop for Placed<'_> {
+    fn drop(&mut self) {
+        let b = PlacedBuffers {
+            centres: std::mem::take(&mut self.centres),
+            poses: std::mem::take(&mut self.poses),
+            aabbs: std::mem::take(&mut self.aabbs),
+            obbs: std::mem::take(&mut self.obbs),
+        };
+        SPARE.with(|s| s.set(Some(b)));
+    }
 }
 
 impl Placed<'_> {
@@ -255,6 +365,13 @@ impl Placed<'_> {
 
     fn aabb(&self, e: usize) -> &Aabb {
         self.aabbs[e].get_or_init(|| world_aabb(&self.collider.elements[e].shape, self.pose(e)))
+    }
+
+    fn obb(&self, e: usize) -> &Obb {
+        self.obbs[e].get_or_init(|| {
+            let el = &self.collider.elements[e];
+            Obb::placed(&self.links[el.link], &el.obb)
+        })
     }
 
     /// Whether elements `a` and `b` may touch, by their spheres.
@@ -289,11 +406,13 @@ impl RobotCollider {
             })?;
             let local = convert::pose(&(c.origin * fix));
             let bound = padded_sphere(&shape, &(c.origin * fix));
+            let obb = padded_box(&shape, &(c.origin * fix));
             elements.push(Element {
                 link: c.link,
                 local,
                 shape,
                 bound,
+                obb,
             });
         }
         let has_geometry: Vec<bool> = (0..n)
@@ -458,22 +577,31 @@ impl RobotCollider {
             "one pose per link (fk output) expected"
         );
         let n = self.elements.len();
+        // The buffers of this thread's last placement, when it is over (a rollout checks
+        // every step: no allocation a check).
+        let mut b = SPARE.with(Cell::take).unwrap_or_default();
+        b.centres.clear();
+        b.centres
+            .extend(self.elements.iter().map(|e| poses[e.link] * e.bound.0));
+        b.poses.clear();
+        b.poses.resize_with(n, OnceCell::new);
+        b.aabbs.clear();
+        b.aabbs.resize_with(n, OnceCell::new);
+        b.obbs.clear();
+        b.obbs.resize_with(n, OnceCell::new);
         Placed {
             collider: self,
             links: poses,
-            centres: self
-                .elements
-                .iter()
-                .map(|e| poses[e.link] * e.bound.0)
-                .collect(),
-            poses: vec![std::cell::OnceCell::new(); n],
-            aabbs: vec![std::cell::OnceCell::new(); n],
+            centres: b.centres,
+            poses: b.poses,
+            aabbs: b.aabbs,
+            obbs: b.obbs,
         }
     }
 
     fn pair_intersects(&self, placed: &Placed, a: usize, b: usize) -> bool {
         placed.spheres_meet(a, b)
-            && placed.aabb(a).intersects(placed.aabb(b))
+            && !placed.obb(a).apart(placed.obb(b))
             && query::intersection_test(
                 placed.pose(a),
                 &*self.elements[a].shape,
@@ -486,7 +614,7 @@ impl RobotCollider {
 
     fn scene_intersects(&self, placed: &Placed, e: usize, part: &Part) -> bool {
         placed.sphere_meets(e, &part.aabb)
-            && placed.aabb(e).intersects(&part.aabb)
+            && !placed.obb(e).apart(&part.obb)
             && query::intersection_test(
                 placed.pose(e),
                 &*self.elements[e].shape,
@@ -715,6 +843,7 @@ fn aabb_gap(a: &Aabb, b: &Aabb) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use parry3d::bounding_volume::BoundingVolume;
 
     fn assert_send_sync<T: Send + Sync>() {}
 
@@ -724,9 +853,10 @@ mod tests {
         assert_send_sync::<StaticScene>();
     }
 
-    /// The bounding spheres only skip pairs that parry's exact test finds apart: every pair
-    /// of every configuration gets the answer of the exact test alone (no sphere, no box),
-    /// touching pairs included, and the spheres do skip most pairs.
+    /// The bounding spheres and boxes only skip pairs that parry's exact test finds apart:
+    /// every pair of every configuration gets the answer of the exact test alone (no sphere,
+    /// no box), touching pairs included; the spheres skip most pairs, and the boxes many of
+    /// the rest.
     #[test]
     fn sphere_filter_keeps_every_exact_answer() {
         use crate::arm::{fk, ur5_urdf_path, wam7_urdf_path};
@@ -757,7 +887,7 @@ mod tests {
             .unwrap();
             let mut rng = skillplan_core::rng::stream(seed, 0, 0, 0);
             let mut poses = vec![Isometry3::identity(); robot.num_links()];
-            let (mut pairs, mut touching, mut skipped) = (0, 0, 0);
+            let (mut pairs, mut touching, mut skipped, mut boxed) = (0, 0, 0, 0);
             for _ in 0..400 {
                 let q: Vec<f64> = robot
                     .q_limits()
@@ -774,6 +904,9 @@ mod tests {
                     let want = exact(placed.pose(a), &ea.shape, placed.pose(b), &eb.shape);
                     assert_eq!(collider.pair_intersects(&placed, a, b), want);
                     skipped += usize::from(!placed.spheres_meet(a, b));
+                    boxed += usize::from(
+                        placed.spheres_meet(a, b) && placed.obb(a).apart(placed.obb(b)),
+                    );
                     touching += usize::from(want);
                     pairs += 1;
                 }
@@ -785,18 +918,26 @@ mod tests {
                         let el = &collider.elements[e];
                         let want = exact(placed.pose(e), &el.shape, &part.pose, &part.shape);
                         assert_eq!(collider.scene_intersects(&placed, e, part), want);
-                        skipped += usize::from(!placed.sphere_meets(e, &part.aabb));
+                        let near = placed.sphere_meets(e, &part.aabb);
+                        skipped += usize::from(!near);
+                        boxed += usize::from(near && placed.obb(e).apart(&part.obb));
                         touching += usize::from(want);
                         pairs += 1;
                     }
                 }
             }
             eprintln!(
-                "{}: {pairs} pairs, {touching} touching, {skipped} skipped by their spheres",
+                "{}: {pairs} pairs, {touching} touching, {skipped} skipped by their spheres, \
+                 {boxed} by their boxes",
                 robot.name()
             );
             assert!(touching > 50, "{touching} of {pairs} pairs touch");
             assert!(skipped * 2 > pairs, "{skipped} of {pairs} pairs skipped");
+            let near = pairs - skipped;
+            assert!(
+                boxed * 5 > near - touching,
+                "{boxed} of {near} near pairs boxed"
+            );
         }
     }
 
@@ -831,6 +972,101 @@ mod tests {
         let cube = SharedShape::cuboid(0.1, 0.2, 0.3);
         let pose = convert::pose(&Isometry3::translation(0.1, 0.2, 0.3));
         assert_eq!(world_aabb(&cube, &pose), cube.compute_aabb(&pose));
+    }
+
+    /// The box filter is right on both counts it rests on. The separating axis test agrees
+    /// with parry's box-box test on random pairs of boxes (up to the tolerance, 1e-9, on
+    /// touching ones), and is tight: a unit cube and one turned 45 degrees about z, side by
+    /// side along x, touch at a centre distance of `1/2 + sqrt(2)/2`. And each shape lies in
+    /// its padded box: its support point in every direction of a sphere's grid is inside.
+    #[test]
+    fn boxes_apart_by_an_axis_hold_shapes_apart() {
+        use nalgebra::{Translation3, UnitQuaternion};
+        let unpadded = |half: Vector3<f64>, at: &Isometry3<f64>| Obb {
+            centre: at.translation.vector.into(),
+            axes: *at.rotation.to_rotation_matrix().matrix(),
+            half,
+        };
+        let turned = UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_4);
+        let side_by_side = |d: f64| {
+            let at = Isometry3::from_parts(Translation3::new(d, 0.0, 0.0), turned);
+            let h = Vector3::repeat(0.5);
+            unpadded(h, &Isometry3::identity()).apart(&unpadded(h, &at))
+        };
+        let touch = 0.5 + std::f64::consts::FRAC_1_SQRT_2;
+        assert!(side_by_side(touch + 1e-6) && !side_by_side(touch - 1e-6));
+        let mut rng = skillplan_core::rng::stream(8, 0, 0, 0);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
+        let at = |u: &mut dyn FnMut(f64, f64) -> f64| {
+            Isometry3::from_parts(
+                Translation3::new(u(-0.15, 0.15), u(-0.15, 0.15), u(-0.15, 0.15)),
+                UnitQuaternion::from_euler_angles(u(-3.2, 3.2), u(-3.2, 3.2), u(-3.2, 3.2)),
+            )
+        };
+        let (mut apart, mut overlapping) = (0, 0);
+        for i in 0..20_000 {
+            let (ha, hb) = (
+                Vector3::new(u(0.01, 0.1), u(0.01, 0.1), u(0.01, 0.1)),
+                Vector3::new(u(0.01, 0.1), u(0.01, 0.1), u(0.01, 0.1)),
+            );
+            let (pa, pb) = (at(&mut u), at(&mut u));
+            let cuboid = |h: &Vector3<f64>| SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32);
+            let (ca, cb) = (cuboid(&ha), cuboid(&hb));
+            let (qa, qb) = (convert::pose(&pa), convert::pose(&pb));
+            let distance = query::distance(&qa, &*ca, &qb, &*cb).unwrap().distance;
+            let ours = unpadded(ha, &pa).apart(&unpadded(hb, &pb));
+            if distance > 1e-5 {
+                assert!(ours, "case {i}: {distance} apart");
+                apart += 1;
+            } else if distance == 0.0 {
+                let hit = query::intersection_test(&qa, &*ca, &qb, &*cb).unwrap();
+                assert!(hit.intersecting && !ours, "case {i}");
+                overlapping += 1;
+            }
+        }
+        assert!(
+            apart > 2000 && overlapping > 2000,
+            "{apart} apart, {overlapping} overlapping"
+        );
+        // Each shape within its padded box (the shapes of robots and scenes).
+        let shapes = [
+            SharedShape::cuboid(0.03, 0.05, 0.02),
+            SharedShape::cylinder(0.1, 0.04),
+            SharedShape::capsule_z(0.08, 0.03),
+            SharedShape::ball(0.05),
+            SharedShape::convex_hull(&[
+                Vector::new(0.0, 0.0, 0.0),
+                Vector::new(0.1, 0.02, 0.0),
+                Vector::new(0.03, 0.12, 0.01),
+                Vector::new(0.02, 0.01, 0.09),
+                Vector::new(-0.04, 0.05, 0.03),
+            ])
+            .unwrap(),
+        ];
+        for shape in &shapes {
+            let local = at(&mut u);
+            let (frame, half) = padded_box(shape, &local);
+            for k in 0..400 {
+                let (theta, phi) = (
+                    std::f64::consts::PI * (k / 20) as f64 / 19.0,
+                    0.33 * k as f64,
+                );
+                let dir = Vector3::new(
+                    theta.sin() * phi.cos(),
+                    theta.sin() * phi.sin(),
+                    theta.cos(),
+                );
+                let support = shape.as_support_map().expect("a convex shape");
+                let p = local * convert::point3(support.local_support_point(convert::vector(&dir)));
+                let inside = frame.inverse() * p;
+                for a in 0..3 {
+                    assert!(
+                        inside[a].abs() <= half[a],
+                        "{shape:?}: {dir:?} gives {inside:?}"
+                    );
+                }
+            }
+        }
     }
 
     /// A shape whose padded sphere does not reach into another's box is never in contact

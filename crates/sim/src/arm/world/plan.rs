@@ -352,15 +352,21 @@ impl Problem for SpecProblem<'_> {
         let limits: Vec<_> = robot.q_limits().collect();
         let mut poses = vec![Isometry3::identity(); robot.num_links()];
         let mut world = self.start.world.clone();
+        let targets = self.targets(xi);
+        let steps = targets.len() + 1;
         let mut out = SpecRollout {
-            q: self.start.q.clone(),
-            gripper: vec![self.start.gripper],
-            ee: vec![self.start_pose],
-            world: vec![world.clone()],
+            q: Vec::with_capacity(steps * dof),
+            gripper: Vec::with_capacity(steps),
+            ee: Vec::with_capacity(steps),
+            world: Vec::with_capacity(steps),
         };
+        out.q.extend_from_slice(&self.start.q);
+        out.gripper.push(self.start.gripper);
+        out.ee.push(self.start_pose);
+        out.world.push(world.clone());
         let mut q = self.start.q.clone();
         let mut check = q.clone();
-        for (target, cmd) in self.targets(xi) {
+        for (target, cmd) in targets {
             let sol = solver
                 .solve(&target, &q)
                 .map_err(|_| Rejection::new("ik_failure"))?;
