@@ -18,9 +18,13 @@
 //! whose padded bounding spheres are apart, then one whose padded boxes (each shape's own
 //! box, turned with it) have a separating axis; the distances skip a pair whose axis-aligned
 //! boxes are farther apart than the best distance so far. Touching counts as colliding. The
-//! filters skip only pairs that are apart, so they change no right answer of the exact test;
-//! they can overrule a wrong one (parry's GJK called a cylinder and a box 0.6 mm apart
-//! intersecting in a random test of ours; their boxes are apart).
+//! filters skip only pairs that are apart, so they change no right answer of the exact test.
+//! A pair with a cylinder skips the turned boxes' test and takes the axis-aligned boxes'
+//! instead: parry's `intersection_test` calls some cylinders intersecting a box that is
+//! apart from them (a gripper finger 9 mm from the workshop sander's cap, by parry's own
+//! `distance`; `parry_calls_a_cylinder_near_a_box_intersecting`), and the turned boxes would
+//! overrule those answers, and so the plans. The planner keeps parry's answers for now (the
+//! README's "What it does not do").
 //!
 //! Self-collision pairs. Two links are never tested against each other when
 //! - one is the other's nearest ancestor that has collision geometry (adjacent links; frames
@@ -39,7 +43,7 @@
 use std::cell::{Cell, OnceCell};
 
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
-use parry3d::bounding_volume::Aabb;
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Pose, Vector};
 use parry3d::query::{self, ClosestPoints};
 use parry3d::shape::SharedShape;
@@ -107,7 +111,11 @@ struct Part {
     pose: Pose,
     shape: SharedShape,
     aabb: Aabb,
+    /// `aabb`'s corners in f64, for the spheres' test.
+    bounds: (Point3<f64>, Point3<f64>),
     obb: Obb,
+    /// Whether the shape is a cylinder (see [`Element::cylinder`]).
+    cylinder: bool,
 }
 
 /// Static obstacles with their parry shapes and bounding boxes (built once; immutable).
@@ -146,8 +154,10 @@ impl StaticScene {
                 parts.push(Part {
                     obstacle: i,
                     pose,
+                    cylinder: shape.as_cylinder().is_some(),
                     shape,
                     obb,
+                    bounds: bounds(&aabb),
                     aabb,
                 });
             }
@@ -183,6 +193,8 @@ struct Element {
     /// and axes) and half extents. A pair whose boxes are apart by a separating axis cannot
     /// touch, so neither its world boxes nor its exact test are computed.
     obb: (Isometry3<f64>, Vector3<f64>),
+    /// Whether the shape is a cylinder, whose pairs skip the box test (module doc).
+    cylinder: bool,
 }
 
 /// A box around `shape` placed at `at` (the frame of its centre and axes, half extents),
@@ -285,8 +297,17 @@ fn world_aabb(shape: &SharedShape, pose: &Pose) -> Aabb {
 }
 
 /// Whether a [`padded_sphere`] reaches into a box.
-pub(crate) fn sphere_meets_box((c, r): &(Point3<f64>, f64), aabb: &Aabb) -> bool {
-    let (lo, hi) = (convert::point3(aabb.mins), convert::point3(aabb.maxs));
+pub(crate) fn sphere_meets_box(sphere: &(Point3<f64>, f64), aabb: &Aabb) -> bool {
+    sphere_meets_bounds(sphere, &bounds(aabb))
+}
+
+/// A box's corners in f64.
+fn bounds(aabb: &Aabb) -> (Point3<f64>, Point3<f64>) {
+    (convert::point3(aabb.mins), convert::point3(aabb.maxs))
+}
+
+/// [`sphere_meets_box`] of a box's corners in f64.
+fn sphere_meets_bounds((c, r): &(Point3<f64>, f64), (lo, hi): &(Point3<f64>, Point3<f64>)) -> bool {
     let mut gap2 = 0.0;
     for k in 0..3 {
         let g = (lo[k] - c[k]).max(c[k] - hi[k]).max(0.0);
@@ -382,8 +403,11 @@ impl Placed<'_> {
     }
 
     /// Whether element `e` may touch a body inside `aabb`, by its sphere.
-    fn sphere_meets(&self, e: usize, aabb: &Aabb) -> bool {
-        sphere_meets_box(&(self.centres[e], self.collider.elements[e].bound.1), aabb)
+    fn sphere_meets(&self, e: usize, part: &Part) -> bool {
+        sphere_meets_bounds(
+            &(self.centres[e], self.collider.elements[e].bound.1),
+            &part.bounds,
+        )
     }
 }
 
@@ -407,7 +431,9 @@ impl RobotCollider {
             let local = convert::pose(&(c.origin * fix));
             let bound = padded_sphere(&shape, &(c.origin * fix));
             let obb = padded_box(&shape, &(c.origin * fix));
+            let cylinder = shape.as_cylinder().is_some();
             elements.push(Element {
+                cylinder,
                 link: c.link,
                 local,
                 shape,
@@ -600,8 +626,13 @@ impl RobotCollider {
     }
 
     fn pair_intersects(&self, placed: &Placed, a: usize, b: usize) -> bool {
+        let (ea, eb) = (&self.elements[a], &self.elements[b]);
         placed.spheres_meet(a, b)
-            && !placed.obb(a).apart(placed.obb(b))
+            && if ea.cylinder || eb.cylinder {
+                placed.aabb(a).intersects(placed.aabb(b))
+            } else {
+                !placed.obb(a).apart(placed.obb(b))
+            }
             && query::intersection_test(
                 placed.pose(a),
                 &*self.elements[a].shape,
@@ -613,8 +644,12 @@ impl RobotCollider {
     }
 
     fn scene_intersects(&self, placed: &Placed, e: usize, part: &Part) -> bool {
-        placed.sphere_meets(e, &part.aabb)
-            && !placed.obb(e).apart(&part.obb)
+        placed.sphere_meets(e, part)
+            && if self.elements[e].cylinder || part.cylinder {
+                placed.aabb(e).intersects(&part.aabb)
+            } else {
+                !placed.obb(e).apart(&part.obb)
+            }
             && query::intersection_test(
                 placed.pose(e),
                 &*self.elements[e].shape,
@@ -843,7 +878,6 @@ fn aabb_gap(a: &Aabb, b: &Aabb) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use parry3d::bounding_volume::BoundingVolume;
 
     fn assert_send_sync<T: Send + Sync>() {}
 
@@ -918,7 +952,7 @@ mod tests {
                         let el = &collider.elements[e];
                         let want = exact(placed.pose(e), &el.shape, &part.pose, &part.shape);
                         assert_eq!(collider.scene_intersects(&placed, e, part), want);
-                        let near = placed.sphere_meets(e, &part.aabb);
+                        let near = placed.sphere_meets(e, part);
                         skipped += usize::from(!near);
                         boxed += usize::from(near && placed.obb(e).apart(&part.obb));
                         touching += usize::from(want);
@@ -1067,6 +1101,70 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Why a pair with a cylinder keeps the axis-aligned boxes: a workshop gripper finger
+    /// (a box) and the sander (a cylinder) in a rollout of seed 1003. Every corner of the
+    /// finger is above the sander's cap (in the cylinder's frame, whose axis is y), so they
+    /// are apart, and the turned boxes say so; parry's `intersection_test` and `distance`
+    /// call them intersecting. When parry answers right, the box test can take cylinders.
+    #[test]
+    fn parry_calls_a_cylinder_near_a_box_intersecting() {
+        use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+        let iso = |q: [f64; 4], t: [f64; 3]| {
+            Isometry3::from_parts(
+                Translation3::new(t[0], t[1], t[2]),
+                UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2])),
+            )
+        };
+        let finger = SharedShape::cuboid(0.011, 0.004, 0.025);
+        let at_finger = iso(
+            [
+                -0.779_211_780_832_851_8,
+                0.626_712_768_236_522_3,
+                -0.004_094_369_973_700_377,
+                -0.006_583_530_597_563_798_6,
+            ],
+            [
+                0.400_572_985_410_690_3,
+                -0.137_654_513_120_651_25,
+                0.226_376_816_630_363_46,
+            ],
+        );
+        let sander = SharedShape::cylinder(0.05, 0.03);
+        let at_sander = iso(
+            [
+                0.701_925_154_632_849,
+                0.085_442_818_230_451_18,
+                0.085_442_520_207_228_94,
+                0.701_926_048_702_515_7,
+            ],
+            [
+                0.370_098_352_432_251,
+                -0.154_781_654_477_119_45,
+                0.149_942_547_082_901,
+            ],
+        );
+        let h = Vector3::new(0.011, 0.004, 0.025);
+        for k in 0..8 {
+            let corner = Point3::new(
+                if k & 1 == 0 { -h.x } else { h.x },
+                if k & 2 == 0 { -h.y } else { h.y },
+                if k & 4 == 0 { -h.z } else { h.z },
+            );
+            let in_sander = at_sander.inverse() * (at_finger * corner);
+            assert!(in_sander.y > 0.05 + 1e-3, "corner {k}: {in_sander:?}");
+        }
+        let boxes = |s: &SharedShape, at: &Isometry3<f64>| {
+            Obb::placed(at, &padded_box(s, &Isometry3::identity()))
+        };
+        assert!(boxes(&finger, &at_finger).apart(&boxes(&sander, &at_sander)));
+        let (pf, ps) = (convert::pose(&at_finger), convert::pose(&at_sander));
+        let parry = query::intersection_test(&pf, &*finger, &ps, &*sander).unwrap();
+        assert!(
+            parry.intersecting,
+            "parry answers right now: let cylinders take the turned boxes' test"
+        );
     }
 
     /// A shape whose padded sphere does not reach into another's box is never in contact

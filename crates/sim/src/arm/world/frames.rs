@@ -52,19 +52,36 @@ impl ObjectFrames {
         ee: &Isometry3<f64>,
         gripper: &[UnitQuaternion<f64>],
     ) -> (Isometry3<f64>, Isometry3<f64>) {
-        // One pass, first best wins: this runs for every step of every rollout.
-        let frames = self.candidates(object, ee);
-        let frames = match self.choose {
-            FrameChoice::NearestRotation => &frames[..],
-            FrameChoice::FaceToward => &frames[..1],
+        // One pass, first best wins: this runs for every step of every rollout, so the
+        // candidates are formed one at a time and the gripper's variants on the stack.
+        let mut stack = [UnitQuaternion::identity(); 8];
+        let heap: Vec<UnitQuaternion<f64>>;
+        let turned: &[UnitQuaternion<f64>] = if gripper.len() <= stack.len() {
+            for (t, g) in stack.iter_mut().zip(gripper) {
+                *t = ee.rotation * g;
+            }
+            &stack[..gripper.len()]
+        } else {
+            heap = turned(ee, gripper);
+            &heap
         };
-        let turned = turned(ee, gripper);
         let mut best: Option<(f64, Isometry3<f64>, Isometry3<f64>)> = None;
-        for f in frames {
-            let b = self.best_variant(f, ee, gripper, &turned);
+        let mut consider = |f: &Isometry3<f64>| {
+            let b = self.best_variant(f, ee, gripper, turned);
             if best.as_ref().is_none_or(|(s, _, _)| b.0 > *s + 1e-12) {
                 best = Some(b);
             }
+        };
+        match self.choose {
+            FrameChoice::NearestRotation => {
+                for s in &self.symmetry {
+                    consider(&Isometry3::from_parts(
+                        object.translation,
+                        object.rotation * s,
+                    ));
+                }
+            }
+            FrameChoice::FaceToward => consider(&faces_toward(object, ee)[0]),
         }
         let (_, f, e) = best.expect("at least one candidate");
         (f, e)
