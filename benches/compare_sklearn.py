@@ -6,10 +6,13 @@ For (3000, 12) and (100000, 12) samples of a 3-component mixture it times
 
 * the full fit with the same ``tol``, ``max_iter`` and ``reg_covar``, for each of
   ``init_params="k-means++"`` and ``"kmeans"`` (scikit-learn's default), averaged over
-  random_state 0..4 (time per fit and mean EM iterations). The iteration counts are printed
-  because the two libraries' k-means++ start EM from different responsibilities
-  (scikit-learn's starts each component from its seed point alone, ours assigns every sample
-  to its nearest seed), so their iteration counts differ;
+  random_state 0..39 at (3000, 12) and 0..4 at (100000, 12) (time per fit and mean EM
+  iterations). The iteration counts are printed because the two libraries' k-means++ draw
+  different seeds and start EM from different responsibilities (scikit-learn's starts each
+  component from its seed point alone, ours assigns every sample to its nearest seed). At
+  (3000, 12) one fit's count is the luck of its seeds (3 to 22 iterations over seeds 0-39,
+  in both libraries), and over 40 seeds both average 5.6-5.7, where 5 seeds gave 4.4
+  against 5.4: hence 40 seeds there;
 * EM from the same start for a fixed number of iterations (``tol=0``), which compares the
   cost of an iteration with nothing else in the way;
 
@@ -40,7 +43,8 @@ from skillplan import GaussianMixture
 K, D = 3, 12
 TOL, MAX_ITER, REG = 1e-3, 100, 1e-6
 FIXED_ITERS = 20
-SEEDS = 5
+# Seeds of the full fits, per sample count (see the module doc).
+SEEDS = {3000: 40, 100_000: 5}
 
 
 def make_data(n: int, seed: int = 0) -> np.ndarray:
@@ -144,14 +148,15 @@ def main() -> int:
         def fits(make_sk, make_us):
             tot_sk = tot_us = 0.0
             it_sk, it_us = [], []
-            for seed in range(SEEDS):
+            for seed in range(SEEDS[n]):
                 t_a, m_a, t_b, m_b = paired(
                     lambda: make_sk(seed).fit(X), lambda: make_us(seed).fit(X), rep, rounds
                 )
                 tot_sk, tot_us = tot_sk + t_a, tot_us + t_b
                 it_sk.append(m_a.n_iter_)
                 it_us.append(m_b.n_iter_)
-            return tot_sk / SEEDS, float(np.mean(it_sk)), tot_us / SEEDS, float(np.mean(it_us))
+            k = SEEDS[n]
+            return tot_sk / k, float(np.mean(it_sk)), tot_us / k, float(np.mean(it_us))
 
         common = dict(tol=TOL, max_iter=MAX_ITER, reg_covar=REG)
         t_sk, it_sk, t_us, it_us = fits(

@@ -169,7 +169,8 @@ pub enum Init {
     #[default]
     KMeans,
     /// k-means++ seeding (greedy, `2 + ln k` candidates per centre, as scikit-learn), then
-    /// each sample assigned wholly to its nearest seed: scikit-learn's `"k-means++"`.
+    /// each sample assigned wholly to its nearest seed (scikit-learn's `"k-means++"` starts
+    /// each component from its seed point alone).
     KMeansPlusPlus,
     /// Given responsibilities, `(n_samples, n_components)`, rows summing to one.
     Responsibilities(DMatrix<f64>),
