@@ -599,7 +599,8 @@ def _needle_table(args: argparse.Namespace) -> int:
     print(
         f"Table I: {n} random 2-gate levels with {args.obstacles} deep-tissue blob(s), "
         f"{2 * n} gates in all; skills: {source}; bar contact: {args.bar_contact}; levels: "
-        f"{'solvable by the demonstrator' if args.solvable_by_demo else 'placement rule'}"
+        f"{'solvable by the demonstrator' if args.solvable_by_demo else 'placement rule'}; "
+        f"PASS plays: {'a sample that entered' if args.prefer_entered else 'the likeliest'}"
     )
     print(format_table(result))
     print(f"seeds: {', '.join(map(str, result['seeds']))}")

@@ -167,6 +167,13 @@ def test_table_takes_prefer_entered(capsys):
     for on in ([], ["--prefer-entered"]):
         assert main([*table, *on]) == 0
         assert json.loads(capsys.readouterr().out)["prefer_entered"] is True
+    # The printed table names the departure.
+    for flag, words in (
+        ([], "PASS plays: a sample that entered"),
+        (["--no-prefer-entered"], "PASS plays: the likeliest"),
+    ):
+        assert main([*table[:-1], *flag]) == 0
+        assert words in capsys.readouterr().out.splitlines()[0]
 
 
 def test_table_retries_zero_plays_each_level_once(capsys):
