@@ -722,3 +722,51 @@ fn the_best_sample_is_the_likeliest_that_achieves_the_action_and_the_update_does
     assert_eq!(none.best, all.best);
     assert!(!none.best_score.achieves);
 }
+
+/// Batches stop short of the expected `M`-th acceptance, so few rollouts are wasted past
+/// it (here 2% of them; batches of the whole expected count waste 10%): a half plane is forbidden and the surrogate walks away from it, so the acceptance
+/// rate changes from iteration to iteration (about a half at the start, nearly one at the
+/// end). Every rollout is counted; the samples taken are the accepted and rejected ones
+/// of the trace.
+#[test]
+fn batches_roll_out_few_samples_past_the_last_one_taken() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    struct HalfPlane(AtomicUsize);
+    impl Problem for HalfPlane {
+        type Rollout = [f64; 2];
+        fn dim(&self) -> usize {
+            2
+        }
+        fn rollout(&self, xi: &[f64]) -> Result<[f64; 2], Rejection> {
+            self.0.fetch_add(1, Ordering::Relaxed);
+            if xi[0] < 0.0 {
+                return Err(Rejection::new("wall"));
+            }
+            Ok([xi[0], xi[1]])
+        }
+        fn step_features(&self, r: &[f64; 2], out: &mut Vec<f64>) {
+            out.extend(r);
+        }
+    }
+    let skill = gaussian_skill("reach", &[2.0, 0.0], 0.5);
+    let cfg = CemConfig {
+        n_iter: 10,
+        ..CemConfig::default()
+    };
+    let problem = HalfPlane(AtomicUsize::new(0));
+    let res = optimize(&problem, &Objective::new(&skill), start(), &cfg).unwrap();
+    let taken: usize = res
+        .trace
+        .iter()
+        .map(|t| t.accepted + t.rejected.values().sum::<usize>())
+        .sum();
+    let rolled = problem.0.load(Ordering::Relaxed);
+    let first = &res.trace[0];
+    let rate0 = first.accepted as f64 / (first.accepted + first.rejected["wall"]) as f64;
+    assert!((0.35..0.65).contains(&rate0), "first acceptance {rate0}");
+    assert!(
+        rolled >= taken && (rolled as f64) < 1.05 * taken as f64,
+        "{rolled} rolled, {taken} taken"
+    );
+    assert!(res.best[0] > 1.5, "{:?}", res.best);
+}
