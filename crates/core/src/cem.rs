@@ -610,7 +610,7 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
     let mut surrogate = init;
     let mut trace = Vec::with_capacity(config.n_iter);
     let mut draws = Draws::new(config, d);
-    let mut best: Option<(f64, Vec<f64>, Score, bool)> = None;
+    let mut best: Option<(f64, Vec<f64>, Score)> = None;
     let mut best_cost = f64::INFINITY;
     let mut stall = 0;
     for t in 0..config.n_iter {
@@ -635,12 +635,14 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
             .enumerate()
             .max_by(|a, b| achieves(a.0).cmp(&achieves(b.0)).then(a.1.total_cmp(&b.1)))
             .expect("m >= 2");
-        let a = achieves(j);
+        // The best of all iterations: one that achieves over one that does not, then the
+        // likelier (the iteration's `j` has a likelihood, so its `achieves` is its score's).
+        let a = it.scores[j].achieves;
         if best
             .as_ref()
-            .is_none_or(|b| (a && !b.3) || (a == b.3 && best_lw > b.0))
+            .is_none_or(|b| (a && !b.2.achieves) || (a == b.2.achieves && best_lw > b.0))
         {
-            best = Some((best_lw, it.xs[j * d..(j + 1) * d].to_vec(), it.scores[j], a));
+            best = Some((best_lw, it.xs[j * d..(j + 1) * d].to_vec(), it.scores[j]));
         }
         let weights = normalised_weights(&it.log_weights, config.elite_fraction);
         // Repeated products, not powi, whose precision differs between builds.
@@ -674,7 +676,7 @@ pub fn optimize_with<E: Evaluator + ?Sized>(
     let mean_score = evals
         .pop()
         .ok_or_else(|| Error::Problem("evaluator returned no result for the mean".into()))?;
-    let (best_log_weight, best, best_score, _) = best.expect("at least one iteration");
+    let (best_log_weight, best, best_score) = best.expect("at least one iteration");
     Ok(CemResult {
         best,
         best_log_weight,

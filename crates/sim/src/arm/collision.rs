@@ -145,12 +145,10 @@ impl StaticScene {
                     owner: o.name.clone(),
                     shape: format!("{s:?}"),
                 })?;
-                let pose = convert::pose(&(o.pose * local * fix));
+                let at = o.pose * local * fix;
+                let pose = convert::pose(&at);
                 let aabb = shape.compute_aabb(&pose);
-                let obb = Obb::placed(
-                    &Isometry3::identity(),
-                    &padded_box(&shape, &(o.pose * local * fix)),
-                );
+                let obb = Obb::placed(&Isometry3::identity(), &padded_box(&shape, &at));
                 parts.push(Part {
                     obstacle: i,
                     pose,
@@ -428,9 +426,10 @@ impl RobotCollider {
                 owner: robot.link_name(c.link).to_string(),
                 shape: format!("{:?}", c.shape),
             })?;
-            let local = convert::pose(&(c.origin * fix));
-            let bound = padded_sphere(&shape, &(c.origin * fix));
-            let obb = padded_box(&shape, &(c.origin * fix));
+            let at = c.origin * fix;
+            let local = convert::pose(&at);
+            let bound = padded_sphere(&shape, &at);
+            let obb = padded_box(&shape, &at);
             let cylinder = shape.as_cylinder().is_some();
             elements.push(Element {
                 cylinder,
