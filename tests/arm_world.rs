@@ -10,7 +10,7 @@ use skillplan::sim::arm::collision::RobotCollider;
 use skillplan::sim::arm::demo::{DemoConfig, Task, demonstrations, recordings};
 use skillplan::sim::arm::world::run::{RunConfig, TrialRun, run_trial};
 use skillplan::sim::arm::world::{
-    LearnedStarts, Recording, SearchStart, TaskModel, View, learn, learn_starts,
+    LearnedStarts, Recording, SearchStart, TaskModel, learn, learn_starts,
 };
 
 /// A shipped task learned from four demonstrations (seed 11), as the README does it.
@@ -236,16 +236,11 @@ fn a_task_is_planned_from_its_spec_alone() {
                 .unwrap_or(skill.spec.effects.clone());
             let r = &a.rollout;
             let n = r.steps() - 1;
-            let w = &r.world[n];
-            let view = View {
-                ee: &r.ee[n],
-                gripper: r.gripper[n],
-                jaw: &w.jaw,
-                objects: &w.objects,
-                held: w.held,
-                mates: &w.mates,
-            };
-            assert!(model.holds(&done, &view), "{task:?} {}: {done:?}", a.action);
+            assert!(
+                model.holds(&done, &r.view(n)),
+                "{task:?} {}: {done:?}",
+                a.action
+            );
         }
     }
 }

@@ -16,7 +16,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use skillplan_sim::arm::execute::Gripper;
 use skillplan_sim::arm::world::{
-    LearnConfig, PlanConfig, Recording, SearchStart, TaskModel, View, learn, learn_starts,
+    LearnConfig, PlanConfig, Recording, SearchStart, TaskModel, learn, learn_starts,
 };
 use skillplan_sim::record::ros::{self, RosWriteOptions};
 
@@ -372,23 +372,19 @@ fn plan_task<'py>(
         let flat: Vec<f64> = r.ee.iter().flat_map(homogeneous).collect();
         let ee = Array3::from_shape_vec((n, 4, 4), flat).expect("n x 4 x 4");
         d.set_item("ee", ee.into_pyarray(py))?;
-        let w = &r.world[n - 1];
-        d.set_item("held", w.held.map(|(h, _)| model.objects()[h].name.clone()))?;
+        d.set_item(
+            "held",
+            r.world
+                .held(n - 1)
+                .map(|(h, _)| model.objects()[h].name.clone()),
+        )?;
         let skill = model.skill(&a.action).map_err(sim_to_py)?;
         let done = skill
             .spec
             .done
             .clone()
             .unwrap_or(skill.spec.effects.clone());
-        let view = View {
-            ee: &r.ee[n - 1],
-            gripper: r.gripper[n - 1],
-            jaw: &w.jaw,
-            objects: &w.objects,
-            held: w.held,
-            mates: &w.mates,
-        };
-        d.set_item("done", model.holds(&done, &view))?;
+        d.set_item("done", model.holds(&done, &r.view(n - 1)))?;
         skills.append(d)?;
     }
     out.set_item("skills", skills)?;

@@ -15,7 +15,9 @@
 //! - [`fk_batch`]: one link's pose for many configurations, with rayon; the result does not
 //!   depend on the thread count (each row is computed independently by [`fk_link`]).
 
-use nalgebra::{Isometry3, Matrix6, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix6, Matrix6x2, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 use rand::Rng;
 use rayon::prelude::*;
 
@@ -165,69 +167,61 @@ pub fn jacobian_at(
     Ok(jacobian_unchecked(robot, q, link, point, out, None))
 }
 
-/// Walks from the link up to the root with `a` = pose of the link in frame `j`; each movable
-/// joint's column is formed in frame `j`, turned into the link frame, and at the end all
-/// columns are turned into the base frame. `locals` (one per link), if given, gets each
-/// chain link's joint transform (`local`), for an FK at the same `q` to reuse.
+/// Walks the chain from the root to `link` with the compositions [`fk_unchecked`] makes, so
+/// that each pose is FK's bit for bit. Joint `j`'s axis `z_j` and origin `o_j` in the base
+/// frame give its column: `m (z_j x (p - o_j), z_j)` for a revolute joint, `(m z_j, 0)` for a
+/// prismatic one (`m` the mimic multiplier, `p` the point in the base frame). `p` is known only
+/// at the tip, so the linear rows gather `-m z_j x o_j` on the way and get `w x p` (`w` the
+/// column's angular rows) at the end. `poses` (one per link), if given, gets each chain link's
+/// pose, for an FK at the same `q` to reuse.
 fn jacobian_unchecked(
     robot: &Robot,
     q: &[f64],
     link: usize,
     point: &Vector3<f64>,
     out: &mut Matrix6xX<f64>,
-    mut locals: Option<&mut [Isometry3<f64>]>,
+    mut poses: Option<&mut [Isometry3<f64>]>,
 ) -> Isometry3<f64> {
     out.fill(0.0);
-    let parents = robot.parents();
     let kinds = robot.joint_kinds();
     let axes = robot.joint_axes();
     let qi = robot.q_indices();
     let mimics = robot.mimics();
-    let mut a = Isometry3::identity();
-    let mut j = link;
-    loop {
-        if let Some(k) = qi[j] {
-            let axis = axes[j].into_inner();
-            let m = mimics[j].0;
-            let (v, w) = match kinds[j] {
-                JointKind::Prismatic => (axis, Vector3::zeros()),
-                _ => {
-                    let pj = a * nalgebra::Point3::from(*point);
-                    (axis.cross(&pj.coords), axis)
-                }
-            };
-            let v = a.rotation.inverse_transform_vector(&v) * m;
-            let w = a.rotation.inverse_transform_vector(&w) * m;
-            let mut col = out.column_mut(k);
-            col[0] += v.x;
-            col[1] += v.y;
-            col[2] += v.z;
-            col[3] += w.x;
-            col[4] += w.y;
-            col[5] += w.z;
+    let mut t = Isometry3::identity();
+    for (n, &i) in robot.chain(link).iter().enumerate() {
+        let l = local(robot, i, q);
+        t = if n == 0 { l } else { t * l };
+        if let Some(rec) = poses.as_deref_mut() {
+            rec[i] = t;
         }
-        let l = local(robot, j, q);
-        if let Some(rec) = locals.as_deref_mut() {
-            rec[j] = l;
-        }
-        a = l * a;
-        match parents[j] {
-            Some(p) => j = p,
-            None => break,
+        let Some(k) = qi[i] else {
+            continue;
+        };
+        let m = mimics[i].0;
+        let z = t.rotation * axes[i].into_inner() * m;
+        let mut col = out.column_mut(k);
+        if kinds[i] == JointKind::Prismatic {
+            col[0] += z.x;
+            col[1] += z.y;
+            col[2] += z.z;
+        } else {
+            let v = z.cross(&t.translation.vector);
+            col[0] -= v.x;
+            col[1] -= v.y;
+            col[2] -= v.z;
+            col[3] += z.x;
+            col[4] += z.y;
+            col[5] += z.z;
         }
     }
-    let r = a.rotation;
+    let p = t * nalgebra::Point3::from(*point);
     for mut col in out.column_iter_mut() {
-        let v = r * Vector3::new(col[0], col[1], col[2]);
-        let w = r * Vector3::new(col[3], col[4], col[5]);
-        col[0] = v.x;
-        col[1] = v.y;
-        col[2] = v.z;
-        col[3] = w.x;
-        col[4] = w.y;
-        col[5] = w.z;
+        let v = Vector3::new(col[3], col[4], col[5]).cross(&p.coords);
+        col[0] += v.x;
+        col[1] += v.y;
+        col[2] += v.z;
     }
-    a
+    t
 }
 
 /// Settings of [`ik`].
@@ -387,8 +381,8 @@ impl<'r> IkSolver<'r> {
             ws: Workspace {
                 j: Matrix6xX::zeros(n),
                 j_trial: Matrix6xX::zeros(n),
-                locals: vec![Isometry3::identity(); robot.num_links()],
-                locals_trial: vec![Isometry3::identity(); robot.num_links()],
+                poses: vec![Isometry3::identity(); robot.num_links()],
+                poses_trial: vec![Isometry3::identity(); robot.num_links()],
                 dq: vec![0.0; n],
                 q_trial: vec![0.0; n],
                 z: vec![0.0; n],
@@ -448,7 +442,7 @@ impl<'r> IkSolver<'r> {
                     self.link,
                     &config.point,
                     &mut self.ws.j,
-                    Some(&mut self.ws.locals),
+                    Some(&mut self.ws.poses),
                 ),
             };
             let (ok, iters, err, pose) = attempt_ik(
@@ -491,28 +485,26 @@ impl<'r> IkSolver<'r> {
     }
 
     /// [`fk_unchecked`] at `q` (every link's pose into `out`), bit for bit, reusing the
-    /// joint transforms of the chain where the last [`IkSolver::solve`] ended wherever `q`
-    /// has the same joint values (a rollout's FK of the configuration it just solved for
-    /// then forms only the links off the chain, such as a gripper's fingers).
+    /// chain's poses where the last [`IkSolver::solve`] ended when `q` has its joint values
+    /// on the chain (a rollout's FK of the configuration it just solved for then forms only
+    /// the links off the chain, such as a gripper's fingers).
     ///
     /// Panics if `q` or `out` do not fit the robot.
     pub fn fk_from_last(&self, q: &[f64], out: &mut [Isometry3<f64>]) {
         let robot = self.robot;
-        let (parents, qi) = (robot.parents(), robot.q_indices());
+        let parents = robot.parents();
         assert!(q.len() == robot.dof() && out.len() == parents.len());
-        let known = self.last_pose.is_some();
+        let known = self.last_pose.is_some()
+            && (0..q.len()).all(|k| !self.mask[k] || q[k].to_bits() == self.last_q[k].to_bits());
         for i in 0..parents.len() {
-            let same = known
-                && self.chain_links[i]
-                && qi[i].is_none_or(|k| q[k].to_bits() == self.last_q[k].to_bits());
-            let l = if same {
-                self.ws.locals[i]
+            out[i] = if known && self.chain_links[i] {
+                self.ws.poses[i]
             } else {
-                local(robot, i, q)
-            };
-            out[i] = match parents[i] {
-                Some(p) => out[p] * l,
-                None => l,
+                let l = local(robot, i, q);
+                match parents[i] {
+                    Some(p) => out[p] * l,
+                    None => l,
+                }
             };
         }
     }
@@ -522,9 +514,9 @@ impl<'r> IkSolver<'r> {
 struct Workspace {
     j: Matrix6xX<f64>,
     j_trial: Matrix6xX<f64>,
-    /// The chain links' joint transforms where `j` and `j_trial` were formed.
-    locals: Vec<Isometry3<f64>>,
-    locals_trial: Vec<Isometry3<f64>>,
+    /// The chain links' poses where `j` and `j_trial` were formed.
+    poses: Vec<Isometry3<f64>>,
+    poses_trial: Vec<Isometry3<f64>>,
     dq: Vec<f64>,
     q_trial: Vec<f64>,
     z: Vec<f64>,
@@ -564,13 +556,13 @@ fn attempt_ik(
         // Joints at a limit that the step would push further out are dropped (active set),
         // and the step recomputed without them.
         ws.free.copy_from_slice(mask);
+        let null = use_null && chain_dof > 6 && config.null_space_gain > 0.0;
         for _pass in 0..4 {
+            let column = |k: usize| -> Vector6<f64> { ws.j.fixed_view::<6, 1>(0, k).into_owned() };
             let mut jjt = Matrix6::<f64>::zeros();
-            for k in 0..n {
-                if ws.free[k] {
-                    let c = ws.j.column(k);
-                    jjt += c * c.transpose();
-                }
+            for k in (0..n).filter(|&k| ws.free[k]) {
+                let c = column(k);
+                jjt += c * c.transpose();
             }
             for d in 0..6 {
                 jjt[(d, d)] += lambda * lambda;
@@ -579,32 +571,31 @@ fn attempt_ik(
                 ws.dq.fill(0.0);
                 break;
             };
-            let y = chol.solve(&e);
-            for k in 0..n {
-                ws.dq[k] = if ws.free[k] {
-                    ws.j.column(k).dot(&y)
-                } else {
-                    0.0
-                };
-            }
-            if use_null && chain_dof > 6 && config.null_space_gain > 0.0 {
-                // z toward mid-range (scaled by the range), projected:
-                // z - J^T (J J^T + l^2)^-1 J z.
-                let mut jz = Vector6::zeros();
+            // The step's right-hand side e and, for a redundant chain, J z with z toward
+            // mid-range (scaled by the range), solved together: dq = J^T y plus the
+            // projection z - J^T (J J^T + l^2)^-1 J z.
+            let mut jz = Vector6::zeros();
+            if null {
                 for k in 0..n {
                     let l = limits[k];
                     ws.z[k] = 0.0;
                     if ws.free[k] && l.is_bounded() && l.upper > l.lower {
                         ws.z[k] = config.null_space_gain * (mid[k] - q[k]) / (l.upper - l.lower);
-                        jz += ws.j.column(k) * ws.z[k];
+                        jz += column(k) * ws.z[k];
                     }
                 }
-                let yz = chol.solve(&jz);
-                for k in 0..n {
-                    if ws.free[k] {
-                        ws.dq[k] += ws.z[k] - ws.j.column(k).dot(&yz);
-                    }
-                }
+            }
+            let mut rhs = Matrix6x2::from_columns(&[e, jz]);
+            chol.solve_mut(&mut rhs);
+            let (y, yz) = (rhs.column(0), rhs.column(1));
+            for k in 0..n {
+                ws.dq[k] = if ws.free[k] {
+                    let c = column(k);
+                    let d = c.dot(&y);
+                    if null { d + (ws.z[k] - c.dot(&yz)) } else { d }
+                } else {
+                    0.0
+                };
             }
             let mut changed = false;
             for k in 0..n {
@@ -636,14 +627,14 @@ fn attempt_ik(
             link,
             point,
             &mut ws.j_trial,
-            Some(&mut ws.locals_trial),
+            Some(&mut ws.poses_trial),
         );
         let e_t = pose_error(target, &pose_t, point);
         let cost_t = e_t.norm_squared();
         if cost_t < cost {
             q.copy_from_slice(&ws.q_trial);
             std::mem::swap(&mut ws.j, &mut ws.j_trial);
-            std::mem::swap(&mut ws.locals, &mut ws.locals_trial);
+            std::mem::swap(&mut ws.poses, &mut ws.poses_trial);
             e = e_t;
             pose = pose_t;
             cost = cost_t;

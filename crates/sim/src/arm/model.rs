@@ -172,6 +172,10 @@ pub struct Robot {
     inertials: Vec<Inertial>,
     collisions: Vec<Collision>,
     collision_ranges: Vec<Range<usize>>,
+    /// Each link's chain from the root, root first (`chain_offsets[i]..chain_offsets[i + 1]`
+    /// of `chain_flat`), so that a Jacobian walks it without allocating.
+    chain_flat: Vec<usize>,
+    chain_offsets: Vec<usize>,
     link_lookup: HashMap<String, usize>,
     joint_lookup: HashMap<String, usize>,
     warnings: Vec<String>,
@@ -405,12 +409,17 @@ impl Robot {
     /// per link.
     pub fn chain_links(&self, link: usize) -> Vec<bool> {
         let mut on = vec![false; self.num_links()];
-        let mut l = Some(link);
-        while let Some(i) = l {
+        for &i in self.chain(link) {
             on[i] = true;
-            l = self.parents[i];
         }
         on
+    }
+
+    /// The links from the root to `link` (both included), root first.
+    ///
+    /// Panics if `link` is out of range.
+    pub fn chain(&self, link: usize) -> &[usize] {
+        &self.chain_flat[self.chain_offsets[link]..self.chain_offsets[link + 1]]
     }
 
     /// The middle of each `q` entry's range (0 for unbounded entries).
@@ -493,6 +502,7 @@ fn build(
         .enumerate()
         .filter_map(|(i, s)| s.as_ref().map(|s| (s.clone(), i)))
         .collect();
+    let (chain_flat, chain_offsets) = chains(&joints.parents);
     Ok(Robot {
         name: urdf.name.clone(),
         source: path.to_path_buf(),
@@ -510,10 +520,29 @@ fn build(
         inertials,
         collisions,
         collision_ranges,
+        chain_flat,
+        chain_offsets,
         link_lookup,
         joint_lookup,
         warnings: Vec::new(),
     })
+}
+
+/// Every link's chain from the root (root first), flattened, and where each one starts.
+fn chains(parents: &[Option<usize>]) -> (Vec<usize>, Vec<usize>) {
+    let mut flat = Vec::new();
+    let mut offsets = vec![0];
+    for i in 0..parents.len() {
+        let start = flat.len();
+        let mut l = Some(i);
+        while let Some(j) = l {
+            flat.push(j);
+            l = parents[j];
+        }
+        flat[start..].reverse();
+        offsets.push(flat.len());
+    }
+    (flat, offsets)
 }
 
 /// The URDF indices of the links and of the joints by name. Errors: a name used twice.

@@ -24,14 +24,13 @@ fn rot_from_columns(x: Vector3<f64>, y: Vector3<f64>, z: Vector3<f64>) -> UnitQu
 }
 
 fn closeness(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
-    // The trace of `(a^-1 b)`'s rotation matrix: its diagonal as nalgebra's
-    // `to_rotation_matrix` forms it, summed as `trace` sums it (the same bits), without the
-    // six entries off the diagonal.
-    let q = (a.inverse() * b).into_inner();
-    let (i, j, k, w) = (q.i, q.j, q.k, q.w);
-    let (ww, ii, jj, kk) = (w * w, i * i, j * j, k * k);
-    let diagonal = [ww + ii - jj - kk, ww - ii + jj - kk, ww - ii - jj + kk];
-    diagonal.iter().fold(0.0, |t, d| t + d)
+    // The trace of `a^-1 b`'s rotation matrix, from -1 (half a turn apart) to 3 (the same):
+    // `4 w^2 - 1` for the unit quaternion `a^-1 b`, whose scalar part `w` is the 4D dot
+    // product of `a` and `b`. Four products in place of a quaternion product; and since
+    // `dot(a, f^-1 b) = dot(f a, b)`, a candidate frame `f` costs one product for all the
+    // variants it is scored against (`best_variant`).
+    let w = a.coords.dot(&b.coords);
+    4.0 * w * w - 1.0
 }
 
 /// The rotation of each gripper variant of `ee`: that of `ee * g`, bit for bit (formed once
@@ -147,11 +146,12 @@ impl ObjectFrames {
         gripper: &[UnitQuaternion<f64>],
         turned: &[UnitQuaternion<f64>],
     ) -> (f64, Isometry3<f64>, Isometry3<f64>) {
-        // Scored by the rotation alone; the winner's whole pose formed once.
-        let f_inv = f.rotation.inverse();
+        // Scored by the rotation alone (the grasp's closeness to `f^-1 r`, which is `f
+        // grasp`'s to `r`); the winner's whole pose formed once.
+        let grasp_in_base = f.rotation * self.grasp.rotation;
         let mut best: Option<(f64, &UnitQuaternion<f64>)> = None;
         for (g, r) in gripper.iter().zip(turned) {
-            let score = closeness(&self.grasp.rotation, &(f_inv * r));
+            let score = closeness(&grasp_in_base, r);
             if best.is_none_or(|(b, _)| score > b + 1e-12) {
                 best = Some((score, g));
             }
@@ -248,15 +248,17 @@ mod tests {
     use super::*;
     use rand::Rng;
 
+    fn random_quat(rng: &mut impl Rng) -> UnitQuaternion<f64> {
+        let v: [f64; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]))
+    }
+
     #[test]
-    fn closeness_is_the_rotation_matrix_trace_bit_for_bit() {
+    fn closeness_is_the_rotation_matrix_trace() {
         let mut rng = skillplan_core::rng::stream(7, 0, 0, 0);
-        let mut quat = || {
-            let v: [f64; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
-            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]))
-        };
-        let mut cases: Vec<(UnitQuaternion<f64>, UnitQuaternion<f64>)> =
-            (0..20_000).map(|_| (quat(), quat())).collect();
+        let mut cases: Vec<(UnitQuaternion<f64>, UnitQuaternion<f64>)> = (0..20_000)
+            .map(|_| (random_quat(&mut rng), random_quat(&mut rng)))
+            .collect();
         // Exact symmetries too: a quarter turn, a half turn, the identity.
         let z = nalgebra::Vector3::z_axis();
         for a in [0.0, std::f64::consts::FRAC_PI_2, std::f64::consts::PI] {
@@ -266,7 +268,23 @@ mod tests {
         }
         for (a, b) in cases {
             let want = (a.inverse() * b).to_rotation_matrix().matrix().trace();
-            assert_eq!(closeness(&a, &b).to_bits(), want.to_bits(), "{a:?} {b:?}");
+            // Well inside the 1e-12 by which a candidate must beat the best so far.
+            assert!((closeness(&a, &b) - want).abs() < 1e-14, "{a:?} {b:?}");
+        }
+    }
+
+    #[test]
+    fn a_frame_scores_its_variants_as_the_grasp_against_them_in_the_frame() {
+        // best_variant scores `closeness(f grasp, r)` for `closeness(grasp, f^-1 r)`.
+        let mut rng = skillplan_core::rng::stream(7, 1, 0, 0);
+        for _ in 0..20_000 {
+            let (f, grasp, r) = (
+                random_quat(&mut rng),
+                random_quat(&mut rng),
+                random_quat(&mut rng),
+            );
+            let direct = closeness(&grasp, &(f.inverse() * r));
+            assert!((closeness(&(f * grasp), &r) - direct).abs() < 1e-14);
         }
     }
 }

@@ -56,7 +56,88 @@ pub struct SpecRollout {
     /// The end frame per step.
     pub ee: Vec<Isometry3<f64>>,
     /// The world per step.
-    pub world: Vec<ReplicaState>,
+    pub world: WorldSteps,
+}
+
+/// The kinematic world of each step of a rollout, stored flat: a [`ReplicaState`] a step
+/// would allocate three vectors a step, in every rollout the planner draws.
+#[derive(Clone, Debug, Default)]
+pub struct WorldSteps {
+    objects: Vec<Isometry3<f64>>,
+    jaw: Vec<f64>,
+    held: Vec<Option<(usize, Isometry3<f64>)>>,
+    mates: Vec<(usize, usize)>,
+    /// Where each step's mates end in `mates`.
+    mate_ends: Vec<usize>,
+    /// Objects and gripper joints a step.
+    widths: (usize, usize),
+}
+
+impl WorldSteps {
+    /// Room for `steps` steps of worlds like `like`.
+    fn with_capacity(steps: usize, like: &ReplicaState) -> Self {
+        let widths = (like.objects.len(), like.jaw.len());
+        WorldSteps {
+            objects: Vec::with_capacity(steps * widths.0),
+            jaw: Vec::with_capacity(steps * widths.1),
+            held: Vec::with_capacity(steps),
+            mates: Vec::with_capacity(steps * like.mates.len()),
+            mate_ends: Vec::with_capacity(steps),
+            widths,
+        }
+    }
+
+    /// Appends a step. Panics if `w` has other object or gripper joint counts than the
+    /// first step.
+    fn push(&mut self, w: &ReplicaState) {
+        assert_eq!((w.objects.len(), w.jaw.len()), self.widths);
+        self.objects.extend_from_slice(&w.objects);
+        self.jaw.extend_from_slice(&w.jaw);
+        self.held.push(w.held);
+        self.mates.extend_from_slice(&w.mates);
+        self.mate_ends.push(self.mates.len());
+    }
+
+    /// Number of steps.
+    pub fn len(&self) -> usize {
+        self.held.len()
+    }
+
+    /// Whether there are no steps.
+    pub fn is_empty(&self) -> bool {
+        self.held.is_empty()
+    }
+
+    /// Step `i`'s object poses. Panics past the last step.
+    pub fn objects(&self, i: usize) -> &[Isometry3<f64>] {
+        &self.objects[i * self.widths.0..(i + 1) * self.widths.0]
+    }
+
+    /// Step `i`'s gripper joint values.
+    pub fn jaw(&self, i: usize) -> &[f64] {
+        &self.jaw[i * self.widths.1..(i + 1) * self.widths.1]
+    }
+
+    /// Step `i`'s held object and its pose in the end frame.
+    pub fn held(&self, i: usize) -> Option<(usize, Isometry3<f64>)> {
+        self.held[i]
+    }
+
+    /// Step `i`'s locked `(male, female)` pairs.
+    pub fn mates(&self, i: usize) -> &[(usize, usize)] {
+        let start = if i == 0 { 0 } else { self.mate_ends[i - 1] };
+        &self.mates[start..self.mate_ends[i]]
+    }
+
+    /// Step `i`'s world as a [`ReplicaState`].
+    pub fn state(&self, i: usize) -> ReplicaState {
+        ReplicaState {
+            objects: self.objects(i).to_vec(),
+            held: self.held(i),
+            mates: self.mates(i).to_vec(),
+            jaw: self.jaw(i).to_vec(),
+        }
+    }
 }
 
 impl SpecRollout {
@@ -65,15 +146,16 @@ impl SpecRollout {
         self.gripper.len()
     }
 
-    fn view(&self, i: usize) -> View<'_> {
-        let w = &self.world[i];
+    /// Step `i` as the predicates and features read it. Panics past the last step.
+    pub fn view(&self, i: usize) -> View<'_> {
+        let w = &self.world;
         View {
             ee: &self.ee[i],
             gripper: self.gripper[i],
-            jaw: &w.jaw,
-            objects: &w.objects,
-            held: w.held,
-            mates: &w.mates,
+            jaw: w.jaw(i),
+            objects: w.objects(i),
+            held: w.held(i),
+            mates: w.mates(i),
         }
     }
 }
@@ -358,12 +440,12 @@ impl Problem for SpecProblem<'_> {
             q: Vec::with_capacity(steps * dof),
             gripper: Vec::with_capacity(steps),
             ee: Vec::with_capacity(steps),
-            world: Vec::with_capacity(steps),
+            world: WorldSteps::with_capacity(steps, &world),
         };
         out.q.extend_from_slice(&self.start.q);
         out.gripper.push(self.start.gripper);
         out.ee.push(self.start_pose);
-        out.world.push(world.clone());
+        out.world.push(&world);
         let mut q = self.start.q.clone();
         let mut check = q.clone();
         for (target, cmd) in targets {
@@ -399,7 +481,7 @@ impl Problem for SpecProblem<'_> {
             out.q.extend_from_slice(&q);
             out.gripper.push(cmd);
             out.ee.push(ee);
-            out.world.push(world.clone());
+            out.world.push(&world);
         }
         let effects = &self.skill.spec.effects;
         if self.cfg.effects
@@ -454,7 +536,7 @@ impl ActionProblem for SpecProblem<'_> {
         SpecState {
             q: r.q[(n - 1) * self.model.robot().dof()..].to_vec(),
             gripper: r.gripper[n - 1],
-            world: r.world[n - 1].clone(),
+            world: r.world.state(n - 1),
         }
     }
 
