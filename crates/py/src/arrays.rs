@@ -57,8 +57,9 @@ pub(crate) fn checked_f64<'a, 'py, D: Dimension>(
              Fortran-ordered array is not; numpy.ascontiguousarray copies one)"
         )));
     }
-    obj.cast::<PyArray<f64, D>>()
-        .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
+    // SAFETY: `obj` is a numpy array (the cast above) of dtype float64 and of `D`'s
+    // dimensions (both checked above): what `cast::<PyArray<f64, D>>` would check again.
+    Ok(unsafe { obj.cast_unchecked::<PyArray<f64, D>>() })
 }
 
 /// `obj` as a float64 array of `D`'s dimensions, checked as the module docs say.
