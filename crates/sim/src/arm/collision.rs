@@ -343,13 +343,11 @@ impl std::fmt::Debug for RobotCollider {
 struct Placed<'c> {
     collider: &'c RobotCollider,
     links: &'c [Isometry3<f64>],
-    centres: Vec<Point3<f64>>,
-    poses: Vec<OnceCell<Pose>>,
-    aabbs: Vec<OnceCell<Aabb>>,
-    obbs: Vec<OnceCell<Obb>>,
+    buf: PlacedBuffers,
 }
 
-/// A placement's buffers, kept per thread between placements.
+/// A placement's per-element data (sphere centres; poses and boxes formed when first
+/// needed), its buffers kept per thread between placements.
 #[derive(Default)]
 struct PlacedBuffers {
     centres: Vec<Point3<f64>>,
@@ -364,30 +362,25 @@ thread_local! {
 
 impl Drop for Placed<'_> {
     fn drop(&mut self) {
-        let b = PlacedBuffers {
-            centres: std::mem::take(&mut self.centres),
-            poses: std::mem::take(&mut self.poses),
-            aabbs: std::mem::take(&mut self.aabbs),
-            obbs: std::mem::take(&mut self.obbs),
-        };
+        let b = std::mem::take(&mut self.buf);
         SPARE.with(|s| s.set(Some(b)));
     }
 }
 
 impl Placed<'_> {
     fn pose(&self, e: usize) -> &Pose {
-        self.poses[e].get_or_init(|| {
+        self.buf.poses[e].get_or_init(|| {
             let el = &self.collider.elements[e];
             convert::pose(&self.links[el.link]) * el.local
         })
     }
 
     fn aabb(&self, e: usize) -> &Aabb {
-        self.aabbs[e].get_or_init(|| world_aabb(&self.collider.elements[e].shape, self.pose(e)))
+        self.buf.aabbs[e].get_or_init(|| world_aabb(&self.collider.elements[e].shape, self.pose(e)))
     }
 
     fn obb(&self, e: usize) -> &Obb {
-        self.obbs[e].get_or_init(|| {
+        self.buf.obbs[e].get_or_init(|| {
             let el = &self.collider.elements[e];
             Obb::placed(&self.links[el.link], &el.obb)
         })
@@ -397,13 +390,13 @@ impl Placed<'_> {
     fn spheres_meet(&self, a: usize, b: usize) -> bool {
         let els = &self.collider.elements;
         let r = els[a].bound.1 + els[b].bound.1;
-        (self.centres[a] - self.centres[b]).norm_squared() <= r * r
+        (self.buf.centres[a] - self.buf.centres[b]).norm_squared() <= r * r
     }
 
     /// Whether element `e` may touch a body inside `aabb`, by its sphere.
     fn sphere_meets(&self, e: usize, part: &Part) -> bool {
         sphere_meets_bounds(
-            &(self.centres[e], self.collider.elements[e].bound.1),
+            &(self.buf.centres[e], self.collider.elements[e].bound.1),
             &part.bounds,
         )
     }
@@ -617,10 +610,7 @@ impl RobotCollider {
         Placed {
             collider: self,
             links: poses,
-            centres: b.centres,
-            poses: b.poses,
-            aabbs: b.aabbs,
-            obbs: b.obbs,
+            buf: b,
         }
     }
 
